@@ -1,0 +1,167 @@
+//! `simulate`: Monte Carlo of one triggering policy on a delayed loop.
+
+use clap::Parser;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use voi::montecarlo::{run, Entry, McConfig};
+use voi::policy::Policy;
+use voi_experiments::{load_config, parse_args, run_main, CliError};
+
+/// Monte Carlo estimate of rate, mse, LQG cost and total cost Ψ of one
+/// triggering policy (MODEL.md §2), with standard errors and 95 % CIs.
+///
+/// Policies: always, never, periodic (--period, --offset), voip and aoi
+/// (need --theta), optimal (the exact-VoI policy, solved by backward
+/// induction first; needs --theta).
+#[derive(Parser, Debug)]
+#[command(name = "simulate", version, about, long_about = None)]
+struct Args {
+    /// Built-in system (default: paper).
+    #[arg(long, value_name = "NAME")]
+    preset: Option<String>,
+    /// TOML config with a [system] table.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Triggering policy: always, never, periodic, voip, aoi, optimal.
+    #[arg(long)]
+    policy: String,
+    /// Transmission cost θ (required by voip, aoi and optimal; default 0
+    /// for the others, where it only enters the total cost).
+    #[arg(long, allow_hyphen_values = true)]
+    theta: Option<f64>,
+    /// Period of the periodic policy.
+    #[arg(long, default_value_t = 1)]
+    period: usize,
+    /// Offset of the periodic policy (send iff k ≡ offset mod period).
+    #[arg(long, default_value_t = 0)]
+    offset: usize,
+    /// Number of Monte Carlo trials.
+    #[arg(long, default_value_t = 1000)]
+    trials: usize,
+    /// Seed of the random streams.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Grid nodes per axis of the exact solve (policy optimal).
+    #[arg(long)]
+    grid: Option<usize>,
+    /// Print one JSON object on stdout instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+fn main() -> ExitCode {
+    let args: Args = match parse_args() {
+        Ok(a) => a,
+        Err(c) => return c,
+    };
+    run_main(move || simulate(args))
+}
+
+fn simulate(args: Args) -> Result<(), CliError> {
+    let system = match load_config(args.preset.as_deref(), args.config.as_deref())? {
+        voi::model::Config::System(s) => s,
+        voi::model::Config::Trigger(_) => {
+            return Err(CliError::input(
+                "simulate needs a [system] table (a plant), not a [trigger] problem",
+            ))
+        }
+    };
+    if args.trials == 0 {
+        return Err(CliError::input("trials = 0: must be at least 1"));
+    }
+    if let Some(t) = args.theta {
+        voi::policy::check_theta(t)?;
+    }
+    if system.delay_exceeds_horizon() {
+        eprintln!(
+            "warning: delay {} exceeds horizon {}: no packet arrives in time, no policy can matter",
+            system.delay, system.horizon
+        );
+    }
+    let ncs = voi::NcsProblem::new(&system)?;
+    let policy: Box<dyn Policy> = if args.policy == "optimal" {
+        let theta = args.theta.ok_or_else(|| {
+            CliError::input(
+                "theta = (missing): policy `optimal` needs a transmission cost: pass --theta X",
+            )
+        })?;
+        let mut opts = voi_solvers::SolveOptions::default();
+        if let Some(g) = args.grid {
+            opts.grid = g;
+        }
+        let sol = voi_solvers::solve(&ncs.trigger, theta, &opts)?;
+        Box::new(sol.policy())
+    } else {
+        voi::policy::build(
+            &args.policy,
+            &ncs.trigger,
+            args.theta,
+            args.period,
+            args.offset,
+        )?
+    };
+    let theta = args.theta.unwrap_or(0.0);
+    let cfg = McConfig {
+        trials: args.trials,
+        seed: args.seed,
+        trace_trial: None,
+    };
+    let res = run(
+        &ncs,
+        &[Entry {
+            policy: policy.as_ref(),
+            theta,
+        }],
+        &cfg,
+    )?;
+    let r = &res.reports[0];
+    if args.json {
+        let v = serde_json::json!({
+            "policy": r.policy,
+            "theta": theta,
+            "period": if args.policy == "periodic" { Some(args.period) } else { None },
+            "offset": if args.policy == "periodic" { Some(args.offset) } else { None },
+            "trials": r.trials,
+            "seed": args.seed,
+            "rate": r.rate.mean,
+            "rate_se": r.rate.se,
+            "mse": r.mse.mean,
+            "mse_se": r.mse.se,
+            "lqg_cost": r.lqg_cost.mean,
+            "lqg_cost_se": r.lqg_cost.se,
+            "total_cost": r.total_cost.mean,
+            "total_cost_se": r.total_cost.se,
+            "ci95": {
+                "rate": [r.rate.ci_low, r.rate.ci_high],
+                "mse": [r.mse.ci_low, r.mse.ci_high],
+                "lqg_cost": [r.lqg_cost.ci_low, r.lqg_cost.ci_high],
+                "total_cost": [r.total_cost.ci_low, r.total_cost.ci_high],
+            },
+            "delay": system.delay,
+            "horizon": system.horizon,
+            "version": voi::VERSION,
+        });
+        println!("{}", serde_json::to_string(&v).map_err(CliError::internal)?);
+    } else {
+        println!(
+            "policy {}  theta {}  trials {}  seed {}  (delay {}, horizon {})",
+            r.policy, theta, r.trials, args.seed, system.delay, system.horizon
+        );
+        println!(
+            "{:<11} {:>12} {:>11} {:>25}",
+            "metric", "mean", "std.err", "95% CI"
+        );
+        for (name, e) in [
+            ("rate", &r.rate),
+            ("mse", &r.mse),
+            ("lqg_cost", &r.lqg_cost),
+            ("total_cost", &r.total_cost),
+        ] {
+            println!(
+                "{:<11} {:>12.6} {:>11.2e}   [{:.6}, {:.6}]",
+                name, e.mean, e.se, e.ci_low, e.ci_high
+            );
+        }
+    }
+    Ok(())
+}

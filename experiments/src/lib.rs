@@ -1,0 +1,132 @@
+//! Shared plumbing of the toolkit's binaries: resolving the system,
+//! reporting errors as one line with the right exit status, and writing
+//! files atomically.
+
+use std::fmt::Display;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// A failure of a binary: message and exit status (2 bad input or usage,
+/// 1 internal failure).
+#[derive(Debug)]
+pub struct CliError {
+    pub message: String,
+    pub status: u8,
+}
+
+impl CliError {
+    pub fn input(m: impl Display) -> Self {
+        CliError {
+            message: m.to_string(),
+            status: 2,
+        }
+    }
+    pub fn internal(m: impl Display) -> Self {
+        CliError {
+            message: m.to_string(),
+            status: 1,
+        }
+    }
+}
+
+impl From<voi::Error> for CliError {
+    fn from(e: voi::Error) -> Self {
+        let status = if e.is_input_error() { 2 } else { 1 };
+        CliError {
+            message: e.to_string(),
+            status,
+        }
+    }
+}
+
+impl From<voi_solvers::SolverError> for CliError {
+    fn from(e: voi_solvers::SolverError) -> Self {
+        let status = if e.is_input_error() { 2 } else { 1 };
+        CliError {
+            message: e.to_string(),
+            status,
+        }
+    }
+}
+
+/// Parses arguments with clap; usage errors become one line and status 2,
+/// `--help`/`--version` print and exit 0.
+pub fn parse_args<T: clap::Parser>() -> Result<T, ExitCode> {
+    match T::try_parse() {
+        Ok(a) => Ok(a),
+        Err(e) => {
+            use clap::error::ErrorKind;
+            match e.kind() {
+                ErrorKind::DisplayHelp | ErrorKind::DisplayVersion => {
+                    let _ = e.print();
+                    Err(ExitCode::SUCCESS)
+                }
+                _ => {
+                    let text = e.to_string();
+                    let line = text.lines().next().unwrap_or("invalid arguments");
+                    let line = line.trim_start_matches("error: ");
+                    eprintln!("error: {line} (see --help)");
+                    Err(ExitCode::from(2))
+                }
+            }
+        }
+    }
+}
+
+/// Prints a [`CliError`] as one line and returns its exit status.
+pub fn report(e: CliError) -> ExitCode {
+    eprintln!("error: {}", e.message);
+    ExitCode::from(e.status)
+}
+
+/// Runs `main` with panics caught, so that no backtrace reaches the user.
+pub fn run_main(main: impl FnOnce() -> Result<(), CliError> + std::panic::UnwindSafe) -> ExitCode {
+    std::panic::set_hook(Box::new(|_| {}));
+    match std::panic::catch_unwind(main) {
+        Ok(Ok(())) => ExitCode::SUCCESS,
+        Ok(Err(e)) => report(e),
+        Err(p) => {
+            let msg = p
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_else(|| "unknown".into());
+            report(CliError::internal(format!("internal error: {msg}")))
+        }
+    }
+}
+
+/// The system named by `--preset` / `--config`.
+pub fn load_config(
+    preset: Option<&str>,
+    config: Option<&Path>,
+) -> Result<voi::model::Config, CliError> {
+    match (preset, config) {
+        (Some(_), Some(_)) => Err(CliError::input(
+            "give either --preset or --config, not both",
+        )),
+        (_, Some(path)) => Ok(voi::model::load_config(path)?),
+        (p, None) => Ok(voi::model::Config::System(voi::preset(
+            p.unwrap_or("paper"),
+        )?)),
+    }
+}
+
+/// Writes `bytes` to `path` atomically: a temporary file in the same folder,
+/// flushed and synced, then renamed into place.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CliError> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    let tmp: PathBuf = dir.join(format!(".{name}.tmp{}", std::process::id()));
+    let io = |e: std::io::Error| CliError::internal(format!("{}: {e}", path.display()));
+    let mut f = std::fs::File::create(&tmp).map_err(io)?;
+    f.write_all(bytes).map_err(io)?;
+    f.sync_all().map_err(io)?;
+    drop(f);
+    std::fs::rename(&tmp, path).map_err(io)?;
+    Ok(())
+}

@@ -1,0 +1,256 @@
+//! The plant, its cost weights and the network delay (MODEL.md §1–2).
+//!
+//! `x_{k+1} = A x_k + B u_k + w_k`, `w_k ~ N(0, W)`, `x_0 ~ N(0, R0)`, a
+//! constant delay τ and a horizon T (steps k = 0..T). A [`System`] can only
+//! be built through validation: shapes agree, entries are finite, W, Q, Qf,
+//! R0 are symmetric positive semidefinite and R is positive definite
+//! (tolerance [`MATRIX_TOL`](crate::error::MATRIX_TOL) relative to the
+//! largest entry).
+
+use crate::error::{Error, Result};
+use crate::linalg::{check_pd, check_psd, check_shape, from_rows, to_rows, Matrix};
+use crate::problem::TriggerProblem;
+use serde::{Deserialize, Serialize};
+
+/// Names of the built-in presets.
+pub const PRESETS: &[&str] = &["paper"];
+
+/// The `[system]` table of a config, as written (unchecked).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SystemSpec {
+    #[serde(rename = "A")]
+    pub a: Vec<Vec<f64>>,
+    #[serde(rename = "B")]
+    pub b: Vec<Vec<f64>>,
+    #[serde(rename = "W")]
+    pub w: Vec<Vec<f64>>,
+    #[serde(rename = "Q")]
+    pub q: Vec<Vec<f64>>,
+    #[serde(rename = "R")]
+    pub r: Vec<Vec<f64>>,
+    #[serde(rename = "Qf", default, skip_serializing_if = "Option::is_none")]
+    pub qf: Option<Vec<Vec<f64>>>,
+    #[serde(rename = "R0", default, skip_serializing_if = "Option::is_none")]
+    pub r0: Option<Vec<Vec<f64>>>,
+    pub delay: i64,
+    pub horizon: i64,
+}
+
+/// A validated delayed networked control system.
+#[derive(Debug, Clone)]
+pub struct System {
+    pub a: Matrix,
+    pub b: Matrix,
+    pub w: Matrix,
+    pub q: Matrix,
+    pub r: Matrix,
+    pub qf: Matrix,
+    pub r0: Matrix,
+    /// Constant network delay τ (steps).
+    pub delay: usize,
+    /// Horizon T: steps k = 0..T.
+    pub horizon: usize,
+}
+
+impl SystemSpec {
+    /// Validates the spec into a [`System`] (one error variant per rule).
+    pub fn check(&self) -> Result<System> {
+        let a = from_rows("A", &self.a)?;
+        let n = a.nrows();
+        check_shape("A", &a, n, n)?;
+        let b = from_rows("B", &self.b)?;
+        check_shape("B", &b, n, b.ncols())?;
+        let m = b.ncols();
+        let w = from_rows("W", &self.w)?;
+        check_shape("W", &w, n, n)?;
+        let q = from_rows("Q", &self.q)?;
+        check_shape("Q", &q, n, n)?;
+        let r = from_rows("R", &self.r)?;
+        check_shape("R", &r, m, m)?;
+        let qf = match &self.qf {
+            Some(rows) => from_rows("Qf", rows)?,
+            None => q.clone(),
+        };
+        check_shape("Qf", &qf, n, n)?;
+        let r0 = match &self.r0 {
+            Some(rows) => from_rows("R0", rows)?,
+            None => Matrix::zeros(n, n),
+        };
+        check_shape("R0", &r0, n, n)?;
+        check_psd("W", &w)?;
+        check_psd("Q", &q)?;
+        check_psd("Qf", &qf)?;
+        check_psd("R0", &r0)?;
+        check_pd("R", &r)?;
+        if self.delay < 0 {
+            return Err(Error::NegativeDelay(self.delay));
+        }
+        if self.horizon < 1 {
+            return Err(Error::BadHorizon(self.horizon));
+        }
+        Ok(System {
+            a,
+            b,
+            w,
+            q,
+            r,
+            qf,
+            r0,
+            delay: self.delay as usize,
+            horizon: self.horizon as usize,
+        })
+    }
+}
+
+impl System {
+    /// State dimension n.
+    pub fn n(&self) -> usize {
+        self.a.nrows()
+    }
+    /// Input dimension m.
+    pub fn m(&self) -> usize {
+        self.b.ncols()
+    }
+    /// Number of decisions that can matter: K = T − τ + 1 (0 when τ > T).
+    pub fn stages(&self) -> usize {
+        (self.horizon + 1).saturating_sub(self.delay)
+    }
+    /// True when τ > T: no packet can arrive within the horizon.
+    pub fn delay_exceeds_horizon(&self) -> bool {
+        self.delay > self.horizon
+    }
+    /// The spec this system was built from (for provenance records).
+    pub fn spec(&self) -> SystemSpec {
+        SystemSpec {
+            a: to_rows(&self.a),
+            b: to_rows(&self.b),
+            w: to_rows(&self.w),
+            q: to_rows(&self.q),
+            r: to_rows(&self.r),
+            qf: Some(to_rows(&self.qf)),
+            r0: Some(to_rows(&self.r0)),
+            delay: self.delay as i64,
+            horizon: self.horizon as i64,
+        }
+    }
+    /// A copy with another delay.
+    pub fn with_delay(&self, delay: usize) -> System {
+        System {
+            delay,
+            ..self.clone()
+        }
+    }
+}
+
+/// The paper's Section IV example: A = diag(1.15, 1.1), B = 0.1 I,
+/// W = diag(0.001, 0.0001), Q = Qf = R = I, R0 = 0, τ = 2, T = 150.
+pub fn paper_spec() -> SystemSpec {
+    SystemSpec {
+        a: vec![vec![1.15, 0.0], vec![0.0, 1.1]],
+        b: vec![vec![0.1, 0.0], vec![0.0, 0.1]],
+        w: vec![vec![0.001, 0.0], vec![0.0, 0.0001]],
+        q: vec![vec![1.0, 0.0], vec![0.0, 1.0]],
+        r: vec![vec![1.0, 0.0], vec![0.0, 1.0]],
+        qf: Some(vec![vec![1.0, 0.0], vec![0.0, 1.0]]),
+        r0: Some(vec![vec![0.0, 0.0], vec![0.0, 0.0]]),
+        delay: 2,
+        horizon: 150,
+    }
+}
+
+/// A built-in preset by name.
+pub fn preset(name: &str) -> Result<System> {
+    match name {
+        "paper" => paper_spec().check(),
+        _ => Err(Error::UnknownPreset {
+            name: name.into(),
+            allowed: PRESETS.join(", "),
+        }),
+    }
+}
+
+/// A parsed config file: a plant (`[system]`) or an abstract triggering
+/// problem (`[trigger]`).
+#[derive(Debug, Clone)]
+pub enum Config {
+    System(System),
+    Trigger(TriggerProblem),
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ConfigFile {
+    system: Option<SystemSpec>,
+    trigger: Option<crate::problem::TriggerSpec>,
+}
+
+/// Line and column (1-based) of a byte offset.
+fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let offset = offset.min(text.len());
+    let before = &text[..offset];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rfind('\n').map_or(offset, |p| offset - p - 1) + 1;
+    (line, col)
+}
+
+fn toml_error(text: &str, e: toml::de::Error) -> Error {
+    let (line, column) = e.span().map_or((0, 0), |s| line_col(text, s.start));
+    Error::Toml {
+        message: e.message().trim().to_string(),
+        line,
+        column,
+    }
+}
+
+/// Parses a config from TOML text.
+pub fn parse_config(text: &str) -> Result<Config> {
+    let file: ConfigFile = toml::from_str(text).map_err(|e| toml_error(text, e))?;
+    match (file.system, file.trigger) {
+        (Some(s), None) => Ok(Config::System(s.check()?)),
+        (None, Some(t)) => Ok(Config::Trigger(t.check()?)),
+        (Some(_), Some(_)) => Err(Error::ConfigStructure(
+            "give either a [system] or a [trigger] table, not both".into(),
+        )),
+        (None, None) => Err(Error::ConfigStructure(
+            "no [system] or [trigger] table found".into(),
+        )),
+    }
+}
+
+/// Parses a config that must hold a `[system]` table.
+pub fn parse_system(text: &str) -> Result<System> {
+    match parse_config(text)? {
+        Config::System(s) => Ok(s),
+        Config::Trigger(_) => Err(Error::ConfigStructure(
+            "this command needs a [system] table (a plant), not a [trigger] problem".into(),
+        )),
+    }
+}
+
+/// Reads and parses a config file.
+pub fn load_config(path: &std::path::Path) -> Result<Config> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })?;
+    parse_config(&text)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn line_col_counts_from_one() {
+        assert_eq!(line_col("ab\ncd", 0), (1, 1));
+        assert_eq!(line_col("ab\ncd", 4), (2, 2));
+    }
+
+    #[test]
+    fn paper_preset_is_valid() {
+        let s = preset("paper").unwrap();
+        assert_eq!((s.n(), s.m(), s.delay, s.horizon), (2, 2, 2, 150));
+        assert_eq!(s.stages(), 149);
+    }
+}

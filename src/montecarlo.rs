@@ -1,0 +1,397 @@
+//! Reproducible Monte Carlo of the delayed loop (MODEL.md §1–2).
+//!
+//! Each trial draws x_0 and w_0..w_T from its own stream, seeded from
+//! (seed, trial index) alone, and every policy of one run is simulated on
+//! that same draw (common random numbers: differences are paired). Trials
+//! run in parallel with rayon; per-trial results are collected in trial
+//! order and reduced sequentially, so the output is bit-for-bit the same
+//! for any number of threads.
+//!
+//! The controller is simulated literally: it keeps the freshest packet
+//! (largest generation time s ≤ k − τ) and predicts open loop from it,
+//! x̂_k = A^{k−s} x_s + Σ A^{r−1} B u_{k−r}; the sensor keeps its own
+//! prediction from its last sent state and so knows η_k.
+
+use crate::error::{Error, Result};
+use crate::linalg::{mat_vec, mat_vec_add, psd_factor, quad_form, to_row_major};
+use crate::policy::{Policy, SensorView};
+use crate::problem::NcsProblem;
+use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+use rand_xoshiro::Xoshiro256PlusPlus;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use statrs::distribution::{ContinuousCDF, StudentsT};
+
+/// A Monte Carlo mean with its standard error and 95 % confidence interval
+/// (Student t with trials − 1 degrees of freedom).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Estimate {
+    pub mean: f64,
+    /// Standard error (NaN for a single trial).
+    pub se: f64,
+    pub ci_low: f64,
+    pub ci_high: f64,
+}
+
+impl Estimate {
+    /// Mean, standard error and 95 % CI of a sample (two-pass variance).
+    pub fn of(xs: &[f64]) -> Estimate {
+        let n = xs.len() as f64;
+        let mean = xs.iter().sum::<f64>() / n;
+        if xs.len() < 2 {
+            return Estimate {
+                mean,
+                se: f64::NAN,
+                ci_low: f64::NAN,
+                ci_high: f64::NAN,
+            };
+        }
+        let var = xs.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n - 1.0);
+        let se = (var / n).sqrt();
+        let t = StudentsT::new(0.0, 1.0, n - 1.0)
+            .map(|d| d.inverse_cdf(0.975))
+            .unwrap_or(1.959963984540054);
+        Estimate {
+            mean,
+            se,
+            ci_low: mean - t * se,
+            ci_high: mean + t * se,
+        }
+    }
+}
+
+/// What one run reports for one policy.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct PolicyReport {
+    pub policy: String,
+    pub theta: f64,
+    pub trials: usize,
+    pub rate: Estimate,
+    pub mse: Estimate,
+    pub lqg_cost: Estimate,
+    pub total_cost: Estimate,
+    /// Per-trial right-hand side of the cost decomposition of MODEL.md §3,
+    /// (x_0'P_0x_0 + Σ w_k'P_{k+1}w_k + Σ e_k'Γ_ke_k)/(T+1); its mean
+    /// estimates lqg_cost.
+    pub decomposition: Estimate,
+    /// Per-trial lqg cost minus decomposition (paired; mean zero in theory).
+    pub decomposition_gap: Estimate,
+}
+
+/// Per-step record of one trial.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct Trace {
+    pub policy: String,
+    /// x_k for k = 0..=T+1.
+    pub x: Vec<Vec<f64>>,
+    /// Controller estimate x̂_k, k = 0..=T.
+    pub xhat: Vec<Vec<f64>>,
+    /// u_k, k = 0..=T.
+    pub u: Vec<Vec<f64>>,
+    /// Sensor error η_k, k = 0..=T.
+    pub eta: Vec<Vec<f64>>,
+    /// δ_k.
+    pub delta: Vec<bool>,
+    /// The policy's score at k (VoI for voip/optimal); NaN after T − τ.
+    pub value: Vec<f64>,
+    /// Age of information at the controller, k − s(k); None before the
+    /// first packet arrives.
+    pub age: Vec<Option<usize>>,
+}
+
+/// A policy in a comparison, with the θ charged for its sends.
+pub struct Entry<'a> {
+    pub policy: &'a dyn Policy,
+    pub theta: f64,
+}
+
+/// Run settings.
+#[derive(Debug, Clone, Copy)]
+pub struct McConfig {
+    pub trials: usize,
+    pub seed: u64,
+    /// Trial whose per-step trace is recorded, if any.
+    pub trace_trial: Option<usize>,
+}
+
+/// Result of a run: one report per policy, and the traces of the chosen
+/// trial (one per policy) if asked.
+#[derive(Debug, Clone)]
+pub struct McResult {
+    pub reports: Vec<PolicyReport>,
+    pub traces: Vec<Trace>,
+}
+
+fn splitmix64(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The random stream of one trial: a function of (seed, trial) only.
+pub fn trial_rng(seed: u64, trial: u64) -> Xoshiro256PlusPlus {
+    Xoshiro256PlusPlus::seed_from_u64(splitmix64(seed) ^ splitmix64(trial.wrapping_add(1) << 1))
+}
+
+/// Row-major data of the loop, prepared once per run.
+struct Plant {
+    n: usize,
+    m: usize,
+    t: usize,
+    tau: usize,
+    stages: usize,
+    a: Vec<f64>,
+    b: Vec<f64>,
+    q: Vec<f64>,
+    r: Vec<f64>,
+    qf: Vec<f64>,
+    s_w: Vec<f64>,
+    s_0: Vec<f64>,
+    l: Vec<Vec<f64>>,
+    gamma: Vec<Vec<f64>>,
+    p: Vec<Vec<f64>>,
+}
+
+impl Plant {
+    fn new(ncs: &NcsProblem) -> Result<Plant> {
+        let s = &ncs.system;
+        Ok(Plant {
+            n: s.n(),
+            m: s.m(),
+            t: s.horizon,
+            tau: s.delay,
+            stages: s.stages(),
+            a: to_row_major(&s.a),
+            b: to_row_major(&s.b),
+            q: to_row_major(&s.q),
+            r: to_row_major(&s.r),
+            qf: to_row_major(&s.qf),
+            s_w: to_row_major(&psd_factor("W", &s.w)?),
+            s_0: to_row_major(&psd_factor("R0", &s.r0)?),
+            l: ncs.lqg.l.iter().map(to_row_major).collect(),
+            gamma: ncs.lqg.gamma.iter().map(to_row_major).collect(),
+            p: ncs.lqg.p.iter().map(to_row_major).collect(),
+        })
+    }
+}
+
+/// Per-thread buffers, reused across trials.
+struct Work {
+    /// x_0 followed by w_0..w_T, each n.
+    noise: Vec<f64>,
+    z: Vec<f64>,
+    x: Vec<f64>,
+    u: Vec<f64>,
+    sent: Vec<bool>,
+    xhat: Vec<f64>,
+    xcheck: Vec<f64>,
+    eta: Vec<f64>,
+    e: Vec<f64>,
+    tmp: Vec<f64>,
+}
+
+impl Work {
+    fn new(p: &Plant) -> Work {
+        Work {
+            noise: vec![0.0; (p.t + 2) * p.n],
+            z: vec![0.0; p.n],
+            x: vec![0.0; (p.t + 2) * p.n],
+            u: vec![0.0; (p.t + 1) * p.m],
+            sent: vec![false; p.t + 1],
+            xhat: vec![0.0; p.n],
+            xcheck: vec![0.0; p.n],
+            eta: vec![0.0; p.n],
+            e: vec![0.0; p.n],
+            tmp: vec![0.0; p.n],
+        }
+    }
+
+    fn draw(&mut self, p: &Plant, seed: u64, trial: u64) {
+        let mut rng = trial_rng(seed, trial);
+        let n = p.n;
+        for j in 0..(p.t + 2) {
+            for zi in self.z.iter_mut() {
+                *zi = StandardNormal.sample(&mut rng);
+            }
+            let f = if j == 0 { &p.s_0 } else { &p.s_w };
+            mat_vec(f, &self.z, &mut self.noise[j * n..(j + 1) * n]);
+        }
+    }
+}
+
+/// Per-trial sums of one policy: [sends, Σ‖e‖², lqg, decomposition].
+type TrialSums = [f64; 4];
+
+fn simulate_one(
+    p: &Plant,
+    ws: &mut Work,
+    policy: &dyn Policy,
+    mut trace: Option<&mut Trace>,
+) -> TrialSums {
+    let (n, m, t, tau) = (p.n, p.m, p.t, p.tau);
+    ws.x[..n].copy_from_slice(&ws.noise[..n]);
+    ws.xhat.iter_mut().for_each(|v| *v = 0.0);
+    ws.xcheck.iter_mut().for_each(|v| *v = 0.0);
+    let mut last_send: Option<usize> = None;
+    let mut freshest: Option<usize> = None;
+    let (mut sends, mut se2, mut lqg) = (0.0, 0.0, 0.0);
+    let mut decomp = quad_form(&p.p[0], &ws.noise[..n]);
+    for k in 0..=t {
+        let (xs, rest) = ws.x.split_at_mut((k + 1) * n);
+        let xk = &xs[k * n..];
+        for i in 0..n {
+            ws.eta[i] = xk[i] - ws.xcheck[i];
+        }
+        // 1. the sensor decides.
+        let view = SensorView {
+            k,
+            eta: &ws.eta,
+            since_send: last_send.map(|s| k - s),
+        };
+        let (delta, value) = if k < p.stages {
+            let v = policy.value(&view);
+            (v > 0.0, v)
+        } else {
+            (false, f64::NAN)
+        };
+        ws.sent[k] = delta;
+        if delta {
+            last_send = Some(k);
+            sends += 1.0;
+        }
+        // 2. the packet sent at k − τ arrives; keep the freshest.
+        if k >= tau && ws.sent[k - tau] && freshest.is_none_or(|s| k - tau > s) {
+            let s = k - tau;
+            freshest = Some(s);
+            ws.xhat.copy_from_slice(&xs[s * n..(s + 1) * n]);
+            for j in s..k {
+                mat_vec(&p.a, &ws.xhat, &mut ws.tmp);
+                mat_vec_add(&p.b, &ws.u[j * m..(j + 1) * m], &mut ws.tmp);
+                ws.xhat.copy_from_slice(&ws.tmp);
+            }
+        }
+        // 3. control from the estimate.
+        let uk = &mut ws.u[k * m..(k + 1) * m];
+        mat_vec(&p.l[k], &ws.xhat, uk);
+        let mut e2 = 0.0;
+        for i in 0..n {
+            ws.e[i] = xk[i] - ws.xhat[i];
+            e2 += ws.e[i] * ws.e[i];
+        }
+        se2 += e2;
+        decomp += quad_form(&p.gamma[k], &ws.e);
+        lqg += quad_form(&p.q, xk) + quad_form(&p.r, uk);
+        let wk = &ws.noise[(k + 1) * n..(k + 2) * n];
+        decomp += quad_form(&p.p[k + 1], wk);
+        if let Some(tr) = trace.as_deref_mut() {
+            tr.x.push(xk.to_vec());
+            tr.xhat.push(ws.xhat.clone());
+            tr.u.push(uk.to_vec());
+            tr.eta.push(ws.eta.clone());
+            tr.delta.push(delta);
+            tr.value.push(value);
+            tr.age.push(freshest.map(|s| k - s));
+        }
+        // 4. the plant, the sensor's and the controller's predictions move.
+        let xn = &mut rest[..n];
+        mat_vec(&p.a, xk, xn);
+        mat_vec_add(&p.b, uk, xn);
+        for i in 0..n {
+            xn[i] += wk[i];
+        }
+        let base = if delta { xk } else { &ws.xcheck[..] };
+        mat_vec(&p.a, base, &mut ws.tmp);
+        mat_vec_add(&p.b, uk, &mut ws.tmp);
+        ws.xcheck.copy_from_slice(&ws.tmp);
+        mat_vec(&p.a, &ws.xhat, &mut ws.tmp);
+        mat_vec_add(&p.b, uk, &mut ws.tmp);
+        ws.xhat.copy_from_slice(&ws.tmp);
+    }
+    let xt1 = &ws.x[(t + 1) * n..(t + 2) * n];
+    lqg += quad_form(&p.qf, xt1);
+    if let Some(tr) = trace {
+        tr.x.push(xt1.to_vec());
+    }
+    [sends, se2, lqg, decomp]
+}
+
+/// Runs every entry on the same `trials` draws.
+pub fn run(ncs: &NcsProblem, entries: &[Entry], cfg: &McConfig) -> Result<McResult> {
+    if cfg.trials == 0 {
+        return Err(Error::param("trials", 0, "must be at least 1"));
+    }
+    if entries.is_empty() {
+        return Err(Error::param("policies", 0, "give at least one policy"));
+    }
+    if let Some(tt) = cfg.trace_trial {
+        if tt >= cfg.trials {
+            return Err(Error::param(
+                "trace_trial",
+                tt,
+                &format!("must be below the number of trials ({})", cfg.trials),
+            ));
+        }
+    }
+    for e in entries {
+        crate::policy::check_theta(e.theta)?;
+    }
+    let plant = Plant::new(ncs)?;
+    let per_trial: Vec<Vec<TrialSums>> = (0..cfg.trials)
+        .into_par_iter()
+        .map_init(
+            || Work::new(&plant),
+            |ws, trial| {
+                ws.draw(&plant, cfg.seed, trial as u64);
+                entries
+                    .iter()
+                    .map(|e| simulate_one(&plant, ws, e.policy, None))
+                    .collect()
+            },
+        )
+        .collect();
+    let steps = ncs.steps();
+    let mut reports = Vec::with_capacity(entries.len());
+    for (j, e) in entries.iter().enumerate() {
+        let col = |f: &dyn Fn(&TrialSums) -> f64| -> Vec<f64> {
+            per_trial.iter().map(|r| f(&r[j])).collect()
+        };
+        let rate = col(&|s| s[0] / steps);
+        let mse = col(&|s| s[1] / steps);
+        let lqg = col(&|s| s[2] / steps);
+        let total = col(&|s| (s[2] + e.theta * s[0]) / steps);
+        let dec = col(&|s| s[3] / steps);
+        let gap = col(&|s| (s[2] - s[3]) / steps);
+        reports.push(PolicyReport {
+            policy: e.policy.name(),
+            theta: e.theta,
+            trials: cfg.trials,
+            rate: Estimate::of(&rate),
+            mse: Estimate::of(&mse),
+            lqg_cost: Estimate::of(&lqg),
+            total_cost: Estimate::of(&total),
+            decomposition: Estimate::of(&dec),
+            decomposition_gap: Estimate::of(&gap),
+        });
+    }
+    let mut traces = Vec::new();
+    if let Some(tt) = cfg.trace_trial {
+        let mut ws = Work::new(&plant);
+        ws.draw(&plant, cfg.seed, tt as u64);
+        for e in entries {
+            let mut tr = Trace {
+                policy: e.policy.name(),
+                ..Trace::default()
+            };
+            simulate_one(&plant, &mut ws, e.policy, Some(&mut tr));
+            traces.push(tr);
+        }
+    }
+    Ok(McResult { reports, traces })
+}
+
+/// Plant-steps simulated by a run: trials × policies × (T+1).
+pub fn plant_steps(ncs: &NcsProblem, trials: usize, policies: usize) -> u64 {
+    (trials * policies * (ncs.system.horizon + 1)) as u64
+}

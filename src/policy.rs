@@ -1,0 +1,259 @@
+//! Triggering policies (MODEL.md §6) behind one trait.
+//!
+//! A policy sees what the sensor knows at step k: the step, its own error
+//! η_k (it knows every x and u), and the time since its last send. It
+//! returns a score — its "value of information" — and sends iff the score
+//! is positive. Policies are immutable and `Sync`, so one instance serves
+//! every Monte Carlo thread; the exact-VoI policy of the solver crate
+//! implements the same trait.
+
+use crate::error::{Error, Result};
+use crate::linalg::{quad_form, to_row_major, trace_prod, Matrix};
+use crate::problem::TriggerProblem;
+
+/// What the sensor knows at step k.
+#[derive(Debug, Clone, Copy)]
+pub struct SensorView<'a> {
+    /// Step k (decisions are asked for k = 0..K−1 only).
+    pub k: usize,
+    /// Sensor-side error η_k (empty when the caller evaluates a
+    /// schedule-only policy without a state).
+    pub eta: &'a [f64],
+    /// Steps since the last send (`Some(a)`: sent at k − a), `None` if the
+    /// sensor has never sent.
+    pub since_send: Option<usize>,
+}
+
+/// What a policy's decision depends on; the exact evaluator of the solver
+/// crate picks its recursion from this.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PolicyKind {
+    /// A function of (k, η_k).
+    StateFeedback,
+    /// A function of (k, send history) only.
+    ScheduleOnly,
+}
+
+/// A sensor-side triggering rule.
+pub trait Policy: Send + Sync {
+    /// Short name, e.g. `voip`.
+    fn name(&self) -> String;
+    /// What the decision depends on.
+    fn kind(&self) -> PolicyKind;
+    /// The policy's score at this step; the sensor sends iff it is > 0.
+    fn value(&self, view: &SensorView) -> f64;
+    /// The decision δ_k.
+    fn decide(&self, view: &SensorView) -> bool {
+        self.value(view) > 0.0
+    }
+}
+
+/// Checks that θ is finite.
+pub fn check_theta(theta: f64) -> Result<()> {
+    if !theta.is_finite() {
+        return Err(Error::param("theta", theta, "must be a finite number"));
+    }
+    Ok(())
+}
+
+/// Sends at every step.
+#[derive(Debug, Clone, Copy)]
+pub struct Always;
+impl Policy for Always {
+    fn name(&self) -> String {
+        "always".into()
+    }
+    fn kind(&self) -> PolicyKind {
+        PolicyKind::ScheduleOnly
+    }
+    fn value(&self, _: &SensorView) -> f64 {
+        1.0
+    }
+}
+
+/// Never sends.
+#[derive(Debug, Clone, Copy)]
+pub struct Never;
+impl Policy for Never {
+    fn name(&self) -> String {
+        "never".into()
+    }
+    fn kind(&self) -> PolicyKind {
+        PolicyKind::ScheduleOnly
+    }
+    fn value(&self, _: &SensorView) -> f64 {
+        -1.0
+    }
+}
+
+/// Sends iff k ≡ offset (mod period).
+#[derive(Debug, Clone, Copy)]
+pub struct Periodic {
+    pub period: usize,
+    pub offset: usize,
+}
+impl Periodic {
+    /// Validated constructor: period ≥ 1, offset < period.
+    pub fn new(period: usize, offset: usize) -> Result<Periodic> {
+        if period == 0 {
+            return Err(Error::param("period", period, "must be at least 1"));
+        }
+        if offset >= period {
+            return Err(Error::param(
+                "offset",
+                offset,
+                &format!("must be smaller than the period ({period})"),
+            ));
+        }
+        Ok(Periodic { period, offset })
+    }
+}
+impl Policy for Periodic {
+    fn name(&self) -> String {
+        "periodic".into()
+    }
+    fn kind(&self) -> PolicyKind {
+        PolicyKind::ScheduleOnly
+    }
+    fn value(&self, v: &SensorView) -> f64 {
+        if v.k % self.period == self.offset {
+            1.0
+        } else {
+            -1.0
+        }
+    }
+}
+
+/// Row-major stage weights M_k for k = 0..K−1.
+fn weights_row_major(p: &TriggerProblem) -> Vec<Vec<f64>> {
+    (0..p.stages).map(|k| to_row_major(p.m(k))).collect()
+}
+
+/// The VoI proxy: ρ_k := 0, send iff η_k'M_kη_k > θ.
+#[derive(Debug, Clone)]
+pub struct Voip {
+    pub theta: f64,
+    m: Vec<Vec<f64>>,
+}
+impl Voip {
+    pub fn new(problem: &TriggerProblem, theta: f64) -> Result<Voip> {
+        check_theta(theta)?;
+        Ok(Voip {
+            theta,
+            m: weights_row_major(problem),
+        })
+    }
+}
+impl Policy for Voip {
+    fn name(&self) -> String {
+        "voip".into()
+    }
+    fn kind(&self) -> PolicyKind {
+        PolicyKind::StateFeedback
+    }
+    fn value(&self, v: &SensorView) -> f64 {
+        quad_form(&self.m[v.k], v.eta) - self.theta
+    }
+}
+
+/// AoI-based rule (Soleymani, Baras, Hirche 2021): the error replaced by
+/// its covariance given the schedule, send iff tr(M_k C_k) > θ.
+#[derive(Debug, Clone)]
+pub struct Aoi {
+    pub theta: f64,
+    /// tr(M_k Σ_a) indexed [k][a] for a = 1..=k.
+    after_send: Vec<Vec<f64>>,
+    /// tr(M_k (A^k R0 A^k' + Σ_k)).
+    never: Vec<f64>,
+}
+impl Aoi {
+    pub fn new(problem: &TriggerProblem, theta: f64) -> Result<Aoi> {
+        check_theta(theta)?;
+        let table = AgeCostTable::new(problem, |k| problem.m(k).clone());
+        Ok(Aoi {
+            theta,
+            after_send: table.after_send,
+            never: table.never,
+        })
+    }
+}
+impl Policy for Aoi {
+    fn name(&self) -> String {
+        "aoi".into()
+    }
+    fn kind(&self) -> PolicyKind {
+        PolicyKind::ScheduleOnly
+    }
+    fn value(&self, v: &SensorView) -> f64 {
+        let c = match v.since_send {
+            Some(a) => self.after_send[v.k][a],
+            None => self.never[v.k],
+        };
+        c - self.theta
+    }
+}
+
+/// tr(E_k C) for every schedule state: `after_send[k][a]` = tr(E_k Σ_a)
+/// (a = 1..=k, index 0 unused) and `never[k]` = tr(E_k (A^kR0A^k' + Σ_k)),
+/// where E_k is a per-stage weight. This is the expected stage cost of not
+/// sending given only the schedule.
+#[derive(Debug, Clone)]
+pub struct AgeCostTable {
+    pub after_send: Vec<Vec<f64>>,
+    pub never: Vec<f64>,
+}
+impl AgeCostTable {
+    pub fn new(problem: &TriggerProblem, weight: impl Fn(usize) -> Matrix) -> AgeCostTable {
+        let k_stages = problem.stages;
+        let sig = problem.sigmas(k_stages);
+        let nev = problem.never_sent_covariances();
+        let mut after_send = Vec::with_capacity(k_stages);
+        let mut never = Vec::with_capacity(k_stages);
+        for k in 0..k_stages {
+            let e = weight(k);
+            let mut row = vec![0.0; k + 1];
+            for (a, r) in row.iter_mut().enumerate().skip(1) {
+                *r = trace_prod(&e, &sig[a]);
+            }
+            after_send.push(row);
+            never.push(trace_prod(&e, &nev[k]));
+        }
+        AgeCostTable { after_send, never }
+    }
+}
+
+/// Policy names the core library builds.
+pub const CORE_POLICIES: &[&str] = &["always", "never", "periodic", "voip", "aoi"];
+
+/// Builds a core policy by name. `theta` is required by `voip` and `aoi`.
+pub fn build(
+    name: &str,
+    problem: &TriggerProblem,
+    theta: Option<f64>,
+    period: usize,
+    offset: usize,
+) -> Result<Box<dyn Policy>> {
+    let need_theta = |n: &str| {
+        theta.ok_or_else(|| {
+            Error::param(
+                "theta",
+                "(missing)",
+                &format!("policy `{n}` needs a transmission cost: pass --theta X"),
+            )
+        })
+    };
+    Ok(match name {
+        "always" => Box::new(Always),
+        "never" => Box::new(Never),
+        "periodic" => Box::new(Periodic::new(period, offset)?),
+        "voip" => Box::new(Voip::new(problem, need_theta(name)?)?),
+        "aoi" => Box::new(Aoi::new(problem, need_theta(name)?)?),
+        _ => {
+            return Err(Error::param(
+                "policy",
+                name,
+                &format!("unknown policy; allowed: {}", CORE_POLICIES.join(", ")),
+            ))
+        }
+    })
+}
