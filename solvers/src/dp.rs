@@ -71,10 +71,50 @@ pub fn memory_needed(n: usize, grid: usize, stages: usize) -> u64 {
     tables + stencil + work
 }
 
-/// Everything about the grid of one (problem, θ), built once.
+/// The grid of one stage, with what is derived from it.
+#[derive(Debug, Clone)]
+pub struct StageGrid {
+    pub grid: Grid,
+    /// Node coordinates, `dim` per node.
+    pub points: Vec<f64>,
+    /// Indices of the boundary nodes.
+    pub boundary: Vec<usize>,
+    pub blur: Blur,
+}
+
+impl StageGrid {
+    fn new(grid: Grid, wh: &Whitening) -> StageGrid {
+        let n = grid.dim;
+        let mut points = vec![0.0; grid.total * n];
+        for idx in 0..grid.total {
+            grid.point(idx, &mut points[idx * n..(idx + 1) * n]);
+        }
+        let boundary = (0..grid.total).filter(|&i| grid.on_boundary(i)).collect();
+        let blur = Blur::new(&grid, wh);
+        StageGrid {
+            grid,
+            points,
+            boundary,
+            blur,
+        }
+    }
+    /// Coordinates of node idx.
+    pub fn point(&self, idx: usize) -> &[f64] {
+        let d = self.grid.dim;
+        &self.points[idx * d..(idx + 1) * d]
+    }
+}
+
+/// Everything about the grids of one (problem, θ), built once.
+///
+/// Each stage k has its own box, sized from the no-send ellipsoid
+/// {ξ'M̃_kξ ≤ θ} of that stage plus a margin (M_k shrinks near the end of
+/// the horizon, and one box for all stages would waste the resolution of
+/// the stationary part). Half-widths are rounded up on a 2 % geometric
+/// ladder so that stages with (nearly) equal M_k share one grid, and with
+/// it one interpolation stencil.
 #[derive(Debug, Clone)]
 pub struct Prepared {
-    pub grid: Grid,
     pub whitening: Whitening,
     /// Ã = S^{−1} A S, row-major.
     pub a_tilde: Vec<f64>,
@@ -82,15 +122,13 @@ pub struct Prepared {
     pub m_tilde: Vec<Vec<f64>>,
     /// Ẽ = S'ES (mse weight).
     pub e_tilde: Vec<f64>,
-    pub stencil: Stencil,
-    pub blur: Blur,
     pub stages: usize,
-    /// Node coordinates, `dim` per node.
-    pub points: Vec<f64>,
-    /// Indices of the boundary nodes.
-    pub boundary: Vec<usize>,
+    /// Grid of G_k for k = 0..=K (G_K ≡ 0 shares the grid of stage K−1).
+    pub grids: Vec<Arc<StageGrid>>,
     /// Covariance of ξ_0 = S^{−1}η_0 (None: η_0 = 0).
     pub xi0_cov: Option<Matrix>,
+    /// Nodes per axis.
+    pub nodes: usize,
 }
 
 impl Prepared {
@@ -102,14 +140,25 @@ impl Prepared {
             &self.m_tilde[k]
         }
     }
-    /// Coordinates of node idx.
-    pub fn point(&self, idx: usize) -> &[f64] {
-        let d = self.grid.dim;
-        &self.points[idx * d..(idx + 1) * d]
+    /// The grid of stage k.
+    pub fn grid(&self, k: usize) -> &StageGrid {
+        &self.grids[k]
+    }
+    /// State dimension.
+    pub fn dim(&self) -> usize {
+        self.whitening.s.nrows()
     }
 }
 
-/// Validates and builds the grid of one (problem, θ).
+/// Rounds a half-width up onto a geometric ladder of ratio 2^(1/32).
+fn ladder(x: f64) -> f64 {
+    if x <= 0.0 {
+        return 0.0;
+    }
+    ((x.log2() * 32.0).ceil() / 32.0).exp2()
+}
+
+/// Validates and builds the grids of one (problem, θ).
 pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Prepared> {
     voi::policy::check_theta(theta)?;
     let n = problem.n();
@@ -151,11 +200,13 @@ pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Res
     let m_t: Vec<Matrix> = (0..distinct)
         .map(|k| voi::linalg::symmetrize(&(s.transpose() * problem.m(k) * s)))
         .collect();
-    // Box: the no-send set lies in {ξ'M̃ξ ≤ θ} (as ρ ≥ 0); the box must hold
-    // that ellipsoid and its image under Ã, plus a margin.
-    let mut half = vec![0.0f64; n];
-    if theta > 0.0 {
-        for (k, mk) in m_t.iter().enumerate() {
+    // Box of stage k: the no-send set lies in {ξ'M̃_kξ ≤ θ} when ρ ≥ 0,
+    // whose extent along axis i is sqrt(θ (M̃_k^{−1})_ii); plus the margin,
+    // beyond which G_k equals its far value to within the Gaussian tail.
+    let mut halves: Vec<Vec<f64>> = Vec::with_capacity(distinct);
+    for (k, mk) in m_t.iter().enumerate() {
+        let mut half = vec![opts.margin; n];
+        if theta > 0.0 {
             let (vals, _) = sym_eig("M_k", mk)?;
             if vals[0] <= 1e-14 * vals[n - 1].abs().max(f64::MIN_POSITIVE) {
                 return Err(SolverError::SingularWeight {
@@ -164,27 +215,24 @@ pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Res
                 });
             }
             let minv = spd_inverse("M_k", mk)?;
-            let img = &a_t * &minv * a_t.transpose();
-            for i in 0..n {
-                let e = (theta * minv[(i, i)])
-                    .sqrt()
-                    .max((theta * img[(i, i)]).sqrt());
-                half[i] = half[i].max(e);
+            for (i, h) in half.iter_mut().enumerate() {
+                *h += ladder((theta * minv[(i, i)]).sqrt());
             }
         }
+        halves.push(half);
     }
-    for hi in half.iter_mut() {
-        *hi += opts.margin;
+    let mut grids: Vec<Arc<StageGrid>> = Vec::with_capacity(problem.stages + 1);
+    for k in 0..problem.stages {
+        let half = &halves[if distinct == 1 { 0 } else { k }];
+        match grids.last() {
+            Some(g) if &g.grid.half == half => grids.push(g.clone()),
+            _ => grids.push(Arc::new(StageGrid::new(
+                Grid::new(opts.grid, half.clone()),
+                &wh,
+            ))),
+        }
     }
-    let grid = Grid::new(opts.grid, half);
-    let a_tilde = to_row_major(&a_t);
-    let stencil = Stencil::new(&grid, &a_tilde);
-    let blur = Blur::new(&grid, &wh);
-    let mut points = vec![0.0; grid.total * n];
-    for idx in 0..grid.total {
-        grid.point(idx, &mut points[idx * n..(idx + 1) * n]);
-    }
-    let boundary = (0..grid.total).filter(|&i| grid.on_boundary(i)).collect();
+    grids.push(grids[problem.stages - 1].clone());
     let e_tilde = to_row_major(&voi::linalg::symmetrize(
         &(s.transpose() * &problem.mse_weight * s),
     ));
@@ -194,18 +242,38 @@ pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Res
         Some(&wh.s_inv * &problem.eta0_cov * wh.s_inv.transpose())
     };
     Ok(Prepared {
-        grid,
         whitening: wh,
-        a_tilde,
+        a_tilde: to_row_major(&a_t),
         m_tilde: m_t.iter().map(to_row_major).collect(),
         e_tilde,
-        stencil,
-        blur,
         stages: problem.stages,
-        points,
-        boundary,
+        grids,
         xi0_cov,
+        nodes: opts.grid,
     })
+}
+
+/// The stencil from the grid of stage k to that of k+1, reused while
+/// consecutive stages share their grids.
+#[derive(Default)]
+pub(crate) struct StencilCache {
+    key: Option<(Arc<StageGrid>, Arc<StageGrid>)>,
+    stencil: Option<Arc<Stencil>>,
+}
+
+impl StencilCache {
+    pub(crate) fn get(&mut self, prep: &Prepared, k: usize) -> Arc<Stencil> {
+        let (from, to) = (&prep.grids[k], &prep.grids[k + 1]);
+        if let (Some((f, t)), Some(st)) = (&self.key, &self.stencil) {
+            if Arc::ptr_eq(f, from) && Arc::ptr_eq(t, to) {
+                return st.clone();
+            }
+        }
+        let st = Arc::new(Stencil::new(&from.grid, &to.grid, &prep.a_tilde));
+        self.key = Some((from.clone(), to.clone()));
+        self.stencil = Some(st.clone());
+        st
+    }
 }
 
 /// E f(ξ_0) for ξ_0 ~ N(0, cov): tensor midpoint rule on the principal
@@ -252,7 +320,7 @@ pub fn expect_gaussian(cov: &Matrix, f: impl Fn(&[f64]) -> f64) -> Result<f64> {
 pub struct Solution {
     pub theta: f64,
     pub prep: Arc<Prepared>,
-    /// G_k on the grid for k = 0..=K (G_K ≡ 0).
+    /// G_k on the grid of stage k, for k = 0..=K (G_K ≡ 0).
     pub g: Arc<Vec<Vec<f64>>>,
     /// Value of G_k far outside the no-send set: θ + G_{k+1}(0); 0 at K.
     pub g_far: Arc<Vec<f64>>,
@@ -260,33 +328,36 @@ pub struct Solution {
     pub expected_cost: f64,
 }
 
-/// One backward stage of the optimal recursion: from G_{k+1} to U_k (in
-/// `u`, before the blur). Returns V_max,k.
-fn optimal_stage(
-    prep: &Prepared,
-    k: usize,
-    theta: f64,
-    g_next: &[f64],
-    g_next_far: f64,
-    u: &mut [f64],
-) -> Result<f64> {
-    let c = prep.grid.centre();
-    let vmax = theta + g_next[c];
-    let m = prep.m(k);
-    for (idx, ui) in u.iter_mut().enumerate() {
-        let q = quad_form(m, prep.point(idx));
-        let cont = q + prep.stencil.apply(idx, g_next, g_next_far);
-        *ui = (cont - vmax).min(0.0);
+/// Working arrays of one backward pass.
+struct Work {
+    d: Vec<f64>,
+    send: Vec<bool>,
+    t: Vec<f64>,
+    scratch: Vec<f64>,
+}
+
+impl Work {
+    fn new(total: usize) -> Work {
+        Work {
+            d: vec![0.0; total],
+            send: vec![false; total],
+            t: vec![0.0; total],
+            scratch: vec![0.0; total],
+        }
     }
-    for &b in &prep.boundary {
-        if u[b] < 0.0 {
+}
+
+/// The boundary check: every boundary node of the stage's box must send.
+fn check_boundary(sg: &StageGrid, send: &[bool], k: usize) -> Result<()> {
+    for &b in &sg.boundary {
+        if !send[b] {
             return Err(SolverError::BoxTooSmall {
                 stage: k,
-                point: prep.point(b).to_vec(),
+                point: sg.point(b).to_vec(),
             });
         }
     }
-    Ok(vmax)
+    Ok(())
 }
 
 /// Solves the optimal triggering problem for one θ by backward induction.
@@ -295,24 +366,40 @@ pub fn solve(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Resul
     solve_prepared(prep, theta, opts)
 }
 
-/// [`solve`] on a prepared grid.
+/// [`solve`] on prepared grids.
 pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> Result<Solution> {
     let k_stages = prep.stages;
-    let total = prep.grid.total;
+    let total = prep.grids[0].grid.total;
     let mut g = vec![Vec::new(); k_stages + 1];
     let mut g_far = vec![0.0; k_stages + 1];
     g[k_stages] = vec![0.0; total];
-    let mut u = vec![0.0; total];
-    let mut scratch = vec![0.0; total];
+    let mut w = Work::new(total);
+    let mut cache = StencilCache::default();
     let mut v0_centre = 0.0;
     for k in (0..k_stages).rev() {
         opts.check_cancel()?;
-        let vmax = optimal_stage(&prep, k, theta, &g[k + 1], g_far[k + 1], &mut u)?;
-        if k == 0 {
-            v0_centre = vmax + u[prep.grid.centre()];
+        let sg = prep.grid(k);
+        let st = cache.get(&prep, k);
+        let (g_next, far_next) = (&g[k + 1], g_far[k + 1]);
+        let c_next = prep.grid(k + 1).grid.centre();
+        let vmax = theta + g_next[c_next];
+        let m = prep.m(k);
+        for idx in 0..total {
+            let q = quad_form(m, sg.point(idx));
+            let dv = q + st.apply(idx, g_next, far_next) - vmax;
+            w.d[idx] = dv;
+            w.send[idx] = dv > 0.0;
         }
-        let mut gk = u.clone();
-        prep.blur.apply(&prep.grid, &mut gk, &mut scratch);
+        check_boundary(sg, &w.send, k)?;
+        if k == 0 {
+            v0_centre = vmax + w.d[sg.grid.centre()].min(0.0);
+        }
+        // V = V_max + min(D, 0): the switch is where the interpolated D is 0.
+        let d = &w.d;
+        crate::grid::find_crossings(&sg.grid, &w.send, &mut w.t, |i| d[i] / (d[i] - d[i + 1]));
+        let mut gk = vec![0.0; total];
+        crate::grid::lumped_last_axis(&sg.grid, &w.d, &w.send, &w.t, &mut gk);
+        sg.blur.apply(&sg.grid, &mut gk, &mut w.scratch);
         gk.iter_mut().for_each(|x| *x += vmax);
         g[k] = gk;
         g_far[k] = vmax;
@@ -325,7 +412,7 @@ pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> R
             let p = &prep;
             expect_gaussian(cov, |xi| {
                 let q = quad_form(p.m(0), xi);
-                vmax0.min(q + interp_far(p, g1, f1, xi))
+                vmax0.min(q + interp_far(p, 1, g1, f1, xi))
             })?
         }
     };
@@ -338,12 +425,12 @@ pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> R
     })
 }
 
-/// G at Ãξ for an off-grid ξ (the far value outside the box).
-fn interp_far(prep: &Prepared, g: &[f64], far: f64, xi: &[f64]) -> f64 {
+/// G_{k} at Ãξ for an off-grid ξ (the far value outside the box of k).
+fn interp_far(prep: &Prepared, k: usize, g: &[f64], far: f64, xi: &[f64]) -> f64 {
     let mut y = [0.0; 3];
-    let d = prep.grid.dim;
+    let d = prep.dim();
     mat_vec(&prep.a_tilde, xi, &mut y[..d]);
-    prep.grid.interp(g, &y[..d]).unwrap_or(far)
+    prep.grid(k).grid.interp(g, &y[..d]).unwrap_or(far)
 }
 
 /// Nodal tables of one stage: V_k, ρ_k and the decision (1 = send).
@@ -358,14 +445,15 @@ impl Solution {
     pub fn stages(&self) -> usize {
         self.prep.stages
     }
-    /// V_k, ρ_k and the decisions at the nodes (derived from G_{k+1}).
+    /// V_k, ρ_k and the decisions at the nodes of stage k's grid.
     pub fn stage_tables(&self, k: usize) -> StageTables {
         let p = &self.prep;
-        let c = p.grid.centre();
+        let sg = p.grid(k);
         let g1 = &self.g[k + 1];
         let far = self.g_far[k + 1];
-        let vmax = self.theta + g1[c];
-        let total = p.grid.total;
+        let g1_0 = g1[p.grid(k + 1).grid.centre()];
+        let vmax = self.theta + g1_0;
+        let total = sg.grid.total;
         let mut t = StageTables {
             v: vec![0.0; total],
             rho: vec![0.0; total],
@@ -373,10 +461,11 @@ impl Solution {
         };
         let m = p.m(k);
         for idx in 0..total {
-            let q = quad_form(m, p.point(idx));
-            let gi = p.stencil.apply(idx, g1, far);
+            let xi = sg.point(idx);
+            let q = quad_form(m, xi);
+            let gi = interp_far(p, k + 1, g1, far, xi);
             let cont = q + gi;
-            t.rho[idx] = gi - g1[c];
+            t.rho[idx] = gi - g1_0;
             t.v[idx] = vmax.min(cont);
             t.decision[idx] = u8::from(cont > vmax);
         }
@@ -388,21 +477,17 @@ impl Solution {
     }
     /// The exact VoI_k(η) (off-grid: exact quadratic plus interpolated G).
     pub fn voi(&self, k: usize, eta: &[f64]) -> f64 {
-        let p = &self.prep;
-        let d = p.grid.dim;
+        let d = self.prep.dim();
         let mut xi = [0.0; 3];
-        mat_vec(
-            &voi::linalg::to_row_major(&p.whitening.s_inv),
-            eta,
-            &mut xi[..d],
-        );
+        mat_vec(&to_row_major(&self.prep.whitening.s_inv), eta, &mut xi[..d]);
         self.voi_whitened(k, &xi[..d])
     }
     fn voi_whitened(&self, k: usize, xi: &[f64]) -> f64 {
         let p = &self.prep;
         let g1 = &self.g[k + 1];
         let q = quad_form(p.m(k), xi);
-        -self.theta + q + interp_far(p, g1, self.g_far[k + 1], xi) - g1[p.grid.centre()]
+        -self.theta + q + interp_far(p, k + 1, g1, self.g_far[k + 1], xi)
+            - g1[p.grid(k + 1).grid.centre()]
     }
 }
 
@@ -423,15 +508,11 @@ impl Policy for ExactVoi {
         if v.k >= self.sol.stages() {
             return -1.0;
         }
-        let d = self.sol.prep.grid.dim;
+        let d = self.sol.prep.dim();
         let mut xi = [0.0; 3];
         let s_inv = &self.sol.prep.whitening.s_inv;
-        for i in 0..d {
-            let mut s = 0.0;
-            for j in 0..d {
-                s += s_inv[(i, j)] * v.eta[j];
-            }
-            xi[i] = s;
+        for (i, x) in xi.iter_mut().enumerate().take(d) {
+            *x = (0..d).map(|j| s_inv[(i, j)] * v.eta[j]).sum();
         }
         self.sol.voi_whitened(v.k, &xi[..d])
     }
@@ -465,24 +546,59 @@ pub fn evaluate(
     }
 }
 
-/// Grid evaluation of a (k, η)-feedback policy on a prepared grid.
+/// Where along the last-axis cell [idx, idx+1] the policy's decision
+/// switches, by bisection on its off-grid decision.
+fn policy_crossing(sg: &StageGrid, s: &[f64], policy: &dyn Policy, k: usize, idx: usize) -> f64 {
+    let d = sg.grid.dim;
+    let x0 = sg.point(idx);
+    let h = sg.grid.h[d - 1];
+    let mut xi = [0.0; 3];
+    let mut eta = [0.0; 3];
+    let mut decide = |t: f64| {
+        xi[..d].copy_from_slice(x0);
+        xi[d - 1] += t * h;
+        mat_vec(s, &xi[..d], &mut eta[..d]);
+        policy.decide(&SensorView {
+            k,
+            eta: &eta[..d],
+            since_send: None,
+        })
+    };
+    let left = decide(0.0);
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..40 {
+        let mid = 0.5 * (lo + hi);
+        if decide(mid) == left {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// Grid evaluation of a (k, η)-feedback policy on prepared grids.
+///
+/// Three functionals share one decision table: the cost, the number of
+/// sends and the mse part. For each, D = (value if not sent) − (value if
+/// sent) is smooth, and the policy's switching surface is located by
+/// bisection, so the jump of the value at the surface is integrated to
+/// second order.
 pub fn evaluate_prepared(
     prep: &Prepared,
     theta: f64,
     policy: &dyn Policy,
     opts: &SolveOptions,
 ) -> Result<Evaluation> {
-    let total = prep.grid.total;
-    let d = prep.grid.dim;
-    let c = prep.grid.centre();
+    let total = prep.grids[0].grid.total;
+    let d = prep.dim();
     let s = to_row_major(&prep.whitening.s);
-    // Three functionals share one decision table: cost, sends, mse.
     let mut g: [Vec<f64>; 3] = [vec![0.0; total], vec![0.0; total], vec![0.0; total]];
     let mut far = [0.0f64; 3];
-    let mut u: [Vec<f64>; 3] = [vec![0.0; total], vec![0.0; total], vec![0.0; total]];
-    let mut scratch = vec![0.0; total];
+    let mut dv: [Vec<f64>; 3] = [vec![0.0; total], vec![0.0; total], vec![0.0; total]];
+    let mut w = Work::new(total);
+    let mut cache = StencilCache::default();
     let mut eta = vec![0.0; d];
-    let mut send = vec![false; total];
     let mut at0 = [0.0f64; 3];
     for k in (0..prep.stages).rev() {
         opts.check_cancel()?;
@@ -491,48 +607,42 @@ pub fn evaluate_prepared(
                 return initial_gaussian(prep, theta, policy, cov, &g, far);
             }
         }
+        let sg = prep.grid(k);
+        let st = cache.get(prep, k);
         let m = prep.m(k);
-        for (idx, sd) in send.iter_mut().enumerate() {
-            mat_vec(&s, prep.point(idx), &mut eta);
+        for (idx, sd) in w.send.iter_mut().enumerate() {
+            mat_vec(&s, sg.point(idx), &mut eta);
             *sd = policy.decide(&SensorView {
                 k,
                 eta: &eta,
                 since_send: None,
             });
         }
-        for &b in &prep.boundary {
-            if !send[b] {
-                return Err(SolverError::BoxTooSmall {
-                    stage: k,
-                    point: prep.point(b).to_vec(),
-                });
-            }
-        }
-        let sv = [theta + g[0][c], 1.0 + g[1][c], g[2][c]];
+        check_boundary(sg, &w.send, k)?;
+        let c1 = prep.grid(k + 1).grid.centre();
+        let sv = [theta + g[0][c1], 1.0 + g[1][c1], g[2][c1]];
         for idx in 0..total {
-            if send[idx] {
-                u[0][idx] = 0.0;
-                u[1][idx] = 0.0;
-                u[2][idx] = 0.0;
-            } else {
-                let xi = prep.point(idx);
-                let q = quad_form(m, xi);
-                let qe = quad_form(&prep.e_tilde, xi);
-                u[0][idx] = q + prep.stencil.apply(idx, &g[0], far[0]) - sv[0];
-                u[1][idx] = prep.stencil.apply(idx, &g[1], far[1]) - sv[1];
-                u[2][idx] = qe + prep.stencil.apply(idx, &g[2], far[2]) - sv[2];
-            }
+            let xi = sg.point(idx);
+            let q = quad_form(m, xi);
+            let qe = quad_form(&prep.e_tilde, xi);
+            dv[0][idx] = q + st.apply(idx, &g[0], far[0]) - sv[0];
+            dv[1][idx] = st.apply(idx, &g[1], far[1]) - sv[1];
+            dv[2][idx] = qe + st.apply(idx, &g[2], far[2]) - sv[2];
         }
         if k == 0 {
+            let c = sg.grid.centre();
             for f in 0..3 {
-                at0[f] = sv[f] + u[f][c];
+                at0[f] = sv[f] + if w.send[c] { 0.0 } else { dv[f][c] };
             }
+            break;
         }
+        crate::grid::find_crossings(&sg.grid, &w.send, &mut w.t, |i| {
+            policy_crossing(sg, &s, policy, k, i)
+        });
         for f in 0..3 {
-            prep.blur.apply(&prep.grid, &mut u[f], &mut scratch);
-            for (gi, ui) in g[f].iter_mut().zip(&u[f]) {
-                *gi = sv[f] + ui;
-            }
+            crate::grid::lumped_last_axis(&sg.grid, &dv[f], &w.send, &w.t, &mut g[f]);
+            sg.blur.apply(&sg.grid, &mut g[f], &mut w.scratch);
+            g[f].iter_mut().for_each(|x| *x += sv[f]);
             far[f] = sv[f];
         }
     }
@@ -554,8 +664,8 @@ fn initial_gaussian(
     far1: [f64; 3],
 ) -> Result<Evaluation> {
     let s = to_row_major(&prep.whitening.s);
-    let c = prep.grid.centre();
-    let d = prep.grid.dim;
+    let c = prep.grid(1).grid.centre();
+    let d = prep.dim();
     let sv = [theta + g1[0][c], 1.0 + g1[1][c], g1[2][c]];
     let mut out = [0.0; 3];
     for (f, o) in out.iter_mut().enumerate() {
@@ -575,7 +685,7 @@ fn initial_gaussian(
                     1 => 0.0,
                     _ => quad_form(&prep.e_tilde, xi),
                 };
-                stage + interp_far(prep, &g1[f], far1[f], xi)
+                stage + interp_far(prep, 1, &g1[f], far1[f], xi)
             }
         })?;
     }

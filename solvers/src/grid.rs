@@ -175,22 +175,23 @@ pub struct Stencil {
 }
 
 impl Stencil {
-    pub fn new(grid: &Grid, a_tilde: &[f64]) -> Stencil {
-        let n = grid.dim;
+    /// For every node ξ of `from`, the cell of `to` holding Ãξ.
+    pub fn new(from: &Grid, to: &Grid, a_tilde: &[f64]) -> Stencil {
+        let n = from.dim;
         let nc = 1 << n;
-        let mut base = vec![u32::MAX; grid.total];
-        let mut weights = vec![0.0; grid.total * nc];
+        let mut base = vec![u32::MAX; from.total];
+        let mut weights = vec![0.0; from.total * nc];
         let mut xi = vec![0.0; n];
         let mut y = vec![0.0; n];
-        for idx in 0..grid.total {
-            grid.point(idx, &mut xi);
+        for idx in 0..from.total {
+            from.point(idx, &mut xi);
             voi::linalg::mat_vec(a_tilde, &xi, &mut y);
-            if let Some((b, w)) = grid.locate(&y) {
+            if let Some((b, w)) = to.locate(&y) {
                 base[idx] = b as u32;
                 weights[idx * nc..(idx + 1) * nc].copy_from_slice(&w[..nc]);
             }
         }
-        let corners = (0..nc).map(|c| grid.corner_offset(c)).collect();
+        let corners = (0..nc).map(|c| to.corner_offset(c)).collect();
         Stencil {
             base,
             weights,
@@ -215,43 +216,32 @@ impl Stencil {
     }
 }
 
-fn std_normal_pdf(x: f64) -> f64 {
-    (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt()
-}
-
-/// ∫_a^b φ, computed from the tail that keeps precision.
-fn normal_mass(a: f64, b: f64) -> f64 {
-    use statrs::function::erf::erfc;
-    let s = std::f64::consts::SQRT_2;
-    if a >= 0.0 {
-        0.5 * (erfc(a / s) - erfc(b / s))
-    } else if b <= 0.0 {
-        0.5 * (erfc(-b / s) - erfc(-a / s))
+/// Blur kernel of spacing h (whitened units), for nodal values that are
+/// lumped projections u_l = (1/h)∫ f hat_l (see [`lumped_last_axis`]).
+///
+/// Then G_i = Σ_l u_l k_{l−i} = ∫ f(x) Σ_l hat_l(x) k_{l−i}/h dx, so the
+/// effective kernel is the piecewise-linear interpolant of k/h, whose
+/// variance is var(k) + h²/6. Sampling a Gaussian of variance 1 − h²/6
+/// makes the effective variance exactly 1 (up to exponentially small
+/// terms), leaving an O(h⁴) error in the higher moments. Taps reach 7 σ
+/// (the neglected tail mass is 3·10⁻¹²).
+///
+/// Along the other axes the nodal values are point samples of a
+/// continuous function, and the plain sampled unit Gaussian is the right
+/// (Riemann-sum) kernel: `lumped = false`.
+pub fn kernel(h: f64, lumped: bool) -> Vec<f64> {
+    let var = if lumped {
+        (1.0 - h * h / 6.0).max(0.25)
     } else {
-        1.0 - 0.5 * erfc(b / s) - 0.5 * erfc(-a / s)
-    }
-}
-
-/// Blur kernel of spacing h (whitened units): taps d = −R..=R with
-/// w_d = ∫ max(0, 1 − |z − d h|/h) φ(z) dz, normalised to sum 1.
-pub fn kernel(h: f64) -> Vec<f64> {
-    let reach = ((8.5 + h) / h).ceil() as i64;
+        1.0
+    };
+    let reach = ((7.0 + h) / h).ceil() as i64;
     let mut w: Vec<f64> = (-reach..=reach)
         .map(|d| {
-            let c = d as f64 * h;
-            let (l, r) = (c - h, c + h);
-            let left = ((std_normal_pdf(l) - std_normal_pdf(c)) - l * normal_mass(l, c)) / h;
-            let right = (r * normal_mass(c, r) - (std_normal_pdf(c) - std_normal_pdf(r))) / h;
-            (left + right).max(0.0)
+            let x = d as f64 * h;
+            (-0.5 * x * x / var).exp()
         })
         .collect();
-    // Make it exactly symmetric, then normalise.
-    let len = w.len();
-    for i in 0..len / 2 {
-        let m = 0.5 * (w[i] + w[len - 1 - i]);
-        w[i] = m;
-        w[len - 1 - i] = m;
-    }
     let s: f64 = w.iter().sum();
     w.iter_mut().for_each(|x| *x /= s);
     w
@@ -269,7 +259,7 @@ impl Blur {
             kernels: (0..grid.dim)
                 .map(|i| {
                     if wh.noisy[i] {
-                        Some(kernel(grid.h[i]))
+                        Some(kernel(grid.h[i], i + 1 == grid.dim))
                     } else {
                         None
                     }
@@ -298,18 +288,26 @@ fn blur_axis(input: &[f64], out: &mut [f64], nodes: usize, inner: usize, k: &[f6
     let line = nodes * inner;
     let outer = input.len() / line;
     if inner == 1 {
+        // Tap-major: each tap is one contiguous axpy, which vectorises.
         for o in 0..outer {
             let src = &input[o * line..(o + 1) * line];
             let dst = &mut out[o * line..(o + 1) * line];
-            for (j, d) in dst.iter_mut().enumerate() {
-                let lo = (j as isize - reach).max(0) as usize;
-                let hi = ((j as isize + reach) as usize).min(nodes - 1);
-                let mut s = 0.0;
-                let k0 = (lo as isize - j as isize + reach) as usize;
-                for (t, &v) in src[lo..=hi].iter().enumerate() {
-                    s += k[k0 + t] * v;
+            dst.iter_mut().for_each(|x| *x = 0.0);
+            for (t, &w) in k.iter().enumerate() {
+                let off = t as isize - reach;
+                let (j0, j1) = if off < 0 {
+                    ((-off) as usize, nodes)
+                } else {
+                    (0, nodes.saturating_sub(off as usize))
+                };
+                if j0 >= j1 {
+                    continue;
                 }
-                *d = s;
+                let s0 = (j0 as isize + off) as usize;
+                let sseg = &src[s0..s0 + (j1 - j0)];
+                for (x, &v) in dst[j0..j1].iter_mut().zip(sseg) {
+                    *x += w * v;
+                }
             }
         }
     } else {
@@ -338,12 +336,11 @@ mod tests {
     use super::*;
 
     #[test]
-    fn kernel_is_exact_on_linear_functions_and_has_unit_variance_plus_hat() {
-        // For a piecewise-linear interpolant, E f(x+z) of f(x) = x² sampled
-        // at nodes equals the blur; the variance of the kernel is 1 + h²/6
-        // (normal plus the hat's variance).
+    fn kernel_variance_plus_hat_variance_is_one() {
+        // The effective kernel (the kernel plus the hat of the lumped
+        // projection) must have the noise's unit variance.
         for h in [0.05, 0.3, 1.0] {
-            let k = kernel(h);
+            let k = kernel(h, true);
             let r = (k.len() / 2) as f64;
             let sum: f64 = k.iter().sum();
             let var: f64 = k
@@ -352,7 +349,72 @@ mod tests {
                 .map(|(i, w)| w * ((i as f64 - r) * h).powi(2))
                 .sum();
             assert!((sum - 1.0).abs() < 1e-14);
-            assert!((var - (1.0 + h * h / 6.0)).abs() < 1e-7, "h {h}: var {var}");
+            assert!((var + h * h / 6.0 - 1.0).abs() < 1e-7, "h {h}: var {var}");
+        }
+    }
+}
+
+/// Marks, for every cell [idx, idx+1] along the last axis whose two nodes
+/// decide differently, where in the cell the decision switches
+/// (t ∈ [0, 1], from `locate`); other cells are left untouched.
+pub fn find_crossings(
+    grid: &Grid,
+    send: &[bool],
+    t: &mut [f64],
+    mut locate: impl FnMut(usize) -> f64,
+) {
+    let nn = grid.nodes;
+    for idx in 0..grid.total {
+        if idx % nn != nn - 1 && send[idx] != send[idx + 1] {
+            t[idx] = locate(idx).clamp(0.0, 1.0);
+        }
+    }
+}
+
+/// Lumped projection along the last axis of f = (1 − δ)·D, where D is the
+/// piecewise-linear interpolant of the nodal values `d` and δ the send
+/// indicator, switching inside a cell at the crossing `t`:
+/// u_j = (1/h) ∫ f hat_j. With these values the hat-exact blur integrates
+/// a discontinuous f to second order (the sampled value would be first
+/// order), which is what evaluating a policy with a jump at its switching
+/// surface (the proxy's ρ-jump, a send count) needs.
+pub fn lumped_last_axis(grid: &Grid, d: &[f64], send: &[bool], t: &[f64], u: &mut [f64]) {
+    let nn = grid.nodes;
+    u.iter_mut().for_each(|x| *x = 0.0);
+    // ∫_a^b of (1−s)², s(1−s), s² over the no-send part of a cell.
+    let moments = |a: f64, b: f64| {
+        let f00 = |s: f64| -(1.0 - s).powi(3) / 3.0;
+        let f01 = |s: f64| s * s / 2.0 - s * s * s / 3.0;
+        let f11 = |s: f64| s * s * s / 3.0;
+        (f00(b) - f00(a), f01(b) - f01(a), f11(b) - f11(a))
+    };
+    // ∫_a^b of s(1−s)·(1−s) and s(1−s)·s.
+    let bump = |a: f64, b: f64| {
+        let f0 = |s: f64| s * s / 2.0 - 2.0 * s * s * s / 3.0 + s.powi(4) / 4.0;
+        let f1 = |s: f64| s * s * s / 3.0 - s.powi(4) / 4.0;
+        (f0(b) - f0(a), f1(b) - f1(a))
+    };
+    let full = (1.0 / 3.0, 1.0 / 6.0, 1.0 / 3.0);
+    let full_bump = (1.0 / 12.0, 1.0 / 12.0);
+    let second = |line: &[f64], j: usize| -> f64 {
+        let j = j.clamp(1, nn - 2);
+        line[j - 1] - 2.0 * line[j] + line[j + 1]
+    };
+    for l in 0..grid.total / nn {
+        let base = l * nn;
+        let line = &d[base..base + nn];
+        for j in 0..nn - 1 {
+            let (i0, i1) = (base + j, base + j + 1);
+            let ((i00, i01, i11), (b0, b1)) = match (send[i0], send[i1]) {
+                (true, true) => continue,
+                (false, false) => (full, full_bump),
+                (false, true) => (moments(0.0, t[i0]), bump(0.0, t[i0])),
+                (true, false) => (moments(t[i0], 1.0), bump(t[i0], 1.0)),
+            };
+            // D(s) = lin(s) − c s(1−s) with c = h² D''/2 ≈ mean Δ²/2.
+            let c = 0.25 * (second(line, j) + second(line, j + 1));
+            u[i0] += d[i0] * i00 + d[i1] * i01 - c * b0;
+            u[i1] += d[i0] * i01 + d[i1] * i11 - c * b1;
         }
     }
 }

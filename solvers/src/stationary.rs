@@ -9,6 +9,7 @@
 
 use crate::dp::{prepare, SolveOptions};
 use crate::error::{Result, SolverError};
+use crate::grid::{find_crossings, lumped_last_axis, Stencil};
 use voi::linalg::quad_form;
 use voi::problem::TriggerProblem;
 
@@ -42,16 +43,23 @@ pub fn solve_stationary(
         ..problem.clone()
     };
     let prep = prepare(&one, theta, opts)?;
-    let total = prep.grid.total;
-    let c = prep.grid.centre();
+    let sg = prep.grid(0);
+    let grid = &sg.grid;
+    let st = Stencil::new(grid, grid, &prep.a_tilde);
+    let total = grid.total;
+    let c = grid.centre();
     let m = prep.m(0).to_vec();
-    let q: Vec<f64> = (0..total).map(|i| quad_form(&m, prep.point(i))).collect();
+    let q: Vec<f64> = (0..total).map(|i| quad_form(&m, sg.point(i))).collect();
+    // h is kept as G_h (its blur) plus the far value; T h − h is measured
+    // at the nodes through D = q + G_h(Ãξ) − V_max.
+    let mut g = vec![0.0; total];
+    let mut g_far = 0.0;
     let mut h = vec![0.0; total];
     let mut h_far = 0.0;
-    let mut g = vec![0.0; total];
-    let mut u = vec![0.0; total];
+    let mut d = vec![0.0; total];
+    let mut send = vec![false; total];
+    let mut t = vec![0.0; total];
     let mut scratch = vec![0.0; total];
-    let mut th = vec![0.0; total];
     let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
     let mut it = 0;
     while it < max_iterations {
@@ -63,38 +71,38 @@ pub fn solve_stationary(
                 }
             }
         }
-        // G_h = h_far + blur(h − h_far).
-        for (ui, hi) in u.iter_mut().zip(&h) {
-            *ui = hi - h_far;
-        }
-        prep.blur.apply(&prep.grid, &mut u, &mut scratch);
-        for (gi, ui) in g.iter_mut().zip(&u) {
-            *gi = h_far + ui;
-        }
         let vmax = theta + g[c];
         for idx in 0..total {
-            th[idx] = vmax.min(q[idx] + prep.stencil.apply(idx, &g, h_far));
+            d[idx] = q[idx] + st.apply(idx, &g, g_far) - vmax;
+            send[idx] = d[idx] > 0.0;
         }
-        for &b in &prep.boundary {
-            if th[b] < vmax {
+        for &b in &sg.boundary {
+            if !send[b] {
                 return Err(SolverError::BoxTooSmall {
                     stage: 0,
-                    point: prep.point(b).to_vec(),
+                    point: sg.point(b).to_vec(),
                 });
             }
         }
+        // Odoni bounds on T h − h over the nodes and the far region.
+        let th0 = vmax + d[c].min(0.0);
         lo = vmax - h_far;
         hi = lo;
-        for (t, hv) in th.iter().zip(&h) {
-            let d = t - hv;
-            lo = lo.min(d);
-            hi = hi.max(d);
+        for idx in 0..total {
+            let diff = vmax + d[idx].min(0.0) - h[idx];
+            lo = lo.min(diff);
+            hi = hi.max(diff);
         }
-        let base = th[c];
-        for (hv, t) in h.iter_mut().zip(&th) {
-            *hv = t - base;
+        for idx in 0..total {
+            h[idx] = vmax + d[idx].min(0.0) - th0;
         }
-        h_far = vmax - base;
+        h_far = vmax - th0;
+        // G_{Th − Th(0)} = (V_max − Th(0)) + blur(lumped min(D, 0)).
+        find_crossings(grid, &send, &mut t, |i| d[i] / (d[i] - d[i + 1]));
+        lumped_last_axis(grid, &d, &send, &t, &mut g);
+        sg.blur.apply(grid, &mut g, &mut scratch);
+        g.iter_mut().for_each(|x| *x += h_far);
+        g_far = h_far;
         if hi - lo <= tolerance * lo.abs().max(1.0) {
             break;
         }
@@ -108,24 +116,17 @@ pub fn solve_stationary(
     }
     // Threshold in 1-D: first send node on the positive axis, refined by
     // bisection on the off-grid VoI.
-    let threshold = if prep.grid.dim == 1 {
-        for (ui, hv) in u.iter_mut().zip(&h) {
-            *ui = hv - h_far;
-        }
-        prep.blur.apply(&prep.grid, &mut u, &mut scratch);
-        for (gi, ui) in g.iter_mut().zip(&u) {
-            *gi = h_far + ui;
-        }
+    let threshold = if grid.dim == 1 {
         let a = prep.a_tilde[0];
         let voi = |x: f64| {
-            let gy = prep.grid.interp(&g, &[a * x]).unwrap_or(h_far);
+            let gy = grid.interp(&g, &[a * x]).unwrap_or(g_far);
             -theta + m[0] * x * x + gy - g[c]
         };
         let mut found = None;
         for j in (c + 1)..total {
-            let x = prep.point(j)[0];
+            let x = sg.point(j)[0];
             if voi(x) > 0.0 {
-                let (mut l, mut r) = (prep.point(j - 1)[0], x);
+                let (mut l, mut r) = (sg.point(j - 1)[0], x);
                 for _ in 0..60 {
                     let mid = 0.5 * (l + r);
                     if voi(mid) > 0.0 {
