@@ -386,7 +386,7 @@ pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> R
         let m = prep.m(k);
         for idx in 0..total {
             let q = quad_form(m, sg.point(idx));
-            let dv = q + st.apply(idx, g_next, far_next) - vmax;
+            let dv = q + st.apply(&prep.grid(k + 1).grid, idx, g_next, far_next) - vmax;
             w.d[idx] = dv;
             w.send[idx] = dv > 0.0;
         }
@@ -619,15 +619,16 @@ pub fn evaluate_prepared(
             });
         }
         check_boundary(sg, &w.send, k)?;
-        let c1 = prep.grid(k + 1).grid.centre();
+        let to = &prep.grid(k + 1).grid;
+        let c1 = to.centre();
         let sv = [theta + g[0][c1], 1.0 + g[1][c1], g[2][c1]];
         for idx in 0..total {
             let xi = sg.point(idx);
             let q = quad_form(m, xi);
             let qe = quad_form(&prep.e_tilde, xi);
-            dv[0][idx] = q + st.apply(idx, &g[0], far[0]) - sv[0];
-            dv[1][idx] = st.apply(idx, &g[1], far[1]) - sv[1];
-            dv[2][idx] = qe + st.apply(idx, &g[2], far[2]) - sv[2];
+            dv[0][idx] = q + st.apply(to, idx, &g[0], far[0]) - sv[0];
+            dv[1][idx] = st.apply(to, idx, &g[1], far[1]) - sv[1];
+            dv[2][idx] = qe + st.apply(to, idx, &g[2], far[2]) - sv[2];
         }
         if k == 0 {
             let c = sg.grid.centre();

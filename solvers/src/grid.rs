@@ -112,28 +112,25 @@ impl Grid {
         }
         false
     }
-    /// Multilinear interpolation of nodal values at y; `None` outside the box.
+    /// Interpolation of nodal values at y; `None` outside the box.
+    ///
+    /// Multilinear, plus for every axis the curvature term
+    /// −t(1−t)/2 · Δ²_i (the second difference along the axis, itself
+    /// interpolated multilinearly over the cell's corners). This reproduces
+    /// every quadratic exactly, so the quadratic growth of G is carried
+    /// without the O(h²) bias of plain multilinear interpolation.
     pub fn interp(&self, values: &[f64], y: &[f64]) -> Option<f64> {
-        let (base, w) = self.locate(y)?;
-        let mut s = 0.0;
-        for (c, wc) in w.iter().enumerate().take(1 << self.dim) {
-            s += wc * values[base + self.corner_offset(c)];
-        }
-        Some(s)
+        let cell = self.locate(y)?;
+        Some(self.interp_cell(values, &cell))
     }
-    fn corner_offset(&self, c: usize) -> usize {
-        let mut off = 0;
-        for i in 0..self.dim {
-            if c >> (self.dim - 1 - i) & 1 == 1 {
-                off += self.stride[i];
-            }
-        }
-        off
-    }
-    /// Base node and the 2^n corner weights of the cell holding y.
-    pub fn locate(&self, y: &[f64]) -> Option<(usize, [f64; 8])> {
-        let mut base = 0;
-        let mut t = [0.0; 3];
+    /// The cell holding y: its base node, per-axis base index and local
+    /// coordinates t ∈ [0, 1].
+    pub fn locate(&self, y: &[f64]) -> Option<Cell> {
+        let mut cell = Cell {
+            base: 0,
+            b: [0; 3],
+            t: [0.0; 3],
+        };
         let top = (self.nodes - 1) as f64;
         for i in 0..self.dim {
             let f = (y[i] + self.half[i]) / self.h[i];
@@ -143,76 +140,95 @@ impl Grid {
             }
             let f = f.clamp(0.0, top);
             let b = (f.floor() as usize).min(self.nodes - 2);
-            t[i] = f - b as f64;
-            base += b * self.stride[i];
+            cell.t[i] = f - b as f64;
+            cell.b[i] = b as u32;
+            cell.base += b * self.stride[i];
         }
-        let mut w = [0.0; 8];
-        for (c, wc) in w.iter_mut().enumerate().take(1 << self.dim) {
-            let mut p = 1.0;
-            for (i, ti) in t.iter().enumerate().take(self.dim) {
-                p *= if c >> (self.dim - 1 - i) & 1 == 1 {
-                    *ti
-                } else {
-                    1.0 - ti
-                };
+        Some(cell)
+    }
+    /// Second difference along `axis` at node `idx` (axis index `j`),
+    /// taken one node inwards at the box edges.
+    #[inline]
+    fn second_diff(&self, v: &[f64], idx: usize, j: usize, axis: usize) -> f64 {
+        let s = self.stride[axis];
+        let c = if j == 0 {
+            idx + s
+        } else if j == self.nodes - 1 {
+            idx - s
+        } else {
+            idx
+        };
+        v[c - s] - 2.0 * v[c] + v[c + s]
+    }
+    /// Curvature-corrected interpolation inside a located cell.
+    #[inline]
+    pub fn interp_cell(&self, v: &[f64], cell: &Cell) -> f64 {
+        let n = self.dim;
+        let mut lin = 0.0;
+        let mut curv = [0.0; 3];
+        for c in 0..(1usize << n) {
+            let mut w = 1.0;
+            let mut idx = cell.base;
+            let mut js = [0usize; 3];
+            for i in 0..n {
+                let bit = (c >> (n - 1 - i)) & 1;
+                let ti = cell.t[i];
+                w *= if bit == 1 { ti } else { 1.0 - ti };
+                idx += bit * self.stride[i];
+                js[i] = cell.b[i] as usize + bit;
             }
-            *wc = p;
+            lin += w * v[idx];
+            for i in 0..n {
+                curv[i] += w * self.second_diff(v, idx, js[i], i);
+            }
         }
-        Some((base, w))
+        let mut out = lin;
+        for i in 0..n {
+            let ti = cell.t[i];
+            out -= 0.5 * ti * (1.0 - ti) * curv[i];
+        }
+        out
     }
 }
 
+/// A located grid cell.
+#[derive(Debug, Clone, Copy)]
+pub struct Cell {
+    pub base: usize,
+    pub b: [u32; 3],
+    pub t: [f64; 3],
+}
+
 /// The interpolation stencil of y = Ã ξ at every node: fixed for a
-/// time-invariant Ã, so it is computed once per problem and grid.
+/// time-invariant Ã, so it is computed once per pair of grids.
 #[derive(Debug, Clone)]
 pub struct Stencil {
-    /// Base node of the cell, or `u32::MAX` when Ãξ leaves the box.
-    pub base: Vec<u32>,
-    /// 2^n weights per node.
-    pub weights: Vec<f64>,
-    /// Flat offsets of the 2^n corners.
-    pub corners: Vec<usize>,
+    /// The cell of Ãξ, or `None` when Ãξ leaves the box.
+    pub cells: Vec<Option<Cell>>,
 }
 
 impl Stencil {
     /// For every node ξ of `from`, the cell of `to` holding Ãξ.
     pub fn new(from: &Grid, to: &Grid, a_tilde: &[f64]) -> Stencil {
         let n = from.dim;
-        let nc = 1 << n;
-        let mut base = vec![u32::MAX; from.total];
-        let mut weights = vec![0.0; from.total * nc];
         let mut xi = vec![0.0; n];
         let mut y = vec![0.0; n];
-        for idx in 0..from.total {
-            from.point(idx, &mut xi);
-            voi::linalg::mat_vec(a_tilde, &xi, &mut y);
-            if let Some((b, w)) = to.locate(&y) {
-                base[idx] = b as u32;
-                weights[idx * nc..(idx + 1) * nc].copy_from_slice(&w[..nc]);
-            }
-        }
-        let corners = (0..nc).map(|c| to.corner_offset(c)).collect();
-        Stencil {
-            base,
-            weights,
-            corners,
-        }
+        let cells = (0..from.total)
+            .map(|idx| {
+                from.point(idx, &mut xi);
+                voi::linalg::mat_vec(a_tilde, &xi, &mut y);
+                to.locate(&y)
+            })
+            .collect();
+        Stencil { cells }
     }
     /// Interpolated G at Ãξ_idx, or `far` when Ãξ leaves the box.
     #[inline]
-    pub fn apply(&self, idx: usize, g: &[f64], far: f64) -> f64 {
-        let b = self.base[idx];
-        if b == u32::MAX {
-            return far;
+    pub fn apply(&self, to: &Grid, idx: usize, g: &[f64], far: f64) -> f64 {
+        match &self.cells[idx] {
+            Some(c) => to.interp_cell(g, c),
+            None => far,
         }
-        let b = b as usize;
-        let nc = self.corners.len();
-        let w = &self.weights[idx * nc..(idx + 1) * nc];
-        let mut s = 0.0;
-        for c in 0..nc {
-            s += w[c] * g[b + self.corners[c]];
-        }
-        s
     }
 }
 

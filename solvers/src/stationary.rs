@@ -73,7 +73,7 @@ pub fn solve_stationary(
         }
         let vmax = theta + g[c];
         for idx in 0..total {
-            d[idx] = q[idx] + st.apply(idx, &g, g_far) - vmax;
+            d[idx] = q[idx] + st.apply(grid, idx, &g, g_far) - vmax;
             send[idx] = d[idx] > 0.0;
         }
         for &b in &sg.boundary {

@@ -1,0 +1,512 @@
+//! `dp_solve`: the exact optimal triggering policy by backward induction,
+//! the exact values of the proxy, AoI-based and age-optimal policies, and
+//! the value tables as `.npy`.
+
+use clap::Parser;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use ndarray::{Array, Array2, IxDyn};
+use rayon::prelude::*;
+use serde_json::json;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use voi::model::Config;
+use voi::policy::{Aoi, Voip};
+use voi::problem::TriggerProblem;
+use voi::NcsProblem;
+use voi_experiments::{load_config, parse_args, run_main, write_atomic, CliError};
+use voi_solvers::dp::{self, SolveOptions, DEFAULT_GRID, DEFAULT_MAX_MEMORY};
+use voi_solvers::{age, stationary};
+
+/// Exact Value-of-Information triggering by backward induction (MODEL.md §5).
+///
+/// With no arguments: the paper preset, θ ∈ {0, 0.03, …, 0.30}. Prints, per
+/// θ, the optimal total cost Ψ, the VoI proxy's (and its gap), the AoI-based
+/// and age-optimal costs and the rates, and writes the value tables to
+/// `--out`: summary.json and, per θ, theta_<θ>/{V,rho,decision}.npy,
+/// axes.npz and meta.json.
+#[derive(Parser, Debug)]
+#[command(name = "dp_solve", version, about, long_about = None)]
+struct Args {
+    /// Built-in system (default: paper).
+    #[arg(long, value_name = "NAME")]
+    preset: Option<String>,
+    /// TOML config with a [system] or a [trigger] table.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Transmission cost θ (repeatable; default 0, 0.03, …, 0.30).
+    #[arg(long, allow_hyphen_values = true)]
+    theta: Vec<f64>,
+    /// Grid nodes per axis (odd).
+    #[arg(long, default_value_t = DEFAULT_GRID)]
+    grid: usize,
+    /// Box margin beyond the no-send ellipsoid, in noise standard deviations.
+    #[arg(long, default_value_t = 4.0)]
+    margin: f64,
+    /// Average-cost optimum of the time-invariant problem (relative value
+    /// iteration; a [system] uses the DARE's Γ).
+    #[arg(long)]
+    stationary: bool,
+    /// Output folder.
+    #[arg(long, default_value = "results/dp_solve")]
+    out: PathBuf,
+    /// Refuse value tables larger than this many bytes.
+    #[arg(long, default_value_t = DEFAULT_MAX_MEMORY)]
+    max_memory: u64,
+    /// No table, no progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn main() -> ExitCode {
+    let args: Args = match parse_args() {
+        Ok(a) => a,
+        Err(c) => return c,
+    };
+    run_main(move || dp_solve(args))
+}
+
+/// The default θ grid, computed as 3i/100.
+fn default_thetas() -> Vec<f64> {
+    (0..=10).map(|i| (3 * i) as f64 / 100.0).collect()
+}
+
+/// What is being solved: a plant (costs are Ψ) or an abstract problem
+/// (costs are V_0/K).
+enum Target {
+    Plant(Box<NcsProblem>),
+    Abstract(TriggerProblem),
+}
+
+impl Target {
+    fn trigger(&self) -> &TriggerProblem {
+        match self {
+            Target::Plant(n) => &n.trigger,
+            Target::Abstract(t) => t,
+        }
+    }
+    fn metrics(&self, theta: f64, ev: &dp::Evaluation) -> voi::Metrics {
+        match self {
+            Target::Plant(n) => n.metrics(theta, ev.cost, ev.sends, ev.mse_part),
+            Target::Abstract(t) => {
+                let k = t.stages as f64;
+                voi::Metrics {
+                    rate: ev.sends / k,
+                    mse: ev.mse_part / k,
+                    lqg_cost: (ev.cost - theta * ev.sends) / k,
+                    total_cost: ev.cost / k,
+                }
+            }
+        }
+    }
+    fn cost_of(&self, expected: f64) -> f64 {
+        match self {
+            Target::Plant(n) => (n.constant + expected) / n.steps(),
+            Target::Abstract(t) => expected / t.stages as f64,
+        }
+    }
+    fn config_json(&self) -> serde_json::Value {
+        match self {
+            Target::Plant(n) => json!({ "system": n.system.spec() }),
+            Target::Abstract(t) => json!({ "trigger": t.spec() }),
+        }
+    }
+}
+
+/// One θ's results.
+struct Row {
+    summary: serde_json::Value,
+    table: [f64; 8],
+}
+
+fn theta_dir_name(theta: f64) -> String {
+    format!("theta_{theta}")
+}
+
+fn npy_err(path: &Path, e: impl std::fmt::Display) -> CliError {
+    CliError::internal(format!("{}: {e}", path.display()))
+}
+
+fn write_tables(dir: &Path, sol: &dp::Solution) -> Result<(), CliError> {
+    let k_stages = sol.stages();
+    let p = &sol.prep;
+    let n = p.dim();
+    let nodes = p.nodes;
+    let mut shape = vec![k_stages];
+    shape.extend(std::iter::repeat_n(nodes, n));
+    let per = nodes.pow(n as u32);
+    let mut v = Vec::with_capacity(k_stages * per);
+    let mut rho = Vec::with_capacity(k_stages * per);
+    let mut dec = Vec::with_capacity(k_stages * per);
+    for k in 0..k_stages {
+        let t = sol.stage_tables(k);
+        v.extend_from_slice(&t.v);
+        rho.extend_from_slice(&t.rho);
+        dec.extend_from_slice(&t.decision);
+    }
+    let shape = IxDyn(&shape);
+    let v = Array::from_shape_vec(shape.clone(), v).map_err(CliError::internal)?;
+    let rho = Array::from_shape_vec(shape.clone(), rho).map_err(CliError::internal)?;
+    let dec = Array::from_shape_vec(shape, dec).map_err(CliError::internal)?;
+    for (name, arr) in [("V.npy", &v), ("rho.npy", &rho)] {
+        let path = dir.join(name);
+        ndarray_npy::write_npy(&path, arr).map_err(|e| npy_err(&path, e))?;
+    }
+    let path = dir.join("decision.npy");
+    ndarray_npy::write_npy(&path, &dec).map_err(|e| npy_err(&path, e))?;
+    // Axes per stage (whitened coordinates) and the whitening matrix S,
+    // η = S ξ.
+    let path = dir.join("axes.npz");
+    let file = std::fs::File::create(&path).map_err(|e| npy_err(&path, e))?;
+    let mut npz = ndarray_npy::NpzWriter::new(file);
+    for axis in 0..n {
+        let mut a = Array2::<f64>::zeros((k_stages, nodes));
+        for k in 0..k_stages {
+            for (j, x) in p.grid(k).grid.axis(axis).into_iter().enumerate() {
+                a[(k, j)] = x;
+            }
+        }
+        npz.add_array(format!("axis_{axis}"), &a)
+            .map_err(|e| npy_err(&path, e))?;
+    }
+    let s = &p.whitening.s;
+    let w = Array2::from_shape_fn((n, n), |(i, j)| s[(i, j)]);
+    npz.add_array("whitening", &w)
+        .map_err(|e| npy_err(&path, e))?;
+    npz.finish().map_err(|e| npy_err(&path, e))?;
+    Ok(())
+}
+
+fn solve_theta(
+    target: &Target,
+    theta: f64,
+    opts: &SolveOptions,
+    dir: &Path,
+) -> Result<Row, CliError> {
+    let tp = target.trigger();
+    let sol = dp::solve(tp, theta, opts)?;
+    let opt_ev = dp::evaluate_prepared(&sol.prep, theta, &sol.policy(), opts)?;
+    let opt = target.metrics(theta, &opt_ev);
+    let optimal_cost = target.cost_of(sol.expected_cost);
+    let voip = Voip::new(tp, theta)?;
+    let voip_m = target.metrics(
+        theta,
+        &dp::evaluate_prepared(&sol.prep, theta, &voip, opts)?,
+    );
+    let aoi = Aoi::new(tp, theta)?;
+    let aoi_m = target.metrics(theta, &age::evaluate_schedule(tp, theta, &aoi)?);
+    let (age_ev, _) = age::age_optimal(tp, theta)?;
+    let age_m = target.metrics(theta, &age_ev);
+    // Discretisation error: the change against a grid of half the resolution.
+    let coarse_nodes = {
+        let c = (opts.grid - 1) / 2 + 1;
+        if c % 2 == 0 {
+            c + 1
+        } else {
+            c
+        }
+    };
+    let coarse = SolveOptions {
+        grid: coarse_nodes.max(dp::MIN_GRID),
+        ..opts.clone()
+    };
+    let coarse_cost = target.cost_of(dp::solve(tp, theta, &coarse)?.expected_cost);
+    let disc = (optimal_cost - coarse_cost).abs();
+    let gap = (voip_m.total_cost - optimal_cost) / optimal_cost;
+    let tdir = dir.join(theta_dir_name(theta));
+    std::fs::create_dir_all(&tdir).map_err(|e| npy_err(&tdir, e))?;
+    write_tables(&tdir, &sol)?;
+    let meta = json!({
+        "theta": theta,
+        "config": target.config_json(),
+        "grid": opts.grid,
+        "margin": opts.margin,
+        "stages": sol.stages(),
+        "version": voi::VERSION,
+        "discretisation_error": disc,
+        "coarse_grid": coarse.grid,
+        "coordinates": "whitened: eta = S xi with S = axes.npz['whitening']; axis_i[k] holds stage k's nodes",
+        "arrays": {
+            "V": "V_k at the nodes, shape K x grid^n",
+            "rho": "rho_k = G_{k+1}(A eta) - G_{k+1}(0)",
+            "decision": "1 = send (VoI_k > 0), uint8",
+        },
+    });
+    write_atomic(
+        &tdir.join("meta.json"),
+        serde_json::to_string_pretty(&meta)
+            .map_err(CliError::internal)?
+            .as_bytes(),
+    )?;
+    let summary = json!({
+        "theta": theta,
+        "optimal_cost": optimal_cost,
+        "optimal_rate": opt.rate,
+        "optimal_mse": opt.mse,
+        "optimal_lqg_cost": optimal_cost - theta * opt.rate,
+        "voip_cost": voip_m.total_cost,
+        "voip_rate": voip_m.rate,
+        "voip_mse": voip_m.mse,
+        "aoi_cost": aoi_m.total_cost,
+        "aoi_rate": aoi_m.rate,
+        "aoi_mse": aoi_m.mse,
+        "age_optimal_cost": age_m.total_cost,
+        "age_optimal_rate": age_m.rate,
+        "age_optimal_mse": age_m.mse,
+        "gap_voip": gap,
+        "gap_aoi": (aoi_m.total_cost - optimal_cost) / optimal_cost,
+        "gap_age_optimal": (age_m.total_cost - optimal_cost) / optimal_cost,
+        "grid": opts.grid,
+        "discretisation_error": disc,
+    });
+    Ok(Row {
+        summary,
+        table: [
+            theta,
+            optimal_cost,
+            voip_m.total_cost,
+            100.0 * gap,
+            aoi_m.total_cost,
+            age_m.total_cost,
+            opt.rate,
+            voip_m.rate,
+        ],
+    })
+}
+
+fn stationary_theta(
+    target: &Target,
+    theta: f64,
+    opts: &SolveOptions,
+) -> Result<serde_json::Value, CliError> {
+    let (tp, offset) = match target {
+        Target::Plant(n) => {
+            let m = n.stationary_weight()?;
+            let d = voi::lqg::dare_of(&n.system)?;
+            // Per-step cost: tr(P W) + tr(Γ Σ_τ) + g.
+            let off = voi::linalg::trace_prod(&d.p, &n.system.w)
+                + voi::linalg::trace_prod(&d.gamma, &n.sigma[n.system.delay]);
+            (n.trigger.with_constant_weight(m), off)
+        }
+        Target::Abstract(t) => (t.clone(), 0.0),
+    };
+    let r = stationary::solve_stationary(&tp, theta, opts, 1e-9, 200_000)?;
+    Ok(json!({
+        "theta": theta,
+        "average_cost": r.average_cost + offset,
+        "relative_value_iteration": {
+            "iterations": r.iterations,
+            "lower": r.lower + offset,
+            "upper": r.upper + offset,
+            "tolerance": r.tolerance,
+        },
+        "threshold": r.threshold,
+        "grid": opts.grid,
+    }))
+}
+
+/// Replaces `out` by the finished temporary folder.
+fn publish(tmp: &Path, out: &Path) -> Result<(), CliError> {
+    let io = |e: std::io::Error| CliError::internal(format!("{}: {e}", out.display()));
+    if out.exists() {
+        let old = out.with_file_name(format!(
+            ".{}.old-{}",
+            out.file_name()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+            std::process::id()
+        ));
+        std::fs::rename(out, &old).map_err(io)?;
+        std::fs::rename(tmp, out).map_err(io)?;
+        let _ = std::fs::remove_dir_all(&old);
+    } else {
+        std::fs::rename(tmp, out).map_err(io)?;
+    }
+    Ok(())
+}
+
+fn dp_solve(args: Args) -> Result<(), CliError> {
+    let target = match load_config(args.preset.as_deref(), args.config.as_deref())? {
+        Config::System(s) => {
+            if s.delay_exceeds_horizon() {
+                return Err(CliError::input(format!(
+                    "delay {} exceeds horizon {}: no packet arrives within the horizon, so no policy can matter",
+                    s.delay, s.horizon
+                )));
+            }
+            Target::Plant(Box::new(NcsProblem::new(&s)?))
+        }
+        Config::Trigger(t) => Target::Abstract(t),
+    };
+    let thetas = if args.theta.is_empty() {
+        default_thetas()
+    } else {
+        args.theta.clone()
+    };
+    for &t in &thetas {
+        voi::policy::check_theta(t)?;
+    }
+    let opts = SolveOptions {
+        grid: args.grid,
+        margin: args.margin,
+        max_memory: args.max_memory,
+        cancel: None,
+    };
+    // Validate grid, dimension and memory before anything is written.
+    let stages = if args.stationary {
+        1
+    } else {
+        target.trigger().stages
+    };
+    let check_problem = TriggerProblem {
+        stages,
+        ..target.trigger().clone()
+    };
+    dp::prepare(&check_problem, thetas[0], &opts)?;
+    let table_bytes = if args.stationary {
+        0
+    } else {
+        (stages as u64) * (args.grid as u64).pow(target.trigger().n() as u32) * 17
+    };
+    let needed = dp::memory_needed(target.trigger().n(), args.grid, stages) + table_bytes;
+    if needed > args.max_memory {
+        return Err(voi_solvers::SolverError::MemoryLimit {
+            needed,
+            needed_gib: needed as f64 / (1u64 << 30) as f64,
+            limit: args.max_memory,
+        }
+        .into());
+    }
+    if args.out.is_file() {
+        return Err(CliError::input(format!(
+            "--out {}: exists and is a file; give a folder",
+            args.out.display()
+        )));
+    }
+    let parent = match args.out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    std::fs::create_dir_all(&parent)
+        .map_err(|e| CliError::input(format!("--out {}: {e}", args.out.display())))?;
+    let tmp = parent.join(format!(
+        ".{}.tmp-{}",
+        args.out
+            .file_name()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "out".into()),
+        std::process::id()
+    ));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp)
+        .map_err(|e| CliError::input(format!("--out {}: not writable: {e}", args.out.display())))?;
+    let result = run_sweep(&args, &target, &thetas, &opts, &tmp);
+    if result.is_err() {
+        let _ = std::fs::remove_dir_all(&tmp);
+    }
+    let summary = result?;
+    write_atomic(
+        &tmp.join("summary.json"),
+        serde_json::to_string_pretty(&summary)
+            .map_err(CliError::internal)?
+            .as_bytes(),
+    )?;
+    write_atomic(&tmp.join("COMPLETE"), b"")?;
+    publish(&tmp, &args.out)?;
+    if !args.quiet {
+        eprintln!("wrote {}", args.out.display());
+    }
+    Ok(())
+}
+
+fn run_sweep(
+    args: &Args,
+    target: &Target,
+    thetas: &[f64],
+    opts: &SolveOptions,
+    tmp: &Path,
+) -> Result<serde_json::Value, CliError> {
+    let bar = if args.quiet || !std::io::stderr().is_terminal() {
+        ProgressBar::with_draw_target(Some(thetas.len() as u64), ProgressDrawTarget::hidden())
+    } else {
+        let b = ProgressBar::new(thetas.len() as u64);
+        b.set_style(
+            ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} θ  {elapsed_precise}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        b.set_message(if args.stationary {
+            "stationary"
+        } else {
+            "backward induction"
+        });
+        b
+    };
+    let header = json!({
+        "version": voi::VERSION,
+        "config": target.config_json(),
+        "grid": opts.grid,
+        "margin": opts.margin,
+        "cost_units": match target {
+            Target::Plant(_) => "Psi: total cost per step (MODEL.md section 2)",
+            Target::Abstract(_) => "V_0(0)/K: cost per stage",
+        },
+    });
+    if args.stationary {
+        let results: Vec<serde_json::Value> = thetas
+            .par_iter()
+            .map(|&t| {
+                let r = stationary_theta(target, t, opts);
+                bar.inc(1);
+                r
+            })
+            .collect::<Result<_, _>>()?;
+        bar.finish_and_clear();
+        if !args.quiet {
+            println!(
+                "{:>8} {:>14} {:>10} {:>12}",
+                "theta", "average_cost", "iters", "threshold"
+            );
+            for r in &results {
+                println!(
+                    "{:>8} {:>14.6} {:>10} {:>12}",
+                    r["theta"],
+                    r["average_cost"].as_f64().unwrap_or(f64::NAN),
+                    r["relative_value_iteration"]["iterations"],
+                    r["threshold"]
+                        .as_f64()
+                        .map_or("-".into(), |x| format!("{x:.6}"))
+                );
+            }
+        }
+        let mut s = header;
+        s["mode"] = json!("stationary");
+        s["results"] = json!(results);
+        return Ok(s);
+    }
+    let rows: Vec<Row> = thetas
+        .par_iter()
+        .map(|&t| {
+            let r = solve_theta(target, t, opts, tmp);
+            bar.inc(1);
+            r
+        })
+        .collect::<Result<_, _>>()?;
+    bar.finish_and_clear();
+    if !args.quiet {
+        println!(
+            "{:>7} {:>12} {:>12} {:>8} {:>12} {:>12} {:>9} {:>9}",
+            "theta", "optimal", "voip", "gap %", "aoi", "age-opt", "opt rate", "voip rate"
+        );
+        for r in &rows {
+            let t = &r.table;
+            println!(
+                "{:>7.3} {:>12.6} {:>12.6} {:>8.2} {:>12.6} {:>12.6} {:>9.4} {:>9.4}",
+                t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7]
+            );
+        }
+    }
+    let mut s = header;
+    s["mode"] = json!("finite-horizon");
+    s["results"] = json!(rows.into_iter().map(|r| r.summary).collect::<Vec<_>>());
+    Ok(s)
+}
