@@ -102,6 +102,9 @@ pub enum Error {
         value: String,
         rule: String,
     },
+    /// A config file that cannot be read.
+    #[error("cannot read config {path}: {message}")]
+    ReadConfig { path: String, message: String },
     /// An I/O failure, with the path.
     #[error("{path}: {message}")]
     Io { path: String, message: String },

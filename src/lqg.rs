@@ -191,7 +191,7 @@ pub fn dare(a: &Matrix, b: &Matrix, q: &Matrix, r: &Matrix) -> Result<Dare> {
     // One Riccati sweep polishes the last bits and gives L, Λ, Γ.
     let p = hk;
     let residual = dare_residual(a, b, q, r, &p)?;
-    if !(residual <= DARE_TOL) {
+    if residual.is_nan() || residual > DARE_TOL {
         return Err(Error::DareResidual {
             residual,
             tolerance: DARE_TOL,

@@ -197,7 +197,13 @@ fn line_col(text: &str, offset: usize) -> (usize, usize) {
 fn toml_error(text: &str, e: toml::de::Error) -> Error {
     let (line, column) = e.span().map_or((0, 0), |s| line_col(text, s.start));
     Error::Toml {
-        message: e.message().trim().to_string(),
+        message: e
+            .message()
+            .trim()
+            .lines()
+            .map(str::trim)
+            .collect::<Vec<_>>()
+            .join("; "),
         line,
         column,
     }
@@ -230,7 +236,7 @@ pub fn parse_system(text: &str) -> Result<System> {
 
 /// Reads and parses a config file.
 pub fn load_config(path: &std::path::Path) -> Result<Config> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::ReadConfig {
         path: path.display().to_string(),
         message: e.to_string(),
     })?;

@@ -23,7 +23,7 @@ use voi::problem::TriggerProblem;
 /// Smallest accepted number of nodes per axis.
 pub const MIN_GRID: usize = 9;
 /// Default nodes per axis.
-pub const DEFAULT_GRID: usize = 129;
+pub const DEFAULT_GRID: usize = 65;
 /// Default memory limit for the value tables (4 GiB).
 pub const DEFAULT_MAX_MEMORY: u64 = 4 << 30;
 
@@ -171,7 +171,7 @@ pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Res
             min: MIN_GRID,
         });
     }
-    if opts.grid % 2 == 0 {
+    if opts.grid.is_multiple_of(2) {
         return Err(SolverError::GridEven(opts.grid));
     }
     if !(opts.margin.is_finite() && opts.margin > 0.0) {

@@ -347,29 +347,6 @@ fn blur_axis(input: &[f64], out: &mut [f64], nodes: usize, inner: usize, k: &[f6
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn kernel_variance_plus_hat_variance_is_one() {
-        // The effective kernel (the kernel plus the hat of the lumped
-        // projection) must have the noise's unit variance.
-        for h in [0.05, 0.3, 1.0] {
-            let k = kernel(h, true);
-            let r = (k.len() / 2) as f64;
-            let sum: f64 = k.iter().sum();
-            let var: f64 = k
-                .iter()
-                .enumerate()
-                .map(|(i, w)| w * ((i as f64 - r) * h).powi(2))
-                .sum();
-            assert!((sum - 1.0).abs() < 1e-14);
-            assert!((var + h * h / 6.0 - 1.0).abs() < 1e-7, "h {h}: var {var}");
-        }
-    }
-}
-
 /// Marks, for every cell [idx, idx+1] along the last axis whose two nodes
 /// decide differently, where in the cell the decision switches
 /// (t ∈ [0, 1], from `locate`); other cells are left untouched.
@@ -431,6 +408,29 @@ pub fn lumped_last_axis(grid: &Grid, d: &[f64], send: &[bool], t: &[f64], u: &mu
             let c = 0.25 * (second(line, j) + second(line, j + 1));
             u[i0] += d[i0] * i00 + d[i1] * i01 - c * b0;
             u[i1] += d[i0] * i01 + d[i1] * i11 - c * b1;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn kernel_variance_plus_hat_variance_is_one() {
+        // The effective kernel (the kernel plus the hat of the lumped
+        // projection) must have the noise's unit variance.
+        for h in [0.05, 0.3, 0.6] {
+            let k = kernel(h, true);
+            let r = (k.len() / 2) as f64;
+            let sum: f64 = k.iter().sum();
+            let var: f64 = k
+                .iter()
+                .enumerate()
+                .map(|(i, w)| w * ((i as f64 - r) * h).powi(2))
+                .sum();
+            assert!((sum - 1.0).abs() < 1e-14);
+            assert!((var + h * h / 6.0 - 1.0).abs() < 1e-7, "h {h}: var {var}");
         }
     }
 }

@@ -73,8 +73,9 @@ fn default_thetas() -> Vec<f64> {
 
 /// What is being solved: a plant (costs are Ψ) or an abstract problem
 /// (costs are V_0/K).
+#[allow(clippy::large_enum_variant)]
 enum Target {
-    Plant(Box<NcsProblem>),
+    Plant(NcsProblem),
     Abstract(TriggerProblem),
 }
 
@@ -200,7 +201,7 @@ fn solve_theta(
     // Discretisation error: the change against a grid of half the resolution.
     let coarse_nodes = {
         let c = (opts.grid - 1) / 2 + 1;
-        if c % 2 == 0 {
+        if c.is_multiple_of(2) {
             c + 1
         } else {
             c
@@ -334,7 +335,7 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
                     s.delay, s.horizon
                 )));
             }
-            Target::Plant(Box::new(NcsProblem::new(&s)?))
+            Target::Plant(NcsProblem::new(&s)?)
         }
         Config::Trigger(t) => Target::Abstract(t),
     };

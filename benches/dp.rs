@@ -1,0 +1,84 @@
+//! Backward induction: one stage at several grid sizes, and the default
+//! sweep (11 θ, paper preset, default grid: solve, exact evaluation of the
+//! optimal and proxy policies, AoI and age-optimal values, the
+//! half-resolution error estimate), without the file writing.
+//!
+//! `cargo bench --bench dp`. Each benchmark prints the solution quality
+//! (optimal cost, proxy gap) next to its time.
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use rayon::prelude::*;
+use voi::NcsProblem;
+use voi_solvers::{age, dp, SolveOptions};
+
+fn stage(c: &mut Criterion) {
+    // The stationary middle of the paper problem: constant M = M_0.
+    let ncs = NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
+    let stages = 8;
+    let tp = voi::TriggerProblem {
+        stages,
+        ..ncs.trigger.with_constant_weight(ncs.trigger.m(0).clone())
+    };
+    let mut g = c.benchmark_group("dp/stage");
+    g.sample_size(10);
+    for grid in [129usize, 257, 513] {
+        let opts = SolveOptions {
+            grid,
+            ..SolveOptions::default()
+        };
+        let sol = dp::solve(&tp, 0.3, &opts).unwrap();
+        eprintln!(
+            "grid {grid}^2: V_0(0) = {:.9} over {stages} stages",
+            sol.expected_cost
+        );
+        g.bench_with_input(
+            BenchmarkId::new("paper_theta0.3", format!("{grid}x{grid}_per{stages}stages")),
+            &grid,
+            |b, _| b.iter(|| dp::solve(&tp, 0.3, &opts).unwrap()),
+        );
+    }
+    g.finish();
+}
+
+fn sweep(c: &mut Criterion) {
+    let ncs = NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
+    let tp = &ncs.trigger;
+    let thetas: Vec<f64> = (0..=10).map(|i| (3 * i) as f64 / 100.0).collect();
+    let opts = SolveOptions::default();
+    let run = || {
+        thetas
+            .par_iter()
+            .map(|&t| {
+                let sol = dp::solve(tp, t, &opts).unwrap();
+                let o = dp::evaluate_prepared(&sol.prep, t, &sol.policy(), &opts).unwrap();
+                let v = voi::policy::Voip::new(tp, t).unwrap();
+                let ve = dp::evaluate_prepared(&sol.prep, t, &v, &opts).unwrap();
+                let a = voi::policy::Aoi::new(tp, t).unwrap();
+                let _ = age::evaluate_schedule(tp, t, &a).unwrap();
+                let _ = age::age_optimal(tp, t).unwrap();
+                let coarse = SolveOptions {
+                    grid: (opts.grid - 1) / 2 + 1,
+                    ..opts.clone()
+                };
+                let _ = dp::solve(tp, t, &coarse).unwrap();
+                (
+                    ncs.metrics(t, o.cost, o.sends, o.mse_part).total_cost,
+                    ncs.metrics(t, ve.cost, ve.sends, ve.mse_part).total_cost,
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+    let r = run();
+    let (o, v) = r[10];
+    eprintln!(
+        "sweep: theta 0.3 optimal {o:.6}, voip {v:.6}, gap {:.2} %",
+        100.0 * (v - o) / o
+    );
+    let mut g = c.benchmark_group("dp/sweep");
+    g.sample_size(10);
+    g.bench_function(format!("paper_11theta_grid{}", opts.grid), |b| b.iter(run));
+    g.finish();
+}
+
+criterion_group!(benches, stage, sweep);
+criterion_main!(benches);

@@ -1,0 +1,253 @@
+//! The binaries as a user runs them: output, determinism, bad input.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn bin(name: &str) -> Command {
+    let path = match name {
+        "simulate" => env!("CARGO_BIN_EXE_simulate"),
+        _ => env!("CARGO_BIN_EXE_dp_solve"),
+    };
+    Command::new(path)
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("voi-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn assert_bad_input(out: &Output) {
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        out.stdout.is_empty(),
+        "stdout: {}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim_end().lines().count(), 1, "stderr: {err}");
+    assert!(err.starts_with("error: "), "{err}");
+    assert!(!err.contains("panicked"));
+}
+
+#[test]
+fn simulate_json_is_identical_for_one_and_two_threads() {
+    let run = |threads: &str| {
+        let out = bin("simulate")
+            .args([
+                "--policy", "voip", "--theta", "0.3", "--trials", "300", "--json",
+            ])
+            .env("RAYON_NUM_THREADS", threads)
+            .output()
+            .unwrap();
+        assert!(out.status.success());
+        out.stdout
+    };
+    let one = run("1");
+    assert_eq!(one, run("2"));
+    let v: serde_json::Value = serde_json::from_slice(&one).unwrap();
+    for k in [
+        "policy",
+        "theta",
+        "trials",
+        "seed",
+        "rate",
+        "mse",
+        "lqg_cost",
+        "total_cost",
+        "total_cost_se",
+        "mse_se",
+    ] {
+        assert!(v.get(k).is_some(), "missing {k}");
+    }
+    assert_eq!(v["policy"], "voip");
+    assert_eq!(String::from_utf8(one).unwrap().lines().count(), 1);
+}
+
+#[test]
+fn simulate_bad_inputs() {
+    let dir = scratch("sim");
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "[system]\nA = [[1.0]]\nB = [[1.0]]\nW = [[-1.0]]\nQ = [[1.0]]\nR = [[1.0]]\ndelay = 0\nhorizon = 5\n").unwrap();
+    let cases: Vec<Vec<String>> = vec![
+        vec!["--policy".into(), "bogus".into()],
+        vec!["--policy".into(), "voip".into()],
+        vec![
+            "--policy".into(),
+            "aoi".into(),
+            "--theta".into(),
+            "nan".into(),
+        ],
+        vec![
+            "--policy".into(),
+            "always".into(),
+            "--trials".into(),
+            "0".into(),
+        ],
+        vec![
+            "--policy".into(),
+            "always".into(),
+            "--config".into(),
+            bad.display().to_string(),
+        ],
+        vec![
+            "--policy".into(),
+            "always".into(),
+            "--config".into(),
+            "/no/such/file.toml".into(),
+        ],
+        vec![
+            "--policy".into(),
+            "periodic".into(),
+            "--period".into(),
+            "0".into(),
+        ],
+        vec![
+            "--policy".into(),
+            "always".into(),
+            "--preset".into(),
+            "nope".into(),
+        ],
+        vec!["--nonsense".into()],
+    ];
+    for args in cases {
+        let out = bin("simulate").args(&args).output().unwrap();
+        assert_bad_input(&out);
+    }
+}
+
+#[test]
+fn dp_solve_writes_tables_that_numpy_reads() {
+    let dir = scratch("dp");
+    let out_dir = dir.join("out");
+    let out = bin("dp_solve")
+        .args([
+            "--grid", "17", "--theta", "0.1", "--theta", "0.3", "--quiet", "--out",
+        ])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/check_tables.py");
+    let py = Command::new("python3").arg(&script).arg(&out_dir).output();
+    let py = py.expect("python3 is needed for the .npy checks (scripts/test installs numpy)");
+    assert!(
+        py.status.success(),
+        "numpy check failed (install numpy: pip install numpy):\n{}{}",
+        String::from_utf8_lossy(&py.stdout),
+        String::from_utf8_lossy(&py.stderr)
+    );
+    // A rerun replaces the folder as a whole; no temporary folder is left.
+    let again = bin("dp_solve")
+        .args(["--grid", "17", "--theta", "0.2", "--quiet", "--out"])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert!(again.status.success());
+    assert!(!out_dir.join("theta_0.1").exists());
+    let leftovers: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n != "out")
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}
+
+#[test]
+fn dp_solve_bad_inputs_leave_no_output() {
+    let dir = scratch("dpbad");
+    let four = dir.join("four.toml");
+    std::fs::write(
+        &four,
+        "[trigger]\nA = [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]\nW = [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]\nM = [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]\nstages = 3\n",
+    )
+    .unwrap();
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "[system]\nA = [[1.0]\n").unwrap();
+    let out_dir = dir.join("out");
+    let cases: Vec<Vec<String>> = vec![
+        vec!["--grid".into(), "4".into()],
+        vec!["--grid".into(), "3".into()],
+        vec!["--theta".into(), "nan".into()],
+        vec!["--theta".into(), "inf".into()],
+        vec!["--config".into(), four.display().to_string()],
+        vec!["--config".into(), bad.display().to_string()],
+        vec![
+            "--grid".into(),
+            "4001".into(),
+            "--max-memory".into(),
+            "1000000".into(),
+        ],
+    ];
+    for args in cases {
+        let out = bin("dp_solve")
+            .args(&args)
+            .arg("--out")
+            .arg(&out_dir)
+            .output()
+            .unwrap();
+        assert_bad_input(&out);
+        let entries: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.ends_with(".toml"))
+            .collect();
+        assert_eq!(
+            entries.len(),
+            std::fs::read_dir(&dir).unwrap().count(),
+            "{args:?} left output"
+        );
+    }
+    // --out naming an existing file.
+    let file = dir.join("file");
+    std::fs::write(&file, "x").unwrap();
+    let out = bin("dp_solve")
+        .args(["--grid", "17", "--theta", "0.1", "--out"])
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert_bad_input(&out);
+}
+
+#[test]
+fn dp_solve_stationary_scalar_threshold() {
+    let dir = scratch("stat");
+    let cfg = dir.join("scalar.toml");
+    std::fs::write(
+        &cfg,
+        "[trigger]\nA = [[1.0]]\nW = [[1.0]]\nM = [[1.0]]\nstages = 2000\n",
+    )
+    .unwrap();
+    let out_dir = dir.join("out");
+    let out = bin("dp_solve")
+        .args(["--stationary", "--theta", "2.0", "--quiet", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out_dir.join("summary.json")).unwrap()).unwrap();
+    let r = &s["results"][0];
+    let thr = r["threshold"].as_f64().unwrap();
+    let g = r["average_cost"].as_f64().unwrap();
+    // Sending at |η| = thr must cost what waiting costs: thr² < θ + stuff,
+    // and the threshold exceeds the myopic √θ (ρ ≥ 0 makes waiting dearer).
+    assert!(thr > 0.0 && thr < 2.0_f64.sqrt(), "threshold {thr}");
+    assert!(g > 0.0 && g < 2.0, "average cost {g}");
+}
