@@ -26,7 +26,7 @@ use voi_solvers::{age, stationary};
 /// `--out`: summary.json and, per θ, theta_<θ>/{V,rho,decision}.npy,
 /// axes.npz and meta.json.
 #[derive(Parser, Debug)]
-#[command(name = "dp_solve", version, about, long_about = None)]
+#[command(name = "dp_solve", version)]
 struct Args {
     /// Built-in system (default: paper).
     #[arg(long, value_name = "NAME")]
@@ -469,8 +469,8 @@ fn run_sweep(
             );
             for r in &results {
                 println!(
-                    "{:>8} {:>14.6} {:>10} {:>12}",
-                    r["theta"],
+                    "{:>8.3} {:>14.6} {:>10} {:>12}",
+                    r["theta"].as_f64().unwrap_or(f64::NAN),
                     r["average_cost"].as_f64().unwrap_or(f64::NAN),
                     r["relative_value_iteration"]["iterations"],
                     r["threshold"]

@@ -14,7 +14,7 @@ use voi_experiments::{load_config, parse_args, run_main, CliError};
 /// (need --theta), optimal (the exact-VoI policy, solved by backward
 /// induction first; needs --theta).
 #[derive(Parser, Debug)]
-#[command(name = "simulate", version, about, long_about = None)]
+#[command(name = "simulate", version)]
 struct Args {
     /// Built-in system (default: paper).
     #[arg(long, value_name = "NAME")]
