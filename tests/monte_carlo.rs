@@ -180,10 +180,12 @@ fn common_random_numbers_pair_the_policies() {
 }
 
 #[test]
-fn trace_controller_estimate_follows_the_delay() {
-    // With τ = 2, after a send at k the controller's error at k + 2 is
-    // ξ = Σ_{r=1}^{2} A^{r−1} w_{k+2−r}, so it equals the plant's open-loop
-    // noise since k; in particular the age at k + τ is τ.
+fn controller_estimate_is_the_open_loop_prediction_from_the_freshest_packet() {
+    // With τ = 2 and a send at every step, the controller's estimate is
+    // rebuilt from x_{k−2}: x̂_k = A²x_{k−2} + A B u_{k−2} + B u_{k−1}
+    // (MODEL.md §1), recomputed here from the traced states and controls;
+    // before the first arrival it is the prior-mean prediction, and the
+    // age at the controller is τ from k = τ on.
     let ncs = paper();
     let always = voi::policy::Always;
     let r = run(
@@ -196,8 +198,24 @@ fn trace_controller_estimate_follows_the_delay() {
     )
     .unwrap();
     let tr = &r.traces[0];
+    let (a, b) = (
+        voi::linalg::to_row_major(&ncs.system.a),
+        voi::linalg::to_row_major(&ncs.system.b),
+    );
+    let step = |x: &[f64], u: &[f64]| {
+        let mut y = vec![0.0; 2];
+        voi::linalg::mat_vec(&a, x, &mut y);
+        voi::linalg::mat_vec_add(&b, u, &mut y);
+        y
+    };
+    assert_eq!(tr.xhat[0], vec![0.0, 0.0]);
+    assert_eq!(tr.xhat[1], step(&tr.xhat[0], &tr.u[0]));
     for k in 2..=ncs.system.horizon {
         assert_eq!(tr.age[k], Some(2));
+        let want = step(&step(&tr.x[k - 2], &tr.u[k - 2]), &tr.u[k - 1]);
+        for i in 0..2 {
+            assert!((tr.xhat[k][i] - want[i]).abs() <= 1e-12 * want[i].abs().max(1.0));
+        }
     }
     assert_eq!(tr.age[0], None);
     assert_eq!(tr.age[1], None);

@@ -8,6 +8,18 @@ fn spec() -> SystemSpec {
     paper_spec()
 }
 
+/// The paper spec with one of its PSD-checked matrices replaced.
+fn with_psd_field(field: &str, m: Vec<Vec<f64>>) -> SystemSpec {
+    let mut sp = spec();
+    match field {
+        "W" => sp.w = m,
+        "Q" => sp.q = m,
+        "Qf" => sp.qf = Some(m),
+        _ => sp.r0 = Some(m),
+    }
+    sp
+}
+
 #[test]
 fn paper_toml_equals_preset() {
     let text = r#"
@@ -78,14 +90,7 @@ fn non_finite_entries() {
 #[test]
 fn non_symmetric_covariances_and_weights() {
     for field in ["W", "Q", "Qf", "R0"] {
-        let mut sp = spec();
-        let m = vec![vec![1.0, 0.5], vec![0.0, 1.0]];
-        match field {
-            "W" => sp.w = m,
-            "Q" => sp.q = m,
-            "Qf" => sp.qf = Some(m),
-            _ => sp.r0 = Some(m),
-        }
+        let sp = with_psd_field(field, vec![vec![1.0, 0.5], vec![0.0, 1.0]]);
         assert!(
             matches!(sp.check(), Err(Error::NotSymmetric { field: ref f, .. }) if f == field),
             "{field}"
@@ -96,14 +101,7 @@ fn non_symmetric_covariances_and_weights() {
 #[test]
 fn indefinite_covariances_and_weights() {
     for field in ["W", "Q", "Qf", "R0"] {
-        let mut sp = spec();
-        let m = vec![vec![1.0, 0.0], vec![0.0, -0.5]];
-        match field {
-            "W" => sp.w = m,
-            "Q" => sp.q = m,
-            "Qf" => sp.qf = Some(m),
-            _ => sp.r0 = Some(m),
-        }
+        let sp = with_psd_field(field, vec![vec![1.0, 0.0], vec![0.0, -0.5]]);
         assert!(
             matches!(sp.check(), Err(Error::NotPsd { field: ref f, .. }) if f == field),
             "{field}"

@@ -246,8 +246,9 @@ fn dp_solve_stationary_scalar_threshold() {
     let r = &s["results"][0];
     let thr = r["threshold"].as_f64().unwrap();
     let g = r["average_cost"].as_f64().unwrap();
-    // Sending at |η| = thr must cost what waiting costs: thr² < θ + stuff,
-    // and the threshold exceeds the myopic √θ (ρ ≥ 0 makes waiting dearer).
+    // VoI(η) = η² + ρ(η) − θ with ρ ≥ 0, so sending starts at or below the
+    // myopic threshold √θ; the average cost lies between 0 and θ (always
+    // sending costs θ per stage).
     assert!(thr > 0.0 && thr < 2.0_f64.sqrt(), "threshold {thr}");
     assert!(g > 0.0 && g < 2.0, "average cost {g}");
 }

@@ -477,10 +477,18 @@ impl Solution {
     }
     /// The exact VoI_k(η) (off-grid: exact quadratic plus interpolated G).
     pub fn voi(&self, k: usize, eta: &[f64]) -> f64 {
+        let xi = self.whiten(eta);
+        self.voi_whitened(k, &xi[..self.prep.dim()])
+    }
+    /// ξ = S^{−1}η.
+    fn whiten(&self, eta: &[f64]) -> [f64; 3] {
         let d = self.prep.dim();
+        let s_inv = &self.prep.whitening.s_inv;
         let mut xi = [0.0; 3];
-        mat_vec(&to_row_major(&self.prep.whitening.s_inv), eta, &mut xi[..d]);
-        self.voi_whitened(k, &xi[..d])
+        for (i, x) in xi.iter_mut().enumerate().take(d) {
+            *x = (0..d).map(|j| s_inv[(i, j)] * eta[j]).sum();
+        }
+        xi
     }
     fn voi_whitened(&self, k: usize, xi: &[f64]) -> f64 {
         let p = &self.prep;
@@ -508,13 +516,7 @@ impl Policy for ExactVoi {
         if v.k >= self.sol.stages() {
             return -1.0;
         }
-        let d = self.sol.prep.dim();
-        let mut xi = [0.0; 3];
-        let s_inv = &self.sol.prep.whitening.s_inv;
-        for (i, x) in xi.iter_mut().enumerate().take(d) {
-            *x = (0..d).map(|j| s_inv[(i, j)] * v.eta[j]).sum();
-        }
-        self.sol.voi_whitened(v.k, &xi[..d])
+        self.sol.voi(v.k, v.eta)
     }
 }
 
