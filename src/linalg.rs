@@ -226,9 +226,27 @@ pub fn fro(m: &Matrix) -> f64 {
 }
 
 /// Quadratic form x' M x for a row-major M.
-#[inline]
+///
+/// The small-vector helpers below dispatch on the length to fully unrolled
+/// fixed-size kernels for n ≤ 3 (the Monte Carlo hot loop); the branch is
+/// perfectly predicted, the generic loop serves larger n.
+#[inline(always)]
 pub fn quad_form(m: &[f64], x: &[f64]) -> f64 {
-    let n = x.len();
+    match x.len() {
+        1 => quad_form_n::<1>(m, x),
+        2 => quad_form_n::<2>(m, x),
+        3 => quad_form_n::<3>(m, x),
+        _ => quad_form_n_dyn(m, x, x.len()),
+    }
+}
+
+#[inline(always)]
+fn quad_form_n<const N: usize>(m: &[f64], x: &[f64]) -> f64 {
+    quad_form_n_dyn(&m[..N * N], &x[..N], N)
+}
+
+#[inline(always)]
+fn quad_form_n_dyn(m: &[f64], x: &[f64], n: usize) -> f64 {
     let mut s = 0.0;
     for i in 0..n {
         let mut r = 0.0;
@@ -241,30 +259,55 @@ pub fn quad_form(m: &[f64], x: &[f64]) -> f64 {
 }
 
 /// y = M x for a row-major M with `x.len()` columns.
-#[inline]
+#[inline(always)]
 pub fn mat_vec(m: &[f64], x: &[f64], y: &mut [f64]) {
-    let c = x.len();
-    for (i, yi) in y.iter_mut().enumerate() {
-        let row = &m[i * c..(i + 1) * c];
-        let mut s = 0.0;
-        for j in 0..c {
-            s += row[j] * x[j];
-        }
-        *yi = s;
-    }
+    mat_vec_into::<false>(m, x, y)
 }
 
 /// y += M x for a row-major M with `x.len()` columns.
-#[inline]
+#[inline(always)]
 pub fn mat_vec_add(m: &[f64], x: &[f64], y: &mut [f64]) {
-    let c = x.len();
-    for (i, yi) in y.iter_mut().enumerate() {
-        let row = &m[i * c..(i + 1) * c];
+    mat_vec_into::<true>(m, x, y)
+}
+
+#[inline(always)]
+fn mat_vec_into<const ADD: bool>(m: &[f64], x: &[f64], y: &mut [f64]) {
+    match (y.len(), x.len()) {
+        (1, 1) => mat_vec_n::<1, 1, ADD>(m, x, y),
+        (2, 1) => mat_vec_n::<2, 1, ADD>(m, x, y),
+        (1, 2) => mat_vec_n::<1, 2, ADD>(m, x, y),
+        (2, 2) => mat_vec_n::<2, 2, ADD>(m, x, y),
+        (3, 3) => mat_vec_n::<3, 3, ADD>(m, x, y),
+        (r, c) => mat_vec_dyn::<ADD>(m, x, y, r, c),
+    }
+}
+
+#[inline(always)]
+fn mat_vec_n<const R: usize, const C: usize, const ADD: bool>(m: &[f64], x: &[f64], y: &mut [f64]) {
+    mat_vec_dyn::<ADD>(&m[..R * C], &x[..C], &mut y[..R], R, C)
+}
+
+#[inline(always)]
+fn mat_vec_dyn<const ADD: bool>(m: &[f64], x: &[f64], y: &mut [f64], r: usize, c: usize) {
+    for i in 0..r {
         let mut s = 0.0;
         for j in 0..c {
-            s += row[j] * x[j];
+            s += m[i * c + j] * x[j];
         }
-        *yi += s;
+        if ADD {
+            y[i] += s;
+        } else {
+            y[i] = s;
+        }
+    }
+}
+
+/// `dst.copy_from_slice(src)` without the library call for short vectors.
+#[inline(always)]
+pub fn copy_small(dst: &mut [f64], src: &[f64]) {
+    assert_eq!(dst.len(), src.len());
+    for (d, s) in dst.iter_mut().zip(src) {
+        *d = *s;
     }
 }
 

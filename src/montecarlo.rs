@@ -13,7 +13,7 @@
 //! prediction from its last sent state and so knows η_k.
 
 use crate::error::{Error, Result};
-use crate::linalg::{mat_vec, mat_vec_add, psd_factor, quad_form, to_row_major};
+use crate::linalg::{copy_small, mat_vec, mat_vec_add, psd_factor, quad_form, to_row_major};
 use crate::policy::{Policy, SensorView};
 use crate::problem::NcsProblem;
 use rand::SeedableRng;
@@ -190,6 +190,9 @@ struct Work {
     eta: Vec<f64>,
     e: Vec<f64>,
     tmp: Vec<f64>,
+    /// The policy-independent part of the decomposition,
+    /// x_0'P_0x_0 + Σ_k w_k'P_{k+1}w_k.
+    noise_part: f64,
 }
 
 impl Work {
@@ -205,6 +208,7 @@ impl Work {
             eta: vec![0.0; p.n],
             e: vec![0.0; p.n],
             tmp: vec![0.0; p.n],
+            noise_part: 0.0,
         }
     }
 
@@ -218,26 +222,52 @@ impl Work {
             let f = if j == 0 { &p.s_0 } else { &p.s_w };
             mat_vec(f, &self.z, &mut self.noise[j * n..(j + 1) * n]);
         }
+        // noise[j] is x_0 (j = 0) or w_{j−1}, weighted by P_j.
+        self.noise_part = (0..(p.t + 2))
+            .map(|j| quad_form(&p.p[j], &self.noise[j * n..(j + 1) * n]))
+            .sum();
     }
 }
 
 /// Per-trial sums of one policy: [sends, Σ‖e‖², lqg, decomposition].
 type TrialSums = [f64; 4];
 
+/// Simulates one trial of one policy; dispatches to a copy of the loop
+/// compiled for fixed (n, m) when the plant is small, so every short vector
+/// loop is unrolled and bounds-checked once.
 fn simulate_one(
+    p: &Plant,
+    ws: &mut Work,
+    policy: &dyn Policy,
+    trace: Option<&mut Trace>,
+) -> TrialSums {
+    match (p.n, p.m) {
+        (1, 1) => simulate_dims::<1, 1>(p, ws, policy, trace),
+        (2, 1) => simulate_dims::<2, 1>(p, ws, policy, trace),
+        (2, 2) => simulate_dims::<2, 2>(p, ws, policy, trace),
+        (3, 1) => simulate_dims::<3, 1>(p, ws, policy, trace),
+        (3, 3) => simulate_dims::<3, 3>(p, ws, policy, trace),
+        _ => simulate_dims::<0, 0>(p, ws, policy, trace),
+    }
+}
+
+/// The loop itself; `N = M = 0` means "sizes known at run time only".
+#[inline(always)]
+fn simulate_dims<const N: usize, const M: usize>(
     p: &Plant,
     ws: &mut Work,
     policy: &dyn Policy,
     mut trace: Option<&mut Trace>,
 ) -> TrialSums {
-    let (n, m, t, tau) = (p.n, p.m, p.t, p.tau);
-    ws.x[..n].copy_from_slice(&ws.noise[..n]);
+    let (n, m) = if N == 0 { (p.n, p.m) } else { (N, M) };
+    let (t, tau) = (p.t, p.tau);
+    copy_small(&mut ws.x[..n], &ws.noise[..n]);
     ws.xhat.iter_mut().for_each(|v| *v = 0.0);
     ws.xcheck.iter_mut().for_each(|v| *v = 0.0);
     let mut last_send: Option<usize> = None;
     let mut freshest: Option<usize> = None;
     let (mut sends, mut se2, mut lqg) = (0.0, 0.0, 0.0);
-    let mut decomp = quad_form(&p.p[0], &ws.noise[..n]);
+    let mut decomp = ws.noise_part;
     for k in 0..=t {
         let (xs, rest) = ws.x.split_at_mut((k + 1) * n);
         let xk = &xs[k * n..];
@@ -247,7 +277,7 @@ fn simulate_one(
         // 1. the sensor decides.
         let view = SensorView {
             k,
-            eta: &ws.eta,
+            eta: &ws.eta[..n],
             since_send: last_send.map(|s| k - s),
         };
         let (delta, value) = if k < p.stages {
@@ -265,26 +295,25 @@ fn simulate_one(
         if k >= tau && ws.sent[k - tau] && freshest.is_none_or(|s| k - tau > s) {
             let s = k - tau;
             freshest = Some(s);
-            ws.xhat.copy_from_slice(&xs[s * n..(s + 1) * n]);
+            copy_small(&mut ws.xhat[..n], &xs[s * n..(s + 1) * n]);
             for j in s..k {
-                mat_vec(&p.a, &ws.xhat, &mut ws.tmp);
-                mat_vec_add(&p.b, &ws.u[j * m..(j + 1) * m], &mut ws.tmp);
-                ws.xhat.copy_from_slice(&ws.tmp);
+                mat_vec(&p.a, &ws.xhat[..n], &mut ws.tmp[..n]);
+                mat_vec_add(&p.b, &ws.u[j * m..(j + 1) * m], &mut ws.tmp[..n]);
+                copy_small(&mut ws.xhat[..n], &ws.tmp[..n]);
             }
         }
         // 3. control from the estimate.
         let uk = &mut ws.u[k * m..(k + 1) * m];
-        mat_vec(&p.l[k], &ws.xhat, uk);
+        mat_vec(&p.l[k], &ws.xhat[..n], uk);
         let mut e2 = 0.0;
         for i in 0..n {
             ws.e[i] = xk[i] - ws.xhat[i];
             e2 += ws.e[i] * ws.e[i];
         }
         se2 += e2;
-        decomp += quad_form(&p.gamma[k], &ws.e);
+        decomp += quad_form(&p.gamma[k], &ws.e[..n]);
         lqg += quad_form(&p.q, xk) + quad_form(&p.r, uk);
         let wk = &ws.noise[(k + 1) * n..(k + 2) * n];
-        decomp += quad_form(&p.p[k + 1], wk);
         if let Some(tr) = trace.as_deref_mut() {
             tr.x.push(xk.to_vec());
             tr.xhat.push(ws.xhat.clone());
@@ -301,13 +330,13 @@ fn simulate_one(
         for i in 0..n {
             xn[i] += wk[i];
         }
-        let base = if delta { xk } else { &ws.xcheck[..] };
-        mat_vec(&p.a, base, &mut ws.tmp);
-        mat_vec_add(&p.b, uk, &mut ws.tmp);
-        ws.xcheck.copy_from_slice(&ws.tmp);
-        mat_vec(&p.a, &ws.xhat, &mut ws.tmp);
-        mat_vec_add(&p.b, uk, &mut ws.tmp);
-        ws.xhat.copy_from_slice(&ws.tmp);
+        let base = if delta { xk } else { &ws.xcheck[..n] };
+        mat_vec(&p.a, base, &mut ws.tmp[..n]);
+        mat_vec_add(&p.b, uk, &mut ws.tmp[..n]);
+        copy_small(&mut ws.xcheck[..n], &ws.tmp[..n]);
+        mat_vec(&p.a, &ws.xhat[..n], &mut ws.tmp[..n]);
+        mat_vec_add(&p.b, uk, &mut ws.tmp[..n]);
+        copy_small(&mut ws.xhat[..n], &ws.tmp[..n]);
     }
     let xt1 = &ws.x[(t + 1) * n..(t + 2) * n];
     lqg += quad_form(&p.qf, xt1);
@@ -394,4 +423,28 @@ pub fn run(ncs: &NcsProblem, entries: &[Entry], cfg: &McConfig) -> Result<McResu
 /// Plant-steps simulated by a run: trials × policies × (T+1).
 pub fn plant_steps(ncs: &NcsProblem, trials: usize, policies: usize) -> u64 {
     (trials * policies * (ncs.system.horizon + 1)) as u64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::policy::Voip;
+
+    /// The fixed-size copies of the loop and the run-time-size one do the
+    /// same arithmetic in the same order, so they agree to the bit.
+    #[test]
+    fn fixed_size_loop_matches_the_generic_loop() {
+        let ncs = NcsProblem::new(&crate::preset("paper").unwrap()).unwrap();
+        let plant = Plant::new(&ncs).unwrap();
+        assert_eq!((plant.n, plant.m), (2, 2));
+        let voip = Voip::new(&ncs.trigger, 0.3).unwrap();
+        let mut ws = Work::new(&plant);
+        for trial in 0..20 {
+            ws.draw(&plant, 11, trial);
+            let fixed = simulate_dims::<2, 2>(&plant, &mut ws, &voip, None);
+            let generic = simulate_dims::<0, 0>(&plant, &mut ws, &voip, None);
+            assert_eq!(fixed.map(f64::to_bits), generic.map(f64::to_bits));
+            assert!(fixed[0] > 0.0, "the trial should send at least once");
+        }
+    }
 }
