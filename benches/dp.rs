@@ -8,33 +8,62 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use rayon::prelude::*;
+use std::sync::Arc;
 use voi::NcsProblem;
 use voi_solvers::{age, dp, SolveOptions};
 
+const THREE: &str = r#"
+[system]
+A = [[1.15, 0.1, 0.0], [0.0, 1.1, 0.1], [0.0, 0.0, 1.05]]
+B = [[0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.0, 0.1]]
+W = [[0.001, 0.0, 0.0], [0.0, 0.0001, 0.0], [0.0, 0.0, 0.0005]]
+Q = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+R = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+delay = 2
+horizon = 150
+"#;
+
+/// Backward stages on prepared grids (grids, whitening and boxes built
+/// outside the timing); the id names the stage count, so time per stage is
+/// the reported time divided by it (one stencil build per solve included).
 fn stage(c: &mut Criterion) {
-    // The stationary middle of the paper problem: constant M = M_0.
-    let ncs = NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
     let stages = 8;
-    let tp = voi::TriggerProblem {
-        stages,
-        ..ncs.trigger.with_constant_weight(ncs.trigger.m(0).clone())
+    // The stationary middle of each problem: constant M = M_0.
+    let problem = |sys: &voi::System| {
+        let ncs = NcsProblem::new(sys).unwrap();
+        voi::TriggerProblem {
+            stages,
+            ..ncs.trigger.with_constant_weight(ncs.trigger.m(0).clone())
+        }
     };
+    let paper = problem(&voi::preset("paper").unwrap());
+    let three = problem(&voi::model::parse_system(THREE).unwrap());
     let mut g = c.benchmark_group("dp/stage");
     g.sample_size(10);
-    for grid in [129usize, 257, 513] {
+    for (name, tp, grid) in [
+        ("paper_2d", &paper, 129usize),
+        ("paper_2d", &paper, 257),
+        ("paper_2d", &paper, 513),
+        ("3d", &three, 65),
+    ] {
+        let dim = tp.a.nrows();
         let opts = SolveOptions {
             grid,
             ..SolveOptions::default()
         };
-        let sol = dp::solve(&tp, 0.3, &opts).unwrap();
+        let prep = Arc::new(dp::prepare(tp, 0.3, &opts).unwrap());
+        let sol = dp::solve_prepared(prep.clone(), 0.3, &opts).unwrap();
         eprintln!(
-            "grid {grid}^2: V_0(0) = {:.9} over {stages} stages",
+            "{name} grid {grid}^{dim}: V_0(0) = {:.9} over {stages} stages",
             sol.expected_cost
         );
         g.bench_with_input(
-            BenchmarkId::new("paper_theta0.3", format!("{grid}x{grid}_per{stages}stages")),
+            BenchmarkId::new(
+                format!("{name}_theta0.3"),
+                format!("{grid}^{dim}_x{stages}stages"),
+            ),
             &grid,
-            |b, _| b.iter(|| dp::solve(&tp, 0.3, &opts).unwrap()),
+            |b, _| b.iter(|| dp::solve_prepared(prep.clone(), 0.3, &opts).unwrap()),
         );
     }
     g.finish();

@@ -273,3 +273,44 @@ fn bad_inputs_are_refused() {
         Err(SolverError::SingularWeight { .. })
     ));
 }
+
+/// A policy seen only through `decide`: hides the solver's fast path.
+struct Opaque<'a>(&'a dyn voi::policy::Policy);
+impl voi::policy::Policy for Opaque<'_> {
+    fn name(&self) -> String {
+        self.0.name()
+    }
+    fn kind(&self) -> voi::policy::PolicyKind {
+        self.0.kind()
+    }
+    fn value(&self, v: &voi::policy::SensorView) -> f64 {
+        self.0.value(v)
+    }
+}
+
+#[test]
+fn exact_voi_fast_evaluation_matches_the_generic_path() {
+    // The evaluator reads the optimal policy's node decisions from its own
+    // solve; through `decide` (exact quadratic + interpolated G at S⁻¹Sξ)
+    // the same policy must give the same totals up to rounding.
+    for (tp, theta) in [(planar(30), 2.0), (scalar(1.2, 1.0, 25), 1.5)] {
+        let o = opts(65);
+        let sol = dp::solve(&tp, theta, &o).unwrap();
+        let policy = sol.policy();
+        let fast = dp::evaluate_prepared(&sol.prep, theta, &policy, &o).unwrap();
+        let slow = dp::evaluate_prepared(&sol.prep, theta, &Opaque(&policy), &o).unwrap();
+        for (a, b) in [
+            (fast.cost, slow.cost),
+            (fast.sends, slow.sends),
+            (fast.mse_part, slow.mse_part),
+        ] {
+            assert!(
+                (a - b).abs() <= 1e-9 * b.abs().max(1e-12),
+                "{fast:?} vs {slow:?}"
+            );
+        }
+        assert!(fast.sends > 0.5, "the test problem should send: {fast:?}");
+        // Evaluated at the solve's θ, the policy's cost is the solve's value.
+        assert!((fast.cost - sol.expected_cost).abs() <= 1e-3 * sol.expected_cost);
+    }
+}

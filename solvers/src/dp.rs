@@ -13,7 +13,7 @@
 //! stencil computed once per problem and θ (Ã is time-invariant).
 
 use crate::error::{Result, SolverError};
-use crate::grid::{Blur, Grid, Stencil, Whitening};
+use crate::grid::{fill_nodes, fill_nodes_many, Blur, Grid, Stencil, Whitening};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use voi::linalg::{mat_vec, quad_form, spd_inverse, sym_eig, to_row_major, Matrix};
@@ -384,11 +384,12 @@ pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> R
         let c_next = prep.grid(k + 1).grid.centre();
         let vmax = theta + g_next[c_next];
         let m = prep.m(k);
-        for idx in 0..total {
-            let q = quad_form(m, sg.point(idx));
-            let dv = q + st.apply(&prep.grid(k + 1).grid, idx, g_next, far_next) - vmax;
-            w.d[idx] = dv;
-            w.send[idx] = dv > 0.0;
+        let to = &prep.grid(k + 1).grid;
+        fill_nodes(&mut w.d, |idx| {
+            quad_form(m, sg.point(idx)) + st.apply(to, idx, g_next, far_next) - vmax
+        });
+        for (sd, &dv) in w.send.iter_mut().zip(&w.d) {
+            *sd = dv > 0.0;
         }
         check_boundary(sg, &w.send, k)?;
         if k == 0 {
@@ -518,6 +519,9 @@ impl Policy for ExactVoi {
         }
         self.sol.voi(v.k, v.eta)
     }
+    fn as_any(&self) -> Option<&dyn std::any::Any> {
+        Some(self)
+    }
 }
 
 /// Expected totals of a policy over the K stages.
@@ -549,34 +553,66 @@ pub fn evaluate(
 }
 
 /// Where along the last-axis cell [idx, idx+1] the policy's decision
-/// switches, by bisection on its off-grid decision.
+/// switches: a bracket on its off-grid decision, narrowed by the Illinois
+/// variant of regula falsi on its score (superlinear where the score is
+/// smooth, as VoIP's and the exact VoI's are) with a bisection step
+/// whenever the secant would leave the bracket; to 1e-12 of the cell.
 fn policy_crossing(sg: &StageGrid, s: &[f64], policy: &dyn Policy, k: usize, idx: usize) -> f64 {
     let d = sg.grid.dim;
     let x0 = sg.point(idx);
     let h = sg.grid.h[d - 1];
     let mut xi = [0.0; 3];
     let mut eta = [0.0; 3];
-    let mut decide = |t: f64| {
+    let mut score = |t: f64| {
         xi[..d].copy_from_slice(x0);
         xi[d - 1] += t * h;
         mat_vec(s, &xi[..d], &mut eta[..d]);
-        policy.decide(&SensorView {
+        policy.value(&SensorView {
             k,
             eta: &eta[..d],
             since_send: None,
         })
     };
-    let left = decide(0.0);
-    let (mut lo, mut hi) = (0.0, 1.0);
-    for _ in 0..40 {
-        let mid = 0.5 * (lo + hi);
-        if decide(mid) == left {
-            lo = mid;
+    let (mut a, mut b) = (0.0, 1.0);
+    let (mut fa, mut fb) = (score(a), score(b));
+    let left = fa > 0.0;
+    if (fb > 0.0) == left {
+        // The nodes decide alike after all (a score of exactly 0 at a node).
+        return 0.5;
+    }
+    // Which end was kept last time (for the Illinois halving).
+    let mut kept = 0i8;
+    for _ in 0..100 {
+        if b - a <= 1e-12 {
+            break;
+        }
+        let secant = b - fb * (b - a) / (fb - fa);
+        let c = if secant.is_finite() && secant > a && secant < b {
+            secant
         } else {
-            hi = mid;
+            0.5 * (a + b)
+        };
+        let fc = score(c);
+        if (fc > 0.0) == left {
+            a = c;
+            fa = fc;
+            if kept == 1 {
+                fb *= 0.5;
+            }
+            kept = 1;
+        } else {
+            b = c;
+            fb = fc;
+            if kept == -1 {
+                fa *= 0.5;
+            }
+            kept = -1;
+        }
+        if fc == 0.0 {
+            return c;
         }
     }
-    0.5 * (lo + hi)
+    0.5 * (a + b)
 }
 
 /// Grid evaluation of a (k, η)-feedback policy on prepared grids.
@@ -602,6 +638,12 @@ pub fn evaluate_prepared(
     let mut cache = StencilCache::default();
     let mut eta = vec![0.0; d];
     let mut at0 = [0.0f64; 3];
+    // The exact-VoI policy of a solve on these very grids.
+    let own_solution = policy
+        .as_any()
+        .and_then(|a| a.downcast_ref::<ExactVoi>())
+        .map(|e| &e.sol)
+        .filter(|sol| std::ptr::eq(&*sol.prep, prep));
     for k in (0..prep.stages).rev() {
         opts.check_cancel()?;
         if k == 0 {
@@ -612,25 +654,43 @@ pub fn evaluate_prepared(
         let sg = prep.grid(k);
         let st = cache.get(prep, k);
         let m = prep.m(k);
-        for (idx, sd) in w.send.iter_mut().enumerate() {
-            mat_vec(&s, sg.point(idx), &mut eta);
-            *sd = policy.decide(&SensorView {
-                k,
-                eta: &eta,
-                since_send: None,
+        let to = &prep.grid(k + 1).grid;
+        if let Some(sol) = own_solution {
+            // The node decisions of the solve itself: VoI_k at the node,
+            // computed as the solve computed it.
+            let (g1, far1) = (&sol.g[k + 1], sol.g_far[k + 1]);
+            let sent = sol.theta + g1[to.centre()];
+            fill_nodes(&mut w.d, |idx| {
+                quad_form(m, sg.point(idx)) + st.apply(to, idx, g1, far1) - sent
             });
+            for (sd, &dv) in w.send.iter_mut().zip(&w.d) {
+                *sd = dv > 0.0;
+            }
+        } else {
+            for (idx, sd) in w.send.iter_mut().enumerate() {
+                mat_vec(&s, sg.point(idx), &mut eta);
+                *sd = policy.decide(&SensorView {
+                    k,
+                    eta: &eta,
+                    since_send: None,
+                });
+            }
         }
         check_boundary(sg, &w.send, k)?;
-        let to = &prep.grid(k + 1).grid;
         let c1 = to.centre();
         let sv = [theta + g[0][c1], 1.0 + g[1][c1], g[2][c1]];
-        for idx in 0..total {
-            let xi = sg.point(idx);
-            let q = quad_form(m, xi);
-            let qe = quad_form(&prep.e_tilde, xi);
-            dv[0][idx] = q + st.apply(to, idx, &g[0], far[0]) - sv[0];
-            dv[1][idx] = st.apply(to, idx, &g[1], far[1]) - sv[1];
-            dv[2][idx] = qe + st.apply(to, idx, &g[2], far[2]) - sv[2];
+        {
+            let [g0, g1, g2] = &g;
+            let [d0, d1, d2] = &mut dv;
+            fill_nodes_many([d0, d1, d2], |idx| {
+                let xi = sg.point(idx);
+                let [a0, a1, a2] = st.apply_many(to, idx, [g0, g1, g2], far);
+                [
+                    quad_form(m, xi) + a0 - sv[0],
+                    a1 - sv[1],
+                    quad_form(&prep.e_tilde, xi) + a2 - sv[2],
+                ]
+            });
         }
         if k == 0 {
             let c = sg.grid.centre();

@@ -9,7 +9,90 @@
 
 use crate::error::Result;
 use faer::Mat;
+use rayon::prelude::*;
+use realfft::num_complex::Complex;
+use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
+use std::sync::Arc;
 use voi::linalg::{inverse, sym_eig, Matrix};
+
+/// Grids of at least this many nodes split each stage's node loops and
+/// blur lines over the rayon pool; smaller ones (the default 65² grid,
+/// solved many θ at a time) stay on one thread. Every node's arithmetic
+/// is the same either way, so results do not depend on the split.
+pub const PAR_MIN_NODES: usize = 1 << 14;
+/// Nodes per parallel work item.
+const PAR_CHUNK: usize = 2048;
+
+/// out[idx] = f(idx) for every node, in parallel on large grids.
+pub fn fill_nodes(out: &mut [f64], f: impl Fn(usize) -> f64 + Sync) {
+    if out.len() >= PAR_MIN_NODES {
+        out.par_chunks_mut(PAR_CHUNK)
+            .enumerate()
+            .for_each(|(c, ch)| {
+                for (i, o) in ch.iter_mut().enumerate() {
+                    *o = f(c * PAR_CHUNK + i);
+                }
+            });
+    } else {
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = f(i);
+        }
+    }
+}
+
+/// outs[f][idx] = f(idx)[f] for every node and each of F tables.
+pub fn fill_nodes_many<const F: usize>(
+    outs: [&mut [f64]; F],
+    f: impl Fn(usize) -> [f64; F] + Sync,
+) {
+    let total = outs[0].len();
+    let run = |start: usize, chunk: &mut [&mut [f64]; F]| {
+        for i in 0..chunk[0].len() {
+            let v = f(start + i);
+            for (o, x) in chunk.iter_mut().zip(v) {
+                o[i] = x;
+            }
+        }
+    };
+    let mut chunks: Vec<(usize, [&mut [f64]; F])> = Vec::new();
+    let mut rest = outs;
+    let mut start = 0;
+    let step = if total >= PAR_MIN_NODES {
+        PAR_CHUNK
+    } else {
+        total.max(1)
+    };
+    while start < total {
+        let len = step.min(total - start);
+        let mut head: [&mut [f64]; F] = std::array::from_fn(|_| &mut [][..]);
+        let mut tail: [&mut [f64]; F] = std::array::from_fn(|_| &mut [][..]);
+        for (j, r) in rest.into_iter().enumerate() {
+            let (h, t) = r.split_at_mut(len);
+            head[j] = h;
+            tail[j] = t;
+        }
+        chunks.push((start, head));
+        rest = tail;
+        start += len;
+    }
+    if chunks.len() > 1 {
+        chunks.par_iter_mut().for_each(|(s, c)| run(*s, c));
+    } else {
+        chunks.iter_mut().for_each(|(s, c)| run(*s, c));
+    }
+}
+
+/// Runs `f(index, chunk)` over consecutive chunks of `len` elements, in
+/// parallel when the array is large.
+fn for_chunks<T: Send>(data: &mut [T], len: usize, f: impl Fn(usize, &mut [T]) + Sync) {
+    if data.len() >= PAR_MIN_NODES && data.len() > len {
+        data.par_chunks_mut(len)
+            .enumerate()
+            .for_each(|(i, c)| f(i, c));
+    } else {
+        data.chunks_mut(len).enumerate().for_each(|(i, c)| f(i, c));
+    }
+}
 
 /// Relative eigenvalue below which an axis of W counts as noise-free.
 pub const NOISE_TOL: f64 = 1e-12;
@@ -189,6 +272,45 @@ impl Grid {
         }
         out
     }
+    /// [`Grid::interp_cell`] for a cell whose corners all have both
+    /// neighbours on every axis (no edge rule needed), unrolled for the
+    /// dimension: the same arithmetic in the same order, so the same bits.
+    #[inline(always)]
+    fn interp_interior<const N: usize, const F: usize>(
+        &self,
+        v: [&[f64]; F],
+        base: usize,
+        t: &[f64],
+    ) -> [f64; F] {
+        let mut lin = [0.0; F];
+        let mut curv = [[0.0; 3]; F];
+        for c in 0..(1usize << N) {
+            let mut w = 1.0;
+            let mut idx = base;
+            for i in 0..N {
+                let bit = (c >> (N - 1 - i)) & 1;
+                let ti = t[i];
+                w *= if bit == 1 { ti } else { 1.0 - ti };
+                idx += bit * self.stride[i];
+            }
+            for f in 0..F {
+                let v = v[f];
+                lin[f] += w * v[idx];
+                for i in 0..N {
+                    let s = self.stride[i];
+                    curv[f][i] += w * (v[idx - s] - 2.0 * v[idx] + v[idx + s]);
+                }
+            }
+        }
+        let mut out = lin;
+        for f in 0..F {
+            for i in 0..N {
+                let ti = t[i];
+                out[f] -= 0.5 * ti * (1.0 - ti) * curv[f][i];
+            }
+        }
+        out
+    }
 }
 
 /// A located grid cell.
@@ -201,33 +323,115 @@ pub struct Cell {
 
 /// The interpolation stencil of y = Ã ξ at every node: fixed for a
 /// time-invariant Ã, so it is computed once per pair of grids.
+///
+/// Stored compactly (4 + 8n bytes a node) because every stage streams it
+/// once: the cell's base node, with [`EDGE`] set when a corner lies on the
+/// box edge (the slow path with the edge rule) and [`OUTSIDE`] when Ãξ
+/// leaves the box; and the local coordinates t, n per node.
 #[derive(Debug, Clone)]
 pub struct Stencil {
-    /// The cell of Ãξ, or `None` when Ãξ leaves the box.
-    pub cells: Vec<Option<Cell>>,
+    dim: usize,
+    base: Vec<u32>,
+    t: Vec<f64>,
 }
 
+/// Flag of a cell with a corner on the box edge.
+const EDGE: u32 = 1 << 31;
+/// Marker of a point outside the box.
+const OUTSIDE: u32 = u32::MAX;
+
 impl Stencil {
+    /// Largest grid a stencil can index.
+    pub const MAX_NODES: usize = (EDGE - 1) as usize;
+
     /// For every node ξ of `from`, the cell of `to` holding Ãξ.
     pub fn new(from: &Grid, to: &Grid, a_tilde: &[f64]) -> Stencil {
+        assert!(
+            to.total <= Stencil::MAX_NODES,
+            "grid too large for a stencil"
+        );
         let n = from.dim;
-        let mut xi = vec![0.0; n];
-        let mut y = vec![0.0; n];
-        let cells = (0..from.total)
-            .map(|idx| {
-                from.point(idx, &mut xi);
-                voi::linalg::mat_vec(a_tilde, &xi, &mut y);
-                to.locate(&y)
-            })
-            .collect();
-        Stencil { cells }
+        let mut base = vec![0u32; from.total];
+        let mut t = vec![0.0; from.total * n];
+        let fill = |start: usize, base: &mut [u32], t: &mut [f64]| {
+            let (mut xi, mut y) = ([0.0; 3], [0.0; 3]);
+            for (i, b) in base.iter_mut().enumerate() {
+                from.point(start + i, &mut xi[..n]);
+                voi::linalg::mat_vec(a_tilde, &xi[..n], &mut y[..n]);
+                *b = match to.locate(&y[..n]) {
+                    None => OUTSIDE,
+                    Some(c) => {
+                        let edge = (0..n).any(|i| c.b[i] == 0 || c.b[i] as usize + 2 >= to.nodes);
+                        t[i * n..(i + 1) * n].copy_from_slice(&c.t[..n]);
+                        c.base as u32 | if edge { EDGE } else { 0 }
+                    }
+                };
+            }
+        };
+        if from.total >= PAR_MIN_NODES {
+            base.par_chunks_mut(PAR_CHUNK)
+                .zip(t.par_chunks_mut(PAR_CHUNK * n))
+                .enumerate()
+                .for_each(|(c, (b, t))| fill(c * PAR_CHUNK, b, t));
+        } else {
+            fill(0, &mut base, &mut t);
+        }
+        Stencil { dim: n, base, t }
+    }
+    #[inline(never)]
+    fn apply_edge<const F: usize>(
+        &self,
+        to: &Grid,
+        idx: usize,
+        g: [&[f64]; F],
+        far: [f64; F],
+    ) -> [f64; F] {
+        match self.cell(to, idx) {
+            Some(c) => g.map(|g| to.interp_cell(g, &c)),
+            None => far,
+        }
+    }
+    /// The located cell of node `idx` (`None` outside the box).
+    pub fn cell(&self, to: &Grid, idx: usize) -> Option<Cell> {
+        let b = self.base[idx];
+        if b == OUTSIDE {
+            return None;
+        }
+        let base = (b & !EDGE) as usize;
+        let mut cell = Cell {
+            base,
+            b: [0; 3],
+            t: [0.0; 3],
+        };
+        for i in 0..self.dim {
+            cell.b[i] = ((base / to.stride[i]) % to.nodes) as u32;
+            cell.t[i] = self.t[idx * self.dim + i];
+        }
+        Some(cell)
     }
     /// Interpolated G at Ãξ_idx, or `far` when Ãξ leaves the box.
-    #[inline]
+    #[inline(always)]
     pub fn apply(&self, to: &Grid, idx: usize, g: &[f64], far: f64) -> f64 {
-        match &self.cells[idx] {
-            Some(c) => to.interp_cell(g, c),
-            None => far,
+        self.apply_many(to, idx, [g], [far])[0]
+    }
+    /// [`Stencil::apply`] on several tables at once (one cell lookup).
+    #[inline(always)]
+    pub fn apply_many<const F: usize>(
+        &self,
+        to: &Grid,
+        idx: usize,
+        g: [&[f64]; F],
+        far: [f64; F],
+    ) -> [f64; F] {
+        let b = self.base[idx];
+        if b & EDGE != 0 {
+            return self.apply_edge(to, idx, g, far);
+        }
+        let t = &self.t[idx * self.dim..(idx + 1) * self.dim];
+        match self.dim {
+            1 => to.interp_interior::<1, F>(g, b as usize, t),
+            2 => to.interp_interior::<2, F>(g, b as usize, t),
+            _ => to.interp_interior::<3, F>(g, b as usize, t),
         }
     }
 }
@@ -263,87 +467,327 @@ pub fn kernel(h: f64, lumped: bool) -> Vec<f64> {
     w
 }
 
+/// Kernels of at least this many taps are applied by FFT (measured on this
+/// machine: below it the blocked direct sum is faster; see the README).
+pub const FFT_MIN_TAPS: usize = 64;
+
+/// One axis of the blur: a direct sum for short kernels, an FFT
+/// convolution (zero-padded to a linear one) for long ones.
+#[derive(Clone)]
+enum AxisBlur {
+    Direct(Vec<f64>),
+    Fft(Arc<FftConv>),
+}
+
+/// Linear convolution of a line of `nodes` values with a symmetric kernel
+/// by a real FFT of length `len` ≥ nodes + reach (so no wrap-around
+/// reaches the kept outputs). The kernel's spectrum is real (the kernel is
+/// even) and carries the 1/len of the inverse transform.
+struct FftConv {
+    nodes: usize,
+    len: usize,
+    spectrum: Vec<f64>,
+    fwd: Arc<dyn RealToComplex<f64>>,
+    inv: Arc<dyn ComplexToReal<f64>>,
+}
+
+/// Smallest 2^a 3^b ≥ n, even (the sizes the FFT is fastest at).
+fn fft_len(n: usize) -> usize {
+    let mut best = usize::MAX;
+    let mut p3 = 1;
+    while p3 < 2 * n {
+        let mut v = p3;
+        while v < n || v % 2 == 1 {
+            v *= 2;
+        }
+        best = best.min(v);
+        p3 *= 3;
+    }
+    best
+}
+
+impl FftConv {
+    fn new(nodes: usize, k: &[f64]) -> FftConv {
+        let reach = k.len() / 2;
+        let len = fft_len(nodes + reach);
+        let mut planner = RealFftPlanner::<f64>::new();
+        let fwd = planner.plan_fft_forward(len);
+        let inv = planner.plan_fft_inverse(len);
+        let mut circ = vec![0.0; len];
+        for (t, &w) in k.iter().enumerate() {
+            let d = t as isize - reach as isize;
+            circ[d.rem_euclid(len as isize) as usize] += w;
+        }
+        let mut spec = fwd.make_output_vec();
+        fwd.process(&mut circ, &mut spec)
+            .expect("buffer lengths come from the plan");
+        let spectrum = spec.iter().map(|c| c.re / len as f64).collect();
+        FftConv {
+            nodes,
+            len,
+            spectrum,
+            fwd,
+            inv,
+        }
+    }
+    /// Convolves `line` (length `nodes`) into `out` using the buffers.
+    fn apply(&self, bufs: &mut FftBuffers, line: impl Iterator<Item = f64>, out: &mut [f64]) {
+        debug_assert_eq!(out.len(), self.nodes);
+        let b = bufs.fit(self);
+        for (x, v) in b.real.iter_mut().zip(line) {
+            *x = v;
+        }
+        b.real[self.nodes..].iter_mut().for_each(|x| *x = 0.0);
+        self.fwd
+            .process_with_scratch(&mut b.real, &mut b.spec, &mut b.scratch)
+            .expect("buffer lengths come from the plan");
+        for (c, &w) in b.spec.iter_mut().zip(&self.spectrum) {
+            *c *= w;
+        }
+        // Exactly real ends, as the inverse real transform requires.
+        b.spec[0].im = 0.0;
+        if let Some(last) = b.spec.last_mut() {
+            last.im = 0.0;
+        }
+        self.inv
+            .process_with_scratch(&mut b.spec, &mut b.real, &mut b.scratch)
+            .expect("buffer lengths come from the plan");
+        out.copy_from_slice(&b.real[..self.nodes]);
+    }
+}
+
+impl std::fmt::Debug for FftConv {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "FftConv({} nodes, length {})", self.nodes, self.len)
+    }
+}
+
+impl std::fmt::Debug for AxisBlur {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            AxisBlur::Direct(k) => write!(f, "Direct({} taps)", k.len()),
+            AxisBlur::Fft(c) => c.fmt(f),
+        }
+    }
+}
+
+/// Per-thread FFT work buffers, grown on first use and reused.
+#[derive(Default)]
+struct FftBuffers {
+    real: Vec<f64>,
+    spec: Vec<Complex<f64>>,
+    scratch: Vec<Complex<f64>>,
+}
+
+impl FftBuffers {
+    fn fit(&mut self, c: &FftConv) -> &mut FftBuffers {
+        let ns = c.fwd.get_scratch_len().max(c.inv.get_scratch_len());
+        self.real.resize(c.len, 0.0);
+        self.spec.resize(c.len / 2 + 1, Complex::default());
+        if self.scratch.len() < ns {
+            self.scratch.resize(ns, Complex::default());
+        }
+        self
+    }
+}
+
+thread_local! {
+    /// The transposed block of a strided FFT pass.
+    static COLUMNS: std::cell::RefCell<Vec<f64>> = const { std::cell::RefCell::new(Vec::new()) };
+    static FFT_BUFFERS: std::cell::RefCell<FftBuffers> = std::cell::RefCell::new(FftBuffers::default());
+}
+
 /// Separable blur operator: one kernel per noisy axis.
 #[derive(Debug, Clone)]
 pub struct Blur {
-    kernels: Vec<Option<Vec<f64>>>,
+    axes: Vec<Option<AxisBlur>>,
 }
 
 impl Blur {
     pub fn new(grid: &Grid, wh: &Whitening) -> Blur {
+        Blur::with_fft_threshold(grid, wh, FFT_MIN_TAPS)
+    }
+    /// [`Blur::new`] with FFT for kernels of at least `fft_min_taps` taps
+    /// (`usize::MAX`: always direct; 0: always FFT).
+    pub fn with_fft_threshold(grid: &Grid, wh: &Whitening, fft_min_taps: usize) -> Blur {
         Blur {
-            kernels: (0..grid.dim)
+            axes: (0..grid.dim)
                 .map(|i| {
-                    if wh.noisy[i] {
-                        Some(kernel(grid.h[i], i + 1 == grid.dim))
-                    } else {
-                        None
+                    if !wh.noisy[i] {
+                        return None;
                     }
+                    let k = kernel(grid.h[i], i + 1 == grid.dim);
+                    Some(if k.len() >= fft_min_taps {
+                        AxisBlur::Fft(Arc::new(FftConv::new(grid.nodes, &k)))
+                    } else {
+                        AxisBlur::Direct(k)
+                    })
                 })
                 .collect(),
         }
     }
-    /// Total taps over axes (work per node).
+    /// Total taps over axes applied by direct sums (work per node).
     pub fn taps(&self) -> usize {
-        self.kernels.iter().flatten().map(|k| k.len()).sum()
+        self.axes
+            .iter()
+            .flatten()
+            .map(|a| match a {
+                AxisBlur::Direct(k) => k.len(),
+                AxisBlur::Fft(_) => 0,
+            })
+            .sum()
     }
     /// Blurs `u` in place with zero padding (`scratch` has the same length).
     pub fn apply(&self, grid: &Grid, u: &mut [f64], scratch: &mut [f64]) {
-        for (axis, k) in self.kernels.iter().enumerate() {
-            let Some(k) = k else { continue };
-            blur_axis(u, scratch, grid.nodes, grid.stride[axis], k);
-            u.copy_from_slice(scratch);
+        for (axis, a) in self.axes.iter().enumerate() {
+            match a {
+                None => continue,
+                Some(AxisBlur::Direct(k)) => {
+                    blur_axis(u, scratch, grid.nodes, grid.stride[axis], k);
+                    u.copy_from_slice(scratch);
+                }
+                Some(AxisBlur::Fft(c)) => {
+                    fft_axis(u, scratch, grid.nodes, grid.stride[axis], c);
+                    u.copy_from_slice(scratch);
+                }
+            }
         }
     }
 }
 
+/// The FFT convolution along one axis, line by line: `u` in, `out` out.
+fn fft_axis(u: &[f64], out: &mut [f64], nodes: usize, inner: usize, c: &FftConv) {
+    let line = nodes * inner;
+    let with_bufs = |f: &mut dyn FnMut(&mut FftBuffers)| {
+        FFT_BUFFERS.with(|cell| f(&mut cell.borrow_mut()));
+    };
+    if inner == 1 {
+        for_chunks(out, line, |o, dst| {
+            with_bufs(&mut |b| c.apply(b, u[o * line..(o + 1) * line].iter().copied(), dst));
+        });
+        return;
+    }
+    // Strided lines: the columns i of each block, gathered from `u` and
+    // written as rows of a transposed block, then put back in place.
+    let outer = u.len() / line;
+    COLUMNS.with(|cell| {
+        let mut cols = cell.borrow_mut();
+        cols.resize(line, 0.0);
+        for o in 0..outer {
+            let src = &u[o * line..(o + 1) * line];
+            let dst = &mut out[o * line..(o + 1) * line];
+            for_chunks(&mut cols, nodes, |i, col| {
+                with_bufs(&mut |b| c.apply(b, (0..nodes).map(|l| src[l * inner + i]), col));
+            });
+            for l in 0..nodes {
+                for (i, x) in dst[l * inner..(l + 1) * inner].iter_mut().enumerate() {
+                    *x = cols[i * nodes + l];
+                }
+            }
+        }
+    });
+}
+
+/// Lanes of one accumulator block of the blur: 16 doubles are four AVX
+/// registers (eight SSE2 ones), enough independent sums to hide the add
+/// latency, few enough to stay in registers.
+const LANES: usize = 16;
+
 /// out = in convolved with k along one axis (zero padding). The array is
 /// [outer][nodes][inner] with inner = stride of the axis.
+///
+/// Output-major with a block of [`LANES`] accumulators held in registers
+/// across the taps: one load and one multiply-add per tap and output, no
+/// stores in the tap loop. The arithmetic (each output summed over its
+/// taps in tap order, separate multiply and add) is the same on every
+/// path, so the AVX path chosen at run time gives the same bits as the
+/// portable one.
 fn blur_axis(input: &[f64], out: &mut [f64], nodes: usize, inner: usize, k: &[f64]) {
-    let reach = (k.len() / 2) as isize;
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU supports AVX (checked just above).
+            unsafe { blur_axis_avx(input, out, nodes, inner, k) };
+            return;
+        }
+    }
+    blur_axis_body(input, out, nodes, inner, k)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn blur_axis_avx(input: &[f64], out: &mut [f64], nodes: usize, inner: usize, k: &[f64]) {
+    blur_axis_body(input, out, nodes, inner, k)
+}
+
+#[inline(always)]
+fn blur_axis_body(input: &[f64], out: &mut [f64], nodes: usize, inner: usize, k: &[f64]) {
+    let reach = k.len() / 2;
     let line = nodes * inner;
-    let outer = input.len() / line;
     if inner == 1 {
-        // Tap-major: each tap is one contiguous axpy, which vectorises.
-        for o in 0..outer {
-            let src = &input[o * line..(o + 1) * line];
-            let dst = &mut out[o * line..(o + 1) * line];
-            dst.iter_mut().for_each(|x| *x = 0.0);
-            for (t, &w) in k.iter().enumerate() {
-                let off = t as isize - reach;
-                let (j0, j1) = if off < 0 {
-                    ((-off) as usize, nodes)
-                } else {
-                    (0, nodes.saturating_sub(off as usize))
-                };
-                if j0 >= j1 {
-                    continue;
+        // Each line is copied into a zero-padded buffer, so every block
+        // reads its full tap window without bounds logic.
+        let blocks = nodes.div_ceil(LANES);
+        let one_line = |o: usize, dst: &mut [f64], pad: &mut Vec<f64>| {
+            pad.resize(blocks * LANES + 2 * reach, 0.0);
+            pad[reach..reach + nodes].copy_from_slice(&input[o * line..(o + 1) * line]);
+            for bl in 0..blocks {
+                let j0 = bl * LANES;
+                let mut acc = [0.0; LANES];
+                for (t, &w) in k.iter().enumerate() {
+                    let seg = &pad[j0 + t..j0 + t + LANES];
+                    for q in 0..LANES {
+                        acc[q] += w * seg[q];
+                    }
                 }
-                let s0 = (j0 as isize + off) as usize;
-                let sseg = &src[s0..s0 + (j1 - j0)];
-                for (x, &v) in dst[j0..j1].iter_mut().zip(sseg) {
-                    *x += w * v;
-                }
+                let len = LANES.min(nodes - j0);
+                dst[j0..j0 + len].copy_from_slice(&acc[..len]);
+            }
+        };
+        if out.len() >= PAR_MIN_NODES {
+            out.par_chunks_mut(line)
+                .enumerate()
+                .for_each_init(Vec::new, |pad, (o, dst)| one_line(o, dst, pad));
+        } else {
+            let mut pad = Vec::new();
+            for (o, dst) in out.chunks_mut(line).enumerate() {
+                one_line(o, dst, &mut pad);
             }
         }
     } else {
-        for o in 0..outer {
+        // Output row r = (outer o, index j), summed over the source rows.
+        for_chunks(out, inner, |r, row| {
+            let (o, j) = (r / nodes, r % nodes);
             let src = &input[o * line..(o + 1) * line];
-            let dst = &mut out[o * line..(o + 1) * line];
-            for j in 0..nodes {
-                let row = &mut dst[j * inner..(j + 1) * inner];
-                row.iter_mut().for_each(|x| *x = 0.0);
-                let lo = (j as isize - reach).max(0) as usize;
-                let hi = ((j as isize + reach) as usize).min(nodes - 1);
+            // Taps l − j + reach for the source rows l in [lo, hi].
+            let lo = j.saturating_sub(reach);
+            let hi = (j + reach).min(nodes - 1);
+            let mut i0 = 0;
+            while i0 + LANES <= inner {
+                let mut acc = [0.0; LANES];
                 for l in lo..=hi {
-                    let w = k[(l as isize - j as isize + reach) as usize];
-                    let s = &src[l * inner..(l + 1) * inner];
-                    for (x, &v) in row.iter_mut().zip(s) {
-                        *x += w * v;
+                    let w = k[l + reach - j];
+                    let seg = &src[l * inner + i0..l * inner + i0 + LANES];
+                    for q in 0..LANES {
+                        acc[q] += w * seg[q];
                     }
                 }
+                row[i0..i0 + LANES].copy_from_slice(&acc);
+                i0 += LANES;
             }
-        }
+            if i0 < inner {
+                let rest = inner - i0;
+                let mut acc = [0.0; LANES];
+                for l in lo..=hi {
+                    let w = k[l + reach - j];
+                    let seg = &src[l * inner + i0..l * inner + inner];
+                    for q in 0..rest {
+                        acc[q] += w * seg[q];
+                    }
+                }
+                row[i0..].copy_from_slice(&acc[..rest]);
+            }
+        });
     }
 }
 
@@ -393,7 +837,7 @@ pub fn lumped_last_axis(grid: &Grid, d: &[f64], send: &[bool], t: &[f64], u: &mu
         let j = j.clamp(1, nn - 2);
         line[j - 1] - 2.0 * line[j] + line[j + 1]
     };
-    for l in 0..grid.total / nn {
+    for_chunks(u, nn, |l, ul| {
         let base = l * nn;
         let line = &d[base..base + nn];
         for j in 0..nn - 1 {
@@ -406,15 +850,133 @@ pub fn lumped_last_axis(grid: &Grid, d: &[f64], send: &[bool], t: &[f64], u: &mu
             };
             // D(s) = lin(s) − c s(1−s) with c = h² D''/2 ≈ mean Δ²/2.
             let c = 0.25 * (second(line, j) + second(line, j + 1));
-            u[i0] += d[i0] * i00 + d[i1] * i01 - c * b0;
-            u[i1] += d[i0] * i01 + d[i1] * i11 - c * b1;
+            ul[j] += d[i0] * i00 + d[i1] * i01 - c * b0;
+            ul[j + 1] += d[i0] * i01 + d[i1] * i11 - c * b1;
         }
-    }
+    });
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The blocked blur equals the textbook convolution, summed in tap
+    /// order, to the bit, along every axis of a 3-D array whose sizes are
+    /// not multiples of the block.
+    #[test]
+    fn blocked_blur_matches_direct_convolution() {
+        let nodes = 21;
+        let total = nodes * nodes * nodes;
+        let input: Vec<f64> = (0..total)
+            .map(|i| ((i * 7919) % 1009) as f64 / 1009.0 - 0.3)
+            .collect();
+        for (h, lumped) in [(0.4, true), (1.1, false), (3.0, false)] {
+            let k = kernel(h, lumped);
+            let reach = (k.len() / 2) as isize;
+            for inner in [1, nodes, nodes * nodes] {
+                let mut out = vec![0.0; total];
+                blur_axis(&input, &mut out, nodes, inner, &k);
+                for idx in 0..total {
+                    let j = ((idx / inner) % nodes) as isize;
+                    let mut want = 0.0;
+                    for (t, &w) in k.iter().enumerate() {
+                        let l = j + t as isize - reach;
+                        if (0..nodes as isize).contains(&l) {
+                            let src = (idx as isize + (l - j) * inner as isize) as usize;
+                            want += w * input[src];
+                        }
+                    }
+                    assert_eq!(
+                        out[idx].to_bits(),
+                        want.to_bits(),
+                        "inner {inner} idx {idx}"
+                    );
+                }
+            }
+        }
+    }
+
+    /// The FFT convolution equals the direct sum up to rounding, on every
+    /// axis of 1-, 2- and 3-D grids, for short and long kernels.
+    #[test]
+    fn fft_blur_matches_direct_blur() {
+        for (dim, nodes, half) in [(1, 101, 8.0), (2, 33, 3.0), (2, 65, 7.5), (3, 17, 6.0)] {
+            let g = Grid::new(nodes, vec![half; dim]);
+            let wh = Whitening::new(&Mat::identity(dim, dim)).unwrap();
+            let direct = Blur::with_fft_threshold(&g, &wh, usize::MAX);
+            let fft = Blur::with_fft_threshold(&g, &wh, 0);
+            assert_eq!(fft.taps(), 0);
+            let u0: Vec<f64> = (0..g.total)
+                .map(|i| ((i * 7919) % 1009) as f64 / 1009.0 + 0.5)
+                .collect();
+            let (mut a, mut b) = (u0.clone(), u0.clone());
+            let mut scratch = vec![0.0; g.total];
+            direct.apply(&g, &mut a, &mut scratch);
+            fft.apply(&g, &mut b, &mut scratch);
+            let max = a.iter().cloned().fold(0.0, f64::max);
+            let err = a
+                .iter()
+                .zip(&b)
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0, f64::max);
+            assert!(
+                err <= 1e-13 * max,
+                "dim {dim} nodes {nodes}: {err:e} of {max}"
+            );
+            // Mass is conserved away from the edges; the blur changed u.
+            assert!(a.iter().zip(&u0).any(|(x, y)| (x - y).abs() > 1e-3));
+        }
+    }
+
+    #[test]
+    fn fft_lengths_are_smooth_and_large_enough() {
+        for n in [2, 7, 96, 97, 200, 385, 1000] {
+            let l = fft_len(n);
+            assert!(l >= n && l.is_multiple_of(2), "{n} -> {l}");
+            let mut r = l;
+            for p in [2, 3] {
+                while r.is_multiple_of(p) {
+                    r /= p;
+                }
+            }
+            assert_eq!(r, 1, "{n} -> {l}");
+            assert!(l < 2 * n + 2, "{n} -> {l}");
+        }
+    }
+
+    /// The stencil's fast interior path and its edge path give the bits
+    /// of the general interpolation, in 1, 2 and 3 dimensions, for points
+    /// inside, at the edge of and outside the box.
+    #[test]
+    fn stencil_interpolation_matches_general_interpolation() {
+        for dim in 1..=3usize {
+            let from = Grid::new(9, vec![2.0; dim]);
+            let to = Grid::new(11, vec![2.2; dim]);
+            let v: Vec<f64> = (0..to.total).map(|i| ((i * 31) % 17) as f64).collect();
+            // A rotation-like map that sends the outer nodes off the box.
+            let a: Vec<f64> = (0..dim * dim)
+                .map(|k| if k % (dim + 1) == 0 { 1.2 } else { 0.1 })
+                .collect();
+            let st = Stencil::new(&from, &to, &a);
+            let (mut xi, mut y) = (vec![0.0; dim], vec![0.0; dim]);
+            let (mut inside, mut edge, mut outside) = (0, 0, 0);
+            for idx in 0..from.total {
+                from.point(idx, &mut xi);
+                voi::linalg::mat_vec(&a, &xi, &mut y);
+                let want = to.interp(&v, &y).unwrap_or(-1.0);
+                assert_eq!(st.apply(&to, idx, &v, -1.0).to_bits(), want.to_bits());
+                match st.base[idx] {
+                    OUTSIDE => outside += 1,
+                    b if b & EDGE != 0 => edge += 1,
+                    _ => inside += 1,
+                }
+            }
+            assert!(
+                inside > 0 && edge > 0 && outside > 0,
+                "{dim}: {inside} {edge} {outside}"
+            );
+        }
+    }
 
     #[test]
     fn kernel_variance_plus_hat_variance_is_one() {

@@ -1,0 +1,44 @@
+//! Repeats backward solves on the paper preset's stationary stage, for a
+//! profiler: `perf record cargo run --release -p voi-solvers --example
+//! profile_stage -- GRID REPEATS STAGES` (defaults 257, 100, 8). Prints the mean
+//! wall time per stage, which the criterion bench `dp/stage` measures
+//! properly.
+
+use std::sync::Arc;
+use std::time::Instant;
+use voi_solvers::{dp, SolveOptions};
+
+fn main() {
+    let args: Vec<usize> = std::env::args()
+        .skip(1)
+        .map(|a| {
+            a.parse()
+                .expect("arguments: GRID REPEATS STAGES (integers)")
+        })
+        .collect();
+    let grid = args.first().copied().unwrap_or(257);
+    let repeats = args.get(1).copied().unwrap_or(100);
+    let ncs = voi::NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
+    let stages = args.get(2).copied().unwrap_or(8);
+    let tp = voi::TriggerProblem {
+        stages,
+        ..ncs.trigger.with_constant_weight(ncs.trigger.m(0).clone())
+    };
+    let opts = SolveOptions {
+        grid,
+        ..SolveOptions::default()
+    };
+    let prep = Arc::new(dp::prepare(&tp, 0.3, &opts).unwrap());
+    let start = Instant::now();
+    let mut cost = 0.0;
+    for _ in 0..repeats {
+        cost = dp::solve_prepared(prep.clone(), 0.3, &opts)
+            .unwrap()
+            .expected_cost;
+    }
+    let per = start.elapsed().as_secs_f64() / (repeats * stages) as f64;
+    println!(
+        "grid {grid}^2: V_0(0) = {cost:.9}, {:.3} ms per stage",
+        per * 1e3
+    );
+}
