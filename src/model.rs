@@ -194,7 +194,8 @@ fn line_col(text: &str, offset: usize) -> (usize, usize) {
     (line, col)
 }
 
-fn toml_error(text: &str, e: toml::de::Error) -> Error {
+/// A TOML error as [`Error::Toml`], with the line and column of its span.
+pub fn toml_error(text: &str, e: toml::de::Error) -> Error {
     let (line, column) = e.span().map_or((0, 0), |s| line_col(text, s.start));
     Error::Toml {
         message: e

@@ -130,3 +130,105 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CliError> {
     std::fs::rename(&tmp, path).map_err(io)?;
     Ok(())
 }
+
+pub mod plot;
+pub mod reproduce;
+pub mod spec;
+
+/// A results folder built under a temporary name beside its destination
+/// and renamed into place only when complete (with a `COMPLETE` marker
+/// written last), so a killed run leaves the previous results or none.
+/// Dropped unfinished, it removes its temporary folder.
+pub struct OutputDir {
+    tmp: PathBuf,
+    out: PathBuf,
+    done: bool,
+}
+
+impl OutputDir {
+    /// Checks `out` and creates the temporary folder.
+    pub fn begin(out: &Path, flag: &str) -> Result<OutputDir, CliError> {
+        if out.is_file() {
+            return Err(CliError::input(format!(
+                "{flag} {}: exists and is a file; give a folder",
+                out.display()
+            )));
+        }
+        let parent = match out.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        std::fs::create_dir_all(&parent)
+            .map_err(|e| CliError::input(format!("{flag} {}: {e}", out.display())))?;
+        let name = out
+            .file_name()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "out".into());
+        let tmp = parent.join(format!(".{name}.tmp-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&tmp);
+        std::fs::create_dir_all(&tmp)
+            .map_err(|e| CliError::input(format!("{flag} {}: not writable: {e}", out.display())))?;
+        Ok(OutputDir {
+            tmp,
+            out: out.to_path_buf(),
+            done: false,
+        })
+    }
+    /// The folder to write into.
+    pub fn path(&self) -> &Path {
+        &self.tmp
+    }
+    /// Writes the completion marker and puts the folder in place of `out`.
+    pub fn finish(mut self) -> Result<(), CliError> {
+        write_atomic(&self.tmp.join("COMPLETE"), b"")?;
+        publish(&self.tmp, &self.out)?;
+        self.done = true;
+        Ok(())
+    }
+}
+
+impl Drop for OutputDir {
+    fn drop(&mut self) {
+        if !self.done {
+            let _ = std::fs::remove_dir_all(&self.tmp);
+        }
+    }
+}
+
+/// Replaces `out` by the finished temporary folder.
+fn publish(tmp: &Path, out: &Path) -> Result<(), CliError> {
+    let io = |e: std::io::Error| CliError::internal(format!("{}: {e}", out.display()));
+    if out.exists() {
+        let old = out.with_file_name(format!(
+            ".{}.old-{}",
+            out.file_name()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+            std::process::id()
+        ));
+        std::fs::rename(out, &old).map_err(io)?;
+        std::fs::rename(tmp, out).map_err(io)?;
+        let _ = std::fs::remove_dir_all(&old);
+    } else {
+        std::fs::rename(tmp, out).map_err(io)?;
+    }
+    Ok(())
+}
+
+/// A progress bar on stderr, hidden with `quiet` or when stderr is not a
+/// terminal.
+pub fn progress_bar(len: u64, quiet: bool, what: &str) -> indicatif::ProgressBar {
+    use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+    use std::io::IsTerminal;
+    if quiet || !std::io::stderr().is_terminal() {
+        return ProgressBar::with_draw_target(Some(len), ProgressDrawTarget::hidden());
+    }
+    let b = ProgressBar::new(len);
+    if let Ok(style) = ProgressStyle::with_template(
+        "{prefix:>10} [{bar:30}] {pos}/{len} {msg} ({elapsed}, eta {eta})",
+    ) {
+        b.set_style(style.progress_chars("=> "));
+    }
+    b.set_prefix(what.to_string());
+    b
+}

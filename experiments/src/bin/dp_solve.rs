@@ -14,7 +14,7 @@ use voi::model::Config;
 use voi::policy::{Aoi, Voip};
 use voi::problem::TriggerProblem;
 use voi::NcsProblem;
-use voi_experiments::{load_config, parse_args, run_main, write_atomic, CliError};
+use voi_experiments::{load_config, parse_args, run_main, write_atomic, CliError, OutputDir};
 use voi_solvers::dp::{self, SolveOptions, DEFAULT_GRID, DEFAULT_MAX_MEMORY};
 use voi_solvers::{age, stationary};
 
@@ -306,26 +306,6 @@ fn stationary_theta(
     }))
 }
 
-/// Replaces `out` by the finished temporary folder.
-fn publish(tmp: &Path, out: &Path) -> Result<(), CliError> {
-    let io = |e: std::io::Error| CliError::internal(format!("{}: {e}", out.display()));
-    if out.exists() {
-        let old = out.with_file_name(format!(
-            ".{}.old-{}",
-            out.file_name()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_default(),
-            std::process::id()
-        ));
-        std::fs::rename(out, &old).map_err(io)?;
-        std::fs::rename(tmp, out).map_err(io)?;
-        let _ = std::fs::remove_dir_all(&old);
-    } else {
-        std::fs::rename(tmp, out).map_err(io)?;
-    }
-    Ok(())
-}
-
 fn dp_solve(args: Args) -> Result<(), CliError> {
     let target = match load_config(args.preset.as_deref(), args.config.as_deref())? {
         Config::System(s) => {
@@ -378,42 +358,16 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
         }
         .into());
     }
-    if args.out.is_file() {
-        return Err(CliError::input(format!(
-            "--out {}: exists and is a file; give a folder",
-            args.out.display()
-        )));
-    }
-    let parent = match args.out.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    std::fs::create_dir_all(&parent)
-        .map_err(|e| CliError::input(format!("--out {}: {e}", args.out.display())))?;
-    let tmp = parent.join(format!(
-        ".{}.tmp-{}",
-        args.out
-            .file_name()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "out".into()),
-        std::process::id()
-    ));
-    let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp)
-        .map_err(|e| CliError::input(format!("--out {}: not writable: {e}", args.out.display())))?;
-    let result = run_sweep(&args, &target, &thetas, &opts, &tmp);
-    if result.is_err() {
-        let _ = std::fs::remove_dir_all(&tmp);
-    }
+    let dir = OutputDir::begin(&args.out, "--out")?;
+    let result = run_sweep(&args, &target, &thetas, &opts, dir.path());
     let summary = result?;
     write_atomic(
-        &tmp.join("summary.json"),
+        &dir.path().join("summary.json"),
         serde_json::to_string_pretty(&summary)
             .map_err(CliError::internal)?
             .as_bytes(),
     )?;
-    write_atomic(&tmp.join("COMPLETE"), b"")?;
-    publish(&tmp, &args.out)?;
+    dir.finish()?;
     if !args.quiet {
         eprintln!("wrote {}", args.out.display());
     }
