@@ -108,6 +108,9 @@ pub enum Error {
     /// An I/O failure, with the path.
     #[error("{path}: {message}")]
     Io { path: String, message: String },
+    /// The run was stopped by its cancel flag (SIGINT in the binaries).
+    #[error("interrupted")]
+    Interrupted,
 }
 
 /// Result alias of the core library.
@@ -132,6 +135,7 @@ impl Error {
                 | Error::DareResidual { .. }
                 | Error::Eigen { .. }
                 | Error::Io { .. }
+                | Error::Interrupted
         )
     }
 }

@@ -22,6 +22,7 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use statrs::distribution::{ContinuousCDF, StudentsT};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// A Monte Carlo mean with its standard error and 95 % confidence interval
 /// (Student t with trials − 1 degrees of freedom).
@@ -348,6 +349,17 @@ fn simulate_dims<const N: usize, const M: usize>(
 
 /// Runs every entry on the same `trials` draws.
 pub fn run(ncs: &NcsProblem, entries: &[Entry], cfg: &McConfig) -> Result<McResult> {
+    run_cancellable(ncs, entries, cfg, &AtomicBool::new(false))
+}
+
+/// [`run`] that stops with [`Error::Interrupted`] soon after `cancel` is
+/// set (checked once per trial).
+pub fn run_cancellable(
+    ncs: &NcsProblem,
+    entries: &[Entry],
+    cfg: &McConfig,
+    cancel: &AtomicBool,
+) -> Result<McResult> {
     if cfg.trials == 0 {
         return Err(Error::param("trials", 0, "must be at least 1"));
     }
@@ -372,14 +384,17 @@ pub fn run(ncs: &NcsProblem, entries: &[Entry], cfg: &McConfig) -> Result<McResu
         .map_init(
             || Work::new(&plant),
             |ws, trial| {
+                if cancel.load(Ordering::Relaxed) {
+                    return Err(Error::Interrupted);
+                }
                 ws.draw(&plant, cfg.seed, trial as u64);
-                entries
+                Ok(entries
                     .iter()
                     .map(|e| simulate_one(&plant, ws, e.policy, None))
-                    .collect()
+                    .collect())
             },
         )
-        .collect();
+        .collect::<Result<_>>()?;
     let steps = ncs.steps();
     let mut reports = Vec::with_capacity(entries.len());
     for (j, e) in entries.iter().enumerate() {

@@ -30,8 +30,43 @@ impl CliError {
     }
 }
 
+/// Exit status of a run stopped by SIGINT (128 + 2, the shell convention).
+pub const INTERRUPTED: u8 = 130;
+
+fn interrupted() -> CliError {
+    CliError {
+        message: "interrupted: nothing written, any previous results are untouched".into(),
+        status: INTERRUPTED,
+    }
+}
+
+/// The flag set by SIGINT (Ctrl-C), installed on first use; a second
+/// SIGINT exits at once. Long runs poll it and stop cleanly, removing
+/// their temporary output.
+pub fn interrupt_flag() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::{Arc, OnceLock};
+    static FLAG: OnceLock<Arc<AtomicBool>> = OnceLock::new();
+    FLAG.get_or_init(|| {
+        let flag = Arc::new(AtomicBool::new(false));
+        let f = flag.clone();
+        // Without a handler (e.g. one already installed) SIGINT keeps its
+        // default action, which is still safe: outputs are atomic.
+        let _ = ctrlc::set_handler(move || {
+            if f.swap(true, Ordering::SeqCst) {
+                std::process::exit(i32::from(INTERRUPTED));
+            }
+        });
+        flag
+    })
+    .clone()
+}
+
 impl From<voi::Error> for CliError {
     fn from(e: voi::Error) -> Self {
+        if matches!(e, voi::Error::Interrupted) {
+            return interrupted();
+        }
         let status = if e.is_input_error() { 2 } else { 1 };
         CliError {
             message: e.to_string(),
@@ -42,6 +77,13 @@ impl From<voi::Error> for CliError {
 
 impl From<voi_solvers::SolverError> for CliError {
     fn from(e: voi_solvers::SolverError) -> Self {
+        if matches!(
+            e,
+            voi_solvers::SolverError::Interrupted
+                | voi_solvers::SolverError::Core(voi::Error::Interrupted)
+        ) {
+            return interrupted();
+        }
         let status = if e.is_input_error() { 2 } else { 1 };
         CliError {
             message: e.to_string(),
@@ -63,9 +105,22 @@ pub fn parse_args<T: clap::Parser>() -> Result<T, ExitCode> {
                     Err(ExitCode::SUCCESS)
                 }
                 _ => {
-                    let text = e.to_string();
-                    let line = text.lines().next().unwrap_or("invalid arguments");
+                    // clap's first paragraph, joined into one line (the
+                    // missing arguments are listed on the lines below the
+                    // first).
+                    let text = e.render().to_string();
+                    let para: Vec<&str> = text
+                        .lines()
+                        .map(str::trim)
+                        .take_while(|l| !l.is_empty())
+                        .collect();
+                    let line = para.join(" ");
                     let line = line.trim_start_matches("error: ");
+                    let line = if line.is_empty() {
+                        "invalid arguments"
+                    } else {
+                        line
+                    };
                     eprintln!("error: {line} (see --help)");
                     Err(ExitCode::from(2))
                 }
@@ -164,6 +219,7 @@ impl OutputDir {
             .file_name()
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_else(|| "out".into());
+        recover_stale(&parent, &name, out);
         let tmp = parent.join(format!(".{name}.tmp-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&tmp);
         std::fs::create_dir_all(&tmp)
@@ -191,6 +247,42 @@ impl Drop for OutputDir {
     fn drop(&mut self) {
         if !self.done {
             let _ = std::fs::remove_dir_all(&self.tmp);
+        }
+    }
+}
+
+/// True when no process `pid` runs (Linux: no /proc entry); elsewhere
+/// nothing is known, so every pid counts as alive.
+fn pid_is_dead(pid: u32) -> bool {
+    cfg!(target_os = "linux") && !Path::new(&format!("/proc/{pid}")).exists()
+}
+
+/// Cleans up after runs that were killed (SIGKILL gives no chance to
+/// clean): their temporary folders are removed, and previous results that
+/// a run had moved aside just before putting its own in place are put back
+/// when `out` is missing.
+fn recover_stale(parent: &Path, name: &str, out: &Path) {
+    let Ok(entries) = std::fs::read_dir(parent) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let file = e.file_name().to_string_lossy().into_owned();
+        for (kind, restore) in [("tmp", false), ("old", true)] {
+            let prefix = format!(".{name}.{kind}-");
+            let Some(pid) = file
+                .strip_prefix(&prefix)
+                .and_then(|p| p.parse::<u32>().ok())
+            else {
+                continue;
+            };
+            if !pid_is_dead(pid) {
+                continue;
+            }
+            if restore && !out.exists() && e.path().join("COMPLETE").is_file() {
+                let _ = std::fs::rename(e.path(), out);
+            } else {
+                let _ = std::fs::remove_dir_all(e.path());
+            }
         }
     }
 }

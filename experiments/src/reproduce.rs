@@ -211,7 +211,8 @@ impl Ctx<'_> {
         entries: &[Entry],
         trace: Option<usize>,
     ) -> Result<montecarlo::McResult, CliError> {
-        Ok(montecarlo::run(
+        let cancel = self.opts.cancel.clone().unwrap_or_default();
+        Ok(montecarlo::run_cancellable(
             &self.ncs,
             entries,
             &McConfig {
@@ -219,6 +220,7 @@ impl Ctx<'_> {
                 seed: self.spec.experiment.seed,
                 trace_trial: trace,
             },
+            &cancel,
         )?)
     }
 }
@@ -239,6 +241,7 @@ pub fn run(spec: &Spec, dir: &Path, quiet: bool) -> Result<Summary, CliError> {
     let ncs = NcsProblem::new(&spec.system)?;
     let opts = SolveOptions {
         grid: ex.grid,
+        cancel: Some(crate::interrupt_flag()),
         ..SolveOptions::default()
     };
     // Refuse bad grids and boxes before any long work.

@@ -252,3 +252,141 @@ fn dp_solve_stationary_scalar_threshold() {
     assert!(thr > 0.0 && thr < 2.0_f64.sqrt(), "threshold {thr}");
     assert!(g > 0.0 && g < 2.0, "average cost {g}");
 }
+
+/// Sends `signal` to a running child.
+fn signal(child: &std::process::Child, signal: &str) {
+    let ok = Command::new("kill")
+        .args([signal, &child.id().to_string()])
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok, "kill {signal} failed");
+}
+
+/// The results folder is either absent or complete, and when complete its
+/// summary is the reference one (same inputs, deterministic output).
+fn assert_complete_or_absent(out: &std::path::Path, reference: &[u8]) {
+    if out.exists() {
+        assert!(
+            out.join("COMPLETE").is_file(),
+            "incomplete {}",
+            out.display()
+        );
+        assert_eq!(std::fs::read(out.join("summary.json")).unwrap(), reference);
+        for t in ["theta_0", "theta_0.3"] {
+            for f in ["V.npy", "rho.npy", "decision.npy", "axes.npz", "meta.json"] {
+                assert!(out.join(t).join(f).is_file(), "{t}/{f} missing");
+            }
+        }
+    }
+}
+
+#[test]
+fn dp_solve_killed_at_any_moment_leaves_previous_results_or_none() {
+    let dir = scratch("kill");
+    let out = dir.join("res");
+    let reference = {
+        let r = bin("dp_solve")
+            .args(["--quiet", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(r.status.success());
+        std::fs::read(out.join("summary.json")).unwrap()
+    };
+    // SIGKILL at spread-out moments of a rerun over the previous results,
+    // then of a first run with no previous results.
+    for (keep_previous, delays) in [(true, [30u64, 400, 1000]), (false, [30, 500, 1100])] {
+        for ms in delays {
+            if !keep_previous {
+                let _ = std::fs::remove_dir_all(&out);
+            }
+            let child = bin("dp_solve")
+                .args(["--quiet", "--out"])
+                .arg(&out)
+                .spawn()
+                .unwrap();
+            std::thread::sleep(std::time::Duration::from_millis(ms));
+            let mut child = child;
+            signal(&child, "-KILL");
+            let _ = child.wait();
+            if keep_previous {
+                assert!(
+                    out.exists()
+                        || dir.read_dir().unwrap().any(|e| {
+                            e.unwrap()
+                                .file_name()
+                                .to_string_lossy()
+                                .starts_with(".res.old-")
+                        }),
+                    "previous results lost at {ms} ms"
+                );
+            }
+            assert_complete_or_absent(&out, &reference);
+            // The next run recovers or cleans up after the killed one.
+            let r = bin("dp_solve")
+                .args(["--quiet", "--out"])
+                .arg(&out)
+                .output()
+                .unwrap();
+            assert!(r.status.success());
+            assert_complete_or_absent(&out, &reference);
+            let leftovers: Vec<_> = dir
+                .read_dir()
+                .unwrap()
+                .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with('.'))
+                .collect();
+            assert!(leftovers.is_empty(), "left behind: {leftovers:?}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn sigint_stops_a_long_run_within_a_second_and_keeps_previous_results() {
+    let dir = scratch("sigint");
+    let out = dir.join("res");
+    let r = bin("dp_solve")
+        .args(["--quiet", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(r.status.success());
+    let reference = std::fs::read(out.join("summary.json")).unwrap();
+    // A run of many seconds (fine grid), interrupted after it has started.
+    let mut child = bin("dp_solve")
+        .args(["--quiet", "--grid", "257", "--out"])
+        .arg(&out)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(800));
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the run ended before the signal"
+    );
+    let sent = std::time::Instant::now();
+    signal(&child, "-INT");
+    let status = child.wait().unwrap();
+    let took = sent.elapsed();
+    assert!(
+        took < std::time::Duration::from_secs(1),
+        "stopped after {took:?}"
+    );
+    assert_eq!(status.code(), Some(130));
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(err.starts_with("error: interrupted"), "{err}");
+    assert_eq!(std::fs::read(out.join("summary.json")).unwrap(), reference);
+    let leftovers = dir.read_dir().unwrap().filter(|e| {
+        e.as_ref()
+            .unwrap()
+            .file_name()
+            .to_string_lossy()
+            .starts_with('.')
+    });
+    assert_eq!(leftovers.count(), 0);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -38,10 +38,10 @@ struct Args {
     #[arg(long, allow_hyphen_values = true)]
     theta: Vec<f64>,
     /// Grid nodes per axis (odd).
-    #[arg(long, default_value_t = DEFAULT_GRID)]
+    #[arg(long, default_value_t = DEFAULT_GRID, allow_hyphen_values = true)]
     grid: usize,
     /// Box margin beyond the no-send ellipsoid, in noise standard deviations.
-    #[arg(long, default_value_t = 4.0)]
+    #[arg(long, default_value_t = 4.0, allow_hyphen_values = true)]
     margin: f64,
     /// Average-cost optimum of the time-invariant problem (relative value
     /// iteration; a [system] uses the DARE's Γ).
@@ -51,7 +51,7 @@ struct Args {
     #[arg(long, default_value = "results/dp_solve")]
     out: PathBuf,
     /// Refuse value tables larger than this many bytes.
-    #[arg(long, default_value_t = DEFAULT_MAX_MEMORY)]
+    #[arg(long, default_value_t = DEFAULT_MAX_MEMORY, allow_hyphen_values = true)]
     max_memory: u64,
     /// No table, no progress bar.
     #[arg(long)]
@@ -331,7 +331,7 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
         grid: args.grid,
         margin: args.margin,
         max_memory: args.max_memory,
-        cancel: None,
+        cancel: Some(voi_experiments::interrupt_flag()),
     };
     // Validate grid, dimension and memory before anything is written.
     let stages = if args.stationary {

@@ -3,7 +3,7 @@
 use clap::Parser;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use voi::montecarlo::{run, Entry, McConfig};
+use voi::montecarlo::{run_cancellable, Entry, McConfig};
 use voi::policy::Policy;
 use voi_experiments::{load_config, parse_args, run_main, CliError};
 
@@ -30,19 +30,19 @@ struct Args {
     #[arg(long, allow_hyphen_values = true)]
     theta: Option<f64>,
     /// Period of the periodic policy.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, allow_hyphen_values = true)]
     period: usize,
     /// Offset of the periodic policy (send iff k ≡ offset mod period).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, allow_hyphen_values = true)]
     offset: usize,
     /// Number of Monte Carlo trials.
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = 1000, allow_hyphen_values = true)]
     trials: usize,
     /// Seed of the random streams.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, allow_hyphen_values = true)]
     seed: u64,
     /// Grid nodes per axis of the exact solve (policy optimal).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     grid: Option<usize>,
     /// Print one JSON object on stdout instead of a table.
     #[arg(long)]
@@ -106,13 +106,14 @@ fn simulate(args: Args) -> Result<(), CliError> {
         seed: args.seed,
         trace_trial: None,
     };
-    let res = run(
+    let res = run_cancellable(
         &ncs,
         &[Entry {
             policy: policy.as_ref(),
             theta,
         }],
         &cfg,
+        &voi_experiments::interrupt_flag(),
     )?;
     let r = &res.reports[0];
     if args.json {

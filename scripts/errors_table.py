@@ -1,0 +1,103 @@
+#!/usr/bin/env python3
+"""Regenerates docs/errors.md: runs every documented bad input through the
+release binaries and records the exit status and the exact message.
+
+    cargo build --release && python3 scripts/errors_table.py
+
+The test experiments/tests/errors_doc.rs runs the same commands from the
+table and fails when a message or status no longer matches, so the table
+cannot go stale silently.
+"""
+import pathlib
+import shlex
+import subprocess
+import tempfile
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+BAD = "experiments/tests/bad_inputs"
+
+# (input class, command, tests that cover the rule besides errors_doc)
+ROWS = [
+    ("wrong shapes", f"dp_solve --config {BAD}/shape.toml --out OUT", "tests/validation.rs: wrong_shape, ragged_and_empty"),
+    ("NaN in a matrix", f"dp_solve --config {BAD}/nan.toml --out OUT", "tests/validation.rs: non_finite_entries"),
+    ("±inf in a matrix", f"simulate --config {BAD}/inf.toml --policy always", "tests/validation.rs: non_finite_entries"),
+    ("NaN θ", "dp_solve --theta nan --out OUT", "cli.rs: dp_solve_bad_inputs_leave_no_output"),
+    ("infinite θ", "simulate --policy voip --theta inf", "cli.rs: dp_solve_bad_inputs_leave_no_output (dp_solve --theta inf)"),
+    ("NaN grid margin (box span)", "dp_solve --margin nan --out OUT", "—"),
+    ("negative grid margin", "dp_solve --margin -1 --out OUT", "—"),
+    ("non-symmetric W", f"dp_solve --config {BAD}/nonsym_w.toml --out OUT", "tests/validation.rs: non_symmetric_covariances_and_weights"),
+    ("indefinite Q", f"dp_solve --config {BAD}/indef_q.toml --out OUT", "tests/validation.rs: indefinite_covariances_and_weights"),
+    ("indefinite Qf", f"dp_solve --config {BAD}/indef_qf.toml --out OUT", "tests/validation.rs: indefinite_covariances_and_weights"),
+    ("indefinite R0", f"dp_solve --config {BAD}/indef_r0.toml --out OUT", "tests/validation.rs: indefinite_covariances_and_weights"),
+    ("R not positive definite", f"dp_solve --config {BAD}/r_singular.toml --out OUT", "tests/validation.rs: r_must_be_positive_definite"),
+    ("negative delay", f"dp_solve --config {BAD}/neg_delay.toml --out OUT", "tests/validation.rs: delay_and_horizon_rules"),
+    ("horizon 0", f"dp_solve --config {BAD}/zero_horizon.toml --out OUT", "tests/validation.rs: delay_and_horizon_rules"),
+    ("delay larger than the horizon (solver: refused)", f"dp_solve --config {BAD}/delay_gt_horizon.toml --out OUT", "—"),
+    ("delay larger than the horizon (simulator: warning, runs)", f"simulate --config {BAD}/delay_gt_horizon.toml --policy always --trials 10", "tests/validation.rs: delay_and_horizon_rules (the flag)"),
+    ("(A, B) not stabilisable where a DARE is needed", f"dp_solve --stationary --config {BAD}/unstabilisable.toml --out OUT", "tests/lqg.rs: unstabilisable_pair_is_refused"),
+    ("singular stage weight (finite horizon, same plant)", f"dp_solve --config {BAD}/unstabilisable.toml --out OUT", "tests/oracles.rs: bad_inputs_are_refused"),
+    ("Riccati iterates overflow", f"dp_solve --config {BAD}/overflow.toml --out OUT", "tests/lqg.rs: riccati_overflow_is_reported"),
+    ("A^τ overflows", f"simulate --config {BAD}/a_tau_overflow.toml --policy always", "—"),
+    ("zero trials", "simulate --policy always --trials 0", "tests/monte_carlo.rs: zero_trials_is_an_error; cli.rs: simulate_bad_inputs"),
+    ("negative count", "simulate --policy always --trials -5", "—"),
+    ("empty θ list", f"reproduce --spec {BAD}/empty_thetas_spec.toml --out OUT", "reproduce.rs: bad_specs_are_refused_without_output"),
+    ("grid below the minimum", "dp_solve --grid 7 --out OUT", "cli.rs: dp_solve_bad_inputs_leave_no_output"),
+    ("even grid", "dp_solve --grid 64 --out OUT", "tests/oracles.rs: bad_inputs_are_refused"),
+    ("grid too large for the memory limit", "dp_solve --grid 100001 --out OUT", "cli.rs: dp_solve_bad_inputs_leave_no_output"),
+    ("memory limit below the tables", "dp_solve --max-memory 1000 --out OUT", "tests/oracles.rs: bad_inputs_are_refused"),
+    ("state dimension above 3", f"dp_solve --config {BAD}/four_dim.toml --out OUT", "tests/oracles.rs: bad_inputs_are_refused"),
+    ("output path is a file", f"dp_solve --out {BAD}/shape.toml", "—"),
+    ("output path not writable", "dp_solve --out /proc/voi/results", "—"),
+    ("unknown key in TOML", f"dp_solve --config {BAD}/unknown_key.toml --out OUT", "tests/validation.rs: unknown_keys_list_the_allowed_ones"),
+    ("wrong type in TOML", f"dp_solve --config {BAD}/wrong_type.toml --out OUT", "tests/validation.rs: wrong_types_are_toml_errors"),
+    ("TOML syntax error", f"dp_solve --config {BAD}/syntax.toml --out OUT", "tests/validation.rs: syntax_errors_give_line_and_column"),
+    ("config file missing", "simulate --config no/such/file.toml --policy always", "cli.rs: simulate_bad_inputs"),
+    ("unknown preset", "simulate --preset nope --policy always", "tests/validation.rs: unknown_preset; cli.rs: simulate_bad_inputs"),
+    ("missing required argument", "simulate", "—"),
+    ("policy needs θ", "simulate --policy voip", "cli.rs: simulate_bad_inputs"),
+    ("unknown key in an experiment spec", f"reproduce --spec {BAD}/unknown_key_spec.toml --out OUT", "reproduce.rs: bad_specs_are_refused_without_output"),
+]
+
+
+def run(cmd: str, out: str) -> tuple[int, str]:
+    args = shlex.split(cmd.replace("OUT", out))
+    exe = ROOT / "target" / "release" / args[0]
+    p = subprocess.run([str(exe), *args[1:]], cwd=ROOT, capture_output=True, text=True)
+    return p.returncode, p.stderr.strip()
+
+
+def main() -> None:
+    spec = (ROOT / "experiments/specs/quick.toml").read_text()
+    (ROOT / BAD / "unknown_key_spec.toml").write_text(spec.replace("seed = 7", "seed = 7\ncolour = \"red\""))
+    lines = [
+        "# Rejected inputs",
+        "",
+        "Every class of bad input the toolkit refuses, the command that shows it,",
+        "the exit status (2: bad input or usage; 0: a warning only) and the exact",
+        "message on stderr. `OUT` stands for any output folder; with a bad input",
+        "none is created. Generated by `scripts/errors_table.py`; the test",
+        "`experiments/tests/errors_doc.rs` reruns every row and fails when a",
+        "message changes. Files named `…/bad_inputs/*.toml` are in",
+        "`experiments/tests/bad_inputs/`.",
+        "",
+        "Internal failures (a DARE that does not converge or fails its residual",
+        "check, an eigen-decomposition failure, an I/O error while writing) exit",
+        "with status 1; SIGINT stops a run with status 130 and the message",
+        "`error: interrupted: nothing written, any previous results are untouched`",
+        "(tested in `experiments/tests/cli.rs`).",
+        "",
+        "| input class | command | exit | message | library-level test |",
+        "|---|---|---|---|---|",
+    ]
+    with tempfile.TemporaryDirectory() as tmp:
+        for cls, cmd, tests in ROWS:
+            code, err = run(cmd, str(pathlib.Path(tmp) / "out"))
+            if "\n" in err:
+                raise SystemExit(f"{cmd}: more than one line on stderr:\n{err}")
+            msg = err.replace("|", "\\|")
+            lines.append(f"| {cls} | `{cmd}` | {code} | `` {msg} `` | {tests} |")
+    (ROOT / "docs/errors.md").write_text("\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    main()
