@@ -1,0 +1,175 @@
+//! Properties on random valid systems (proptest): Riccati and DARE
+//! residuals, P_k symmetric positive semidefinite, the DP's monotonicity in
+//! θ and the evenness of V. Case counts are small so the suite stays fast;
+//! raise PROPTEST_CASES for a longer search.
+
+use proptest::prelude::*;
+use voi::linalg::{fro, min_eigenvalue, Matrix};
+use voi::lqg::{dare, dare_residual, riccati_map, Lqg};
+use voi::model::SystemSpec;
+use voi::problem::TriggerSpec;
+use voi_solvers::{dp, SolveOptions};
+
+fn mat(n: usize, m: usize, v: &[f64]) -> Vec<Vec<f64>> {
+    (0..n)
+        .map(|i| (0..m).map(|j| v[i * m + j]).collect())
+        .collect()
+}
+
+/// L L' + eps I from the entries of L (symmetric positive definite).
+fn spd(n: usize, v: &[f64], eps: f64) -> Vec<Vec<f64>> {
+    (0..n)
+        .map(|i| {
+            (0..n)
+                .map(|j| {
+                    let s: f64 = (0..n).map(|k| v[i * n + k] * v[j * n + k]).sum();
+                    s + if i == j { eps } else { 0.0 }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// A random valid plant with n states and m inputs.
+fn system(n: usize, m: usize) -> impl Strategy<Value = voi::System> {
+    (
+        prop::collection::vec(-1.4..1.4f64, n * n),
+        prop::collection::vec(-1.0..1.0f64, n * m),
+        prop::collection::vec(-1.0..1.0f64, n * n),
+        prop::collection::vec(-1.0..1.0f64, n * n),
+        prop::collection::vec(-1.0..1.0f64, m * m),
+        0i64..4,
+        5i64..40,
+    )
+        .prop_map(move |(a, b, w, q, r, delay, horizon)| {
+            SystemSpec {
+                a: mat(n, n, &a),
+                b: mat(n, m, &b),
+                w: spd(n, &w, 0.05),
+                q: spd(n, &q, 0.1),
+                r: spd(m, &r, 0.1),
+                qf: None,
+                r0: None,
+                delay,
+                horizon: horizon.max(delay + 1),
+            }
+            .check()
+            .expect("the generator builds valid systems")
+        })
+}
+
+fn any_system() -> impl Strategy<Value = voi::System> {
+    prop_oneof![system(1, 1), system(2, 1), system(2, 2), system(3, 2)]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    #[test]
+    fn riccati_iterates_are_symmetric_psd_and_satisfy_the_recursion(sys in any_system()) {
+        let l = Lqg::finite_horizon(&sys).unwrap();
+        let t = sys.horizon;
+        for k in 0..=t {
+            let p = &l.p[k];
+            let scale = fro(p).max(1.0);
+            prop_assert!(fro(&(p - p.transpose())) <= 1e-12 * scale);
+            prop_assert!(min_eigenvalue("P", p).unwrap() >= -1e-9 * scale);
+            // P_k = Q + A'P_{k+1}A − A'P_{k+1}B(R + B'P_{k+1}B)⁻¹B'P_{k+1}A.
+            let next = riccati_map(&sys.a, &sys.b, &sys.q, &sys.r, &l.p[k + 1]).unwrap();
+            prop_assert!(fro(&(p - &next)) <= 1e-9 * scale, "stage {k}");
+        }
+    }
+
+    #[test]
+    fn dare_solves_with_a_small_residual_or_refuses(sys in any_system()) {
+        match dare(&sys.a, &sys.b, &sys.q, &sys.r) {
+            Ok(d) => {
+                let res = dare_residual(&sys.a, &sys.b, &sys.q, &sys.r, &d.p).unwrap();
+                prop_assert!(res <= 1e-9, "residual {res}");
+                prop_assert!(min_eigenvalue("P", &d.p).unwrap() >= -1e-9 * fro(&d.p).max(1.0));
+            }
+            // Random B can leave an unstable mode unreachable: refused with
+            // the stabilisability error, never a wrong answer.
+            Err(e) => prop_assert!(e.to_string().contains("stabilisable"), "{e}"),
+        }
+    }
+}
+
+/// A random triggering problem with n ≤ 2 and a positive-definite weight.
+fn trigger(n: usize) -> impl Strategy<Value = voi::TriggerProblem> {
+    (
+        prop::collection::vec(-1.2..1.2f64, n * n),
+        prop::collection::vec(-1.0..1.0f64, n * n),
+        prop::collection::vec(-1.0..1.0f64, n * n),
+        4i64..16,
+    )
+        .prop_map(move |(a, w, m, stages)| {
+            TriggerSpec {
+                a: mat(n, n, &a),
+                w: spd(n, &w, 0.2),
+                m: spd(n, &m, 0.3),
+                stages,
+                eta0_cov: None,
+            }
+            .check()
+            .expect("valid trigger problem")
+        })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(16))]
+
+    #[test]
+    fn dp_is_monotone_in_theta_and_even(
+        tp in prop_oneof![trigger(1), trigger(2)],
+        t1 in 0.0..3.0f64,
+        dt in 0.01..3.0f64,
+    ) {
+        let opts = SolveOptions { grid: 65, ..SolveOptions::default() };
+        // One grid for both θ (the box of the larger θ holds both no-send
+        // sets), so that the comparison is not blurred by two different
+        // discretisations: each grid's own box follows its θ, and where
+        // never sending is optimal at both θ (equal true values) two boxes
+        // differ by discretisation noise (~1e-7 relative at grid 33, found
+        // by this property before it shared the grid).
+        let prep = std::sync::Arc::new(dp::prepare(&tp, t1 + dt, &opts).unwrap());
+        let lo = dp::solve_prepared(prep.clone(), t1, &opts).unwrap();
+        let hi = dp::solve_prepared(prep, t1 + dt, &opts).unwrap();
+        // A dearer transmission can only raise the optimal cost, and by no
+        // more than dt per stage. Up to the scheme's own error: the
+        // curvature-corrected interpolation and the lumped projection are
+        // second order but not monotone operators, and the boundary nodes
+        // (which must send) carry θ into the interior. The violations this
+        // property found reach 1e-5 relative at grid 33 on coarse boxes
+        // (h ≈ 0.7 σ, where never sending is optimal at both θ); at grid 65
+        // 3000 random cases stay within the bound below.
+        let tol = 1e-5 * lo.expected_cost.abs().max(1e-9);
+        prop_assert!(hi.expected_cost >= lo.expected_cost - tol, "{} < {}", hi.expected_cost, lo.expected_cost);
+        prop_assert!(hi.expected_cost <= lo.expected_cost + dt * tp.stages as f64 + 1e-9);
+        let rl = dp::evaluate_prepared(&lo.prep, t1, &lo.policy(), &opts).unwrap().sends;
+        let rh = dp::evaluate_prepared(&hi.prep, t1 + dt, &hi.policy(), &opts).unwrap().sends;
+        // Sends fall with θ, up to the same scheme error (when sending is
+        // almost never optimal the evaluated sends are up to ~1e-5 from zero,
+        // of either sign: found by this property).
+        prop_assert!(rh <= rl + 1e-4, "sends {rl} at θ {t1} < {rh} at θ {}", t1 + dt);
+        for k in 0..tp.stages {
+            let v = lo.stage_tables(k).v;
+            let n = v.len();
+            for j in 0..n {
+                prop_assert!((v[j] - v[n - 1 - j]).abs() <= 1e-12 * v[j].abs().max(1.0));
+            }
+        }
+    }
+}
+
+#[test]
+fn generator_sanity() {
+    // The helpers build what the properties assume.
+    let s = spd(2, &[1.0, 2.0, 3.0, 4.0], 0.5);
+    let m = Matrix::from_fn(2, 2, |i, j| s[i][j]);
+    assert!(min_eigenvalue("S", &m).unwrap() >= 0.5 - 1e-12);
+    assert_eq!(
+        mat(2, 3, &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0])[1],
+        vec![4.0, 5.0, 6.0]
+    );
+}
