@@ -181,7 +181,13 @@ pub fn dare(a: &Matrix, b: &Matrix, q: &Matrix, r: &Matrix) -> Result<Dare> {
         ak = a_next;
         gk = g_next;
         hk = h_next;
-        if change < 1e-15 || fro(&ak) < 1e-300 {
+        // A_k = A^(2^k) (closed-loop-like); once it vanishes (nilpotent A,
+        // e.g. a shift) H_k can no longer change: converged exactly.
+        if fro(&ak) < 1e-300 {
+            change = 0.0;
+            break;
+        }
+        if change < 1e-15 {
             break;
         }
     }
