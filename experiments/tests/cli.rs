@@ -390,3 +390,40 @@ fn sigint_stops_a_long_run_within_a_second_and_keeps_previous_results() {
     assert_eq!(leftovers.count(), 0);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn dp_solve_tables_are_byte_identical_for_one_and_two_threads() {
+    let dir = scratch("threads");
+    let run = |threads: &str| {
+        let out = dir.join(format!("t{threads}"));
+        let r = bin("dp_solve")
+            .args(["--quiet", "--theta", "0.1", "--theta", "0.3", "--out"])
+            .arg(&out)
+            .env("RAYON_NUM_THREADS", threads)
+            .output()
+            .unwrap();
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        out
+    };
+    let (a, b) = (run("1"), run("2"));
+    let mut compared = 0;
+    for rel in [
+        "summary.json",
+        "theta_0.1/V.npy",
+        "theta_0.1/rho.npy",
+        "theta_0.1/decision.npy",
+        "theta_0.1/axes.npz",
+        "theta_0.1/meta.json",
+        "theta_0.3/V.npy",
+        "theta_0.3/decision.npy",
+    ] {
+        assert_eq!(
+            std::fs::read(a.join(rel)).unwrap(),
+            std::fs::read(b.join(rel)).unwrap(),
+            "{rel} differs"
+        );
+        compared += 1;
+    }
+    assert_eq!(compared, 8);
+    let _ = std::fs::remove_dir_all(&dir);
+}
