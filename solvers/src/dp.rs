@@ -385,9 +385,18 @@ pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> R
         let vmax = theta + g_next[c_next];
         let m = prep.m(k);
         let to = &prep.grid(k + 1).grid;
-        fill_nodes(&mut w.d, |idx| {
+        // D_k is even (MODEL.md §8) and the grid is symmetric about its
+        // centre node (flat index total/2), so the node −ξ is the node
+        // total−1−idx: compute the first half, mirror the second. This also
+        // makes the computed V_k exactly even.
+        let half = total / 2 + 1;
+        fill_nodes(&mut w.d[..half], |idx| {
             quad_form(m, sg.point(idx)) + st.apply(to, idx, g_next, far_next) - vmax
         });
+        let (lo, hi) = w.d.split_at_mut(half);
+        for (i, x) in hi.iter_mut().enumerate() {
+            *x = lo[total - 1 - (half + i)];
+        }
         for (sd, &dv) in w.send.iter_mut().zip(&w.d) {
             *sd = dv > 0.0;
         }

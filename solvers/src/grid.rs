@@ -639,18 +639,19 @@ impl Blur {
     }
     /// Blurs `u` in place with zero padding (`scratch` has the same length).
     pub fn apply(&self, grid: &Grid, u: &mut [f64], scratch: &mut [f64]) {
+        // Ping-pong between the two buffers: one copy at most, at the end.
+        let mut in_u = true;
         for (axis, a) in self.axes.iter().enumerate() {
+            let Some(a) = a else { continue };
+            let (src, dst): (&[f64], &mut [f64]) = if in_u { (u, scratch) } else { (scratch, u) };
             match a {
-                None => continue,
-                Some(AxisBlur::Direct(k)) => {
-                    blur_axis(u, scratch, grid.nodes, grid.stride[axis], k);
-                    u.copy_from_slice(scratch);
-                }
-                Some(AxisBlur::Fft(c)) => {
-                    fft_axis(u, scratch, grid.nodes, grid.stride[axis], c);
-                    u.copy_from_slice(scratch);
-                }
+                AxisBlur::Direct(k) => blur_axis(src, dst, grid.nodes, grid.stride[axis], k),
+                AxisBlur::Fft(c) => fft_axis(src, dst, grid.nodes, grid.stride[axis], c),
             }
+            in_u = !in_u;
+        }
+        if !in_u {
+            u.copy_from_slice(scratch);
         }
     }
 }
