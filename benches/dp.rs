@@ -12,16 +12,7 @@ use std::sync::Arc;
 use voi::NcsProblem;
 use voi_solvers::{age, dp, SolveOptions};
 
-const THREE: &str = r#"
-[system]
-A = [[1.15, 0.1, 0.0], [0.0, 1.1, 0.1], [0.0, 0.0, 1.05]]
-B = [[0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.0, 0.1]]
-W = [[0.001, 0.0, 0.0], [0.0, 0.0001, 0.0], [0.0, 0.0, 0.0005]]
-Q = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
-R = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
-delay = 2
-horizon = 150
-"#;
+const THREE: &str = include_str!("three_dim.toml");
 
 /// Backward stages on prepared grids (grids, whitening and boxes built
 /// outside the timing); the id names the stage count, so time per stage is
