@@ -362,6 +362,9 @@ pub fn run(spec: &Spec, dir: &Path, quiet: bool) -> Result<Summary, CliError> {
         checks.extend(optimality_checks(&points));
         checks.push(agreement_check(&points));
     }
+    // Everything is computed (the checks need the optimum beside every
+    // other policy); the spec's `policies` choose what is shown.
+    points.retain(|p| spec.wants(&p.policy));
     if spec.has(Output::Trace) {
         trace_figures(&mut cx, &dps)?;
     }
@@ -378,6 +381,7 @@ pub fn run(spec: &Spec, dir: &Path, quiet: bool) -> Result<Summary, CliError> {
     if spec.has(Output::EqualRate) {
         equal_rate = equal_rate_table(&mut cx, &periods, &periodic_dp)?;
         checks.extend(equal_rate_checks(&equal_rate));
+        equal_rate.retain(|r| spec.wants(&r.policy));
     }
     let mut delay = Vec::new();
     if spec.has(Output::Delay) {
@@ -856,6 +860,7 @@ fn gap_figure(cx: &mut Ctx, dps: &[ThetaDp]) -> Result<(), CliError> {
         Series::new("AoI-based", Mark::Line, C_AOI, vec![]),
         Series::new("age-optimal", Mark::Line, C_AGE, vec![]),
     ];
+    let shown = ["voip", "aoi", "age_optimal"].map(|p| cx.spec.wants(p));
     for d in dps {
         let o = d.opt.total_cost;
         let g = [
@@ -883,6 +888,13 @@ fn gap_figure(cx: &mut Ctx, dps: &[ThetaDp]) -> Result<(), CliError> {
         .collect();
     cx.write("gap.csv", csv.text().as_bytes())?;
     series.extend(points);
+    // Lines and their markers, of the policies shown.
+    let series: Vec<Series> = series
+        .into_iter()
+        .enumerate()
+        .filter(|(i, _)| shown[i % 3])
+        .map(|(_, s)| s)
+        .collect();
     let mut panel = Panel::new(
         "Suboptimality gap (Ψ_policy − Ψ_opt)/Ψ_opt, exact (DP)",
         "transmission cost θ",
@@ -1103,7 +1115,7 @@ fn equal_rate_table(
         "total_cost_own_theta_dp",
         "total_cost_common_price_dp",
     ]);
-    for r in &rows {
+    for r in rows.iter().filter(|r| cx.spec.wants(&r.policy)) {
         csv.push(vec![
             num(r.target_rate),
             r.policy.clone(),
@@ -1171,7 +1183,11 @@ fn delay_sweep(cx: &mut Ctx) -> Result<Vec<DelayRow>, CliError> {
         })
         .collect::<Result<_, _>>()?;
     bar.finish_and_clear();
-    let rows: Vec<DelayRow> = rows.into_iter().flatten().collect();
+    let rows: Vec<DelayRow> = rows
+        .into_iter()
+        .flatten()
+        .filter(|r| cx.spec.wants(&r.policy))
+        .collect();
     let mut csv = Csv::new(&[
         "tau",
         "theta",

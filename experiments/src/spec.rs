@@ -15,6 +15,7 @@
 //! equal_rates = [0.10, 0.20]
 //! delays = [0, 1, 2]
 //! delay_thetas = [0.1, 0.3]
+//! policies = ["optimal", "voip", "aoi", "periodic", "age_optimal"]
 //! outputs = ["trace", "mse_rate", "cost_rate", "gap", "equal_rate", "delay"]
 //! ```
 
@@ -51,6 +52,42 @@ impl Output {
         Output::EqualRate,
         Output::Delay,
     ];
+}
+
+/// The policies a spec can show.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PolicyName {
+    /// The exact optimum (ρ_k from the DP).
+    Optimal,
+    /// The VoI proxy (ρ_k = 0).
+    Voip,
+    /// The AoI-based rule.
+    Aoi,
+    /// Periodic sends.
+    Periodic,
+    /// The best schedule-only policy (age DP).
+    AgeOptimal,
+}
+
+impl PolicyName {
+    pub const ALL: [PolicyName; 5] = [
+        PolicyName::Optimal,
+        PolicyName::Voip,
+        PolicyName::Aoi,
+        PolicyName::Periodic,
+        PolicyName::AgeOptimal,
+    ];
+    /// The name used in tables and CSVs.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PolicyName::Optimal => "optimal",
+            PolicyName::Voip => "voip",
+            PolicyName::Aoi => "aoi",
+            PolicyName::Periodic => "periodic",
+            PolicyName::AgeOptimal => "age_optimal",
+        }
+    }
 }
 
 /// The `[experiment]` table.
@@ -96,6 +133,10 @@ pub struct Experiment {
     /// periodic curve of the equal-rate table.
     #[serde(default = "default_max_period")]
     pub max_period: usize,
+    /// The policies shown in the figures and tables (default: all). All
+    /// are computed: the checks compare the optimum with the others.
+    #[serde(default = "all_policies")]
+    pub policies: Vec<PolicyName>,
     /// What to produce (default: everything).
     #[serde(default = "all_outputs")]
     pub outputs: Vec<Output>,
@@ -109,6 +150,9 @@ fn default_rate_tolerance() -> f64 {
 }
 fn default_max_period() -> usize {
     20
+}
+fn all_policies() -> Vec<PolicyName> {
+    PolicyName::ALL.to_vec()
 }
 fn all_outputs() -> Vec<Output> {
     Output::ALL.to_vec()
@@ -134,6 +178,19 @@ pub struct Spec {
 impl Spec {
     pub fn has(&self, o: Output) -> bool {
         self.experiment.outputs.contains(&o)
+    }
+    /// Whether the policy of a table row (`periodic_best` counts as
+    /// `periodic`) is to be shown.
+    pub fn wants(&self, policy: &str) -> bool {
+        let policy = if policy == "periodic_best" {
+            "periodic"
+        } else {
+            policy
+        };
+        self.experiment
+            .policies
+            .iter()
+            .any(|p| p.as_str() == policy)
     }
     /// The traced θ.
     pub fn trace_theta(&self) -> f64 {
@@ -231,6 +288,9 @@ pub fn parse_spec(text: &str) -> Result<Spec, CliError> {
             "delays",
             format!("{d} exceeds the horizon {}", system.horizon),
         ));
+    }
+    if e.policies.is_empty() {
+        return Err(bad("policies", "give at least one policy"));
     }
     if e.max_period == 0 {
         return Err(bad("max_period", "must be at least 1"));

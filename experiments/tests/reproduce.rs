@@ -310,3 +310,42 @@ fn bad_specs_are_refused_without_output() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_policies_of_a_spec_choose_what_is_shown() {
+    let dir = scratch("policies");
+    let text = std::fs::read_to_string(QUICK).unwrap().replace(
+        "max_period = 12",
+        "max_period = 12\npolicies = [\"voip\", \"periodic\"]",
+    );
+    let spec = dir.join("spec.toml");
+    std::fs::write(&spec, text).unwrap();
+    let out = dir.join("out");
+    let r = reproduce(&spec, &out, "2");
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    for csv in ["fig5_mse_rate.csv", "equal_rate.csv", "delay.csv"] {
+        let body = std::fs::read_to_string(out.join(csv)).unwrap();
+        let col = if csv == "equal_rate.csv" {
+            1
+        } else if csv == "delay.csv" {
+            2
+        } else {
+            0
+        };
+        let names: std::collections::BTreeSet<String> = body
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(col).unwrap().to_string())
+            .collect();
+        let allowed = ["voip", "periodic", "periodic_best"];
+        assert!(
+            names.iter().all(|n| allowed.contains(&n.as_str())),
+            "{csv}: {names:?}"
+        );
+        assert!(names.contains("voip"), "{csv}: {names:?}");
+    }
+    // The checks still compare the optimum with the others.
+    let summary = std::fs::read_to_string(out.join("summary.json")).unwrap();
+    assert!(summary.contains("optimal total cost"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

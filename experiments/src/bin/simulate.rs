@@ -140,6 +140,7 @@ fn simulate(args: Args) -> Result<(), CliError> {
             },
             "delay": system.delay,
             "horizon": system.horizon,
+            "system": system.spec(),
             "version": voi::VERSION,
         });
         println!("{}", serde_json::to_string(&v).map_err(CliError::internal)?);
