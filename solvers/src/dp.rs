@@ -116,6 +116,8 @@ impl StageGrid {
 #[derive(Debug, Clone)]
 pub struct Prepared {
     pub whitening: Whitening,
+    /// S^{−1}, row-major (whitening of off-grid queries).
+    pub s_inv: Vec<f64>,
     /// Ã = S^{−1} A S, row-major.
     pub a_tilde: Vec<f64>,
     /// M̃_k = S'M_kS, row-major, one per stage (or one if constant).
@@ -242,6 +244,7 @@ pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Res
         Some(&wh.s_inv * &problem.eta0_cov * wh.s_inv.transpose())
     };
     Ok(Prepared {
+        s_inv: to_row_major(&wh.s_inv),
         whitening: wh,
         a_tilde: to_row_major(&a_t),
         m_tilde: m_t.iter().map(to_row_major).collect(),
@@ -493,11 +496,8 @@ impl Solution {
     /// ξ = S^{−1}η.
     fn whiten(&self, eta: &[f64]) -> [f64; 3] {
         let d = self.prep.dim();
-        let s_inv = &self.prep.whitening.s_inv;
         let mut xi = [0.0; 3];
-        for (i, x) in xi.iter_mut().enumerate().take(d) {
-            *x = (0..d).map(|j| s_inv[(i, j)] * eta[j]).sum();
-        }
+        mat_vec(&self.prep.s_inv, &eta[..d], &mut xi[..d]);
         xi
     }
     fn voi_whitened(&self, k: usize, xi: &[f64]) -> f64 {

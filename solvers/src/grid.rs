@@ -204,7 +204,17 @@ impl Grid {
     /// without the O(h²) bias of plain multilinear interpolation.
     pub fn interp(&self, values: &[f64], y: &[f64]) -> Option<f64> {
         let cell = self.locate(y)?;
-        Some(self.interp_cell(values, &cell))
+        let n = self.dim;
+        if (0..n).any(|i| cell.b[i] == 0 || cell.b[i] as usize + 2 >= self.nodes) {
+            return Some(self.interp_cell(values, &cell));
+        }
+        // Interior cell: the unrolled path (same bits).
+        let t = &cell.t[..n];
+        Some(match n {
+            1 => self.interp_interior::<1, 1>([values], cell.base, t)[0],
+            2 => self.interp_interior::<2, 1>([values], cell.base, t)[0],
+            _ => self.interp_interior::<3, 1>([values], cell.base, t)[0],
+        })
     }
     /// The cell holding y: its base node, per-axis base index and local
     /// coordinates t ∈ [0, 1].
