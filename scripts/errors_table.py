@@ -55,6 +55,9 @@ ROWS = [
     ("unknown preset", "simulate --preset nope --policy always", "tests/validation.rs: unknown_preset; cli.rs: simulate_bad_inputs"),
     ("missing required argument", "simulate", "—"),
     ("policy needs θ", "simulate --policy voip", "cli.rs: simulate_bad_inputs"),
+    ("delay pmf not summing to 1", "simulate --policy always --delay-pmf 2=0.7,3=0.2", "tests/channel.rs: bad_channels_are_refused"),
+    ("malformed delay pmf", "simulate --policy always --delay-pmf 2:0.7", "—"),
+    ("loss probability outside [0, 1]", "simulate --policy always --loss 1.5", "tests/channel.rs: bad_channels_are_refused"),
     ("unknown key in an experiment spec", f"reproduce --spec {BAD}/unknown_key_spec.toml --out OUT", "reproduce.rs: bad_specs_are_refused_without_output"),
 ]
 

@@ -116,6 +116,171 @@ pub struct McConfig {
     pub trace_trial: Option<usize>,
 }
 
+/// Packet loss on the channel.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum Loss {
+    /// Every packet arrives.
+    None,
+    /// Each packet is lost with this probability, independently.
+    Bernoulli(f64),
+    /// Gilbert–Elliott bursts: a two-state Markov chain (good, bad) moves
+    /// once per step, good → bad with `p_gb`, bad → good with `p_bg`; a
+    /// packet sent in a state is lost with that state's probability. The
+    /// chain starts in its stationary distribution.
+    GilbertElliott {
+        p_gb: f64,
+        p_bg: f64,
+        loss_good: f64,
+        loss_bad: f64,
+    },
+}
+
+/// An imperfect network between sensor and controller (issue: random
+/// delay, loss, acknowledgements). The paper's channel is
+/// [`Channel::constant`]: every packet arrives after exactly τ steps.
+///
+/// Each sent packet draws its delay from the pmf; packets may overtake one
+/// another, and the controller keeps the freshest generation time it has
+/// received. Without acknowledgements the sensor assumes every packet it
+/// sends arrives (its prediction, and so η, restarts at each send); with
+/// them it learns at once whether a packet was lost (a link-layer
+/// acknowledgement) and restarts only when it was delivered.
+///
+/// The channel's randomness has its own stream per trial, drawn at every
+/// step whether or not the policy sends, so that all policies of a run
+/// face the same channel (common random numbers) and the plant noise is
+/// untouched by the channel.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Channel {
+    /// (delay in steps, probability), probabilities summing to 1.
+    pub delay: Vec<(usize, f64)>,
+    pub loss: Loss,
+    pub acks: bool,
+}
+
+impl Channel {
+    /// The paper's channel: delay τ, no loss.
+    pub fn constant(tau: usize) -> Channel {
+        Channel {
+            delay: vec![(tau, 1.0)],
+            loss: Loss::None,
+            acks: false,
+        }
+    }
+    /// True for a one-point delay and no loss: no random draws needed.
+    fn is_deterministic(&self) -> bool {
+        self.delay.len() == 1 && self.loss == Loss::None
+    }
+    /// Checks the pmf and the loss parameters.
+    pub fn check(&self) -> Result<()> {
+        let prob = |name: &str, p: f64| -> Result<()> {
+            if !(0.0..=1.0).contains(&p) {
+                return Err(Error::param(name, p, "must be a probability in [0, 1]"));
+            }
+            Ok(())
+        };
+        if self.delay.is_empty() {
+            return Err(Error::param("delay_pmf", "{}", "give at least one delay"));
+        }
+        let mut total = 0.0;
+        for &(d, p) in &self.delay {
+            prob(&format!("delay_pmf[{d}]"), p)?;
+            total += p;
+        }
+        if (total - 1.0).abs() > 1e-9 {
+            return Err(Error::param(
+                "sum of delay_pmf",
+                format!("{total:.6}"),
+                "probabilities must sum to 1",
+            ));
+        }
+        match self.loss {
+            Loss::None => {}
+            Loss::Bernoulli(p) => prob("loss", p)?,
+            Loss::GilbertElliott {
+                p_gb,
+                p_bg,
+                loss_good,
+                loss_bad,
+            } => {
+                prob("p_gb", p_gb)?;
+                prob("p_bg", p_bg)?;
+                prob("loss_good", loss_good)?;
+                prob("loss_bad", loss_bad)?;
+                if p_gb + p_bg == 0.0 {
+                    return Err(Error::param(
+                        "p_gb + p_bg",
+                        0,
+                        "must be positive (the chain needs a stationary distribution)",
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Per-step draws of the channel for one trial, shared by all policies.
+struct ChannelDraws {
+    /// The delay a packet sent at k would have.
+    delay: Vec<usize>,
+    /// Whether a packet sent at k would be lost.
+    lost: Vec<bool>,
+}
+
+impl ChannelDraws {
+    fn new(t: usize) -> ChannelDraws {
+        ChannelDraws {
+            delay: vec![0; t + 1],
+            lost: vec![false; t + 1],
+        }
+    }
+    fn draw(&mut self, ch: &Channel, seed: u64, trial: u64) {
+        use rand::Rng;
+        if ch.is_deterministic() {
+            self.delay.iter_mut().for_each(|d| *d = ch.delay[0].0);
+            self.lost.iter_mut().for_each(|l| *l = false);
+            return;
+        }
+        // A stream of its own: (seed, trial) salted away from the noise.
+        let mut rng = trial_rng(seed ^ 0x6368_616e_6e65_6c21, trial);
+        // Drawn for every loss model, so the per-step draws line up.
+        let u_start: f64 = rng.random();
+        let mut bad = match ch.loss {
+            Loss::GilbertElliott { p_gb, p_bg, .. } => u_start < p_gb / (p_gb + p_bg),
+            _ => false,
+        };
+        for k in 0..self.delay.len() {
+            let (u_chain, u_loss, u_delay): (f64, f64, f64) =
+                (rng.random(), rng.random(), rng.random());
+            self.lost[k] = match ch.loss {
+                Loss::None => false,
+                Loss::Bernoulli(p) => u_loss < p,
+                Loss::GilbertElliott {
+                    p_gb,
+                    p_bg,
+                    loss_good,
+                    loss_bad,
+                } => {
+                    let lost = u_loss < if bad { loss_bad } else { loss_good };
+                    bad = if bad { u_chain >= p_bg } else { u_chain < p_gb };
+                    lost
+                }
+            };
+            let mut acc = 0.0;
+            let mut d = ch.delay[ch.delay.len() - 1].0;
+            for &(dk, pk) in &ch.delay {
+                acc += pk;
+                if u_delay < acc {
+                    d = dk;
+                    break;
+                }
+            }
+            self.delay[k] = d;
+        }
+    }
+}
+
 /// Result of a run: one report per policy, and the traces of the chosen
 /// trial (one per policy) if asked.
 #[derive(Debug, Clone)]
@@ -138,10 +303,11 @@ pub fn trial_rng(seed: u64, trial: u64) -> Xoshiro256PlusPlus {
 
 /// Row-major data of the loop, prepared once per run.
 struct Plant {
+    /// The sensor learns of losses (channel acknowledgements).
+    acks: bool,
     n: usize,
     m: usize,
     t: usize,
-    tau: usize,
     stages: usize,
     a: Vec<f64>,
     b: Vec<f64>,
@@ -159,10 +325,10 @@ impl Plant {
     fn new(ncs: &NcsProblem) -> Result<Plant> {
         let s = &ncs.system;
         Ok(Plant {
+            acks: false,
             n: s.n(),
             m: s.m(),
             t: s.horizon,
-            tau: s.delay,
             stages: s.stages(),
             a: to_row_major(&s.a),
             b: to_row_major(&s.b),
@@ -185,7 +351,10 @@ struct Work {
     z: Vec<f64>,
     x: Vec<f64>,
     u: Vec<f64>,
-    sent: Vec<bool>,
+    /// Freshest generation time arriving at each step (None: nothing).
+    arrive: Vec<Option<usize>>,
+    /// The channel's draws of this trial.
+    chan: ChannelDraws,
     xhat: Vec<f64>,
     xcheck: Vec<f64>,
     eta: Vec<f64>,
@@ -203,7 +372,8 @@ impl Work {
             z: vec![0.0; p.n],
             x: vec![0.0; (p.t + 2) * p.n],
             u: vec![0.0; (p.t + 1) * p.m],
-            sent: vec![false; p.t + 1],
+            arrive: vec![None; p.t + 1],
+            chan: ChannelDraws::new(p.t),
             xhat: vec![0.0; p.n],
             xcheck: vec![0.0; p.n],
             eta: vec![0.0; p.n],
@@ -261,8 +431,9 @@ fn simulate_dims<const N: usize, const M: usize>(
     mut trace: Option<&mut Trace>,
 ) -> TrialSums {
     let (n, m) = if N == 0 { (p.n, p.m) } else { (N, M) };
-    let (t, tau) = (p.t, p.tau);
+    let t = p.t;
     copy_small(&mut ws.x[..n], &ws.noise[..n]);
+    ws.arrive.iter_mut().for_each(|a| *a = None);
     ws.xhat.iter_mut().for_each(|v| *v = 0.0);
     ws.xcheck.iter_mut().for_each(|v| *v = 0.0);
     let mut last_send: Option<usize> = None;
@@ -287,14 +458,21 @@ fn simulate_dims<const N: usize, const M: usize>(
         } else {
             (false, f64::NAN)
         };
-        ws.sent[k] = delta;
         if delta {
             last_send = Some(k);
             sends += 1.0;
         }
-        // 2. the packet sent at k − τ arrives; keep the freshest.
-        if k >= tau && ws.sent[k - tau] && freshest.is_none_or(|s| k - tau > s) {
-            let s = k - tau;
+        // The channel: a delivered packet is due at k + its delay (the
+        // freshest generation time due at a step is what counts).
+        let lost = delta && ws.chan.lost[k];
+        if delta && !lost {
+            let a = k + ws.chan.delay[k];
+            if a <= t {
+                ws.arrive[a] = Some(ws.arrive[a].map_or(k, |g: usize| g.max(k)));
+            }
+        }
+        // 2. packets due now arrive; keep the freshest.
+        if let Some(s) = ws.arrive[k].filter(|&s| freshest.is_none_or(|f| s > f)) {
             freshest = Some(s);
             copy_small(&mut ws.xhat[..n], &xs[s * n..(s + 1) * n]);
             for j in s..k {
@@ -331,7 +509,10 @@ fn simulate_dims<const N: usize, const M: usize>(
         for i in 0..n {
             xn[i] += wk[i];
         }
-        let base = if delta { xk } else { &ws.xcheck[..n] };
+        // The sensor restarts its prediction at a send, unless it knows
+        // (acknowledgements) that the packet was lost.
+        let restart = delta && !(p.acks && lost);
+        let base = if restart { xk } else { &ws.xcheck[..n] };
         mat_vec(&p.a, base, &mut ws.tmp[..n]);
         mat_vec_add(&p.b, uk, &mut ws.tmp[..n]);
         copy_small(&mut ws.xcheck[..n], &ws.tmp[..n]);
@@ -360,6 +541,26 @@ pub fn run_cancellable(
     cfg: &McConfig,
     cancel: &AtomicBool,
 ) -> Result<McResult> {
+    run_with_channel(
+        ncs,
+        entries,
+        cfg,
+        &Channel::constant(ncs.system.delay),
+        cancel,
+    )
+}
+
+/// [`run_cancellable`] over an imperfect network. The policies still see
+/// (k, η, time since send) as on the paper's channel; their weights M_k
+/// are those of the system's nominal delay.
+pub fn run_with_channel(
+    ncs: &NcsProblem,
+    entries: &[Entry],
+    cfg: &McConfig,
+    channel: &Channel,
+    cancel: &AtomicBool,
+) -> Result<McResult> {
+    channel.check()?;
     if cfg.trials == 0 {
         return Err(Error::param("trials", 0, "must be at least 1"));
     }
@@ -378,7 +579,8 @@ pub fn run_cancellable(
     for e in entries {
         crate::policy::check_theta(e.theta)?;
     }
-    let plant = Plant::new(ncs)?;
+    let mut plant = Plant::new(ncs)?;
+    plant.acks = channel.acks;
     let per_trial: Vec<Vec<TrialSums>> = (0..cfg.trials)
         .into_par_iter()
         .map_init(
@@ -388,6 +590,7 @@ pub fn run_cancellable(
                     return Err(Error::Interrupted);
                 }
                 ws.draw(&plant, cfg.seed, trial as u64);
+                ws.chan.draw(channel, cfg.seed, trial as u64);
                 Ok(entries
                     .iter()
                     .map(|e| simulate_one(&plant, ws, e.policy, None))
@@ -423,6 +626,7 @@ pub fn run_cancellable(
     if let Some(tt) = cfg.trace_trial {
         let mut ws = Work::new(&plant);
         ws.draw(&plant, cfg.seed, tt as u64);
+        ws.chan.draw(channel, cfg.seed, tt as u64);
         for e in entries {
             let mut tr = Trace {
                 policy: e.policy.name(),
@@ -456,6 +660,7 @@ mod tests {
         let mut ws = Work::new(&plant);
         for trial in 0..20 {
             ws.draw(&plant, 11, trial);
+            ws.chan.draw(&Channel::constant(2), 11, trial);
             let fixed = simulate_dims::<2, 2>(&plant, &mut ws, &voip, None);
             let generic = simulate_dims::<0, 0>(&plant, &mut ws, &voip, None);
             assert_eq!(fixed.map(f64::to_bits), generic.map(f64::to_bits));

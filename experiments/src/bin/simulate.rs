@@ -3,7 +3,7 @@
 use clap::Parser;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use voi::montecarlo::{run_cancellable, Entry, McConfig};
+use voi::montecarlo::{run_with_channel, Channel, Entry, Loss, McConfig};
 use voi::policy::Policy;
 use voi_experiments::{load_config, parse_args, run_main, CliError};
 
@@ -44,9 +44,85 @@ struct Args {
     /// Grid nodes per axis of the exact solve (policy optimal).
     #[arg(long, allow_hyphen_values = true)]
     grid: Option<usize>,
+    /// Random delay instead of the system's constant one: a pmf over
+    /// steps, e.g. `2=0.7,3=0.2,4=0.1` (packets may overtake; the
+    /// controller keeps the freshest).
+    #[arg(long, value_name = "D=P,...")]
+    delay_pmf: Option<String>,
+    /// I.i.d. packet loss with this probability.
+    #[arg(long, allow_hyphen_values = true, conflicts_with = "gilbert_elliott")]
+    loss: Option<f64>,
+    /// Gilbert–Elliott burst loss: `P_GB,P_BG,LOSS_GOOD,LOSS_BAD` (state
+    /// switch probabilities per step, loss probability in each state).
+    #[arg(long, value_name = "P_GB,P_BG,LG,LB", allow_hyphen_values = true)]
+    gilbert_elliott: Option<String>,
+    /// The sensor learns of each loss at once (acknowledgements) and keeps
+    /// its error relative to what the controller received.
+    #[arg(long)]
+    acks: bool,
     /// Print one JSON object on stdout instead of a table.
     #[arg(long)]
     json: bool,
+}
+
+/// Parses `D=P,D=P,...` into a delay pmf.
+fn parse_pmf(text: &str) -> Result<Vec<(usize, f64)>, CliError> {
+    text.split(',')
+        .map(|item| {
+            let bad = || {
+                CliError::input(format!(
+                    "--delay-pmf {text}: `{item}` is not DELAY=PROBABILITY (e.g. 2=0.7,3=0.3)"
+                ))
+            };
+            let (d, p) = item.trim().split_once('=').ok_or_else(bad)?;
+            Ok((
+                d.trim().parse().map_err(|_| bad())?,
+                p.trim().parse().map_err(|_| bad())?,
+            ))
+        })
+        .collect()
+}
+
+/// The channel named by the options (the paper's when none is given).
+fn channel(args: &Args, tau: usize) -> Result<Channel, CliError> {
+    let delay = match &args.delay_pmf {
+        Some(t) => parse_pmf(t)?,
+        None => vec![(tau, 1.0)],
+    };
+    let loss = match (args.loss, &args.gilbert_elliott) {
+        (Some(p), _) => Loss::Bernoulli(p),
+        (None, Some(t)) => {
+            let v: Vec<f64> = t
+                .split(',')
+                .map(|x| x.trim().parse::<f64>())
+                .collect::<Result<_, _>>()
+                .map_err(|_| {
+                    CliError::input(format!(
+                        "--gilbert-elliott {t}: give four numbers P_GB,P_BG,LOSS_GOOD,LOSS_BAD"
+                    ))
+                })?;
+            let [p_gb, p_bg, loss_good, loss_bad] = v[..] else {
+                return Err(CliError::input(format!(
+                    "--gilbert-elliott {t}: give four numbers P_GB,P_BG,LOSS_GOOD,LOSS_BAD, got {}",
+                    v.len()
+                )));
+            };
+            Loss::GilbertElliott {
+                p_gb,
+                p_bg,
+                loss_good,
+                loss_bad,
+            }
+        }
+        (None, None) => Loss::None,
+    };
+    let ch = Channel {
+        delay,
+        loss,
+        acks: args.acks,
+    };
+    ch.check()?;
+    Ok(ch)
 }
 
 fn main() -> ExitCode {
@@ -78,6 +154,7 @@ fn simulate(args: Args) -> Result<(), CliError> {
             system.delay, system.horizon
         );
     }
+    let ch = channel(&args, system.delay)?;
     let ncs = voi::NcsProblem::new(&system)?;
     let policy: Box<dyn Policy> = if args.policy == "optimal" {
         let theta = args.theta.ok_or_else(|| {
@@ -106,13 +183,14 @@ fn simulate(args: Args) -> Result<(), CliError> {
         seed: args.seed,
         trace_trial: None,
     };
-    let res = run_cancellable(
+    let res = run_with_channel(
         &ncs,
         &[Entry {
             policy: policy.as_ref(),
             theta,
         }],
         &cfg,
+        &ch,
         &voi_experiments::interrupt_flag(),
     )?;
     let r = &res.reports[0];
@@ -141,6 +219,7 @@ fn simulate(args: Args) -> Result<(), CliError> {
             "delay": system.delay,
             "horizon": system.horizon,
             "system": system.spec(),
+            "channel": ch,
             "version": voi::VERSION,
         });
         println!("{}", serde_json::to_string(&v).map_err(CliError::internal)?);
@@ -149,6 +228,15 @@ fn simulate(args: Args) -> Result<(), CliError> {
             "policy {}  theta {}  trials {}  seed {}  (delay {}, horizon {})",
             r.policy, theta, r.trials, args.seed, system.delay, system.horizon
         );
+        if ch != Channel::constant(system.delay) {
+            let pmf: Vec<String> = ch.delay.iter().map(|(d, p)| format!("{d}={p}")).collect();
+            println!(
+                "channel: delay pmf {}, loss {:?}, acknowledgements {}",
+                pmf.join(","),
+                ch.loss,
+                if ch.acks { "yes" } else { "no" }
+            );
+        }
         println!(
             "{:<11} {:>12} {:>11} {:>25}",
             "metric", "mean", "std.err", "95% CI"

@@ -1,0 +1,282 @@
+//! The imperfect-network channel of the Monte Carlo engine: the paper's
+//! channel as a special case (to the bit), loss and random delay against
+//! closed forms of the estimation error, acknowledgements.
+
+use std::sync::atomic::AtomicBool;
+use voi::montecarlo::{run, run_with_channel, Channel, Entry, Loss, McConfig, McResult};
+use voi::policy::{Always, Policy, Voip};
+use voi::NcsProblem;
+
+fn cfg(trials: usize) -> McConfig {
+    McConfig {
+        trials,
+        seed: 5,
+        trace_trial: Some(0),
+    }
+}
+
+fn json(r: &McResult) -> String {
+    serde_json::to_string(&r.reports).unwrap() + &serde_json::to_string(&r.traces).unwrap()
+}
+
+fn with(ncs: &NcsProblem, entries: &[Entry], c: &McConfig, ch: &Channel) -> McResult {
+    run_with_channel(ncs, entries, c, ch, &AtomicBool::new(false)).unwrap()
+}
+
+#[test]
+fn the_paper_channel_is_a_special_case_to_the_bit() {
+    let ncs = NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
+    let voip = Voip::new(&ncs.trigger, 0.3).unwrap();
+    let entries = [
+        Entry {
+            policy: &voip,
+            theta: 0.3,
+        },
+        Entry {
+            policy: &Always,
+            theta: 0.3,
+        },
+    ];
+    let c = cfg(300);
+    let reference = json(&run(&ncs, &entries, &c).unwrap());
+    let tau = ncs.system.delay;
+    for (what, ch) in [
+        ("one-point pmf", Channel::constant(tau)),
+        (
+            "loss probability 0",
+            Channel {
+                delay: vec![(tau, 1.0)],
+                loss: Loss::Bernoulli(0.0),
+                acks: true,
+            },
+        ),
+        (
+            "Gilbert-Elliott without loss",
+            Channel {
+                delay: vec![(tau, 1.0)],
+                loss: Loss::GilbertElliott {
+                    p_gb: 0.1,
+                    p_bg: 0.3,
+                    loss_good: 0.0,
+                    loss_bad: 0.0,
+                },
+                acks: false,
+            },
+        ),
+        (
+            "pmf with zero-probability delays",
+            Channel {
+                delay: vec![(tau, 1.0), (tau + 3, 0.0)],
+                loss: Loss::None,
+                acks: false,
+            },
+        ),
+    ] {
+        assert_eq!(json(&with(&ncs, &entries, &c, &ch)), reference, "{what}");
+    }
+}
+
+#[test]
+fn gilbert_elliott_with_equal_loss_in_both_states_is_bernoulli() {
+    let ncs = NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
+    let voip = Voip::new(&ncs.trigger, 0.1).unwrap();
+    let entries = [Entry {
+        policy: &voip,
+        theta: 0.1,
+    }];
+    let c = cfg(200);
+    let b = Channel {
+        delay: vec![(2, 0.6), (3, 0.4)],
+        loss: Loss::Bernoulli(0.25),
+        acks: true,
+    };
+    let ge = Channel {
+        loss: Loss::GilbertElliott {
+            p_gb: 0.2,
+            p_bg: 0.4,
+            loss_good: 0.25,
+            loss_bad: 0.25,
+        },
+        ..b.clone()
+    };
+    assert_eq!(
+        json(&with(&ncs, &entries, &c, &b)),
+        json(&with(&ncs, &entries, &c, &ge))
+    );
+}
+
+/// mse of a stable scalar plant under always-send, given the stationary
+/// distribution of the controller's age of information: with age a the
+/// error is the sum of the last a noises, E e² = Σ_{r<a} α^{2r} w.
+fn mse_closed_form(alpha: f64, w: f64, ages: &[(usize, f64)]) -> f64 {
+    ages.iter()
+        .map(|&(a, p)| p * (0..a).map(|r| alpha.powi(2 * r as i32) * w).sum::<f64>())
+        .sum()
+}
+
+fn scalar(delay: usize, horizon: usize) -> NcsProblem {
+    let sys = voi::model::parse_system(&format!(
+        "[system]\nA = [[0.9]]\nB = [[1.0]]\nW = [[1.0]]\nQ = [[1.0]]\nR = [[1.0]]\ndelay = {delay}\nhorizon = {horizon}\n"
+    ))
+    .unwrap();
+    NcsProblem::new(&sys).unwrap()
+}
+
+fn mse_of(ncs: &NcsProblem, ch: &Channel, trials: usize) -> (f64, f64) {
+    let r = with(
+        ncs,
+        &[Entry {
+            policy: &Always as &dyn Policy,
+            theta: 0.0,
+        }],
+        &cfg(trials),
+        ch,
+    );
+    (r.reports[0].mse.mean, r.reports[0].mse.se)
+}
+
+#[test]
+fn bernoulli_loss_matches_the_geometric_age_closed_form() {
+    // Always send, delay 1, loss p: the freshest packet is 1 + j steps old
+    // with probability (1 − p) p^j.
+    let (p, horizon) = (0.3, 3000);
+    let ncs = scalar(1, horizon);
+    let ch = Channel {
+        delay: vec![(1, 1.0)],
+        loss: Loss::Bernoulli(p),
+        acks: false,
+    };
+    let (mse, se) = mse_of(&ncs, &ch, 200);
+    let ages: Vec<(usize, f64)> = (0..200)
+        .map(|j| (1 + j, (1.0 - p) * p.powi(j as i32)))
+        .collect();
+    let want = mse_closed_form(0.9, 1.0, &ages);
+    // The first steps (no packet yet) bias the mean by O(1/T).
+    let tol = 3.0 * se + 2e-3 * want;
+    assert!(
+        (mse - want).abs() <= tol,
+        "mse {mse} ± {se}, closed form {want}"
+    );
+    // And loss costs estimation quality against the lossless channel.
+    let (lossless, _) = mse_of(&ncs, &Channel::constant(1), 200);
+    assert!(lossless < mse);
+}
+
+#[test]
+fn overtaking_packets_keep_the_freshest_and_match_the_closed_form() {
+    // Delay 1 or 4 with probability 1/2 each, always send: the age is 1,
+    // 2, 3 with probabilities 1/2, 1/4, 1/8, and 4 with 1/8 (the packet
+    // sent 4 steps ago has arrived by then whatever its delay).
+    let ncs = scalar(1, 3000);
+    let ch = Channel {
+        delay: vec![(1, 0.5), (4, 0.5)],
+        loss: Loss::None,
+        acks: false,
+    };
+    let (mse, se) = mse_of(&ncs, &ch, 200);
+    let want = mse_closed_form(0.9, 1.0, &[(1, 0.5), (2, 0.25), (3, 0.125), (4, 0.125)]);
+    let tol = 3.0 * se + 2e-3 * want;
+    assert!(
+        (mse - want).abs() <= tol,
+        "mse {mse} ± {se}, closed form {want}"
+    );
+    // The trace never shows an age above 4 once the first packet is in.
+    let r = with(
+        &ncs,
+        &[Entry {
+            policy: &Always,
+            theta: 0.0,
+        }],
+        &cfg(1),
+        &ch,
+    );
+    let ages: Vec<usize> = r.traces[0].age.iter().flatten().copied().collect();
+    assert!(ages.len() > 2900 && ages.iter().all(|&a| (1..=4).contains(&a)));
+}
+
+#[test]
+fn acknowledgements_let_the_proxy_resend_after_a_loss() {
+    // With acknowledgements the sensor keeps its error relative to what
+    // the controller has, so after a loss it sends again at once; without
+    // them it believes the controller is up to date. Paired (CRN).
+    let ncs = NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
+    let voip = Voip::new(&ncs.trigger, 0.1).unwrap();
+    let entries = [Entry {
+        policy: &voip,
+        theta: 0.1,
+    }];
+    let base = Channel {
+        delay: vec![(2, 1.0)],
+        loss: Loss::Bernoulli(0.4),
+        acks: false,
+    };
+    let acked = Channel {
+        acks: true,
+        ..base.clone()
+    };
+    let r0 = with(&ncs, &entries, &cfg(400), &base);
+    let r1 = with(&ncs, &entries, &cfg(400), &acked);
+    let (m0, m1) = (&r0.reports[0].mse, &r1.reports[0].mse);
+    // Without acknowledgements a lost packet on this unstable plant can
+    // leave the controller predicting open loop for a long time while the
+    // sensor, believing it up to date, stays quiet: the mse is heavy-tailed
+    // (several orders of magnitude above the acknowledged case here).
+    assert!(m1.mean * 10.0 < m0.mean, "acks {m1:?} vs none {m0:?}");
+    assert!(
+        m1.se < 0.05 * m1.mean,
+        "with acknowledgements the mse is well behaved: {m1:?}"
+    );
+    assert!(r1.reports[0].rate.mean > r0.reports[0].rate.mean);
+}
+
+#[test]
+fn bad_channels_are_refused() {
+    let ncs = NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
+    let entries = [Entry {
+        policy: &Always as &dyn Policy,
+        theta: 0.0,
+    }];
+    for (ch, needle) in [
+        (
+            Channel {
+                delay: vec![(2, 0.5), (3, 0.4)],
+                loss: Loss::None,
+                acks: false,
+            },
+            "sum to 1",
+        ),
+        (
+            Channel {
+                delay: vec![],
+                loss: Loss::None,
+                acks: false,
+            },
+            "at least one delay",
+        ),
+        (
+            Channel {
+                delay: vec![(2, 1.0)],
+                loss: Loss::Bernoulli(1.5),
+                acks: false,
+            },
+            "probability",
+        ),
+        (
+            Channel {
+                delay: vec![(2, 1.0)],
+                loss: Loss::GilbertElliott {
+                    p_gb: 0.0,
+                    p_bg: 0.0,
+                    loss_good: 0.1,
+                    loss_bad: 0.9,
+                },
+                acks: false,
+            },
+            "stationary",
+        ),
+    ] {
+        let e =
+            run_with_channel(&ncs, &entries, &cfg(10), &ch, &AtomicBool::new(false)).unwrap_err();
+        assert!(e.to_string().contains(needle), "{e}");
+    }
+}
