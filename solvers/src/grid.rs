@@ -690,11 +690,12 @@ fn fft_axis(u: &[f64], out: &mut [f64], nodes: usize, inner: usize, c: &FftConv)
             for_chunks(&mut cols, nodes, |i, col| {
                 with_bufs(&mut |b| c.apply(b, (0..nodes).map(|l| src[l * inner + i]), col));
             });
-            for l in 0..nodes {
-                for (i, x) in dst[l * inner..(l + 1) * inner].iter_mut().enumerate() {
+            let cols = &*cols;
+            for_chunks(dst, inner, |l, row| {
+                for (i, x) in row.iter_mut().enumerate() {
                     *x = cols[i * nodes + l];
                 }
-            }
+            });
         }
     });
 }
