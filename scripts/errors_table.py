@@ -58,6 +58,8 @@ ROWS = [
     ("delay pmf not summing to 1", "simulate --policy always --delay-pmf 2=0.7,3=0.2", "tests/channel.rs: bad_channels_are_refused"),
     ("malformed delay pmf", "simulate --policy always --delay-pmf 2:0.7", "—"),
     ("loss probability outside [0, 1]", "simulate --policy always --loss 1.5", "tests/channel.rs: bad_channels_are_refused"),
+    ("malformed shard", "dp_solve --shard 3/2 --out OUT", "—"),
+    ("merge of a folder that is not a complete dp_solve output", f"dp_solve --merge {BAD} --out OUT", "cli.rs: dp_solve_shards_merge_into_the_single_run_byte_for_byte"),
     ("unknown key in an experiment spec", f"reproduce --spec {BAD}/unknown_key_spec.toml --out OUT", "reproduce.rs: bad_specs_are_refused_without_output"),
 ]
 

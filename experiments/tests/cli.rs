@@ -427,3 +427,68 @@ fn dp_solve_tables_are_byte_identical_for_one_and_two_threads() {
     assert_eq!(compared, 8);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn dp_solve_shards_merge_into_the_single_run_byte_for_byte() {
+    let dir = scratch("shards");
+    let thetas = [
+        "--theta", "0", "--theta", "0.1", "--theta", "0.2", "--theta", "0.3",
+    ];
+    let run = |extra: &[&str], out: &str| {
+        let r = bin("dp_solve")
+            .args(["--quiet", "--grid", "33"])
+            .args(thetas)
+            .args(extra)
+            .arg("--out")
+            .arg(dir.join(out))
+            .output()
+            .unwrap();
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    };
+    run(&[], "full");
+    for i in 1..=3 {
+        run(&["--shard", &format!("{i}/3")], &format!("s{i}"));
+    }
+    // Shards hold disjoint parts of the sweep.
+    let count = |d: &str| {
+        let v: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join(d).join("summary.json")).unwrap())
+                .unwrap();
+        v["results"].as_array().unwrap().len()
+    };
+    assert_eq!((count("s1"), count("s2"), count("s3")), (2, 1, 1));
+    // Merged in any order: the single run's summary.json and tables, byte for byte.
+    let r = bin("dp_solve")
+        .args(["--quiet", "--merge"])
+        .args(["s3", "s1", "s2"].map(|s| dir.join(s)))
+        .arg("--out")
+        .arg(dir.join("merged"))
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let read = |d: &str, f: &str| std::fs::read(dir.join(d).join(f)).unwrap();
+    assert_eq!(read("full", "summary.json"), read("merged", "summary.json"));
+    for t in ["theta_0", "theta_0.1", "theta_0.2", "theta_0.3"] {
+        for f in ["V.npy", "rho.npy", "decision.npy", "axes.npz", "meta.json"] {
+            assert_eq!(
+                read("full", &format!("{t}/{f}")),
+                read("merged", &format!("{t}/{f}")),
+                "{t}/{f}"
+            );
+        }
+    }
+    assert!(dir.join("merged/COMPLETE").is_file());
+    // A missing or repeated shard is refused.
+    for set in [vec!["s1", "s2"], vec!["s1", "s1", "s2", "s3"]] {
+        let r = bin("dp_solve")
+            .args(["--quiet", "--merge"])
+            .args(set.iter().map(|s| dir.join(s)))
+            .arg("--out")
+            .arg(dir.join("bad"))
+            .output()
+            .unwrap();
+        assert_bad_input(&r);
+        assert!(!dir.join("bad").exists());
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -56,6 +56,140 @@ struct Args {
     /// No table, no progress bar.
     #[arg(long)]
     quiet: bool,
+    /// Run only the I-th of N disjoint parts of the θ sweep (1 ≤ I ≤ N;
+    /// θ number j goes to part j mod N + 1), e.g. one task of a cluster
+    /// job array; `--merge` combines the parts.
+    #[arg(long, value_name = "I/N", conflicts_with = "merge")]
+    shard: Option<String>,
+    /// Combine the output folders of all N shards of one sweep into --out:
+    /// the same summary.json, byte for byte, and tables as a single run.
+    #[arg(long, value_name = "DIR", num_args = 1..)]
+    merge: Vec<PathBuf>,
+}
+
+/// Parses `I/N` with 1 ≤ I ≤ N.
+fn parse_shard(text: &str) -> Result<(usize, usize), CliError> {
+    let bad = || CliError::input(format!("--shard {text}: give I/N with 1 ≤ I ≤ N, e.g. 2/8"));
+    let (i, n) = text.split_once('/').ok_or_else(bad)?;
+    let (i, n): (usize, usize) = (
+        i.trim().parse().map_err(|_| bad())?,
+        n.trim().parse().map_err(|_| bad())?,
+    );
+    if n == 0 || i == 0 || i > n {
+        return Err(bad());
+    }
+    Ok((i, n))
+}
+
+/// `--merge`: checks that the folders are the N complete shards of one
+/// sweep and writes the single-run output.
+fn merge(args: &Args) -> Result<(), CliError> {
+    let read = |d: &PathBuf| -> Result<serde_json::Value, CliError> {
+        if !d.join("COMPLETE").is_file() {
+            return Err(CliError::input(format!(
+                "--merge {}: not a complete dp_solve output (no COMPLETE marker)",
+                d.display()
+            )));
+        }
+        let text = std::fs::read_to_string(d.join("summary.json"))
+            .map_err(|e| CliError::input(format!("--merge {}: {e}", d.display())))?;
+        serde_json::from_str(&text)
+            .map_err(|e| CliError::input(format!("--merge {}: summary.json: {e}", d.display())))
+    };
+    let parts: Vec<serde_json::Value> = args.merge.iter().map(read).collect::<Result<_, _>>()?;
+    let shard_of =
+        |v: &serde_json::Value, d: &PathBuf| -> Result<(usize, usize, Vec<f64>), CliError> {
+            let s = &v["shard"];
+            let get = |k: &str| s[k].as_u64().map(|x| x as usize);
+            match (get("index"), get("count"), s["thetas"].as_array()) {
+                (Some(i), Some(n), Some(t)) => {
+                    Ok((i, n, t.iter().filter_map(|x| x.as_f64()).collect()))
+                }
+                _ => Err(CliError::input(format!(
+                    "--merge {}: not a shard (run with --shard I/N)",
+                    d.display()
+                ))),
+            }
+        };
+    let (_, count, thetas) = shard_of(&parts[0], &args.merge[0])?;
+    let mut seen = vec![false; count];
+    let strip = |v: &serde_json::Value| {
+        let mut h = v.clone();
+        if let Some(o) = h.as_object_mut() {
+            o.remove("shard");
+            o.remove("results");
+        }
+        h
+    };
+    let header = strip(&parts[0]);
+    for (v, d) in parts.iter().zip(&args.merge) {
+        let (i, n, t) = shard_of(v, d)?;
+        if n != count || t != thetas || strip(v) != header {
+            return Err(CliError::input(format!("--merge {}: a shard of a different sweep (config, grid, θ list or shard count differ)", d.display())));
+        }
+        if std::mem::replace(&mut seen[i - 1], true) {
+            return Err(CliError::input(format!(
+                "--merge {}: shard {i}/{n} given twice",
+                d.display()
+            )));
+        }
+    }
+    if let Some(missing) = seen.iter().position(|s| !s) {
+        return Err(CliError::input(format!(
+            "--merge: shard {}/{count} is missing",
+            missing + 1
+        )));
+    }
+    // Results in the sweep's θ order, as a single run writes them.
+    let mut by_theta: Vec<Option<(serde_json::Value, &PathBuf)>> = vec![None; thetas.len()];
+    for (v, d) in parts.iter().zip(&args.merge) {
+        for r in v["results"].as_array().into_iter().flatten() {
+            let t = r["theta"].as_f64().unwrap_or(f64::NAN);
+            match thetas.iter().position(|&x| x == t) {
+                Some(j) if by_theta[j].is_none() => by_theta[j] = Some((r.clone(), d)),
+                _ => {
+                    return Err(CliError::input(format!(
+                        "--merge {}: unexpected or repeated θ = {t}",
+                        d.display()
+                    )))
+                }
+            }
+        }
+    }
+    let dir = OutputDir::begin(&args.out, "--out")?;
+    let mut results = Vec::new();
+    for (j, entry) in by_theta.into_iter().enumerate() {
+        let (r, d) = entry
+            .ok_or_else(|| CliError::input(format!("--merge: no shard holds θ = {}", thetas[j])))?;
+        let name = theta_dir_name(thetas[j]);
+        let (from, to) = (d.join(&name), dir.path().join(&name));
+        if from.is_dir() {
+            std::fs::create_dir_all(&to)
+                .map_err(|e| CliError::internal(format!("{}: {e}", to.display())))?;
+            for f in std::fs::read_dir(&from)
+                .map_err(|e| CliError::input(format!("{}: {e}", from.display())))?
+            {
+                let f = f.map_err(|e| CliError::internal(e.to_string()))?;
+                let bytes = std::fs::read(f.path())
+                    .map_err(|e| CliError::input(format!("{}: {e}", f.path().display())))?;
+                write_atomic(&to.join(f.file_name()), &bytes)?;
+            }
+        }
+        results.push(r);
+    }
+    let mut summary = header;
+    summary["results"] = serde_json::json!(results);
+    write_atomic(
+        &dir.path().join("summary.json"),
+        serde_json::to_string_pretty(&summary)
+            .map_err(CliError::internal)?
+            .as_bytes(),
+    )?;
+    dir.finish()?;
+    if !args.quiet {
+        eprintln!("merged {} shards into {}", count, args.out.display());
+    }
+    Ok(())
 }
 
 fn main() -> ExitCode {
@@ -307,6 +441,9 @@ fn stationary_theta(
 }
 
 fn dp_solve(args: Args) -> Result<(), CliError> {
+    if !args.merge.is_empty() {
+        return merge(&args);
+    }
     let target = match load_config(args.preset.as_deref(), args.config.as_deref())? {
         Config::System(s) => {
             if s.delay_exceeds_horizon() {
@@ -326,6 +463,25 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
     };
     for &t in &thetas {
         voi::policy::check_theta(t)?;
+    }
+    let shard = args.shard.as_deref().map(parse_shard).transpose()?;
+    let all_thetas = thetas.clone();
+    let thetas: Vec<f64> = match shard {
+        Some((i, n)) => thetas
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| j % n == i - 1)
+            .map(|(_, &t)| t)
+            .collect(),
+        None => thetas,
+    };
+    if thetas.is_empty() {
+        return Err(CliError::input(format!(
+            "--shard {}: this part of a sweep of {} θ values is empty; use at most {} shards",
+            args.shard.as_deref().unwrap_or(""),
+            all_thetas.len(),
+            all_thetas.len()
+        )));
     }
     let opts = SolveOptions {
         grid: args.grid,
@@ -360,7 +516,10 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
     }
     let dir = OutputDir::begin(&args.out, "--out")?;
     let result = run_sweep(&args, &target, &thetas, &opts, dir.path());
-    let summary = result?;
+    let mut summary = result?;
+    if let Some((i, n)) = shard {
+        summary["shard"] = json!({ "index": i, "count": n, "thetas": all_thetas });
+    }
     write_atomic(
         &dir.path().join("summary.json"),
         serde_json::to_string_pretty(&summary)
