@@ -363,6 +363,37 @@ fn check_boundary(sg: &StageGrid, send: &[bool], k: usize) -> Result<()> {
     Ok(())
 }
 
+/// D_k = η'M_kη + G_{k+1}(Ãξ) − V_max at every node of stage k, and the
+/// send flags D_k > 0, into `w.d` and `w.send`.
+///
+/// D_k is even (MODEL.md §8) and the grid is symmetric about its centre
+/// node (flat index total/2), so the node −ξ is the node total−1−idx: the
+/// first half is computed, the second mirrored. This also makes the
+/// computed V_k exactly even.
+fn node_values(
+    prep: &Prepared,
+    k: usize,
+    st: &Stencil,
+    g_next: &[f64],
+    far_next: f64,
+    vmax: f64,
+    w: &mut Work,
+) {
+    let (sg, to, m) = (prep.grid(k), &prep.grid(k + 1).grid, prep.m(k));
+    let total = w.d.len();
+    let half = total / 2 + 1;
+    fill_nodes(&mut w.d[..half], |idx| {
+        quad_form(m, sg.point(idx)) + st.apply(to, idx, g_next, far_next) - vmax
+    });
+    let (lo, hi) = w.d.split_at_mut(half);
+    for (i, x) in hi.iter_mut().enumerate() {
+        *x = lo[total - 1 - (half + i)];
+    }
+    for (sd, &dv) in w.send.iter_mut().zip(&w.d) {
+        *sd = dv > 0.0;
+    }
+}
+
 /// Solves the optimal triggering problem for one θ by backward induction.
 pub fn solve(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Solution> {
     let prep = Arc::new(prepare(problem, theta, opts)?);
@@ -386,23 +417,7 @@ pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> R
         let (g_next, far_next) = (&g[k + 1], g_far[k + 1]);
         let c_next = prep.grid(k + 1).grid.centre();
         let vmax = theta + g_next[c_next];
-        let m = prep.m(k);
-        let to = &prep.grid(k + 1).grid;
-        // D_k is even (MODEL.md §8) and the grid is symmetric about its
-        // centre node (flat index total/2), so the node −ξ is the node
-        // total−1−idx: compute the first half, mirror the second. This also
-        // makes the computed V_k exactly even.
-        let half = total / 2 + 1;
-        fill_nodes(&mut w.d[..half], |idx| {
-            quad_form(m, sg.point(idx)) + st.apply(to, idx, g_next, far_next) - vmax
-        });
-        let (lo, hi) = w.d.split_at_mut(half);
-        for (i, x) in hi.iter_mut().enumerate() {
-            *x = lo[total - 1 - (half + i)];
-        }
-        for (sd, &dv) in w.send.iter_mut().zip(&w.d) {
-            *sd = dv > 0.0;
-        }
+        node_values(&prep, k, &st, g_next, far_next, vmax, &mut w);
         check_boundary(sg, &w.send, k)?;
         if k == 0 {
             v0_centre = vmax + w.d[sg.grid.centre()].min(0.0);
@@ -665,16 +680,10 @@ pub fn evaluate_prepared(
         let m = prep.m(k);
         let to = &prep.grid(k + 1).grid;
         if let Some(sol) = own_solution {
-            // The node decisions of the solve itself: VoI_k at the node,
-            // computed as the solve computed it.
+            // The node decisions of the solve itself, by the solve's own
+            // step: VoI_k at the node.
             let (g1, far1) = (&sol.g[k + 1], sol.g_far[k + 1]);
-            let sent = sol.theta + g1[to.centre()];
-            fill_nodes(&mut w.d, |idx| {
-                quad_form(m, sg.point(idx)) + st.apply(to, idx, g1, far1) - sent
-            });
-            for (sd, &dv) in w.send.iter_mut().zip(&w.d) {
-                *sd = dv > 0.0;
-            }
+            node_values(prep, k, &st, g1, far1, sol.theta + g1[to.centre()], &mut w);
         } else {
             for (idx, sd) in w.send.iter_mut().enumerate() {
                 mat_vec(&s, sg.point(idx), &mut eta);

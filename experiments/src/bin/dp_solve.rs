@@ -3,11 +3,9 @@
 //! the value tables as `.npy`.
 
 use clap::Parser;
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use ndarray::{Array, Array2, IxDyn};
 use rayon::prelude::*;
 use serde_json::json;
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use voi::model::Config;
@@ -65,6 +63,18 @@ struct Args {
     /// the same summary.json, byte for byte, and tables as a single run.
     #[arg(long, value_name = "DIR", num_args = 1..)]
     merge: Vec<PathBuf>,
+}
+
+/// Writes summary.json (the one writer, so a single run and a merge of
+/// shards format it alike) and completes the folder.
+fn write_summary(dir: OutputDir, summary: &serde_json::Value) -> Result<(), CliError> {
+    write_atomic(
+        &dir.path().join("summary.json"),
+        serde_json::to_string_pretty(summary)
+            .map_err(CliError::internal)?
+            .as_bytes(),
+    )?;
+    dir.finish()
 }
 
 /// Parses `I/N` with 1 ≤ I ≤ N.
@@ -179,13 +189,7 @@ fn merge(args: &Args) -> Result<(), CliError> {
     }
     let mut summary = header;
     summary["results"] = serde_json::json!(results);
-    write_atomic(
-        &dir.path().join("summary.json"),
-        serde_json::to_string_pretty(&summary)
-            .map_err(CliError::internal)?
-            .as_bytes(),
-    )?;
-    dir.finish()?;
+    write_summary(dir, &summary)?;
     if !args.quiet {
         eprintln!("merged {} shards into {}", count, args.out.display());
     }
@@ -520,13 +524,7 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
     if let Some((i, n)) = shard {
         summary["shard"] = json!({ "index": i, "count": n, "thetas": all_thetas });
     }
-    write_atomic(
-        &dir.path().join("summary.json"),
-        serde_json::to_string_pretty(&summary)
-            .map_err(CliError::internal)?
-            .as_bytes(),
-    )?;
-    dir.finish()?;
+    write_summary(dir, &summary)?;
     if !args.quiet {
         eprintln!("wrote {}", args.out.display());
     }
@@ -540,21 +538,11 @@ fn run_sweep(
     opts: &SolveOptions,
     tmp: &Path,
 ) -> Result<serde_json::Value, CliError> {
-    let bar = if args.quiet || !std::io::stderr().is_terminal() {
-        ProgressBar::with_draw_target(Some(thetas.len() as u64), ProgressDrawTarget::hidden())
-    } else {
-        let b = ProgressBar::new(thetas.len() as u64);
-        b.set_style(
-            ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} θ  {elapsed_precise}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        );
-        b.set_message(if args.stationary {
-            "stationary"
-        } else {
-            "backward induction"
-        });
-        b
-    };
+    let bar = voi_experiments::progress_bar(
+        thetas.len() as u64,
+        args.quiet,
+        if args.stationary { "stationary" } else { "DP" },
+    );
     let header = json!({
         "version": voi::VERSION,
         "config": target.config_json(),
