@@ -459,12 +459,17 @@ fn simulate_dims<const N: usize, const M: usize>(
             (false, f64::NAN)
         };
         if delta {
-            last_send = Some(k);
             sends += 1.0;
         }
         // The channel: a delivered packet is due at k + its delay (the
         // freshest generation time due at a step is what counts).
         let lost = delta && ws.chan.lost[k];
+        // The schedule state the policies see: time since the sensor last
+        // restarted its prediction (its last send, or with
+        // acknowledgements its last delivered send).
+        if delta && !(p.acks && lost) {
+            last_send = Some(k);
+        }
         if delta && !lost {
             let a = k + ws.chan.delay[k];
             if a <= t {

@@ -19,8 +19,9 @@ pub struct SensorView<'a> {
     /// Sensor-side error η_k (empty when the caller evaluates a
     /// schedule-only policy without a state).
     pub eta: &'a [f64],
-    /// Steps since the last send (`Some(a)`: sent at k − a), `None` if the
-    /// sensor has never sent.
+    /// Steps since the sensor's error last restarted (`Some(a)`: at k − a):
+    /// its last send, or on a lossy channel with acknowledgements its last
+    /// delivered send; `None` if it has not restarted yet.
     pub since_send: Option<usize>,
 }
 
@@ -135,18 +136,24 @@ fn weights_row_major(p: &TriggerProblem) -> Vec<Vec<f64>> {
     (0..p.stages).map(|k| to_row_major(p.m(k))).collect()
 }
 
-/// The VoI proxy: ρ_k := 0, send iff η_k'M_kη_k > θ.
+/// The VoI proxy: ρ_k := 0, send iff η_k'M_kη_k > θ; with an
+/// acknowledged loss probability p, iff (1 − p)·η_k'M_kη_k > θ (the
+/// expected gain of an attempt; docs/channel.md).
 #[derive(Debug, Clone)]
 pub struct Voip {
     pub theta: f64,
     m: Vec<Vec<f64>>,
+    /// 1 − p.
+    delivery: f64,
 }
 impl Voip {
     pub fn new(problem: &TriggerProblem, theta: f64) -> Result<Voip> {
         check_theta(theta)?;
+        crate::problem::check_loss(problem.loss)?;
         Ok(Voip {
             theta,
             m: weights_row_major(problem),
+            delivery: 1.0 - problem.loss,
         })
     }
 }
@@ -158,15 +165,19 @@ impl Policy for Voip {
         PolicyKind::StateFeedback
     }
     fn value(&self, v: &SensorView) -> f64 {
-        quad_form(&self.m[v.k], v.eta) - self.theta
+        self.delivery * quad_form(&self.m[v.k], v.eta) - self.theta
     }
 }
 
 /// AoI-based rule (Soleymani, Baras, Hirche 2021): the error replaced by
-/// its covariance given the schedule, send iff tr(M_k C_k) > θ.
+/// its covariance given the schedule, send iff tr(M_k C_k) > θ (with an
+/// acknowledged loss probability p: iff (1 − p)·tr(M_k C_k) > θ, C_k then
+/// the covariance given the deliveries).
 #[derive(Debug, Clone)]
 pub struct Aoi {
     pub theta: f64,
+    /// 1 − p.
+    delivery: f64,
     /// tr(M_k Σ_a) indexed [k][a] for a = 1..=k.
     after_send: Vec<Vec<f64>>,
     /// tr(M_k (A^k R0 A^k' + Σ_k)).
@@ -175,9 +186,11 @@ pub struct Aoi {
 impl Aoi {
     pub fn new(problem: &TriggerProblem, theta: f64) -> Result<Aoi> {
         check_theta(theta)?;
+        crate::problem::check_loss(problem.loss)?;
         let table = AgeCostTable::new(problem, |k| problem.m(k).clone());
         Ok(Aoi {
             theta,
+            delivery: 1.0 - problem.loss,
             after_send: table.after_send,
             never: table.never,
         })
@@ -195,7 +208,7 @@ impl Policy for Aoi {
             Some(a) => self.after_send[v.k][a],
             None => self.never[v.k],
         };
-        c - self.theta
+        self.delivery * c - self.theta
     }
 }
 

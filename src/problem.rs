@@ -45,6 +45,10 @@ pub struct TriggerProblem {
     /// Weight E of the "mse" functional E Σ (1−δ_k) η_k'Eη_k (identity for
     /// abstract problems, (A^τ)'A^τ for a plant).
     pub mse_weight: Matrix,
+    /// Probability that a sent packet is lost (i.i.d.), the sensor learning
+    /// it at once (acknowledgements): the error restarts only on delivery.
+    /// 0 is the paper's channel. See docs/channel.md.
+    pub loss: f64,
 }
 
 impl TriggerProblem {
@@ -79,12 +83,34 @@ impl TriggerProblem {
     pub fn sigmas(&self, jmax: usize) -> Vec<Matrix> {
         sigma_sequence(&self.a, &self.w, jmax)
     }
+    /// A copy with i.i.d. packet loss `p` (acknowledged), checked.
+    pub fn with_loss(&self, p: f64) -> Result<TriggerProblem> {
+        check_loss(p)?;
+        Ok(TriggerProblem {
+            loss: p,
+            ..self.clone()
+        })
+    }
     /// A copy with one constant stage weight, for a stationary solve.
     pub fn with_constant_weight(&self, m: Matrix) -> TriggerProblem {
         TriggerProblem {
             weights: StageWeights::Constant(m),
             ..self.clone()
         }
+    }
+}
+
+/// A loss probability must lie in [0, 1): with certain loss no packet
+/// ever arrives and sending is pointless.
+pub fn check_loss(p: f64) -> Result<()> {
+    if p.is_finite() && (0.0..1.0).contains(&p) {
+        Ok(())
+    } else {
+        Err(Error::param(
+            "loss",
+            p,
+            "must be a probability in [0, 1) (1 would lose every packet)",
+        ))
     }
 }
 
@@ -147,6 +173,7 @@ impl TriggerSpec {
             stages: self.stages as usize,
             eta0_cov: eta0,
             mse_weight: crate::linalg::eye(n),
+            loss: 0.0,
         })
     }
 }
@@ -253,6 +280,7 @@ impl NcsProblem {
             stages: k_stages,
             eta0_cov: system.r0.clone(),
             mse_weight: crate::linalg::symmetrize(&(a_tau.transpose() * &a_tau)),
+            loss: 0.0,
         };
         Ok(NcsProblem {
             system: system.clone(),

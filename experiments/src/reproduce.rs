@@ -267,6 +267,9 @@ pub fn run(spec: &Spec, dir: &Path, quiet: bool) -> Result<Summary, CliError> {
             bar.inc(1);
             r
         })
+        // In θ order, so the error reported does not depend on timing.
+        .collect::<Vec<_>>()
+        .into_iter()
         .collect::<Result<_, _>>()?;
     bar.finish_and_clear();
     let tp = &cx.ncs.trigger;
@@ -989,6 +992,9 @@ fn equal_rate_table(
             }
             Ok((theta, matched, point))
         })
+        // In θ order, so the error reported does not depend on timing.
+        .collect::<Vec<_>>()
+        .into_iter()
         .collect::<Result<_, _>>()?;
     bar.finish_and_clear();
     // Monte Carlo at the matched θ, and of every period for the

@@ -131,9 +131,71 @@ pub struct Prepared {
     pub xi0_cov: Option<Matrix>,
     /// Nodes per axis.
     pub nodes: usize,
+    /// Acknowledged loss probability p of the problem.
+    pub loss: f64,
+    /// With p > 0: the quadratic tails of the value functions.
+    pub tails: Option<Tails>,
+}
+
+/// Under acknowledged loss p > 0 a send fails with probability p, so far
+/// out (where sending is optimal) V_k keeps growing like ξ'P_kξ instead of
+/// levelling off. The solver carries V_k = ξ'P_kξ + (a bounded part) and
+/// blurs only the bounded part: with C_k the stage weight (M̃_k for the
+/// cost, Ẽ for the mse; 0 for the send count),
+///
+/// ```text
+/// Q_k = C_k + Ã'P_{k+1}Ã,   P_k = p Q_k,   P_K = 0,
+/// ```
+///
+/// the never-delivered continuation's weight (docs/channel.md).
+#[derive(Debug, Clone)]
+pub struct Tails {
+    /// Q_k (row-major) for k = 0..K−1, for the cost [0] and the mse [1].
+    pub q: [Vec<Vec<f64>>; 2],
+    /// tr P_k for k = 0..=K (whitened noise: tr(P_k W̃) = tr P_k).
+    pub tr: [Vec<f64>; 2],
+}
+
+impl Tails {
+    fn new(p: f64, a_t: &Matrix, m_t: &[Matrix], e_t: &Matrix, stages: usize) -> Result<Tails> {
+        let n = a_t.nrows();
+        let mut pk = [Matrix::zeros(n, n), Matrix::zeros(n, n)];
+        let mut q = [vec![Vec::new(); stages], vec![Vec::new(); stages]];
+        let mut tr = [vec![0.0; stages + 1], vec![0.0; stages + 1]];
+        for k in (0..stages).rev() {
+            let ck = [&m_t[if m_t.len() == 1 { 0 } else { k }], e_t];
+            for f in 0..2 {
+                let qk = voi::linalg::symmetrize(&(ck[f] + a_t.transpose() * &pk[f] * a_t));
+                pk[f] = &qk * faer::Scale(p);
+                tr[f][k] = voi::linalg::trace(&pk[f]);
+                if !tr[f][k].is_finite() {
+                    return Err(voi::Error::Overflow {
+                        what: "tail weight P_k of the lossy value function".into(),
+                        stage: k,
+                    }
+                    .into());
+                }
+                q[f][k] = to_row_major(&qk);
+            }
+        }
+        Ok(Tails { q, tr })
+    }
 }
 
 impl Prepared {
+    /// Q_k of functional f (0 cost, 1 mse): the weight of the quadratic
+    /// part of "not sent" (C_k itself without loss).
+    pub fn quad(&self, f: usize, k: usize) -> &[f64] {
+        match &self.tails {
+            Some(t) => &t.q[f][k],
+            None if f == 0 => self.m(k),
+            None => &self.e_tilde,
+        }
+    }
+    /// tr P_k of functional f (0 without loss).
+    pub fn tail_trace(&self, f: usize, k: usize) -> f64 {
+        self.tails.as_ref().map_or(0.0, |t| t.tr[f][k])
+    }
     /// M̃_k (row-major).
     pub fn m(&self, k: usize) -> &[f64] {
         if self.m_tilde.len() == 1 {
@@ -163,6 +225,7 @@ fn ladder(x: f64) -> f64 {
 /// Validates and builds the grids of one (problem, θ).
 pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Prepared> {
     voi::policy::check_theta(theta)?;
+    voi::problem::check_loss(problem.loss)?;
     let n = problem.n();
     if n > 3 {
         return Err(SolverError::DimensionTooLarge(n));
@@ -205,6 +268,8 @@ pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Res
     // Box of stage k: the no-send set lies in {ξ'M̃_kξ ≤ θ} when ρ ≥ 0,
     // whose extent along axis i is sqrt(θ (M̃_k^{−1})_ii); plus the margin,
     // beyond which G_k equals its far value to within the Gaussian tail.
+    // Under loss the threshold is θ/(1 − p).
+    let theta = theta / (1.0 - problem.loss);
     let mut halves: Vec<Vec<f64>> = Vec::with_capacity(distinct);
     for (k, mk) in m_t.iter().enumerate() {
         let mut half = vec![opts.margin; n];
@@ -235,9 +300,13 @@ pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Res
         }
     }
     grids.push(grids[problem.stages - 1].clone());
-    let e_tilde = to_row_major(&voi::linalg::symmetrize(
-        &(s.transpose() * &problem.mse_weight * s),
-    ));
+    let e_t = voi::linalg::symmetrize(&(s.transpose() * &problem.mse_weight * s));
+    let tails = if problem.loss > 0.0 {
+        Some(Tails::new(problem.loss, &a_t, &m_t, &e_t, problem.stages)?)
+    } else {
+        None
+    };
+    let e_tilde = to_row_major(&e_t);
     let xi0_cov = if problem.eta0_is_zero() {
         None
     } else {
@@ -253,6 +322,8 @@ pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Res
         grids,
         xi0_cov,
         nodes: opts.grid,
+        loss: problem.loss,
+        tails,
     })
 }
 
@@ -323,9 +394,12 @@ pub fn expect_gaussian(cov: &Matrix, f: impl Fn(&[f64]) -> f64) -> Result<f64> {
 pub struct Solution {
     pub theta: f64,
     pub prep: Arc<Prepared>,
-    /// G_k on the grid of stage k, for k = 0..=K (G_K ≡ 0).
+    /// G_k on the grid of stage k, for k = 0..=K (G_K ≡ 0). Under loss
+    /// (p > 0) the bounded part Ĝ_k of G_k(y) = y'P_ky + tr P_k + Ĝ_k(y)
+    /// ([`Tails`]).
     pub g: Arc<Vec<Vec<f64>>>,
-    /// Value of G_k far outside the no-send set: θ + G_{k+1}(0); 0 at K.
+    /// Value of G_k (Ĝ_k under loss) far outside the no-send set:
+    /// θ + G_{k+1}(0) without loss; 0 at K.
     pub g_far: Arc<Vec<f64>>,
     /// E V_0(η_0): the optimal expected Σ_k [θδ_k + (1−δ_k)η_k'M_kη_k].
     pub expected_cost: f64,
@@ -337,16 +411,54 @@ struct Work {
     send: Vec<bool>,
     t: Vec<f64>,
     scratch: Vec<f64>,
+    /// Under loss: the bounded far part e, its projection, and an
+    /// all-false send table (e is projected over whole cells).
+    e: Vec<f64>,
+    e_lumped: Vec<f64>,
+    none: Vec<bool>,
 }
 
 impl Work {
-    fn new(total: usize) -> Work {
+    fn new(total: usize, lossy: bool) -> Work {
+        let extra = if lossy { total } else { 0 };
         Work {
             d: vec![0.0; total],
             send: vec![false; total],
             t: vec![0.0; total],
             scratch: vec![0.0; total],
+            e: vec![0.0; extra],
+            e_lumped: vec![0.0; extra],
+            none: vec![false; extra],
         }
+    }
+}
+
+/// The projection of the "not sent" part under loss, into `u` (already
+/// holding the lumped (1 − δ)·D of the nodal `d`): with δ̄ the delivery,
+/// V − σ − ξ'P_kξ − pφ = (1 − p)(1 − δ)·D + e, e = p (G_{k+1}(Ãξ) − far),
+/// and e = p (d − ξ'Q_kξ + vmax − far) at the nodes; e is smooth and
+/// projected over whole cells.
+#[allow(clippy::too_many_arguments)]
+fn lumped_lossy(
+    sg: &StageGrid,
+    p: f64,
+    q: &[f64],
+    d: &[f64],
+    vmax: f64,
+    far: f64,
+    w_e: &mut [f64],
+    w_el: &mut [f64],
+    none: &[bool],
+    t: &[f64],
+    u: &mut [f64],
+) {
+    fill_nodes(w_e, |idx| {
+        p * (d[idx] - quad_form(q, sg.point(idx)) + vmax - far)
+    });
+    crate::grid::lumped_last_axis(&sg.grid, w_e, none, t, w_el);
+    let keep = 1.0 - p;
+    for (x, &e) in u.iter_mut().zip(w_el.iter()) {
+        *x = keep * *x + e;
     }
 }
 
@@ -363,23 +475,25 @@ fn check_boundary(sg: &StageGrid, send: &[bool], k: usize) -> Result<()> {
     Ok(())
 }
 
-/// D_k = η'M_kη + G_{k+1}(Ãξ) − V_max at every node of stage k, and the
-/// send flags D_k > 0, into `w.d` and `w.send`.
+/// D_k = ξ'mξ + G_{k+1}(Ãξ) − V_max at every node of stage k (m = M̃_k,
+/// or Q_k under loss), and the send flags D_k > 0, into `w.d` and `w.send`.
 ///
 /// D_k is even (MODEL.md §8) and the grid is symmetric about its centre
 /// node (flat index total/2), so the node −ξ is the node total−1−idx: the
 /// first half is computed, the second mirrored. This also makes the
 /// computed V_k exactly even.
+#[allow(clippy::too_many_arguments)]
 fn node_values(
     prep: &Prepared,
     k: usize,
+    m: &[f64],
     st: &Stencil,
     g_next: &[f64],
     far_next: f64,
     vmax: f64,
     w: &mut Work,
 ) {
-    let (sg, to, m) = (prep.grid(k), &prep.grid(k + 1).grid, prep.m(k));
+    let (sg, to) = (prep.grid(k), &prep.grid(k + 1).grid);
     let total = w.d.len();
     let half = total / 2 + 1;
     fill_nodes(&mut w.d[..half], |idx| {
@@ -407,7 +521,8 @@ pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> R
     let mut g = vec![Vec::new(); k_stages + 1];
     let mut g_far = vec![0.0; k_stages + 1];
     g[k_stages] = vec![0.0; total];
-    let mut w = Work::new(total);
+    let loss = prep.loss;
+    let mut w = Work::new(total, loss > 0.0);
     let mut cache = StencilCache::default();
     let mut v0_centre = 0.0;
     for k in (0..k_stages).rev() {
@@ -416,31 +531,62 @@ pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> R
         let st = cache.get(&prep, k);
         let (g_next, far_next) = (&g[k + 1], g_far[k + 1]);
         let c_next = prep.grid(k + 1).grid.centre();
-        let vmax = theta + g_next[c_next];
-        node_values(&prep, k, &st, g_next, far_next, vmax, &mut w);
+        let vmax = theta / (1.0 - loss) + g_next[c_next];
+        let q = prep.quad(0, k);
+        node_values(&prep, k, q, &st, g_next, far_next, vmax, &mut w);
         check_boundary(sg, &w.send, k)?;
         if k == 0 {
-            v0_centre = vmax + w.d[sg.grid.centre()].min(0.0);
+            let d0 = w.d[sg.grid.centre()];
+            v0_centre = if loss == 0.0 {
+                vmax + d0.min(0.0)
+            } else {
+                prep.tail_trace(0, 1) + vmax + if d0 > 0.0 { loss * d0 } else { d0 }
+            };
         }
         // V = V_max + min(D, 0): the switch is where the interpolated D is 0.
         let d = &w.d;
         crate::grid::find_crossings(&sg.grid, &w.send, &mut w.t, |i| d[i] / (d[i] - d[i + 1]));
         let mut gk = vec![0.0; total];
         crate::grid::lumped_last_axis(&sg.grid, &w.d, &w.send, &w.t, &mut gk);
+        let mut offset = vmax;
+        if loss > 0.0 {
+            let Work {
+                d,
+                e,
+                e_lumped,
+                none,
+                t,
+                ..
+            } = &mut w;
+            lumped_lossy(
+                sg, loss, q, d, vmax, far_next, e, e_lumped, none, t, &mut gk,
+            );
+            offset = prep.tail_trace(0, k + 1) + (1.0 - loss) * vmax + loss * far_next;
+        }
         sg.blur.apply(&sg.grid, &mut gk, &mut w.scratch);
-        gk.iter_mut().for_each(|x| *x += vmax);
+        gk.iter_mut().for_each(|x| *x += offset);
         g[k] = gk;
-        g_far[k] = vmax;
+        g_far[k] = offset;
     }
     let expected_cost = match &prep.xi0_cov {
         None => v0_centre,
-        Some(cov) => {
+        Some(cov) if loss == 0.0 => {
             let (g1, f1) = (&g[1], g_far[1]);
             let vmax0 = g_far[0];
             let p = &prep;
             expect_gaussian(cov, |xi| {
                 let q = quad_form(p.m(0), xi);
                 vmax0.min(q + interp_far(p, 1, g1, f1, xi))
+            })?
+        }
+        Some(cov) => {
+            let (g1, f1) = (&g[1], g_far[1]);
+            let p = &prep;
+            let vmax = theta / (1.0 - loss) + g1[p.grid(1).grid.centre()];
+            let tr1 = p.tail_trace(0, 1);
+            expect_gaussian(cov, |xi| {
+                let d = quad_form(p.quad(0, 0), xi) + interp_far(p, 1, g1, f1, xi) - vmax;
+                tr1 + vmax + if d > 0.0 { loss * d } else { d }
             })?
         }
     };
@@ -488,14 +634,31 @@ impl Solution {
             decision: vec![0; total],
         };
         let m = p.m(k);
+        let loss = p.loss;
+        // Under loss: V = σ + D (1 − (1 − p)δ) with σ = G_{k+1}(0) + θ/(1 − p)
+        // and D = ξ'Q_kξ + Ĝ_{k+1}(Ãξ) − Ĝ_{k+1}(0) − θ/(1 − p); ρ adds the
+        // quadratic tail of G_{k+1} at Ãξ.
+        let (tr1, q_k, reach) = (
+            p.tail_trace(0, k + 1),
+            p.quad(0, k),
+            self.theta / (1.0 - loss),
+        );
         for idx in 0..total {
             let xi = sg.point(idx);
-            let q = quad_form(m, xi);
             let gi = interp_far(p, k + 1, g1, far, xi);
-            let cont = q + gi;
-            t.rho[idx] = gi - g1_0;
-            t.v[idx] = vmax.min(cont);
-            t.decision[idx] = u8::from(cont > vmax);
+            if loss == 0.0 {
+                let cont = quad_form(m, xi) + gi;
+                t.rho[idx] = gi - g1_0;
+                t.v[idx] = vmax.min(cont);
+                t.decision[idx] = u8::from(cont > vmax);
+            } else {
+                let d = quad_form(q_k, xi) + gi - g1_0 - reach;
+                let tail = quad_form(q_k, xi) - quad_form(m, xi);
+                t.rho[idx] = tail + gi - g1_0;
+                let sigma = tr1 + g1_0 + reach;
+                t.v[idx] = sigma + if d > 0.0 { loss * d } else { d };
+                t.decision[idx] = u8::from(d > 0.0);
+            }
         }
         t
     }
@@ -518,9 +681,17 @@ impl Solution {
     fn voi_whitened(&self, k: usize, xi: &[f64]) -> f64 {
         let p = &self.prep;
         let g1 = &self.g[k + 1];
-        let q = quad_form(p.m(k), xi);
-        -self.theta + q + interp_far(p, k + 1, g1, self.g_far[k + 1], xi)
-            - g1[p.grid(k + 1).grid.centre()]
+        if p.loss == 0.0 {
+            let q = quad_form(p.m(k), xi);
+            -self.theta + q + interp_far(p, k + 1, g1, self.g_far[k + 1], xi)
+                - g1[p.grid(k + 1).grid.centre()]
+        } else {
+            // The expected gain of an attempt: (1 − p)(C_k(η) − G_{k+1}(0)) − θ.
+            let q = quad_form(p.quad(0, k), xi);
+            let gain = q + interp_far(p, k + 1, g1, self.g_far[k + 1], xi)
+                - g1[p.grid(k + 1).grid.centre()];
+            (1.0 - p.loss) * gain - self.theta
+        }
     }
 }
 
@@ -658,7 +829,9 @@ pub fn evaluate_prepared(
     let mut g: [Vec<f64>; 3] = [vec![0.0; total], vec![0.0; total], vec![0.0; total]];
     let mut far = [0.0f64; 3];
     let mut dv: [Vec<f64>; 3] = [vec![0.0; total], vec![0.0; total], vec![0.0; total]];
-    let mut w = Work::new(total);
+    let loss = prep.loss;
+    let keep = 1.0 - loss;
+    let mut w = Work::new(total, loss > 0.0);
     let mut cache = StencilCache::default();
     let mut eta = vec![0.0; d];
     let mut at0 = [0.0f64; 3];
@@ -677,13 +850,14 @@ pub fn evaluate_prepared(
         }
         let sg = prep.grid(k);
         let st = cache.get(prep, k);
-        let m = prep.m(k);
+        let (qc, qe) = (prep.quad(0, k), prep.quad(1, k));
         let to = &prep.grid(k + 1).grid;
         if let Some(sol) = own_solution {
             // The node decisions of the solve itself, by the solve's own
             // step: VoI_k at the node.
             let (g1, far1) = (&sol.g[k + 1], sol.g_far[k + 1]);
-            node_values(prep, k, &st, g1, far1, sol.theta + g1[to.centre()], &mut w);
+            let vmax = sol.theta / keep + g1[to.centre()];
+            node_values(prep, k, qc, &st, g1, far1, vmax, &mut w);
         } else {
             for (idx, sd) in w.send.iter_mut().enumerate() {
                 mat_vec(&s, sg.point(idx), &mut eta);
@@ -696,7 +870,10 @@ pub fn evaluate_prepared(
         }
         check_boundary(sg, &w.send, k)?;
         let c1 = to.centre();
-        let sv = [theta + g[0][c1], 1.0 + g[1][c1], g[2][c1]];
+        // Under loss the send values are σ_f − tr P_{f,k+1} (see Tails).
+        let sv = [theta / keep + g[0][c1], 1.0 / keep + g[1][c1], g[2][c1]];
+        // tr P_{f,k+1} for cost, count, mse.
+        let tr1 = [prep.tail_trace(0, k + 1), 0.0, prep.tail_trace(1, k + 1)];
         {
             let [g0, g1, g2] = &g;
             let [d0, d1, d2] = &mut dv;
@@ -704,27 +881,43 @@ pub fn evaluate_prepared(
                 let xi = sg.point(idx);
                 let [a0, a1, a2] = st.apply_many(to, idx, [g0, g1, g2], far);
                 [
-                    quad_form(m, xi) + a0 - sv[0],
+                    quad_form(qc, xi) + a0 - sv[0],
                     a1 - sv[1],
-                    quad_form(&prep.e_tilde, xi) + a2 - sv[2],
+                    quad_form(qe, xi) + a2 - sv[2],
                 ]
             });
         }
         if k == 0 {
             let c = sg.grid.centre();
             for f in 0..3 {
-                at0[f] = sv[f] + if w.send[c] { 0.0 } else { dv[f][c] };
+                at0[f] = tr1[f] + sv[f] + if w.send[c] { loss * dv[f][c] } else { dv[f][c] };
             }
             break;
         }
         crate::grid::find_crossings(&sg.grid, &w.send, &mut w.t, |i| {
             policy_crossing(sg, &s, policy, k, i)
         });
+        let zero = vec![0.0; if loss > 0.0 { d * d } else { 0 }];
         for f in 0..3 {
             crate::grid::lumped_last_axis(&sg.grid, &dv[f], &w.send, &w.t, &mut g[f]);
+            let mut offset = sv[f];
+            if loss > 0.0 {
+                let q = [qc, &zero[..], qe][f];
+                let Work {
+                    e,
+                    e_lumped,
+                    none,
+                    t,
+                    ..
+                } = &mut w;
+                lumped_lossy(
+                    sg, loss, q, &dv[f], sv[f], far[f], e, e_lumped, none, t, &mut g[f],
+                );
+                offset = tr1[f] + keep * sv[f] + loss * far[f];
+            }
             sg.blur.apply(&sg.grid, &mut g[f], &mut w.scratch);
-            g[f].iter_mut().for_each(|x| *x += sv[f]);
-            far[f] = sv[f];
+            g[f].iter_mut().for_each(|x| *x += offset);
+            far[f] = offset;
         }
     }
     Ok(Evaluation {
@@ -748,6 +941,8 @@ fn initial_gaussian(
     let c = prep.grid(1).grid.centre();
     let d = prep.dim();
     let sv = [theta + g1[0][c], 1.0 + g1[1][c], g1[2][c]];
+    let loss = prep.loss;
+    let tr1 = [prep.tail_trace(0, 1), 0.0, prep.tail_trace(1, 1)];
     let mut out = [0.0; 3];
     for (f, o) in out.iter_mut().enumerate() {
         *o = expect_gaussian(cov, |xi| {
@@ -758,15 +953,21 @@ fn initial_gaussian(
                 eta: &eta[..d],
                 since_send: None,
             });
+            if send && loss == 0.0 {
+                return sv[f];
+            }
+            // Not sent, or sent and lost (Q_0 carries the tail of G_1).
+            let stage = match f {
+                0 => quad_form(prep.quad(0, 0), xi),
+                1 => 0.0,
+                _ => quad_form(prep.quad(1, 0), xi),
+            };
+            let wait = stage + tr1[f] + interp_far(prep, 1, &g1[f], far1[f], xi);
             if send {
-                sv[f]
+                // σ-form: s_f + p·wait + (1 − p)·G_f(0).
+                [theta, 1.0, 0.0][f] + loss * wait + (1.0 - loss) * (tr1[f] + g1[f][c])
             } else {
-                let stage = match f {
-                    0 => quad_form(prep.m(0), xi),
-                    1 => 0.0,
-                    _ => quad_form(&prep.e_tilde, xi),
-                };
-                stage + interp_far(prep, 1, &g1[f], far1[f], xi)
+                wait
             }
         })?;
     }

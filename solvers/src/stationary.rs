@@ -37,6 +37,14 @@ pub fn solve_stationary(
     tolerance: f64,
     max_iterations: usize,
 ) -> Result<Stationary> {
+    if problem.loss != 0.0 {
+        return Err(voi::Error::param(
+            "loss",
+            problem.loss,
+            "stationary solves are for the lossless channel only (solve a long finite horizon instead)",
+        )
+        .into());
+    }
     let one = TriggerProblem {
         weights: voi::problem::StageWeights::Constant(problem.m(0).clone()),
         stages: 1,

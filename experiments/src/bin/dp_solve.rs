@@ -45,6 +45,17 @@ struct Args {
     /// iteration; a [system] uses the DARE's Γ).
     #[arg(long)]
     stationary: bool,
+    /// Probability that a sent packet is lost (i.i.d.), with
+    /// acknowledgements: the sensor learns of the loss at once, so its
+    /// error restarts only on delivery (docs/channel.md). All policies are
+    /// then valued on that channel; not with --stationary.
+    #[arg(
+        long,
+        default_value_t = 0.0,
+        value_name = "P",
+        allow_hyphen_values = true
+    )]
+    loss: f64,
     /// Output folder.
     #[arg(long, default_value = "results/dp_solve")]
     out: PathBuf,
@@ -245,10 +256,24 @@ impl Target {
         }
     }
     fn config_json(&self) -> serde_json::Value {
-        match self {
+        let mut c = match self {
             Target::Plant(n) => json!({ "system": n.system.spec() }),
             Target::Abstract(t) => json!({ "trigger": t.spec() }),
+        };
+        let loss = self.trigger().loss;
+        if loss > 0.0 {
+            c["channel"] = json!({ "loss": loss, "acknowledgements": true });
         }
+        c
+    }
+    fn with_loss(self, p: f64) -> Result<Target, CliError> {
+        Ok(match self {
+            Target::Plant(mut n) => {
+                n.trigger = n.trigger.with_loss(p)?;
+                Target::Plant(n)
+            }
+            Target::Abstract(t) => Target::Abstract(t.with_loss(p)?),
+        })
     }
 }
 
@@ -460,6 +485,13 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
         }
         Config::Trigger(t) => Target::Abstract(t),
     };
+    voi::problem::check_loss(args.loss)?;
+    if args.stationary && args.loss > 0.0 {
+        return Err(CliError::input(
+            "--loss with --stationary: the average-cost solver is for the lossless channel; solve a long horizon instead",
+        ));
+    }
+    let target = target.with_loss(args.loss)?;
     let thetas = if args.theta.is_empty() {
         default_thetas()
     } else {
@@ -561,6 +593,9 @@ fn run_sweep(
                 bar.inc(1);
                 r
             })
+            // In θ order, so the error reported does not depend on timing.
+            .collect::<Vec<_>>()
+            .into_iter()
             .collect::<Result<_, _>>()?;
         bar.finish_and_clear();
         if !args.quiet {
@@ -592,6 +627,9 @@ fn run_sweep(
             bar.inc(1);
             r
         })
+        // In θ order, so the error reported does not depend on timing.
+        .collect::<Vec<_>>()
+        .into_iter()
         .collect::<Result<_, _>>()?;
     bar.finish_and_clear();
     if !args.quiet {

@@ -1,0 +1,195 @@
+//! The exact DP under acknowledged i.i.d. packet loss (docs/channel.md):
+//! closed forms, the lossless limit, optimality, and agreement with a Monte
+//! Carlo run on the lossy channel of the simulator within three standard
+//! errors.
+
+mod common;
+use common::{scalar_system, within_3se};
+use std::sync::atomic::AtomicBool;
+use voi::linalg::{trace_prod, Matrix};
+use voi::montecarlo::{run_with_channel, Channel, Entry, Loss, McConfig};
+use voi::policy::{Aoi, Periodic, Policy, Voip};
+use voi::{NcsProblem, TriggerProblem};
+use voi_solvers::{age, dp, SolveOptions};
+
+fn lossy(ncs: &NcsProblem, p: f64) -> NcsProblem {
+    let mut out = ncs.clone();
+    out.trigger = ncs.trigger.with_loss(p).unwrap();
+    out
+}
+
+/// Always sending (θ < 0) under loss p, by a forward covariance recursion
+/// independent of the solver's backward tails: C_0 = Cov(η_0),
+/// C_{k+1} = p A C_k A' + W (a failed send keeps the error), and
+/// E Σ_k [θ + p η_k'M_kη_k], E Σ_k p η_k'Eη_k.
+fn always_send(tp: &TriggerProblem, theta: f64) -> (f64, f64) {
+    let p = tp.loss;
+    let mut c: Matrix = tp.eta0_cov.clone();
+    let (mut cost, mut mse) = (0.0, 0.0);
+    for k in 0..tp.stages {
+        cost += theta + p * trace_prod(tp.m(k), &c);
+        mse += p * trace_prod(&tp.mse_weight, &c);
+        c = (&tp.a * &c * tp.a.transpose()) * faer::Scale(p) + &tp.w;
+    }
+    (cost, mse)
+}
+
+#[test]
+fn always_sending_under_loss_matches_the_covariance_recursion() {
+    let paper = NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
+    let scalar = NcsProblem::new(&scalar_system()).unwrap();
+    for (ncs, p) in [(&paper, 0.3), (&scalar, 0.5), (&paper, 0.05)] {
+        let tp = ncs.trigger.with_loss(p).unwrap();
+        let theta = -0.2;
+        let (cost, mse) = always_send(&tp, theta);
+        let opts = SolveOptions::default();
+        let sol = dp::solve(&tp, theta, &opts).unwrap();
+        let tol = 1e-9 * cost.abs();
+        assert!(
+            (sol.expected_cost - cost).abs() <= tol,
+            "p {p}: solve {} vs closed form {cost}",
+            sol.expected_cost
+        );
+        let voip = Voip::new(&tp, theta).unwrap();
+        let ev = dp::evaluate(&tp, theta, &voip, &opts).unwrap();
+        assert!((ev.cost - cost).abs() <= tol, "voip {} vs {cost}", ev.cost);
+        assert!(
+            (ev.mse_part - mse).abs() <= 1e-9 * mse.abs(),
+            "mse {} vs {mse}",
+            ev.mse_part
+        );
+        assert!((ev.sends - tp.stages as f64).abs() <= 1e-9 * tp.stages as f64);
+    }
+}
+
+#[test]
+fn a_vanishing_loss_gives_the_lossless_solution() {
+    // The lossy recursion (quadratic tails, two projections) is a different
+    // code path from the lossless one; as p → 0 it must converge to it.
+    let ncs = NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
+    let opts = SolveOptions::default();
+    let theta = 0.3;
+    let exact = dp::solve(&ncs.trigger, theta, &opts).unwrap();
+    let voip0 = dp::evaluate(
+        &ncs.trigger,
+        theta,
+        &Voip::new(&ncs.trigger, theta).unwrap(),
+        &opts,
+    )
+    .unwrap();
+    for p in [1e-6, 1e-8] {
+        let tp = ncs.trigger.with_loss(p).unwrap();
+        let sol = dp::solve(&tp, theta, &opts).unwrap();
+        let rel = (sol.expected_cost - exact.expected_cost).abs() / exact.expected_cost;
+        assert!(
+            rel < 1e3 * p,
+            "p {p}: optimal {} vs {}",
+            sol.expected_cost,
+            exact.expected_cost
+        );
+        let ev = dp::evaluate(&tp, theta, &Voip::new(&tp, theta).unwrap(), &opts).unwrap();
+        for (a, b) in [
+            (ev.cost, voip0.cost),
+            (ev.sends, voip0.sends),
+            (ev.mse_part, voip0.mse_part),
+        ] {
+            assert!((a - b).abs() <= 1e3 * p * b.abs(), "p {p}: voip {a} vs {b}");
+        }
+    }
+}
+
+#[test]
+fn under_loss_the_optimum_beats_every_policy_and_loss_costs() {
+    let ncs = NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
+    let opts = SolveOptions::default();
+    let theta = 0.3;
+    let mut last = dp::solve(&ncs.trigger, theta, &opts).unwrap().expected_cost;
+    for p in [0.1, 0.3, 0.5] {
+        let tp = ncs.trigger.with_loss(p).unwrap();
+        let opt = dp::solve(&tp, theta, &opts).unwrap().expected_cost;
+        // More loss never helps.
+        assert!(opt >= last, "p {p}: {opt} < {last}");
+        last = opt;
+        let (age_ev, _) = age::age_optimal(&tp, theta).unwrap();
+        let voip = Voip::new(&tp, theta).unwrap();
+        let aoi = Aoi::new(&tp, theta).unwrap();
+        let per = Periodic::new(3, 0).unwrap();
+        let voip_c = dp::evaluate(&tp, theta, &voip, &opts).unwrap().cost;
+        let aoi_c = dp::evaluate(&tp, theta, &aoi, &opts).unwrap().cost;
+        let per_c = dp::evaluate(&tp, theta, &per, &opts).unwrap().cost;
+        for (name, c) in [("voip", voip_c), ("age-optimal", age_ev.cost)] {
+            assert!(opt <= c * (1.0 + 1e-6), "p {p}: optimal {opt} > {name} {c}");
+        }
+        for (name, c) in [("aoi", aoi_c), ("periodic", per_c)] {
+            assert!(
+                age_ev.cost <= c * (1.0 + 1e-12),
+                "p {p}: age-optimal {} > {name} {c}",
+                age_ev.cost
+            );
+        }
+    }
+}
+
+fn check(ncs: &NcsProblem, p: f64, theta: f64, trials: usize, seed: u64) {
+    let lossy = lossy(ncs, p);
+    let tp = &lossy.trigger;
+    let opts = SolveOptions::default();
+    let sol = dp::solve(tp, theta, &opts).unwrap();
+    let opt = sol.policy();
+    let voip = Voip::new(tp, theta).unwrap();
+    let aoi = Aoi::new(tp, theta).unwrap();
+    let per = Periodic::new(3, 1).unwrap();
+    let (_, age_opt) = age::age_optimal(tp, theta).unwrap();
+    let policies: Vec<&dyn Policy> = vec![&opt, &voip, &aoi, &per, &age_opt];
+    let entries: Vec<Entry> = policies
+        .iter()
+        .map(|p| Entry { policy: *p, theta })
+        .collect();
+    let channel = Channel {
+        delay: vec![(ncs.system.delay, 1.0)],
+        loss: Loss::Bernoulli(p),
+        acks: true,
+    };
+    let mc = run_with_channel(
+        &lossy,
+        &entries,
+        &McConfig {
+            trials,
+            seed,
+            trace_trial: None,
+        },
+        &channel,
+        &AtomicBool::new(false),
+    )
+    .unwrap();
+    for (pol, rep) in policies.iter().zip(&mc.reports) {
+        let ev = dp::evaluate(tp, theta, *pol, &opts).unwrap();
+        let m = lossy.metrics(theta, ev.cost, ev.sends, ev.mse_part);
+        eprintln!(
+            "p {p} theta {theta} {:>12}: DP psi {:.6} rate {:.5} mse {:.6} | MC psi {:.6}±{:.1e} rate {:.5}±{:.1e} mse {:.6}±{:.1e}",
+            rep.policy, m.total_cost, m.rate, m.mse, rep.total_cost.mean, rep.total_cost.se,
+            rep.rate.mean, rep.rate.se, rep.mse.mean, rep.mse.se
+        );
+        within_3se(
+            &format!("{} total cost", rep.policy),
+            m.total_cost,
+            &rep.total_cost,
+        );
+        within_3se(&format!("{} rate", rep.policy), m.rate, &rep.rate);
+        within_3se(&format!("{} mse", rep.policy), m.mse, &rep.mse);
+        within_3se(&format!("{} lqg", rep.policy), m.lqg_cost, &rep.lqg_cost);
+    }
+}
+
+#[test]
+fn paper_preset_lossy_dp_matches_monte_carlo_with_acks() {
+    let ncs = NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
+    check(&ncs, 0.3, 0.3, 2000, 21);
+    check(&ncs, 0.1, 0.06, 2000, 22);
+}
+
+#[test]
+fn scalar_lossy_dp_matches_monte_carlo_with_acks() {
+    let ncs = NcsProblem::new(&scalar_system()).unwrap();
+    check(&ncs, 0.4, 1.0, 4000, 23);
+}
