@@ -535,7 +535,12 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
         stages,
         ..target.trigger().clone()
     };
+    // The largest θ too: a θ > 0 also checks that every M_k is definite.
+    let top = thetas.iter().cloned().fold(thetas[0], f64::max);
     dp::prepare(&check_problem, thetas[0], &opts)?;
+    if top != thetas[0] && !args.stationary {
+        dp::prepare(&check_problem, top, &opts)?;
+    }
     let table_bytes = if args.stationary {
         0
     } else {
