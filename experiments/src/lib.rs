@@ -186,8 +186,10 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CliError> {
     Ok(())
 }
 
+pub mod channel_study;
 pub mod plot;
 pub mod reproduce;
+pub mod shard;
 pub mod spec;
 
 /// A results folder built under a temporary name beside its destination

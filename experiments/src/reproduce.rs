@@ -25,7 +25,7 @@ const C_PER: usize = 3;
 const C_AGE: usize = 4;
 
 /// DP values of one policy at one θ.
-#[derive(Debug, Clone, Copy, Serialize)]
+#[derive(Debug, Clone, Copy, Serialize, serde::Deserialize)]
 pub struct DpPoint {
     pub rate: f64,
     pub mse: f64,
@@ -45,7 +45,7 @@ impl From<Metrics> for DpPoint {
 }
 
 /// Monte Carlo values of one policy at one point.
-#[derive(Debug, Clone, Copy, Serialize)]
+#[derive(Debug, Clone, Copy, Serialize, serde::Deserialize)]
 pub struct McPoint {
     pub rate: Estimate,
     pub mse: Estimate,
@@ -103,7 +103,7 @@ pub struct DelayRow {
 }
 
 /// A computed invariant, reported with its outcome.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct Check {
     pub what: String,
     pub passed: bool,

@@ -12,6 +12,7 @@ use voi::model::Config;
 use voi::policy::{Aoi, Voip};
 use voi::problem::TriggerProblem;
 use voi::NcsProblem;
+use voi_experiments::shard::parse_shard;
 use voi_experiments::{load_config, parse_args, run_main, write_atomic, CliError, OutputDir};
 use voi_solvers::dp::{self, SolveOptions, DEFAULT_GRID, DEFAULT_MAX_MEMORY};
 use voi_solvers::{age, stationary};
@@ -86,20 +87,6 @@ fn write_summary(dir: OutputDir, summary: &serde_json::Value) -> Result<(), CliE
             .as_bytes(),
     )?;
     dir.finish()
-}
-
-/// Parses `I/N` with 1 ≤ I ≤ N.
-fn parse_shard(text: &str) -> Result<(usize, usize), CliError> {
-    let bad = || CliError::input(format!("--shard {text}: give I/N with 1 ≤ I ≤ N, e.g. 2/8"));
-    let (i, n) = text.split_once('/').ok_or_else(bad)?;
-    let (i, n): (usize, usize) = (
-        i.trim().parse().map_err(|_| bad())?,
-        n.trim().parse().map_err(|_| bad())?,
-    );
-    if n == 0 || i == 0 || i > n {
-        return Err(bad());
-    }
-    Ok((i, n))
 }
 
 /// `--merge`: checks that the folders are the N complete shards of one

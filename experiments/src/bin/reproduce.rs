@@ -4,8 +4,11 @@
 use clap::Parser;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use voi_experiments::spec::{load_spec, parse_spec, PAPER_SPEC};
-use voi_experiments::{parse_args, reproduce, run_main, CliError, OutputDir};
+use voi_experiments::shard::{
+    merge_rows, parse_shard, part, run_cells, shard_spec, write_shard, Cells,
+};
+use voi_experiments::spec::{parse_spec, PAPER_SPEC};
+use voi_experiments::{channel_study, parse_args, reproduce, run_main, CliError, OutputDir};
 
 /// Reproduces the paper's Figs. 3–5 with the exact optimum added, the total
 /// cost and suboptimality gaps against θ, an equal-rate table and a delay
@@ -15,6 +18,12 @@ use voi_experiments::{parse_args, reproduce, run_main, CliError, OutputDir};
 /// Writes into --out: every figure as PNG and SVG, the numbers of every
 /// figure as CSV, REPORT.md, summary.json, the spec itself, and a COMPLETE
 /// marker last. The folder appears only when complete.
+///
+/// A spec with a [channel_study] table runs the imperfect-network study
+/// instead (lossy and random-delay channels, docs/channel.md). Such sweeps
+/// split over machines: `--shard I/N` runs part I of N into --out, and
+/// `--merge DIR…` combines all N parts into the single run's output
+/// (docs/cluster.md).
 #[derive(Parser, Debug)]
 #[command(name = "reproduce", version)]
 struct Args {
@@ -27,6 +36,14 @@ struct Args {
     /// No progress bars, no summary on stderr.
     #[arg(long)]
     quiet: bool,
+    /// Run only part I of N of the spec's cells (1 ≤ I ≤ N; cell j goes
+    /// to part j mod N + 1); writes shard.json for --merge.
+    #[arg(long, value_name = "I/N", conflicts_with = "merge")]
+    shard: Option<String>,
+    /// Combine the --out folders of all N shards of one spec into --out,
+    /// as a single run would have written it.
+    #[arg(long, value_name = "DIR", num_args = 1.., conflicts_with = "spec")]
+    merge: Vec<PathBuf>,
 }
 
 fn main() -> ExitCode {
@@ -36,30 +53,112 @@ fn main() -> ExitCode {
     }
 }
 
+/// What kind of experiment a spec describes, from its top-level table.
+fn kind_of(text: &str) -> &'static str {
+    match toml::from_str::<toml::Table>(text) {
+        Ok(t) if t.contains_key("channel_study") => "channel_study",
+        _ => "paper",
+    }
+}
+
 fn reproduce_main(args: Args) -> Result<(), CliError> {
-    let spec = match &args.spec {
-        Some(p) => load_spec(p)?,
-        None => parse_spec(PAPER_SPEC)?,
+    if !args.merge.is_empty() {
+        return merge(&args);
+    }
+    let text = match &args.spec {
+        Some(p) => std::fs::read_to_string(p)
+            .map_err(|e| CliError::input(format!("--spec {}: {e}", p.display())))?,
+        None => PAPER_SPEC.to_string(),
     };
+    let shard = args.shard.as_deref().map(parse_shard).transpose()?;
     let start = std::time::Instant::now();
+    if kind_of(&text) == "channel_study" {
+        let study = channel_study::parse(&text)?;
+        study.precheck()?;
+        let cells = part(study.count(), shard);
+        if cells.is_empty() {
+            return Err(CliError::input(format!(
+                "--shard {}: this part of {} cells is empty; use at most {} shards",
+                args.shard.as_deref().unwrap_or(""),
+                study.count(),
+                study.count()
+            )));
+        }
+        let dir = OutputDir::begin(&args.out, "--out")?;
+        let rows = run_cells(&study, &cells, args.quiet, "channel study")?;
+        match shard {
+            Some(sh) => write_shard(dir.path(), "channel_study", &text, sh, rows)?,
+            None => {
+                let rows = rows.into_iter().flat_map(|(_, r)| r).collect();
+                let summary = channel_study::render(&study, &text, rows, dir.path())?;
+                print_checks(&summary.checks, args.quiet);
+            }
+        }
+        dir.finish()?;
+        done(&args, start);
+        return Ok(());
+    }
+    if shard.is_some() {
+        return Err(CliError::input(
+            "--shard: the paper-figure experiment runs as one job (its Monte Carlo shares draws across θ and its figures need every θ); shard [channel_study] specs, or split a θ sweep with dp_solve --shard",
+        ));
+    }
+    let spec = parse_spec(&text)?;
     let dir = OutputDir::begin(&args.out, "--out")?;
     let summary = reproduce::run(&spec, dir.path(), args.quiet)?;
     dir.finish()?;
+    print_checks(&summary.checks, args.quiet);
     if !args.quiet {
-        for c in &summary.checks {
-            eprintln!(
-                "{} {}: {}",
-                if c.passed { "ok  " } else { "FAIL" },
-                c.what,
-                c.detail
-            );
-        }
+        eprintln!("wrote {} files", summary.files.len() + 1);
+    }
+    done(&args, start);
+    Ok(())
+}
+
+fn print_checks(checks: &[reproduce::Check], quiet: bool) {
+    if quiet {
+        return;
+    }
+    for c in checks {
         eprintln!(
-            "wrote {} files to {} in {:.1} s",
-            summary.files.len() + 1,
+            "{} {}: {}",
+            if c.passed { "ok  " } else { "FAIL" },
+            c.what,
+            c.detail
+        );
+    }
+}
+
+fn done(args: &Args, start: std::time::Instant) {
+    if !args.quiet {
+        eprintln!(
+            "wrote {} in {:.1} s",
             args.out.display(),
             start.elapsed().as_secs_f64()
         );
     }
+}
+
+/// `--merge`: the shards' rows, rendered as the single run renders them.
+fn merge(args: &Args) -> Result<(), CliError> {
+    let start = std::time::Instant::now();
+    let (kind, text) = shard_spec(&args.merge[0])?;
+    match kind.as_str() {
+        "channel_study" => {
+            let study = channel_study::parse(&text)?;
+            let rows = merge_rows(&args.merge, &kind, &text, study.count())?;
+            let dir = OutputDir::begin(&args.out, "--out")?;
+            let summary = channel_study::render(&study, &text, rows, dir.path())?;
+            dir.finish()?;
+            print_checks(&summary.checks, args.quiet);
+        }
+        other => {
+            return Err(CliError::input(format!(
+                "--merge {}: unknown experiment kind `{other}`",
+                args.merge[0].display()
+            )))
+        }
+    }
+    done(args, start);
     Ok(())
 }

@@ -1,0 +1,608 @@
+//! The imperfect-network study (`[channel_study]` specs): on a lossy channel
+//! with acknowledgements the exact DP's predictions of every policy beside a
+//! Monte Carlo run on that channel, against the loss probability; on
+//! channels with random delay the averaged-weight approximation of the DP
+//! beside Monte Carlo (docs/channel.md).
+//!
+//! ```toml
+//! [channel_study]
+//! name = "channel"
+//! preset = "paper"            # or an inline [system] table
+//! seed = 11
+//! trials = 1000
+//! grid = 65
+//! theta = 0.3
+//! period = 3
+//! losses = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5]
+//! delay_pmfs = [{ 2 = 0.7, 3 = 0.2, 4 = 0.1 }, { 1 = 0.5, 4 = 0.5 }]
+//! ```
+//!
+//! The work is a list of independent cells (one per loss value, one per
+//! pmf), which is what `reproduce --shard` splits.
+
+use crate::reproduce::{DpPoint, McPoint};
+use crate::shard::Cells;
+use crate::CliError;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+use voi::model::SystemSpec;
+use voi::montecarlo::{run_with_channel, Channel, Entry, Loss, McConfig};
+use voi::policy::{Aoi, Periodic, Policy, PolicyKind, Voip};
+use voi::problem::StageWeights;
+use voi::{NcsProblem, System};
+use voi_solvers::{age, dp, SolveOptions};
+
+/// The `[channel_study]` table.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChannelStudy {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    #[serde(default)]
+    pub preset: Option<String>,
+    pub seed: u64,
+    pub trials: usize,
+    #[serde(default = "default_grid")]
+    pub grid: usize,
+    pub theta: f64,
+    /// Period of the periodic policy.
+    #[serde(default = "default_period")]
+    pub period: usize,
+    /// Loss probabilities (Bernoulli, acknowledged).
+    #[serde(default)]
+    pub losses: Vec<f64>,
+    /// Delay distributions: {delay = probability}.
+    #[serde(default)]
+    pub delay_pmfs: Vec<BTreeMap<String, f64>>,
+}
+
+fn default_grid() -> usize {
+    dp::DEFAULT_GRID
+}
+fn default_period() -> usize {
+    3
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct File {
+    channel_study: ChannelStudy,
+    #[serde(default)]
+    system: Option<SystemSpec>,
+}
+
+/// A checked study.
+#[derive(Debug, Clone)]
+pub struct Study {
+    pub spec: ChannelStudy,
+    pub system: System,
+    /// The pmfs as (delay, probability) lists.
+    pub pmfs: Vec<Vec<(usize, f64)>>,
+}
+
+fn bad(field: &str, why: impl std::fmt::Display) -> CliError {
+    CliError::input(format!("spec: channel_study.{field}: {why}"))
+}
+
+/// Parses and checks a `[channel_study]` spec.
+pub fn parse(text: &str) -> Result<Study, CliError> {
+    let file: File = toml::from_str(text).map_err(|e| {
+        let m = voi::model::toml_error(text, e).to_string();
+        CliError::input(format!("spec: {}", m.trim_start_matches("config: ")))
+    })?;
+    let s = file.channel_study;
+    let system = match (&s.preset, file.system) {
+        (Some(_), Some(_)) => {
+            return Err(CliError::input(
+                "spec: give either channel_study.preset or a [system] table, not both",
+            ))
+        }
+        (Some(p), None) => voi::preset(p)?,
+        (None, Some(sys)) => sys.check()?,
+        (None, None) => {
+            return Err(CliError::input(
+                "spec: no system: give channel_study.preset or a [system] table",
+            ))
+        }
+    };
+    if s.name.trim().is_empty() {
+        return Err(bad("name", "must not be empty"));
+    }
+    if s.trials < 2 {
+        return Err(bad("trials", format!("{} (need at least 2)", s.trials)));
+    }
+    voi::policy::check_theta(s.theta)?;
+    if s.period == 0 {
+        return Err(bad("period", "periods start at 1"));
+    }
+    if s.losses.is_empty() && s.delay_pmfs.is_empty() {
+        return Err(bad("losses", "give at least one loss value or delay pmf"));
+    }
+    for &p in &s.losses {
+        voi::problem::check_loss(p).map_err(|e| bad("losses", e))?;
+    }
+    let mut pmfs = Vec::new();
+    for (i, m) in s.delay_pmfs.iter().enumerate() {
+        let mut pmf = Vec::new();
+        for (k, &p) in m {
+            let d: usize = k.trim().parse().map_err(|_| {
+                bad(
+                    "delay_pmfs",
+                    format!("entry {i}: key `{k}` is not a delay in steps"),
+                )
+            })?;
+            if d > system.horizon {
+                return Err(bad(
+                    "delay_pmfs",
+                    format!(
+                        "entry {i}: delay {d} exceeds the horizon {}",
+                        system.horizon
+                    ),
+                ));
+            }
+            pmf.push((d, p));
+        }
+        pmf.sort_by_key(|x| x.0);
+        let ch = Channel {
+            delay: pmf.clone(),
+            loss: Loss::None,
+            acks: false,
+        };
+        ch.check()
+            .map_err(|e| bad("delay_pmfs", format!("entry {i}: {e}")))?;
+        pmfs.push(pmf);
+    }
+    if system.delay_exceeds_horizon() {
+        return Err(CliError::input(
+            "spec: the system's delay exceeds its horizon",
+        ));
+    }
+    Ok(Study {
+        spec: s,
+        system,
+        pmfs,
+    })
+}
+
+/// One policy in one cell: prediction and Monte Carlo.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Row {
+    /// "loss" (exact DP) or "delay" (averaged-weight approximation).
+    pub kind: String,
+    /// The loss probability, or the pmf's mean delay.
+    pub parameter: f64,
+    /// The channel, as text.
+    pub channel: String,
+    pub policy: String,
+    pub dp: DpPoint,
+    pub mc: McPoint,
+    /// |DP − MC| of the total cost in Monte Carlo standard errors.
+    pub z_total: f64,
+    /// Whether the Monte Carlo standard error means anything: under loss p
+    /// a policy that retries r steps after a failure lets the error grow
+    /// like A^r per lost attempt, and when p·ρ(A)^{4r} ≥ 1 the cost has no
+    /// finite variance in the long run (rare long loss runs dominate the
+    /// mean). r = the period for `periodic`, 1 for the others (they retry
+    /// at once while the error is large).
+    pub mc_reliable: bool,
+}
+
+fn pmf_text(pmf: &[(usize, f64)]) -> String {
+    pmf.iter()
+        .map(|(d, p)| format!("{d}={p}"))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// The averaged-weight problem of a delay pmf: M̄_k = Σ_d π_d M_k^{(d)}
+/// (zero where a packet of delay d would arrive after the horizon), the
+/// constants and the mse weight averaged alike.
+fn averaged_problem(system: &System, pmf: &[(usize, f64)]) -> Result<NcsProblem, CliError> {
+    let per: Vec<(f64, NcsProblem)> = pmf
+        .iter()
+        .map(|&(d, p)| Ok((p, NcsProblem::new(&system.with_delay(d))?)))
+        .collect::<Result<_, CliError>>()?;
+    let stages = per.iter().map(|(_, n)| n.trigger.stages).max().unwrap_or(1);
+    let n = system.n();
+    let mut out = per
+        .iter()
+        .max_by_key(|(_, x)| x.trigger.stages)
+        .map(|(_, x)| x.clone())
+        .ok_or_else(|| CliError::internal("empty pmf"))?;
+    let mut weights = vec![voi::linalg::Matrix::zeros(n, n); stages];
+    let mut mse_w = voi::linalg::Matrix::zeros(n, n);
+    let (mut c, mut mc) = (0.0, 0.0);
+    for (p, x) in &per {
+        for (k, w) in weights.iter_mut().enumerate().take(x.trigger.stages) {
+            *w = &*w + x.trigger.m(k) * faer::Scale(*p);
+        }
+        mse_w = &mse_w + &x.trigger.mse_weight * faer::Scale(*p);
+        c += p * x.constant;
+        mc += p * x.mse_constant;
+    }
+    out.trigger.weights = StageWeights::Sequence(weights);
+    out.trigger.mse_weight = mse_w;
+    out.constant = c;
+    out.mse_constant = mc;
+    Ok(out)
+}
+
+impl Study {
+    fn opts(&self) -> SolveOptions {
+        SolveOptions {
+            grid: self.spec.grid,
+            cancel: Some(crate::interrupt_flag()),
+            ..SolveOptions::default()
+        }
+    }
+
+    /// Checks what can fail before long work (grids, boxes).
+    pub fn precheck(&self) -> Result<(), CliError> {
+        let ncs = NcsProblem::new(&self.system)?;
+        dp::prepare(&ncs.trigger, self.spec.theta, &self.opts())?;
+        Ok(())
+    }
+
+    fn cell(&self, j: usize) -> Result<Vec<Row>, CliError> {
+        let s = &self.spec;
+        let theta = s.theta;
+        let opts = self.opts();
+        let base = NcsProblem::new(&self.system)?;
+        let (kind, parameter, ncs, channel) = if j < s.losses.len() {
+            let p = s.losses[j];
+            let mut ncs = base.clone();
+            ncs.trigger = ncs.trigger.with_loss(p)?;
+            let ch = Channel {
+                delay: vec![(self.system.delay, 1.0)],
+                loss: Loss::Bernoulli(p),
+                acks: true,
+            };
+            ("loss", p, ncs, ch)
+        } else {
+            let pmf = &self.pmfs[j - s.losses.len()];
+            let mean = pmf.iter().map(|&(d, p)| d as f64 * p).sum();
+            let ch = Channel {
+                delay: pmf.clone(),
+                loss: Loss::None,
+                acks: false,
+            };
+            ("delay", mean, averaged_problem(&self.system, pmf)?, ch)
+        };
+        let tp = &ncs.trigger;
+        let sol = dp::solve(tp, theta, &opts)?;
+        let opt = sol.policy();
+        let voip = Voip::new(tp, theta)?;
+        let aoi = Aoi::new(tp, theta)?;
+        let per = Periodic::new(s.period, 0)?;
+        let (age_ev, age_opt) = age::age_optimal(tp, theta)?;
+        let mut policies: Vec<(&str, &dyn Policy)> = vec![("optimal", &opt), ("voip", &voip)];
+        if kind == "loss" {
+            policies.push(("aoi", &aoi));
+            policies.push(("age_optimal", &age_opt));
+        }
+        policies.push(("periodic", &per));
+        let entries: Vec<Entry> = policies
+            .iter()
+            .map(|(_, p)| Entry { policy: *p, theta })
+            .collect();
+        let flag = crate::interrupt_flag();
+        let mc = run_with_channel(
+            &ncs,
+            &entries,
+            &McConfig {
+                trials: s.trials,
+                seed: s.seed,
+                trace_trial: None,
+            },
+            &channel,
+            &flag,
+        )?;
+        let rho = self
+            .system
+            .a
+            .eigenvalues()
+            .map_err(|_| CliError::internal("eigenvalues of A failed"))?
+            .iter()
+            .map(|l| l.re.hypot(l.im))
+            .fold(0.0, f64::max);
+        let loss = if kind == "loss" { parameter } else { 0.0 };
+        let mut rows = Vec::new();
+        for ((name, pol), rep) in policies.iter().zip(&mc.reports) {
+            let retry = if *name == "periodic" { s.period } else { 1 };
+            let ev = match (*name, pol.kind()) {
+                ("age_optimal", _) => age_ev,
+                (_, PolicyKind::ScheduleOnly) => age::evaluate_schedule(tp, theta, *pol)?,
+                _ => dp::evaluate_prepared(&sol.prep, theta, *pol, &opts)?,
+            };
+            let m = ncs.metrics(theta, ev.cost, ev.sends, ev.mse_part);
+            let mcp = McPoint::from(rep);
+            rows.push(Row {
+                kind: kind.into(),
+                parameter,
+                channel: match kind {
+                    "loss" => format!(
+                        "loss {parameter} (acknowledged), delay {}",
+                        self.system.delay
+                    ),
+                    _ => format!("delay pmf {}", pmf_text(&channel.delay)),
+                },
+                policy: name.to_string(),
+                dp: DpPoint::from(m),
+                z_total: (m.total_cost - mcp.total_cost.mean).abs() / mcp.total_cost.se,
+                mc: mcp,
+                mc_reliable: loss * rho.powi(4 * retry as i32) < 1.0,
+            });
+        }
+        Ok(rows)
+    }
+}
+
+/// What `reproduce` writes as summary.json for a channel study.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub experiment: String,
+    pub kind: &'static str,
+    pub version: String,
+    pub seed: u64,
+    pub trials: usize,
+    pub grid: usize,
+    pub theta: f64,
+    pub rows: Vec<Row>,
+    pub checks: Vec<crate::reproduce::Check>,
+    pub files: Vec<String>,
+}
+
+impl Cells for Study {
+    type Row = Row;
+    fn count(&self) -> usize {
+        self.spec.losses.len() + self.pmfs.len()
+    }
+    fn run(&self, j: usize) -> Result<Vec<Row>, CliError> {
+        self.cell(j)
+    }
+}
+
+/// (x, y) pairs of a series.
+type Points = Vec<(f64, f64)>;
+
+fn series_for(
+    rows: &[Row],
+    kind: &str,
+    policy: &str,
+    f: impl Fn(&Row) -> (f64, f64, f64),
+) -> (Points, Points, Points) {
+    let mut dp = Vec::new();
+    let mut mc = Vec::new();
+    let mut err = Vec::new();
+    for r in rows.iter().filter(|r| r.kind == kind && r.policy == policy) {
+        let (d, m, se) = f(r);
+        dp.push((r.parameter, d));
+        mc.push((r.parameter, m));
+        err.push((m - 3.0 * se, m + 3.0 * se));
+    }
+    (dp, mc, err)
+}
+
+const POLICIES: [(&str, usize); 5] = [
+    ("optimal", 0),
+    ("voip", 1),
+    ("aoi", 2),
+    ("periodic", 3),
+    ("age_optimal", 4),
+];
+
+/// Writes the figures, CSV, REPORT.md and summary.json of the rows (cell
+/// order) into `dir`; a single run and a merge of shards both end here.
+pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<Summary, CliError> {
+    use crate::plot::{write_figure, Mark, Panel, Series};
+    let s = &study.spec;
+    let mut files = Vec::new();
+    let write = |name: &str, bytes: &[u8], files: &mut Vec<String>| {
+        crate::write_atomic(&dir.join(name), bytes)?;
+        files.push(name.to_string());
+        Ok::<(), CliError>(())
+    };
+    write("spec.toml", text.as_bytes(), &mut files)?;
+    let mut csv = String::from("kind,parameter,channel,policy,dp_total_cost,mc_total_cost,mc_total_cost_se,dp_rate,mc_rate,mc_rate_se,dp_mse,mc_mse,mc_mse_se,z_total\n");
+    for r in &rows {
+        csv.push_str(&format!(
+            "{},{},\"{}\",{},{},{},{},{},{},{},{},{},{},{}\n",
+            r.kind,
+            r.parameter,
+            r.channel,
+            r.policy,
+            r.dp.total_cost,
+            r.mc.total_cost.mean,
+            r.mc.total_cost.se,
+            r.dp.rate,
+            r.mc.rate.mean,
+            r.mc.rate.se,
+            r.dp.mse,
+            r.mc.mse.mean,
+            r.mc.mse.se,
+            r.z_total
+        ));
+    }
+    write("channel_study.csv", csv.as_bytes(), &mut files)?;
+    let mut checks = Vec::new();
+    if !s.losses.is_empty() {
+        let mut cost = Vec::new();
+        let mut rate = Vec::new();
+        // Costs are drawn where the Monte Carlo can check them (a
+        // heavy-tailed periodic cost would flatten every other curve).
+        let shown: Vec<Row> = rows
+            .iter()
+            .filter(|r| r.kind == "loss" && r.mc_reliable)
+            .cloned()
+            .collect();
+        for (pol, color) in POLICIES {
+            let (d, m, e) = series_for(&shown, "loss", pol, |r| {
+                (r.dp.total_cost, r.mc.total_cost.mean, r.mc.total_cost.se)
+            });
+            if d.is_empty() {
+                continue;
+            }
+            cost.push(Series::new(pol, Mark::Line, color, d));
+            let mut pts = Series::new("", Mark::Points, color, m);
+            pts.y_err = Some(e);
+            cost.push(pts);
+            let (d, m, e) = series_for(&rows, "loss", pol, |r| {
+                (r.dp.rate, r.mc.rate.mean, r.mc.rate.se)
+            });
+            rate.push(Series::new(pol, Mark::Line, color, d));
+            let mut pts = Series::new("", Mark::Points, color, m);
+            pts.y_err = Some(e);
+            rate.push(pts);
+        }
+        let mut p1 = Panel::new(
+            format!("Cost against acknowledged packet loss, θ = {}: exact DP (lines), Monte Carlo ± 3 se (points)", s.theta),
+            "loss probability p",
+            "total cost Ψ",
+            cost,
+        );
+        p1.legend = crate::plot::Legend::UpperLeft;
+        p1.headroom = 0.35;
+        let mut p2 = Panel::new(
+            "Attempted transmission rate (periodic: every period, whatever the loss)",
+            "loss probability p",
+            "rate",
+            rate,
+        );
+        p2.y_from_zero = true;
+        p2.headroom = 0.3;
+        p2.legend = crate::plot::Legend::LowerRight;
+        write_figure(&dir.join("loss"), &[p1, p2], 900, 480)?;
+        files.push("loss.png".into());
+        files.push("loss.svg".into());
+        let loss_rows: Vec<&Row> = rows
+            .iter()
+            .filter(|r| r.kind == "loss" && r.mc_reliable)
+            .collect();
+        let heavy: Vec<String> = rows
+            .iter()
+            .filter(|r| r.kind == "loss" && !r.mc_reliable)
+            .map(|r| format!("{} at p = {}", r.policy, r.parameter))
+            .collect();
+        let worst = loss_rows.iter().map(|r| r.z_total).fold(0.0, f64::max);
+        checks.push(crate::reproduce::Check {
+            what: "exact DP under acknowledged loss agrees with Monte Carlo (total cost within 3 se)".into(),
+            passed: loss_rows.iter().all(|r| r.z_total <= 3.0),
+            detail: format!(
+                "{} policy-loss pairs, largest deviation {:.2} se{}",
+                loss_rows.len(),
+                worst,
+                if heavy.is_empty() {
+                    String::new()
+                } else {
+                    format!(
+                        "; left out as heavy-tailed (p·ρ(A)^(4·retry) ≥ 1, no meaningful standard error): {}",
+                        heavy.join(", ")
+                    )
+                }
+            ),
+        });
+    }
+    if !study.pmfs.is_empty() {
+        let mut err = Vec::new();
+        for (pol, color) in POLICIES {
+            let pts: Vec<&Row> = rows
+                .iter()
+                .filter(|r| r.kind == "delay" && r.policy == pol)
+                .collect();
+            if pts.is_empty() {
+                continue;
+            }
+            let mut ser = Series::new(
+                pol,
+                Mark::Points,
+                color,
+                pts.iter()
+                    .map(|r| {
+                        (
+                            r.parameter,
+                            100.0 * (r.dp.total_cost - r.mc.total_cost.mean) / r.mc.total_cost.mean,
+                        )
+                    })
+                    .collect(),
+            );
+            ser.y_err = Some(
+                pts.iter()
+                    .map(|r| {
+                        let c =
+                            100.0 * (r.dp.total_cost - r.mc.total_cost.mean) / r.mc.total_cost.mean;
+                        let e = 300.0 * r.mc.total_cost.se / r.mc.total_cost.mean;
+                        (c - e, c + e)
+                    })
+                    .collect(),
+            );
+            err.push(ser);
+        }
+        let mut p = Panel::new(
+            "Random delay: error of the averaged-weight DP prediction (± 3 se of the Monte Carlo)",
+            "mean delay of the pmf (steps)",
+            "(DP − MC) / MC of Ψ, %",
+            err,
+        );
+        p.y_from_zero = true;
+        p.headroom = 0.3;
+        write_figure(&dir.join("random_delay"), &[p], 900, 480)?;
+        files.push("random_delay.png".into());
+        files.push("random_delay.svg".into());
+    }
+    let mut report = format!(
+        "# {}\n\n{}\n\nθ = {}, {} trials, seed {}, grid {}. Generated by `reproduce`, version {}.\n\n",
+        s.name,
+        s.description,
+        s.theta,
+        s.trials,
+        s.seed,
+        s.grid,
+        voi::VERSION
+    );
+    report.push_str("| channel | policy | DP Ψ | MC Ψ ± se | \\|DP−MC\\|/se | DP rate | MC rate |\n|---|---|---|---|---|---|---|\n");
+    for r in &rows {
+        report.push_str(&format!(
+            "| {} | {} | {:.6} | {:.6} ± {:.1e} | {:.2}{} | {:.4} | {:.4} |\n",
+            r.channel,
+            r.policy,
+            r.dp.total_cost,
+            r.mc.total_cost.mean,
+            r.mc.total_cost.se,
+            r.z_total,
+            if r.mc_reliable { "" } else { " (heavy tail)" },
+            r.dp.rate,
+            r.mc.rate.mean
+        ));
+    }
+    report.push_str("\nLoss rows: the DP is exact (docs/channel.md). Delay rows: the DP uses the pmf-averaged stage weight, an approximation; the deviation is its error.\n\n## Checks\n\n");
+    for c in &checks {
+        report.push_str(&format!(
+            "- {} {}: {}\n",
+            if c.passed { "ok" } else { "FAIL" },
+            c.what,
+            c.detail
+        ));
+    }
+    write("REPORT.md", report.as_bytes(), &mut files)?;
+    let summary = Summary {
+        experiment: s.name.clone(),
+        kind: "channel_study",
+        version: voi::VERSION.to_string(),
+        seed: s.seed,
+        trials: s.trials,
+        grid: s.grid,
+        theta: s.theta,
+        rows,
+        checks,
+        files,
+    };
+    crate::write_atomic(
+        &dir.join("summary.json"),
+        serde_json::to_string_pretty(&summary)
+            .map_err(CliError::internal)?
+            .as_bytes(),
+    )?;
+    Ok(summary)
+}

@@ -1,0 +1,163 @@
+//! `reproduce` on a `[channel_study]` spec: the outputs exist and decode,
+//! the exact lossy DP agrees with Monte Carlo on that channel, and a sweep
+//! split into shards merges into the single run byte for byte.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+const QUICK: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/specs/channel_quick.toml");
+
+fn reproduce(args: &[&std::ffi::OsStr]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_reproduce"))
+        .args(args)
+        .arg("--quiet")
+        .output()
+        .unwrap()
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("voi-channel-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn ok(o: &Output) {
+    assert!(
+        o.status.success(),
+        "status {:?}: {}",
+        o.status,
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+fn run_spec(out: &Path, shard: Option<&str>) {
+    let mut a: Vec<&std::ffi::OsStr> = vec![
+        "--spec".as_ref(),
+        QUICK.as_ref(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ];
+    if let Some(s) = shard {
+        a.push("--shard".as_ref());
+        a.push(s.as_ref());
+    }
+    ok(&reproduce(&a));
+}
+
+#[test]
+fn channel_study_outputs_and_lossy_dp_matches_monte_carlo() {
+    let d = scratch("single");
+    let out = d.join("out");
+    run_spec(&out, None);
+    for f in [
+        "summary.json",
+        "channel_study.csv",
+        "REPORT.md",
+        "loss.png",
+        "loss.svg",
+        "random_delay.png",
+        "spec.toml",
+        "COMPLETE",
+    ] {
+        assert!(out.join(f).is_file(), "missing {f}");
+    }
+    for png in ["loss.png", "random_delay.png"] {
+        let img = image::open(out.join(png)).unwrap().to_rgb8();
+        assert!(
+            img.width() >= 800 && img.height() >= 400,
+            "{png} is {}x{}",
+            img.width(),
+            img.height()
+        );
+        // Something is drawn: not one flat colour.
+        let first = img.get_pixel(0, 0);
+        assert!(
+            img.pixels().filter(|p| *p != first).count() > 1000,
+            "{png} is blank"
+        );
+    }
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let rows = s["rows"].as_array().unwrap();
+    // 2 loss cells × 5 policies + 1 pmf × 3 policies.
+    assert_eq!(rows.len(), 13);
+    for r in rows
+        .iter()
+        .filter(|r| r["kind"] == "loss" && r["mc_reliable"] == true)
+    {
+        let z = r["z_total"].as_f64().unwrap();
+        assert!(z <= 3.0, "{}: DP vs MC {z} se", r["channel"]);
+    }
+    // Loss 0 is the paper's channel: its rows equal the lossless DP
+    // (dp_solve on the same grid gives the same optimal cost).
+    let dp = d.join("dp");
+    ok(&Command::new(env!("CARGO_BIN_EXE_dp_solve"))
+        .args(["--theta", "0.3", "--grid", "33", "--quiet", "--out"])
+        .arg(&dp)
+        .output()
+        .unwrap());
+    let dps: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dp.join("summary.json")).unwrap()).unwrap();
+    let opt0 = rows
+        .iter()
+        .find(|r| r["kind"] == "loss" && r["parameter"] == 0.0 && r["policy"] == "optimal")
+        .unwrap();
+    let a = opt0["dp"]["total_cost"].as_f64().unwrap();
+    let b = dps["results"][0]["optimal_cost"].as_f64().unwrap();
+    // The channel study reports the evaluation of the optimal policy, the
+    // solve its value: equal to the discretisation level.
+    assert!((a - b).abs() <= 1e-3 * b, "{a} vs {b}");
+}
+
+#[test]
+fn channel_study_shards_merge_into_the_single_run_byte_for_byte() {
+    let d = scratch("shards");
+    let single = d.join("single");
+    run_spec(&single, None);
+    let parts: Vec<PathBuf> = (1..=2).map(|i| d.join(format!("part{i}"))).collect();
+    for (i, p) in parts.iter().enumerate() {
+        run_spec(p, Some(&format!("{}/2", i + 1)));
+        assert!(p.join("shard.json").is_file());
+    }
+    let merged = d.join("merged");
+    let mut a: Vec<&std::ffi::OsStr> =
+        vec!["--out".as_ref(), merged.as_os_str(), "--merge".as_ref()];
+    // Shards may be given in any order.
+    a.push(parts[1].as_os_str());
+    a.push(parts[0].as_os_str());
+    ok(&reproduce(&a));
+    for f in [
+        "summary.json",
+        "channel_study.csv",
+        "REPORT.md",
+        "spec.toml",
+    ] {
+        assert_eq!(
+            std::fs::read(single.join(f)).unwrap(),
+            std::fs::read(merged.join(f)).unwrap(),
+            "{f} differs"
+        );
+    }
+    // A missing shard is refused, with no output.
+    let bad = d.join("bad");
+    let o = reproduce(&[
+        "--out".as_ref(),
+        bad.as_os_str(),
+        "--merge".as_ref(),
+        parts[0].as_os_str(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("missing"), "{err}");
+    assert!(!bad.exists());
+    // The paper experiment refuses --shard with a reason.
+    let o = reproduce(&[
+        "--out".as_ref(),
+        bad.as_os_str(),
+        "--shard".as_ref(),
+        "1/2".as_ref(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(!bad.exists());
+}
