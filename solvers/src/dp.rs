@@ -135,6 +135,12 @@ pub struct Prepared {
     pub loss: f64,
     /// With p > 0: the quadratic tails of the value functions.
     pub tails: Option<Tails>,
+    /// The interpolation stencil of each stage transition k → k+1, built
+    /// on first use and shared by every solve and evaluation on these
+    /// grids (MODEL.md §7: Ã is time-invariant). `stencil_of[k]` indexes
+    /// `stencils`; consecutive stages with the same pair of grids share.
+    stencil_of: Vec<usize>,
+    stencils: Vec<std::sync::OnceLock<Arc<Stencil>>>,
 }
 
 /// Under acknowledged loss p > 0 a send fails with probability p, so far
@@ -300,6 +306,16 @@ pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Res
         }
     }
     grids.push(grids[problem.stages - 1].clone());
+    let mut stencil_of = Vec::with_capacity(problem.stages);
+    let mut pairs = 0usize;
+    for k in 0..problem.stages {
+        let same =
+            k > 0 && Arc::ptr_eq(&grids[k], &grids[k - 1]) && Arc::ptr_eq(&grids[k + 1], &grids[k]);
+        if !same {
+            pairs += 1;
+        }
+        stencil_of.push(pairs - 1);
+    }
     let e_t = voi::linalg::symmetrize(&(s.transpose() * &problem.mse_weight * s));
     let tails = if problem.loss > 0.0 {
         Some(Tails::new(problem.loss, &a_t, &m_t, &e_t, problem.stages)?)
@@ -324,29 +340,23 @@ pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Res
         nodes: opts.grid,
         loss: problem.loss,
         tails,
+        stencil_of,
+        stencils: (0..pairs).map(|_| std::sync::OnceLock::new()).collect(),
     })
 }
 
-/// The stencil from the grid of stage k to that of k+1, reused while
-/// consecutive stages share their grids.
-#[derive(Default)]
-pub(crate) struct StencilCache {
-    key: Option<(Arc<StageGrid>, Arc<StageGrid>)>,
-    stencil: Option<Arc<Stencil>>,
-}
-
-impl StencilCache {
-    pub(crate) fn get(&mut self, prep: &Prepared, k: usize) -> Arc<Stencil> {
-        let (from, to) = (&prep.grids[k], &prep.grids[k + 1]);
-        if let (Some((f, t)), Some(st)) = (&self.key, &self.stencil) {
-            if Arc::ptr_eq(f, from) && Arc::ptr_eq(t, to) {
-                return st.clone();
-            }
-        }
-        let st = Arc::new(Stencil::new(&from.grid, &to.grid, &prep.a_tilde));
-        self.key = Some((from.clone(), to.clone()));
-        self.stencil = Some(st.clone());
-        st
+impl Prepared {
+    /// The stencil from the grid of stage k to that of k+1 (built once).
+    pub fn stencil(&self, k: usize) -> Arc<Stencil> {
+        self.stencils[self.stencil_of[k]]
+            .get_or_init(|| {
+                Arc::new(Stencil::new(
+                    &self.grids[k].grid,
+                    &self.grids[k + 1].grid,
+                    &self.a_tilde,
+                ))
+            })
+            .clone()
     }
 }
 
@@ -455,7 +465,7 @@ fn lumped_lossy(
     fill_nodes(w_e, |idx| {
         p * (d[idx] - quad_form(q, sg.point(idx)) + vmax - far)
     });
-    crate::grid::lumped_last_axis(&sg.grid, w_e, none, t, w_el);
+    crate::grid::lumped_last_axis(&sg.grid, w_e, none, t, w_el, false);
     let keep = 1.0 - p;
     for (x, &e) in u.iter_mut().zip(w_el.iter()) {
         *x = keep * *x + e;
@@ -491,14 +501,56 @@ fn node_values(
     g_next: &[f64],
     far_next: f64,
     vmax: f64,
+    g_floor: f64,
     w: &mut Work,
 ) {
     let (sg, to) = (prep.grid(k), &prep.grid(k + 1).grid);
     let total = w.d.len();
-    let half = total / 2 + 1;
-    fill_nodes(&mut w.d[..half], |idx| {
-        quad_form(m, sg.point(idx)) + st.apply(to, idx, g_next, far_next) - vmax
+    let nn = sg.grid.nodes;
+    // The lines along the last axis up to and including the middle one;
+    // the others are their mirror images.
+    let lines = total / nn;
+    let done = lines.div_ceil(2) * nn;
+    // D ≥ ξ'mξ + g_floor − V_max, so wherever that bound is positive the
+    // node sends whatever G_{k+1}(Ãξ) is. The value of D matters only
+    // within two nodes (along the last axis) of a node that may not send
+    // (the lumped projection reads D there and its second differences);
+    // elsewhere the bound stands in for it and the interpolation is
+    // skipped: the same decisions and the same tables, bit for bit.
+    let cut = vmax - g_floor;
+    crate::grid::for_chunks(&mut w.d[..done], nn, |l, row| {
+        let base = l * nn;
+        if !cut.is_finite() {
+            for (j, x) in row.iter_mut().enumerate() {
+                let idx = base + j;
+                *x = quad_form(m, sg.point(idx)) + st.apply(to, idx, g_next, far_next) - vmax;
+            }
+            return;
+        }
+        for (j, x) in row.iter_mut().enumerate() {
+            *x = quad_form(m, sg.point(base + j));
+        }
+        // Interpolated: from two nodes before the first node of the line
+        // that may not send to two after the last (all of them between,
+        // too); the others surely send.
+        let (first, last) = match row.iter().position(|&q| q <= cut) {
+            None => (nn, 0),
+            Some(f) => (
+                f.saturating_sub(2),
+                (row.iter().rposition(|&q| q <= cut).unwrap_or(f) + 2).min(nn - 1),
+            ),
+        };
+        for (j, x) in row.iter_mut().enumerate() {
+            if (first..=last).contains(&j) {
+                *x = *x + st.apply(to, base + j, g_next, far_next) - vmax;
+            } else {
+                *x -= cut;
+            }
+        }
     });
+    // Mirror from the centre node on (overwriting the computed right half
+    // of the middle line), so that D is exactly even.
+    let half = total / 2 + 1;
     let (lo, hi) = w.d.split_at_mut(half);
     for (i, x) in hi.iter_mut().enumerate() {
         *x = lo[total - 1 - (half + i)];
@@ -506,6 +558,30 @@ fn node_values(
     for (sd, &dv) in w.send.iter_mut().zip(&w.d) {
         *sd = dv > 0.0;
     }
+}
+
+/// A lower bound on the curvature-corrected interpolation of `g` (with
+/// `far` outside the box): lin − ½ t(1 − t) Σ_i Δ²_i, where each second
+/// difference lies within ±2 (max − min), so at most a quarter of the
+/// range per axis below the smallest value.
+///
+/// Adds `offset` to every value on the way (one pass for both).
+fn add_and_floor(g: &mut [f64], offset: f64, far: f64, dim: usize) -> f64 {
+    let run = |c: &mut [f64]| {
+        c.iter_mut().fold((far, far), |(a, b), x| {
+            *x += offset;
+            (a.min(*x), b.max(*x))
+        })
+    };
+    let (lo, hi) = if g.len() >= crate::grid::PAR_MIN_NODES {
+        use rayon::prelude::*;
+        g.par_chunks_mut(4096)
+            .map(run)
+            .reduce(|| (far, far), |(a, b), (c, d)| (a.min(c), b.max(d)))
+    } else {
+        run(g)
+    };
+    lo - 0.25 * dim as f64 * (hi - lo)
 }
 
 /// Solves the optimal triggering problem for one θ by backward induction.
@@ -523,17 +599,23 @@ pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> R
     g[k_stages] = vec![0.0; total];
     let loss = prep.loss;
     let mut w = Work::new(total, loss > 0.0);
-    let mut cache = StencilCache::default();
     let mut v0_centre = 0.0;
+    // A lower bound on the interpolated G_{k+1} (G_K ≡ 0).
+    let mut g_floor = 0.0;
     for k in (0..k_stages).rev() {
         opts.check_cancel()?;
         let sg = prep.grid(k);
-        let st = cache.get(&prep, k);
+        let st = prep.stencil(k);
         let (g_next, far_next) = (&g[k + 1], g_far[k + 1]);
         let c_next = prep.grid(k + 1).grid.centre();
         let vmax = theta / (1.0 - loss) + g_next[c_next];
         let q = prep.quad(0, k);
-        node_values(&prep, k, q, &st, g_next, far_next, vmax, &mut w);
+        let floor = if loss == 0.0 {
+            g_floor
+        } else {
+            f64::NEG_INFINITY
+        };
+        node_values(&prep, k, q, &st, g_next, far_next, vmax, floor, &mut w);
         check_boundary(sg, &w.send, k)?;
         if k == 0 {
             let d0 = w.d[sg.grid.centre()];
@@ -545,9 +627,21 @@ pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> R
         }
         // V = V_max + min(D, 0): the switch is where the interpolated D is 0.
         let d = &w.d;
-        crate::grid::find_crossings(&sg.grid, &w.send, &mut w.t, |i| d[i] / (d[i] - d[i + 1]));
+        // V_k is even (D_k is mirrored exactly): half the lines are
+        // projected and blurred, the others mirrored (and need no
+        // crossings).
+        let even = loss == 0.0;
+        let nn = sg.grid.nodes;
+        let scan = if even {
+            crate::grid::mirrored_from(total / nn) * nn
+        } else {
+            total
+        };
+        crate::grid::find_crossings(&sg.grid, &w.send[..scan], &mut w.t, |i| {
+            d[i] / (d[i] - d[i + 1])
+        });
         let mut gk = vec![0.0; total];
-        crate::grid::lumped_last_axis(&sg.grid, &w.d, &w.send, &w.t, &mut gk);
+        crate::grid::lumped_last_axis(&sg.grid, &w.d, &w.send, &w.t, &mut gk, even);
         let mut offset = vmax;
         if loss > 0.0 {
             let Work {
@@ -563,8 +657,14 @@ pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> R
             );
             offset = prep.tail_trace(0, k + 1) + (1.0 - loss) * vmax + loss * far_next;
         }
-        sg.blur.apply(&sg.grid, &mut gk, &mut w.scratch);
-        gk.iter_mut().for_each(|x| *x += offset);
+        let support = if loss == 0.0 {
+            crate::grid::no_send_support(&sg.grid, &w.send)
+        } else {
+            crate::grid::Support::All
+        };
+        sg.blur
+            .apply_on(&sg.grid, &mut gk, &mut w.scratch, &support, even);
+        g_floor = add_and_floor(&mut gk, offset, offset, sg.grid.dim);
         g[k] = gk;
         g_far[k] = offset;
     }
@@ -832,7 +932,6 @@ pub fn evaluate_prepared(
     let loss = prep.loss;
     let keep = 1.0 - loss;
     let mut w = Work::new(total, loss > 0.0);
-    let mut cache = StencilCache::default();
     let mut eta = vec![0.0; d];
     let mut at0 = [0.0f64; 3];
     // The exact-VoI policy of a solve on these very grids.
@@ -849,7 +948,7 @@ pub fn evaluate_prepared(
             }
         }
         let sg = prep.grid(k);
-        let st = cache.get(prep, k);
+        let st = prep.stencil(k);
         let (qc, qe) = (prep.quad(0, k), prep.quad(1, k));
         let to = &prep.grid(k + 1).grid;
         if let Some(sol) = own_solution {
@@ -857,7 +956,7 @@ pub fn evaluate_prepared(
             // step: VoI_k at the node.
             let (g1, far1) = (&sol.g[k + 1], sol.g_far[k + 1]);
             let vmax = sol.theta / keep + g1[to.centre()];
-            node_values(prep, k, qc, &st, g1, far1, vmax, &mut w);
+            node_values(prep, k, qc, &st, g1, far1, vmax, f64::NEG_INFINITY, &mut w);
         } else {
             for (idx, sd) in w.send.iter_mut().enumerate() {
                 mat_vec(&s, sg.point(idx), &mut eta);
@@ -898,8 +997,13 @@ pub fn evaluate_prepared(
             policy_crossing(sg, &s, policy, k, i)
         });
         let zero = vec![0.0; if loss > 0.0 { d * d } else { 0 }];
+        let support = if loss == 0.0 {
+            crate::grid::no_send_support(&sg.grid, &w.send)
+        } else {
+            crate::grid::Support::All
+        };
         for f in 0..3 {
-            crate::grid::lumped_last_axis(&sg.grid, &dv[f], &w.send, &w.t, &mut g[f]);
+            crate::grid::lumped_last_axis(&sg.grid, &dv[f], &w.send, &w.t, &mut g[f], false);
             let mut offset = sv[f];
             if loss > 0.0 {
                 let q = [qc, &zero[..], qe][f];
@@ -915,7 +1019,8 @@ pub fn evaluate_prepared(
                 );
                 offset = tr1[f] + keep * sv[f] + loss * far[f];
             }
-            sg.blur.apply(&sg.grid, &mut g[f], &mut w.scratch);
+            sg.blur
+                .apply_on(&sg.grid, &mut g[f], &mut w.scratch, &support, false);
             g[f].iter_mut().for_each(|x| *x += offset);
             far[f] = offset;
         }

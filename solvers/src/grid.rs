@@ -84,7 +84,7 @@ pub fn fill_nodes_many<const F: usize>(
 
 /// Runs `f(index, chunk)` over consecutive chunks of `len` elements, in
 /// parallel when the array is large.
-fn for_chunks<T: Send>(data: &mut [T], len: usize, f: impl Fn(usize, &mut [T]) + Sync) {
+pub(crate) fn for_chunks<T: Send>(data: &mut [T], len: usize, f: impl Fn(usize, &mut [T]) + Sync) {
     if data.len() >= PAR_MIN_NODES && data.len() > len {
         data.par_chunks_mut(len)
             .enumerate()
@@ -649,15 +649,51 @@ impl Blur {
     }
     /// Blurs `u` in place with zero padding (`scratch` has the same length).
     pub fn apply(&self, grid: &Grid, u: &mut [f64], scratch: &mut [f64]) {
+        self.apply_on(grid, u, scratch, &Support::All, false)
+    }
+    /// [`Blur::apply`] for a `u` that is zero outside `support`: lines of a
+    /// pass that lie wholly outside the current support are zero on output
+    /// too and are not transformed (the same bits as transforming them).
+    /// The passes run in order of decreasing support extent, which leaves
+    /// the fewest lines for the first one.
+    ///
+    /// With `even` (u(−ξ) = u(ξ), so u[idx] = u[total−1−idx]) each pass
+    /// transforms the lines of one half and mirrors the other, which also
+    /// keeps the result exactly even.
+    pub fn apply_on(
+        &self,
+        grid: &Grid,
+        u: &mut [f64],
+        scratch: &mut [f64],
+        support: &Support,
+        even: bool,
+    ) {
+        let mut bounds: Vec<(usize, usize)> = match support {
+            Support::Empty => {
+                u.iter_mut().for_each(|x| *x = 0.0);
+                return;
+            }
+            Support::All => vec![(0, grid.nodes - 1); grid.dim],
+            Support::Box(b) => b.clone(),
+        };
+        let mut order: Vec<usize> = (0..grid.dim).filter(|&a| self.axes[a].is_some()).collect();
+        if matches!(support, Support::Box(_)) {
+            // Stable: equal extents keep the axis order.
+            order.sort_by_key(|&a| std::cmp::Reverse(bounds[a].1 - bounds[a].0));
+        }
         // Ping-pong between the two buffers: one copy at most, at the end.
         let mut in_u = true;
-        for (axis, a) in self.axes.iter().enumerate() {
-            let Some(a) = a else { continue };
+        for axis in order {
+            let Some(a) = &self.axes[axis] else { continue };
+            let lines = Lines::of(grid, axis, &bounds);
             let (src, dst): (&[f64], &mut [f64]) = if in_u { (u, scratch) } else { (scratch, u) };
+            let inner = grid.stride[axis];
             match a {
-                AxisBlur::Direct(k) => blur_axis(src, dst, grid.nodes, grid.stride[axis], k),
-                AxisBlur::Fft(c) => fft_axis(src, dst, grid.nodes, grid.stride[axis], c),
+                AxisBlur::Direct(k) => blur_axis(src, dst, grid.nodes, inner, k, &lines, even),
+                AxisBlur::Fft(c) => fft_axis(src, dst, grid.nodes, inner, c, &lines, even),
             }
+            // The blur spreads along the axis.
+            bounds[axis] = (0, grid.nodes - 1);
             in_u = !in_u;
         }
         if !in_u {
@@ -666,38 +702,185 @@ impl Blur {
     }
 }
 
-/// The FFT convolution along one axis, line by line: `u` in, `out` out.
-fn fft_axis(u: &[f64], out: &mut [f64], nodes: usize, inner: usize, c: &FftConv) {
+/// Where a table may be nonzero.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Support {
+    /// Anywhere.
+    All,
+    /// Nowhere.
+    Empty,
+    /// Within an inclusive node-index range per axis.
+    Box(Vec<(usize, usize)>),
+}
+
+/// The support of the lumped projection of (1 − δ)·D: the nodes that do
+/// not send, widened by one node along the last axis (the projection
+/// spreads to the neighbours of a no-send node along that axis).
+pub fn no_send_support(grid: &Grid, send: &[bool]) -> Support {
+    let nn = grid.nodes;
+    let n = grid.dim;
+    let mut b = vec![(usize::MAX, 0usize); n];
+    for (l, line) in send.chunks(nn).enumerate() {
+        let Some(first) = line.iter().position(|&s| !s) else {
+            continue;
+        };
+        let last = line.iter().rposition(|&s| !s).unwrap_or(first);
+        let mut r = l;
+        for a in (0..n - 1).rev() {
+            let c = r % nn;
+            r /= nn;
+            b[a] = (b[a].0.min(c), b[a].1.max(c));
+        }
+        let (lo, hi) = (first.saturating_sub(1), (last + 1).min(nn - 1));
+        b[n - 1] = (b[n - 1].0.min(lo), b[n - 1].1.max(hi));
+    }
+    if b[0].0 == usize::MAX {
+        Support::Empty
+    } else {
+        Support::Box(b)
+    }
+}
+
+/// The lines of one blur pass to transform: with the array seen as
+/// [outer][nodes][inner], those with outer index in `outer` and inner
+/// index in `inner` (flat ranges covering the support; the others are
+/// zero).
+struct Lines {
+    outer: (usize, usize),
+    inner: (usize, usize),
+}
+
+impl Lines {
+    fn of(grid: &Grid, axis: usize, b: &[(usize, usize)]) -> Lines {
+        let line = grid.nodes * grid.stride[axis];
+        let (mut o, mut i) = ((0, 0), (0, 0));
+        for (a, &(lo, hi)) in b.iter().enumerate() {
+            if a < axis {
+                let s = grid.stride[a] / line;
+                o = (o.0 + lo * s, o.1 + hi * s);
+            } else if a > axis {
+                let s = grid.stride[a];
+                i = (i.0 + lo * s, i.1 + hi * s);
+            }
+        }
+        Lines { outer: o, inner: i }
+    }
+    #[cfg(test)]
+    fn full(total: usize, nodes: usize, inner: usize) -> Lines {
+        Lines {
+            outer: (0, total / (nodes * inner) - 1),
+            inner: (0, inner - 1),
+        }
+    }
+    fn has_outer(&self, o: usize) -> bool {
+        (self.outer.0..=self.outer.1).contains(&o)
+    }
+}
+
+/// u[idx] = u[total−1−idx] for idx ≥ start (start ≥ total/2): the second
+/// half of an even table from its first.
+fn mirror_tail(u: &mut [f64], start: usize) {
+    let total = u.len();
+    // A single line (1-D): fold at the centre node.
+    let start = start.min(total / 2 + 1);
+    let (lo, hi) = u.split_at_mut(start);
+    for (i, x) in hi.iter_mut().enumerate() {
+        *x = lo[total - 1 - (start + i)];
+    }
+}
+
+/// The first of `count` chunks of an even table that is the mirror image
+/// of an earlier one.
+pub(crate) fn mirrored_from(count: usize) -> usize {
+    (count - 1) / 2 + 1
+}
+
+/// The FFT convolution along one axis, line by line: `u` in, `out` out;
+/// only the `lines` are transformed, the others set to zero.
+fn fft_axis(
+    u: &[f64],
+    out: &mut [f64],
+    nodes: usize,
+    inner: usize,
+    c: &FftConv,
+    lines: &Lines,
+    even: bool,
+) {
     let line = nodes * inner;
+    let outer = u.len() / line;
     let with_bufs = |f: &mut dyn FnMut(&mut FftBuffers)| {
         FFT_BUFFERS.with(|cell| f(&mut cell.borrow_mut()));
     };
     if inner == 1 {
-        for_chunks(out, line, |o, dst| {
-            with_bufs(&mut |b| c.apply(b, u[o * line..(o + 1) * line].iter().copied(), dst));
+        let stop = if even { mirrored_from(outer) } else { outer };
+        for_chunks(&mut out[..stop * line], line, |o, dst| {
+            if lines.has_outer(o) {
+                with_bufs(&mut |b| c.apply(b, u[o * line..(o + 1) * line].iter().copied(), dst));
+            } else {
+                dst.iter_mut().for_each(|x| *x = 0.0);
+            }
         });
+        if even {
+            mirror_tail(out, stop * line);
+        }
         return;
     }
     // Strided lines: the columns i of each block, gathered from `u` and
-    // written as rows of a transposed block, then put back in place.
-    let outer = u.len() / line;
+    // written as rows of a transposed block, then put back in place. An
+    // even table with one block: the columns of the first half only.
+    let fold = even && outer == 1;
+    let (i0, mut i1) = lines.inner;
+    if fold {
+        i1 = i1.min(mirrored_from(inner) - 1);
+    }
+    let width = (i1 + 1).saturating_sub(i0);
     COLUMNS.with(|cell| {
         let mut cols = cell.borrow_mut();
-        cols.resize(line, 0.0);
+        cols.resize(width * nodes, 0.0);
         for o in 0..outer {
             let src = &u[o * line..(o + 1) * line];
             let dst = &mut out[o * line..(o + 1) * line];
-            for_chunks(&mut cols, nodes, |i, col| {
+            if !lines.has_outer(o) {
+                dst.iter_mut().for_each(|x| *x = 0.0);
+                continue;
+            }
+            for_chunks(&mut cols, nodes, |ci, col| {
+                let i = i0 + ci;
                 with_bufs(&mut |b| c.apply(b, (0..nodes).map(|l| src[l * inner + i]), col));
             });
             let cols = &*cols;
             for_chunks(dst, inner, |l, row| {
-                for (i, x) in row.iter_mut().enumerate() {
-                    *x = cols[i * nodes + l];
+                row[..i0.min(i1 + 1)].iter_mut().for_each(|x| *x = 0.0);
+                row[i1 + 1..].iter_mut().for_each(|x| *x = 0.0);
+                for (ci, x) in row[i0.min(i1 + 1)..=i1].iter_mut().enumerate() {
+                    *x = cols[ci * nodes + l];
                 }
             });
+            if fold {
+                // Column i > half of row l is column inner−1−i of row
+                // nodes−1−l.
+                let half = mirrored_from(inner);
+                for l in 0..nodes {
+                    for i in half..inner {
+                        dst[l * inner + i] = dst[(nodes - 1 - l) * inner + (inner - 1 - i)];
+                    }
+                }
+                if inner % 2 == 1 {
+                    // The middle column is its own mirror image.
+                    let mid = inner / 2;
+                    for l in nodes / 2 + 1..nodes {
+                        dst[l * inner + mid] = dst[(nodes - 1 - l) * inner + mid];
+                    }
+                }
+            }
         }
     });
+    if even && !fold {
+        // Several blocks (a middle axis in 3-D): all computed, the second
+        // half overwritten by the mirror of the first, to stay exactly even.
+        let total = out.len();
+        mirror_tail(out, total / 2 + 1);
+    }
 }
 
 /// Lanes of one accumulator block of the blur: 16 doubles are four AVX
@@ -714,26 +897,68 @@ const LANES: usize = 16;
 /// taps in tap order, separate multiply and add) is the same on every
 /// path, so the AVX path chosen at run time gives the same bits as the
 /// portable one.
-fn blur_axis(input: &[f64], out: &mut [f64], nodes: usize, inner: usize, k: &[f64]) {
+fn blur_axis(
+    input: &[f64],
+    out: &mut [f64],
+    nodes: usize,
+    inner: usize,
+    k: &[f64],
+    lines: &Lines,
+    even: bool,
+) {
+    // An even table: the rows (along the pass: lines; across it: output
+    // rows) of the first half, the rest mirrored.
+    let rows = if inner == 1 {
+        out.len() / nodes
+    } else {
+        out.len() / inner
+    };
+    let row = if inner == 1 { nodes } else { inner };
+    let stop = if even {
+        mirrored_from(rows) * row
+    } else {
+        out.len()
+    };
+    let part = &mut out[..stop];
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx") {
             // SAFETY: the CPU supports AVX (checked just above).
-            unsafe { blur_axis_avx(input, out, nodes, inner, k) };
+            unsafe { blur_axis_avx(input, part, nodes, inner, k, lines) };
+            if even {
+                mirror_tail(out, stop);
+            }
             return;
         }
     }
-    blur_axis_body(input, out, nodes, inner, k)
+    blur_axis_body(input, part, nodes, inner, k, lines);
+    if even {
+        mirror_tail(out, stop);
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx")]
-unsafe fn blur_axis_avx(input: &[f64], out: &mut [f64], nodes: usize, inner: usize, k: &[f64]) {
-    blur_axis_body(input, out, nodes, inner, k)
+unsafe fn blur_axis_avx(
+    input: &[f64],
+    out: &mut [f64],
+    nodes: usize,
+    inner: usize,
+    k: &[f64],
+    lines: &Lines,
+) {
+    blur_axis_body(input, out, nodes, inner, k, lines)
 }
 
 #[inline(always)]
-fn blur_axis_body(input: &[f64], out: &mut [f64], nodes: usize, inner: usize, k: &[f64]) {
+fn blur_axis_body(
+    input: &[f64],
+    out: &mut [f64],
+    nodes: usize,
+    inner: usize,
+    k: &[f64],
+    lines: &Lines,
+) {
     let reach = k.len() / 2;
     let line = nodes * inner;
     if inner == 1 {
@@ -741,6 +966,10 @@ fn blur_axis_body(input: &[f64], out: &mut [f64], nodes: usize, inner: usize, k:
         // reads its full tap window without bounds logic.
         let blocks = nodes.div_ceil(LANES);
         let one_line = |o: usize, dst: &mut [f64], pad: &mut Vec<f64>| {
+            if !lines.has_outer(o) {
+                dst.iter_mut().for_each(|x| *x = 0.0);
+                return;
+            }
             pad.resize(blocks * LANES + 2 * reach, 0.0);
             pad[reach..reach + nodes].copy_from_slice(&input[o * line..(o + 1) * line]);
             for bl in 0..blocks {
@@ -768,14 +997,22 @@ fn blur_axis_body(input: &[f64], out: &mut [f64], nodes: usize, inner: usize, k:
         }
     } else {
         // Output row r = (outer o, index j), summed over the source rows.
+        let (first, last) = lines.inner;
         for_chunks(out, inner, |r, row| {
             let (o, j) = (r / nodes, r % nodes);
+            if !lines.has_outer(o) {
+                row.iter_mut().for_each(|x| *x = 0.0);
+                return;
+            }
+            row[..first].iter_mut().for_each(|x| *x = 0.0);
+            row[last + 1..].iter_mut().for_each(|x| *x = 0.0);
             let src = &input[o * line..(o + 1) * line];
             // Taps l − j + reach for the source rows l in [lo, hi].
             let lo = j.saturating_sub(reach);
             let hi = (j + reach).min(nodes - 1);
-            let mut i0 = 0;
-            while i0 + LANES <= inner {
+            let end = last + 1;
+            let mut i0 = first;
+            while i0 + LANES <= end {
                 let mut acc = [0.0; LANES];
                 for l in lo..=hi {
                     let w = k[l + reach - j];
@@ -787,17 +1024,17 @@ fn blur_axis_body(input: &[f64], out: &mut [f64], nodes: usize, inner: usize, k:
                 row[i0..i0 + LANES].copy_from_slice(&acc);
                 i0 += LANES;
             }
-            if i0 < inner {
-                let rest = inner - i0;
+            if i0 < end {
+                let rest = end - i0;
                 let mut acc = [0.0; LANES];
                 for l in lo..=hi {
                     let w = k[l + reach - j];
-                    let seg = &src[l * inner + i0..l * inner + inner];
+                    let seg = &src[l * inner + i0..l * inner + end];
                     for q in 0..rest {
                         acc[q] += w * seg[q];
                     }
                 }
-                row[i0..].copy_from_slice(&acc[..rest]);
+                row[i0..end].copy_from_slice(&acc[..rest]);
             }
         });
     }
@@ -812,10 +1049,15 @@ pub fn find_crossings(
     t: &mut [f64],
     mut locate: impl FnMut(usize) -> f64,
 ) {
+    // `send` may be a prefix of whole lines (the first half of an even
+    // table).
     let nn = grid.nodes;
-    for idx in 0..grid.total {
-        if idx % nn != nn - 1 && send[idx] != send[idx + 1] {
-            t[idx] = locate(idx).clamp(0.0, 1.0);
+    for (l, line) in send.chunks(nn).enumerate() {
+        for j in 0..nn - 1 {
+            if line[j] != line[j + 1] {
+                let idx = l * nn + j;
+                t[idx] = locate(idx).clamp(0.0, 1.0);
+            }
         }
     }
 }
@@ -827,9 +1069,24 @@ pub fn find_crossings(
 /// a discontinuous f to second order (the sampled value would be first
 /// order), which is what evaluating a policy with a jump at its switching
 /// surface (the proxy's ρ-jump, a send count) needs.
-pub fn lumped_last_axis(grid: &Grid, d: &[f64], send: &[bool], t: &[f64], u: &mut [f64]) {
+///
+/// With `even` (d, send and the crossings mirror-symmetric) the lines of
+/// the first half are projected and the others mirrored.
+pub fn lumped_last_axis(
+    grid: &Grid,
+    d: &[f64],
+    send: &[bool],
+    t: &[f64],
+    u: &mut [f64],
+    even: bool,
+) {
     let nn = grid.nodes;
-    u.iter_mut().for_each(|x| *x = 0.0);
+    let lines = u.len() / nn;
+    let stop = if even {
+        mirrored_from(lines) * nn
+    } else {
+        u.len()
+    };
     // ∫_a^b of (1−s)², s(1−s), s² over the no-send part of a cell.
     let moments = |a: f64, b: f64| {
         let f00 = |s: f64| -(1.0 - s).powi(3) / 3.0;
@@ -849,7 +1106,8 @@ pub fn lumped_last_axis(grid: &Grid, d: &[f64], send: &[bool], t: &[f64], u: &mu
         let j = j.clamp(1, nn - 2);
         line[j - 1] - 2.0 * line[j] + line[j + 1]
     };
-    for_chunks(u, nn, |l, ul| {
+    for_chunks(&mut u[..stop], nn, |l, ul| {
+        ul.iter_mut().for_each(|x| *x = 0.0);
         let base = l * nn;
         let line = &d[base..base + nn];
         for j in 0..nn - 1 {
@@ -866,6 +1124,9 @@ pub fn lumped_last_axis(grid: &Grid, d: &[f64], send: &[bool], t: &[f64], u: &mu
             ul[j + 1] += d[i0] * i01 + d[i1] * i11 - c * b1;
         }
     });
+    if even {
+        mirror_tail(u, stop);
+    }
 }
 
 #[cfg(test)]
@@ -887,7 +1148,15 @@ mod tests {
             let reach = (k.len() / 2) as isize;
             for inner in [1, nodes, nodes * nodes] {
                 let mut out = vec![0.0; total];
-                blur_axis(&input, &mut out, nodes, inner, &k);
+                blur_axis(
+                    &input,
+                    &mut out,
+                    nodes,
+                    inner,
+                    &k,
+                    &Lines::full(total, nodes, inner),
+                    false,
+                );
                 for idx in 0..total {
                     let j = ((idx / inner) % nodes) as isize;
                     let mut want = 0.0;
@@ -938,6 +1207,88 @@ mod tests {
             // Mass is conserved away from the edges; the blur changed u.
             assert!(a.iter().zip(&u0).any(|(x, y)| (x - y).abs() > 1e-3));
         }
+    }
+
+    /// The blur of an even table restricted to its support (lines outside
+    /// skipped, passes reordered) and folded (half the lines, the others
+    /// mirrored) equals the plain blur up to rounding and is exactly even,
+    /// for the direct and the FFT kernels, in 1-, 2- and 3-D.
+    #[test]
+    fn support_and_fold_give_the_plain_blur() {
+        for (dim, nodes, half) in [(1, 101, 8.0), (2, 33, 3.0), (2, 65, 7.5), (3, 17, 6.0)] {
+            let g = Grid::new(nodes, vec![half; dim]);
+            let wh = Whitening::new(&Mat::identity(dim, dim)).unwrap();
+            for threshold in [usize::MAX, 0] {
+                let blur = Blur::with_fft_threshold(&g, &wh, threshold);
+                // Even, and zero outside an off-centre-shaped box: nonzero
+                // where |coordinate offset| ≤ r_a on each axis.
+                let radius = [nodes / 5, nodes / 3, nodes / 4];
+                let c = (nodes / 2) as isize;
+                let u0: Vec<f64> = (0..g.total)
+                    .map(|i| {
+                        let mut r = i;
+                        let mut inside = true;
+                        let mut key = 0usize;
+                        for a in (0..dim).rev() {
+                            let j = (r % nodes) as isize;
+                            r /= nodes;
+                            let off = j - c;
+                            inside &= off.unsigned_abs() <= radius[a];
+                            key = key * 31 + off.unsigned_abs() * (a + 3) + usize::from(off > 0);
+                        }
+                        if inside {
+                            ((key * 7919) % 1009) as f64 / 1009.0 + 0.1
+                        } else {
+                            0.0
+                        }
+                    })
+                    .collect();
+                let even: Vec<f64> = (0..g.total).map(|i| u0[i] + u0[g.total - 1 - i]).collect();
+                let mut scratch = vec![0.0; g.total];
+                let mut plain = even.clone();
+                blur.apply(&g, &mut plain, &mut scratch);
+                let b: Vec<(usize, usize)> = (0..dim)
+                    .map(|a| (nodes / 2 - radius[a], nodes / 2 + radius[a]))
+                    .collect();
+                for fold in [false, true] {
+                    let mut fast = even.clone();
+                    blur.apply_on(&g, &mut fast, &mut scratch, &Support::Box(b.clone()), fold);
+                    let max = plain.iter().cloned().fold(0.0, f64::max);
+                    let err = plain
+                        .iter()
+                        .zip(&fast)
+                        .map(|(x, y)| (x - y).abs())
+                        .fold(0.0, f64::max);
+                    assert!(err <= 1e-13 * max, "dim {dim} fold {fold}: {err:e}");
+                    if fold {
+                        let bad = (0..g.total).find(|&i| fast[i] != fast[g.total - 1 - i]);
+                        assert!(
+                            bad.is_none(),
+                            "dim {dim} threshold {threshold}: not even at {bad:?} of {}",
+                            g.total
+                        );
+                    }
+                }
+                let mut empty = even.clone();
+                blur.apply_on(&g, &mut empty, &mut scratch, &Support::Empty, false);
+                assert!(empty.iter().all(|&x| x == 0.0));
+            }
+        }
+    }
+
+    /// The support of a send table covers every node that does not send
+    /// and its neighbours along the last axis.
+    #[test]
+    fn no_send_support_covers_the_no_send_nodes() {
+        let g = Grid::new(9, vec![1.0; 2]);
+        let mut send = vec![true; g.total];
+        assert_eq!(no_send_support(&g, &send), Support::Empty);
+        send[3 * 9 + 4] = false;
+        send[5 * 9 + 2] = false;
+        assert_eq!(
+            no_send_support(&g, &send),
+            Support::Box(vec![(3, 5), (1, 5)])
+        );
     }
 
     #[test]

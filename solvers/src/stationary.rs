@@ -107,7 +107,7 @@ pub fn solve_stationary(
         h_far = vmax - th0;
         // G_{Th − Th(0)} = (V_max − Th(0)) + blur(lumped min(D, 0)).
         find_crossings(grid, &send, &mut t, |i| d[i] / (d[i] - d[i + 1]));
-        lumped_last_axis(grid, &d, &send, &t, &mut g);
+        lumped_last_axis(grid, &d, &send, &t, &mut g, false);
         sg.blur.apply(grid, &mut g, &mut scratch);
         g.iter_mut().for_each(|x| *x += h_far);
         g_far = h_far;
