@@ -9,13 +9,16 @@
 //! - [`problem`]: the reduction to an event-triggered problem (§4);
 //! - [`policy`]: the triggering policies behind one trait (§6);
 //! - [`montecarlo`]: reproducible, parallel Monte Carlo with common random
-//!   numbers.
+//!   numbers;
+//! - [`multiloop`]: many heterogeneous loops sharing one channel of
+//!   capacity c packets per step (schedulers, price calibration).
 
 pub mod error;
 pub mod linalg;
 pub mod lqg;
 pub mod model;
 pub mod montecarlo;
+pub mod multiloop;
 pub mod policy;
 pub mod problem;
 
