@@ -178,7 +178,10 @@ impl AoiTable {
 
 /// A per-type score function (type index, η) → score, for
 /// [`Scheduler::TopExactVoi`].
-pub type ScoreFn = Arc<dyn Fn(usize, &[f64]) -> f64 + Send + Sync>;
+pub type ScoreFn = Arc<ScoreFnDyn>;
+
+/// The function behind a [`ScoreFn`].
+pub type ScoreFnDyn = dyn Fn(usize, &[f64]) -> f64 + Send + Sync;
 
 /// Who sends at each step.
 #[derive(Clone)]
@@ -690,7 +693,7 @@ struct Ctx<'a> {
     step: usize,
     capacity: usize,
     aoi: &'a [&'a [f64]],
-    score_fn: Option<&'a (dyn Fn(usize, &[f64]) -> f64 + Send + Sync)>,
+    score_fn: Option<&'a ScoreFnDyn>,
 }
 
 impl<const D: usize> State<D> {
@@ -1104,15 +1107,21 @@ pub fn calibrate_price(
 /// A family of random loop types (issue 7): K types of dimension n with
 /// randomised parameters, and a random type per loop, all from one seed.
 ///
-/// - n = 1: A = r, B = 1;
-/// - n = 2: A = r·Rot(φ), B = [0; 1] (reachable from B since sin φ ≠ 0);
-/// - n = 3: A = diag(r·Rot(φ), r₂), B = [0 0; 1 0; 0 1];
+/// - n = 1: A = r;
+/// - n = 2: A = r·Rot(φ);
+/// - n = 3: A = diag(r·Rot(φ), r₂);
 ///
 /// with r, r₂ uniform in `radius`, φ uniform in `angle` (radians), Q = I,
-/// R = I, W = s² I with s uniform in `noise`, τ uniform in
-/// `delay` (both ends included). The default ranges r ∈ [0.85, 1.15],
-/// φ ∈ [0.2, 1.2], s ∈ [0.5, 1.5], τ ∈ {0, …, 3} mix stable and unstable
-/// open loops; every type is stabilisable.
+/// R = I, W = s² I with s uniform in `noise`, τ uniform in `delay` (both
+/// ends included), and B = I (every state actuated). The default ranges
+/// r ∈ [0.85, 1.15], φ ∈ [0.2, 1.2], s ∈ [0.5, 1.5], τ ∈ {0, …, 3} mix
+/// stable and unstable open loops; every type is stabilisable.
+///
+/// With `single_input = true`, B = [0; 1] (n = 2) or [0 0; 1 0; 0 1]
+/// (n = 3) instead: reachable since sin φ ≠ 0, but then Γ = L'ΛL has rank
+/// m < n, M = (A^τ)'ΓA^τ is singular and the exact-VoI DP (which needs
+/// M ≻ 0 to bound its no-send set) refuses the type; the other schedulers
+/// are unaffected.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FamilySpec {
@@ -1130,6 +1139,10 @@ pub struct FamilySpec {
     pub noise: [f64; 2],
     #[serde(default = "default_delay")]
     pub delay: [usize; 2],
+    /// B = [0; 1]-like single (n = 2) or partial (n = 3) input instead of
+    /// B = I.
+    #[serde(default)]
+    pub single_input: bool,
 }
 
 fn default_dim() -> usize {
@@ -1159,6 +1172,7 @@ impl FamilySpec {
             angle: default_angle(),
             noise: default_noise(),
             delay: default_delay(),
+            single_input: false,
         }
     }
 
@@ -1186,7 +1200,7 @@ impl FamilySpec {
         range("family.radius", self.radius, 0.0)?;
         range("family.noise", self.noise, 0.0)?;
         range("family.angle", self.angle, 0.0)?;
-        if self.dim >= 2 {
+        if self.dim >= 2 && self.single_input {
             let bad = |x: f64| x.sin().abs() < 1e-3;
             if self.angle[1] >= std::f64::consts::PI || bad(self.angle[0]) || bad(self.angle[1]) {
                 return Err(Error::param(
@@ -1227,27 +1241,26 @@ impl FamilySpec {
                 let s = u(self.noise);
                 let tau = rng.random_range(self.delay[0]..=self.delay[1]);
                 let (c, sn) = (phi.cos(), phi.sin());
-                let (a, b): (Vec<Vec<f64>>, Vec<Vec<f64>>) = match n {
-                    1 => (vec![vec![r]], vec![vec![1.0]]),
-                    2 => (
-                        vec![vec![r * c, -r * sn], vec![r * sn, r * c]],
-                        vec![vec![0.0], vec![1.0]],
-                    ),
-                    _ => (
-                        vec![
-                            vec![r * c, -r * sn, 0.0],
-                            vec![r * sn, r * c, 0.0],
-                            vec![0.0, 0.0, r2],
-                        ],
-                        vec![vec![0.0, 0.0], vec![1.0, 0.0], vec![0.0, 1.0]],
-                    ),
-                };
-                let m = b[0].len();
                 let eye = |k: usize, v: f64| -> Vec<Vec<f64>> {
                     (0..k)
                         .map(|i| (0..k).map(|j| if i == j { v } else { 0.0 }).collect())
                         .collect()
                 };
+                let a: Vec<Vec<f64>> = match n {
+                    1 => vec![vec![r]],
+                    2 => vec![vec![r * c, -r * sn], vec![r * sn, r * c]],
+                    _ => vec![
+                        vec![r * c, -r * sn, 0.0],
+                        vec![r * sn, r * c, 0.0],
+                        vec![0.0, 0.0, r2],
+                    ],
+                };
+                let b = match (n, self.single_input) {
+                    (2, true) => vec![vec![0.0], vec![1.0]],
+                    (3, true) => vec![vec![0.0, 0.0], vec![1.0, 0.0], vec![0.0, 1.0]],
+                    _ => eye(n, 1.0),
+                };
+                let m = b[0].len();
                 crate::model::SystemSpec {
                     a,
                     b,

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use voi::model::SystemSpec;
 use voi::multiloop::{
     bytes_per_loop, calibrate_price, simulate, FamilySpec, LoopType, PriceOptions, Scheduler,
-    Simulation,
+    ScoreFn, Simulation,
 };
 
 fn eye(n: usize, v: f64) -> Vec<Vec<f64>> {
@@ -83,7 +83,7 @@ fn full_capacity_costs_exactly_the_constant() {
     let types = vec![stable_2d(), unstable_2d()];
     let assignment: Vec<u32> = (0..500).map(|i| (i % 2) as u32).collect();
     let m = types.clone();
-    let exact: Arc<dyn Fn(usize, &[f64]) -> f64 + Send + Sync> = Arc::new(move |t, e: &[f64]| {
+    let exact: ScoreFn = Arc::new(move |t, e: &[f64]| {
         let mm = &m[t].m;
         e[0] * (mm[0] * e[0] + mm[1] * e[1]) + e[1] * (mm[2] * e[0] + mm[3] * e[1])
     });
@@ -480,6 +480,7 @@ fn bad_inputs_are_refused_with_a_reason() {
     assert!(e.contains("n = 1, 2 or 3"), "{e}");
     let mut f = FamilySpec::new(3, 1, 2);
     f.angle = [0.0, 1.0];
+    f.single_input = true;
     assert!(f.check().unwrap_err().to_string().contains("angle"));
     let f = FamilySpec::new(0, 1, 2);
     assert!(f.check().is_err());

@@ -186,6 +186,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CliError> {
     Ok(())
 }
 
+pub mod multiloop;
 pub mod plot;
 pub mod reproduce;
 pub mod spec;

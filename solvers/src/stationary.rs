@@ -7,7 +7,7 @@
 //! (Odoni's bounds), and the run stops when their span is below the
 //! tolerance.
 
-use crate::dp::{prepare, SolveOptions};
+use crate::dp::{prepare, Prepared, SolveOptions};
 use crate::error::{Result, SolverError};
 use crate::grid::{find_crossings, lumped_last_axis, Stencil};
 use voi::linalg::quad_form;
@@ -37,6 +37,49 @@ pub fn solve_stationary(
     tolerance: f64,
     max_iterations: usize,
 ) -> Result<Stationary> {
+    Ok(solve_stationary_tables(problem, theta, opts, tolerance, max_iterations)?.0)
+}
+
+/// The relative value function of a stationary solve: G_h = E h(· + w)
+/// on the grid (whitened coordinates), for off-grid queries.
+#[derive(Debug, Clone)]
+pub struct StationaryTables {
+    pub prep: Prepared,
+    /// G_h at the nodes of the grid of `prep`.
+    pub g: Vec<f64>,
+    /// G_h outside the box.
+    pub g_far: f64,
+}
+
+impl StationaryTables {
+    /// G_h(y) at a whitened point y (the far value outside the box).
+    pub fn g_at(&self, y: &[f64]) -> f64 {
+        self.prep
+            .grid(0)
+            .grid
+            .interp(&self.g, y)
+            .unwrap_or(self.g_far)
+    }
+    /// The exact value of sending now, η'Mη + G(Aη) − G(0) (MODEL.md §5
+    /// with θ left out): the index a top-c scheduler ranks loops by.
+    pub fn send_value(&self, eta: &[f64]) -> f64 {
+        let d = self.prep.dim();
+        let (mut xi, mut y) = ([0.0; 3], [0.0; 3]);
+        voi::linalg::mat_vec(&self.prep.s_inv, &eta[..d], &mut xi[..d]);
+        voi::linalg::mat_vec(&self.prep.a_tilde, &xi[..d], &mut y[..d]);
+        let grid = &self.prep.grid(0).grid;
+        quad_form(self.prep.m(0), &xi[..d]) + self.g_at(&y[..d]) - self.g[grid.centre()]
+    }
+}
+
+/// [`solve_stationary`] that also returns the relative value function.
+pub fn solve_stationary_tables(
+    problem: &TriggerProblem,
+    theta: f64,
+    opts: &SolveOptions,
+    tolerance: f64,
+    max_iterations: usize,
+) -> Result<(Stationary, StationaryTables)> {
     let one = TriggerProblem {
         weights: voi::problem::StageWeights::Constant(problem.m(0).clone()),
         stages: 1,
@@ -143,13 +186,16 @@ pub fn solve_stationary(
     } else {
         None
     };
-    Ok(Stationary {
-        theta,
-        average_cost: 0.5 * (lo + hi),
-        lower: lo,
-        upper: hi,
-        iterations: it,
-        threshold,
-        tolerance,
-    })
+    Ok((
+        Stationary {
+            theta,
+            average_cost: 0.5 * (lo + hi),
+            lower: lo,
+            upper: hi,
+            iterations: it,
+            threshold,
+            tolerance,
+        },
+        StationaryTables { prep, g, g_far },
+    ))
 }

@@ -1,0 +1,626 @@
+//! The "many loops, one channel" experiment (issue 7): N loops from a
+//! list of systems or a random family share a channel of capacity c; for
+//! every c and every scheduler one run (common random numbers across
+//! schedulers), written as a CSV, a JSON summary and figures.
+//!
+//! ```toml
+//! [multiloop]
+//! name = "multiloop"
+//! seed = 2026
+//! steps = 2000
+//! loops = 2000                       # with a family
+//! family = { types = 8, seed = 11 }  # or systems = ["paper", { A = ..., ... }]
+//! # loops_per_system = 100           # with systems
+//! capacities = [40, 100, 200, 400, 667]
+//! schedulers = ["voip", "exact", "aoi", "round_robin", "random", "price"]
+//! grid = 33                          # DP grid of the exact scheduler
+//! ```
+//!
+//! The price θ_c of each capacity is calibrated by bisection on its own
+//! seed (the run's seed with a salt) so that the mean send-attempt rate is
+//! c/N; the price scheme and the exact-VoI scheduler (whose per-type
+//! average-cost DP is solved at θ_c) use it.
+
+use crate::plot::{write_figure, Legend, Mark, Panel, Series};
+use crate::{progress_bar, write_atomic, CliError};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::fmt::Write as _;
+use std::path::Path;
+use std::sync::Arc;
+use voi::model::SystemSpec;
+use voi::multiloop::{
+    calibrate_price, simulate, FamilySpec, LoopType, PriceCalibration, PriceOptions, RunSummary,
+    Scheduler,
+};
+use voi_solvers::dp::SolveOptions;
+use voi_solvers::stationary::{solve_stationary_tables, StationaryTables};
+
+/// Salt of the calibration runs' seed.
+const CALIBRATION_SALT: u64 = 0x7072_6963_6521;
+
+/// The schedulers a spec can run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SchedulerName {
+    Voip,
+    Exact,
+    Aoi,
+    RoundRobin,
+    Random,
+    Price,
+}
+
+impl SchedulerName {
+    pub const ALL: [SchedulerName; 6] = [
+        SchedulerName::Voip,
+        SchedulerName::Exact,
+        SchedulerName::Aoi,
+        SchedulerName::RoundRobin,
+        SchedulerName::Random,
+        SchedulerName::Price,
+    ];
+    pub fn as_str(self) -> &'static str {
+        match self {
+            SchedulerName::Voip => "voip",
+            SchedulerName::Exact => "exact",
+            SchedulerName::Aoi => "aoi",
+            SchedulerName::RoundRobin => "round_robin",
+            SchedulerName::Random => "random",
+            SchedulerName::Price => "price",
+        }
+    }
+    fn label(self) -> &'static str {
+        match self {
+            SchedulerName::Voip => "top-c VoIP",
+            SchedulerName::Exact => "top-c exact VoI",
+            SchedulerName::Aoi => "top-c AoI",
+            SchedulerName::RoundRobin => "round robin",
+            SchedulerName::Random => "random",
+            SchedulerName::Price => "price (decentralised)",
+        }
+    }
+    fn color(self) -> usize {
+        match self {
+            SchedulerName::Exact => 0,
+            SchedulerName::Voip => 1,
+            SchedulerName::Aoi => 2,
+            SchedulerName::RoundRobin => 3,
+            SchedulerName::Random => 7,
+            SchedulerName::Price => 4,
+        }
+    }
+}
+
+/// A system of the list: a preset name or an inline table.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum SystemEntry {
+    Preset(String),
+    Table(SystemSpec),
+}
+
+/// The `[multiloop]` table.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MultiSpec {
+    pub name: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub description: Option<String>,
+    pub seed: u64,
+    /// Steps per run.
+    pub steps: usize,
+    /// Number of loops N (with a family).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loops: Option<usize>,
+    /// A random family of loop types (exclusive with `systems`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub family: Option<FamilySpec>,
+    /// An explicit list of systems (exclusive with `family`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub systems: Option<Vec<SystemEntry>>,
+    /// Loops per system (with `systems`): N = loops_per_system × systems.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loops_per_system: Option<usize>,
+    /// Channel capacities c (packets per step), each 1 ≤ c < N.
+    pub capacities: Vec<usize>,
+    /// Schedulers to run (default all six).
+    #[serde(default = "all_schedulers")]
+    pub schedulers: Vec<SchedulerName>,
+    /// DP grid nodes per axis of the exact scheduler (odd).
+    #[serde(default = "default_grid")]
+    pub grid: usize,
+    /// DP box margin in noise standard deviations.
+    #[serde(default = "default_margin")]
+    pub margin: f64,
+    /// Steps of each price-calibration run (default: `steps`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration_steps: Option<usize>,
+    /// Loops of the calibration runs (default: all).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration_loops: Option<usize>,
+    /// Relative tolerance of the calibrated rate.
+    #[serde(default = "default_rate_tolerance")]
+    pub rate_tolerance: f64,
+}
+
+fn all_schedulers() -> Vec<SchedulerName> {
+    SchedulerName::ALL.to_vec()
+}
+fn default_grid() -> usize {
+    33
+}
+fn default_margin() -> f64 {
+    4.0
+}
+fn default_rate_tolerance() -> f64 {
+    1e-3
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MultiFile {
+    multiloop: MultiSpec,
+}
+
+/// The default spec, shipped with the toolkit.
+pub const MULTILOOP_SPEC: &str = include_str!("../specs/multiloop.toml");
+
+fn bad(field: &str, why: impl std::fmt::Display) -> CliError {
+    CliError::input(format!("spec: multiloop.{field}: {why}"))
+}
+
+/// The loop types and the assignment of a spec.
+pub struct Population {
+    pub types: Vec<LoopType>,
+    pub assignment: Vec<u32>,
+}
+
+impl MultiSpec {
+    /// Number of loops N.
+    pub fn n_loops(&self) -> usize {
+        match (&self.systems, self.loops_per_system) {
+            (Some(s), Some(l)) => s.len() * l,
+            _ => self.loops.unwrap_or(0),
+        }
+    }
+
+    /// Checks the spec (one-line errors) without building the types.
+    pub fn check(&self) -> Result<(), CliError> {
+        if self.name.trim().is_empty() {
+            return Err(bad("name", "must not be empty"));
+        }
+        if self.steps == 0 || self.steps > u32::MAX as usize {
+            return Err(bad("steps", format!("{}; must be at least 1", self.steps)));
+        }
+        match (&self.family, &self.systems) {
+            (Some(_), Some(_)) => {
+                return Err(bad("family", "give either family or systems, not both"))
+            }
+            (None, None) => return Err(bad("family", "give a family or a list of systems")),
+            (Some(f), None) => {
+                f.check()?;
+                if self.loops_per_system.is_some() {
+                    return Err(bad("loops_per_system", "only with systems; use loops"));
+                }
+                match self.loops {
+                    None => return Err(bad("loops", "a family needs the number of loops")),
+                    Some(0) => return Err(bad("loops", "0; give at least one loop")),
+                    _ => {}
+                }
+            }
+            (None, Some(s)) => {
+                if s.is_empty() {
+                    return Err(bad("systems", "give at least one system"));
+                }
+                if self.loops.is_some() {
+                    return Err(bad("loops", "with systems give loops_per_system"));
+                }
+                match self.loops_per_system {
+                    None | Some(0) => {
+                        return Err(bad("loops_per_system", "give at least 1 loop per system"))
+                    }
+                    _ => {}
+                }
+            }
+        }
+        let n = self.n_loops();
+        if n > u32::MAX as usize {
+            return Err(bad("loops", format!("{n}; at most 2^32 − 1")));
+        }
+        if self.capacities.is_empty() {
+            return Err(bad("capacities", "give at least one capacity"));
+        }
+        for (i, &c) in self.capacities.iter().enumerate() {
+            if c == 0 || c >= n {
+                return Err(bad(
+                    "capacities",
+                    format!("entry {i} is {c}; each capacity must satisfy 1 ≤ c < N = {n}"),
+                ));
+            }
+        }
+        if self.schedulers.is_empty() {
+            return Err(bad("schedulers", "give at least one scheduler"));
+        }
+        for (i, s) in self.schedulers.iter().enumerate() {
+            if self.schedulers[..i].contains(s) {
+                return Err(bad("schedulers", format!("{} is listed twice", s.as_str())));
+            }
+        }
+        if self.grid < voi_solvers::dp::MIN_GRID || self.grid.is_multiple_of(2) {
+            return Err(bad(
+                "grid",
+                format!(
+                    "{}; must be odd and at least {}",
+                    self.grid,
+                    voi_solvers::dp::MIN_GRID
+                ),
+            ));
+        }
+        if !(self.margin.is_finite() && self.margin > 0.0) {
+            return Err(bad("margin", format!("{}; must be > 0", self.margin)));
+        }
+        if self.calibration_steps == Some(0) {
+            return Err(bad("calibration_steps", "0; must be at least 1"));
+        }
+        if self.calibration_loops == Some(0) {
+            return Err(bad("calibration_loops", "0; must be at least 1"));
+        }
+        if !(self.rate_tolerance > 0.0 && self.rate_tolerance < 0.5) {
+            return Err(bad(
+                "rate_tolerance",
+                format!("{}; must lie in (0, 0.5)", self.rate_tolerance),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Builds the loop types and the type of every loop.
+    pub fn population(&self) -> Result<Population, CliError> {
+        self.check()?;
+        if let Some(f) = &self.family {
+            return Ok(Population {
+                types: f.loop_types()?,
+                assignment: f.assignment(self.n_loops()),
+            });
+        }
+        let systems = self.systems.as_deref().unwrap_or_default();
+        let per = self.loops_per_system.unwrap_or(1);
+        let mut types = Vec::with_capacity(systems.len());
+        for (i, s) in systems.iter().enumerate() {
+            let sys = match s {
+                SystemEntry::Preset(p) => voi::preset(p),
+                SystemEntry::Table(t) => t.check(),
+            }
+            .map_err(|e| bad(&format!("systems[{i}]"), e))?;
+            types.push(LoopType::from_system(&sys).map_err(|e| bad(&format!("systems[{i}]"), e))?);
+        }
+        if let Some(i) = types.iter().position(|t| t.n != types[0].n) {
+            return Err(bad(
+                &format!("systems[{i}]"),
+                format!(
+                    "has n = {} but systems[0] has n = {}; all loops of a run share one dimension",
+                    types[i].n, types[0].n
+                ),
+            ));
+        }
+        let assignment = (0..systems.len() * per).map(|i| (i / per) as u32).collect();
+        Ok(Population { types, assignment })
+    }
+}
+
+/// Parses and checks a `[multiloop]` spec.
+pub fn parse_multi_spec(text: &str) -> Result<MultiSpec, CliError> {
+    let file: MultiFile = toml::from_str(text).map_err(|e| {
+        let m = voi::model::toml_error(text, e).to_string();
+        CliError::input(format!("spec: {}", m.trim_start_matches("config: ")))
+    })?;
+    file.multiloop.check()?;
+    Ok(file.multiloop)
+}
+
+/// Reads and parses a `[multiloop]` spec file.
+pub fn load_multi_spec(path: &Path) -> Result<MultiSpec, CliError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| CliError::input(format!("--spec {}: {e}", path.display())))?;
+    parse_multi_spec(&text)
+}
+
+/// One (c, scheduler) run.
+#[derive(Debug, Clone, Serialize)]
+pub struct Row {
+    pub capacity: usize,
+    /// c / N.
+    pub capacity_fraction: f64,
+    #[serde(flatten)]
+    pub run: RunSummary,
+    /// θ_c used by the price scheme and the exact DP (None otherwise).
+    pub price: Option<f64>,
+}
+
+/// One loop type, as recorded.
+#[derive(Debug, Clone, Serialize)]
+pub struct TypeRecord {
+    pub n: usize,
+    pub tau: usize,
+    pub spectral_radius: f64,
+    /// tr(PW) + tr(ΓΣ_τ).
+    pub constant: f64,
+    pub loops: usize,
+}
+
+/// Everything a run computed.
+#[derive(Debug, Clone, Serialize)]
+pub struct MultiSummary {
+    pub name: String,
+    pub version: String,
+    pub seed: u64,
+    pub steps: usize,
+    pub loops: usize,
+    pub types: Vec<TypeRecord>,
+    pub calibrations: Vec<(usize, PriceCalibration)>,
+    pub rows: Vec<Row>,
+    /// Files written, relative to the output folder.
+    pub files: Vec<String>,
+}
+
+fn num(x: f64) -> String {
+    format!("{x}")
+}
+
+/// The per-type DP tables at price θ, in parallel over the types.
+fn exact_tables(
+    types: &[LoopType],
+    theta: f64,
+    spec: &MultiSpec,
+) -> Result<Vec<StationaryTables>, CliError> {
+    let opts = SolveOptions {
+        grid: spec.grid,
+        margin: spec.margin,
+        ..SolveOptions::default()
+    };
+    types
+        .par_iter()
+        .map(|t| {
+            solve_stationary_tables(&t.trigger_problem(), theta, &opts, 1e-7, 200_000)
+                .map(|(_, tab)| tab)
+                .map_err(CliError::from)
+        })
+        .collect()
+}
+
+/// Runs the experiment into `dir` (which must exist): `multiloop.csv`,
+/// `summary.json`, `spec.toml`, `cost_vs_c.{png,svg}`,
+/// `cost_distribution.{png,svg}`.
+pub fn run(spec: &MultiSpec, dir: &Path, quiet: bool) -> Result<MultiSummary, CliError> {
+    let pop = spec.population()?;
+    let (types, assignment) = (&pop.types, &pop.assignment);
+    let nl = assignment.len();
+    let needs_price = spec
+        .schedulers
+        .iter()
+        .any(|s| matches!(s, SchedulerName::Price | SchedulerName::Exact));
+    let runs = spec.capacities.len() * spec.schedulers.len();
+    let bar = progress_bar(runs as u64, quiet, "multiloop");
+    let mut rows = Vec::with_capacity(runs);
+    let mut calibrations = Vec::new();
+    let mut dists: Vec<(SchedulerName, Vec<f64>)> = Vec::new();
+    let mid = spec.capacities[spec.capacities.len() / 2];
+    for &c in &spec.capacities {
+        let price = if needs_price {
+            let cal = calibrate_price(
+                types,
+                assignment,
+                c,
+                spec.calibration_steps.unwrap_or(spec.steps),
+                spec.seed ^ CALIBRATION_SALT,
+                &PriceOptions {
+                    sample: spec.calibration_loops,
+                    tolerance: spec.rate_tolerance,
+                    max_iterations: 60,
+                },
+            )?;
+            calibrations.push((c, cal));
+            Some(cal.theta)
+        } else {
+            None
+        };
+        for &name in &spec.schedulers {
+            bar.set_message(format!("c = {c}, {}", name.as_str()));
+            let sched = match name {
+                SchedulerName::Voip => Scheduler::TopVoip,
+                SchedulerName::Aoi => Scheduler::TopAoi,
+                SchedulerName::RoundRobin => Scheduler::RoundRobin,
+                SchedulerName::Random => Scheduler::Random,
+                SchedulerName::Price => Scheduler::Price {
+                    theta: price.unwrap_or(0.0),
+                },
+                SchedulerName::Exact => {
+                    let tables = exact_tables(types, price.unwrap_or(0.0), spec)?;
+                    Scheduler::TopExactVoi(Arc::new(move |t, eta: &[f64]| {
+                        tables[t].send_value(eta)
+                    }))
+                }
+            };
+            let r = simulate(types, assignment, c, sched, spec.steps, spec.seed)?;
+            if c == mid {
+                dists.push((name, r.costs.clone()));
+            }
+            rows.push(Row {
+                capacity: c,
+                capacity_fraction: c as f64 / nl as f64,
+                price: match name {
+                    SchedulerName::Price | SchedulerName::Exact => price,
+                    _ => None,
+                },
+                run: r.summary,
+            });
+            bar.inc(1);
+        }
+    }
+    bar.finish_and_clear();
+    let mut files = Vec::new();
+    let mut write = |name: &str, bytes: &[u8]| -> Result<(), CliError> {
+        write_atomic(&dir.join(name), bytes)?;
+        files.push(name.to_string());
+        Ok(())
+    };
+    // The table.
+    let mut csv = String::from(
+        "c,capacity_fraction,scheduler,mean_cost,cost_se,p50,p90,p99,worst,worst_loop,rate,utilisation,drops,theta\n",
+    );
+    for r in &rows {
+        let s = &r.run;
+        let _ = writeln!(
+            csv,
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            r.capacity,
+            num(r.capacity_fraction),
+            s.scheduler,
+            num(s.mean_cost),
+            num(s.cost_se),
+            num(s.p50),
+            num(s.p90),
+            num(s.p99),
+            num(s.max_cost),
+            s.worst_loop,
+            num(s.attempt_rate),
+            num(s.utilisation),
+            s.drops,
+            r.price.map(num).unwrap_or_default()
+        );
+    }
+    write("multiloop.csv", csv.as_bytes())?;
+    let spec_text = toml::to_string(&MultiFile {
+        multiloop: spec.clone(),
+    })
+    .map_err(|e| CliError::internal(format!("spec.toml: {e}")))?;
+    write("spec.toml", spec_text.as_bytes())?;
+    // Figures.
+    let series = |f: &dyn Fn(&Row) -> f64, only: &dyn Fn(SchedulerName) -> bool| -> Vec<Series> {
+        let shown: Vec<SchedulerName> = spec
+            .schedulers
+            .iter()
+            .copied()
+            .filter(|&s| only(s))
+            .collect();
+        shown
+            .iter()
+            .map(|&name| {
+                let pts = rows
+                    .iter()
+                    .filter(|r| r.run.scheduler == name.as_str())
+                    .map(|r| (r.capacity_fraction, f(r)))
+                    .collect();
+                Series::new(name.label(), Mark::Line, name.color(), pts)
+            })
+            .chain(shown.iter().map(|&name| {
+                let pts = rows
+                    .iter()
+                    .filter(|r| r.run.scheduler == name.as_str())
+                    .map(|r| (r.capacity_fraction, f(r)))
+                    .collect();
+                Series::new("", Mark::Points, name.color(), pts)
+            }))
+            .collect()
+    };
+    let mut p1 = Panel::new(
+        format!("{}: N = {nl} loops, {} steps", spec.name, spec.steps),
+        "channel capacity c / N (packets per step per loop)",
+        "log10 of mean LQG cost per loop",
+        series(&|r: &Row| r.run.mean_cost.log10(), &|_| true),
+    );
+    p1.legend = Legend::UpperRight;
+    p1.headroom = 0.15;
+    let mut p2 = Panel::new(
+        "Worst-off loops: 99th percentile of the per-loop cost",
+        "channel capacity c / N (packets per step per loop)",
+        "log10 of p99 of per-loop cost",
+        series(&|r: &Row| r.run.p99.log10(), &|_| true),
+    );
+    p2.legend = Legend::UpperRight;
+    p2.headroom = 0.15;
+    let state_aware =
+        |s: SchedulerName| !matches!(s, SchedulerName::RoundRobin | SchedulerName::Random);
+    let mut p_lin = Panel::new(
+        "State-aware schedulers, linear scale",
+        "channel capacity c / N (packets per step per loop)",
+        "mean LQG cost per loop",
+        series(&|r: &Row| r.run.mean_cost, &state_aware),
+    );
+    p_lin.legend = Legend::UpperRight;
+    p_lin.headroom = 0.3;
+    let mut panels = vec![p1];
+    if spec.schedulers.iter().any(|&s| state_aware(s)) {
+        panels.push(p_lin);
+    }
+    panels.push(p2);
+    write_figure(&dir.join("cost_vs_c"), &panels, 900, 400)?;
+    files.push("cost_vs_c.png".into());
+    files.push("cost_vs_c.svg".into());
+    // Per-loop cost distribution at the middle capacity: the sorted
+    // costs (empirical quantile function), at most 400 points per curve.
+    let dist_series: Vec<Series> = dists
+        .iter()
+        .map(|(name, costs)| {
+            let mut v = costs.clone();
+            v.sort_by(f64::total_cmp);
+            let k = v.len().min(400);
+            let pts = (0..k)
+                .map(|j| {
+                    let q = if k > 1 {
+                        j as f64 / (k - 1) as f64
+                    } else {
+                        0.5
+                    };
+                    (q, voi::multiloop::quantile_sorted(&v, q).log10())
+                })
+                .collect();
+            Series::new(name.label(), Mark::Line, name.color(), pts)
+        })
+        .collect();
+    let mut p3 = Panel::new(
+        format!(
+            "Per-loop cost distribution at c = {mid} (c/N = {:.3})",
+            mid as f64 / nl as f64
+        ),
+        "fraction of loops (sorted by cost)",
+        "log10 of per-loop LQG cost J_i",
+        dist_series,
+    );
+    p3.legend = Legend::UpperLeft;
+    p3.headroom = 0.3;
+    write_figure(&dir.join("cost_distribution"), &[p3], 900, 480)?;
+    files.push("cost_distribution.png".into());
+    files.push("cost_distribution.svg".into());
+    let mut counts = vec![0usize; types.len()];
+    for &t in assignment {
+        counts[t as usize] += 1;
+    }
+    let mut summary = MultiSummary {
+        name: spec.name.clone(),
+        version: voi::VERSION.to_string(),
+        seed: spec.seed,
+        steps: spec.steps,
+        loops: nl,
+        types: types
+            .iter()
+            .zip(&counts)
+            .map(|(t, &loops)| TypeRecord {
+                n: t.n,
+                tau: t.tau,
+                spectral_radius: t.spectral_radius,
+                constant: t.constant,
+                loops,
+            })
+            .collect(),
+        calibrations,
+        rows,
+        files,
+    };
+    summary.files.push("summary.json".into());
+    let json = serde_json::to_string_pretty(&summary)
+        .map_err(|e| CliError::internal(format!("summary.json: {e}")))?;
+    write_atomic(&dir.join("summary.json"), json.as_bytes())?;
+    Ok(summary)
+}

@@ -1,0 +1,223 @@
+//! The multiloop experiment on its quick spec: every file is written, the
+//! CSV parses with finite numbers where they must be, the figures are
+//! valid PNGs of sensible size, the invariants of the model hold, the
+//! shipped default spec parses, and bad specs are refused with one line.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use voi_experiments::multiloop::{parse_multi_spec, run, MULTILOOP_SPEC};
+
+const QUICK: &str = include_str!("../specs/multiloop_quick.toml");
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("voi-multiloop-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn quick_spec_writes_every_output_and_the_invariants_hold() {
+    let spec = parse_multi_spec(QUICK).unwrap();
+    let dir = scratch("quick");
+    let summary = run(&spec, &dir, true).unwrap();
+    for f in [
+        "multiloop.csv",
+        "summary.json",
+        "spec.toml",
+        "cost_vs_c.png",
+        "cost_vs_c.svg",
+        "cost_distribution.png",
+        "cost_distribution.svg",
+    ] {
+        let p = dir.join(f);
+        assert!(
+            p.is_file() && std::fs::metadata(&p).unwrap().len() > 100,
+            "{f}"
+        );
+        assert!(summary.files.iter().any(|x| x == f), "{f} not listed");
+    }
+    // The CSV: header, one row per (c, scheduler), numbers finite.
+    let text = std::fs::read_to_string(dir.join("multiloop.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    for col in [
+        "c",
+        "scheduler",
+        "mean_cost",
+        "p50",
+        "p90",
+        "p99",
+        "worst",
+        "rate",
+        "utilisation",
+        "drops",
+        "theta",
+    ] {
+        assert!(header.contains(&col), "missing column {col}");
+    }
+    let rows: Vec<HashMap<&str, &str>> = lines
+        .map(|l| header.iter().copied().zip(l.split(',')).collect())
+        .collect();
+    assert_eq!(rows.len(), spec.capacities.len() * spec.schedulers.len());
+    let val = |r: &HashMap<&str, &str>, k: &str| -> f64 { r[k].parse::<f64>().unwrap() };
+    let n = spec.n_loops() as f64;
+    for r in &rows {
+        let c: f64 = val(r, "c");
+        for k in [
+            "mean_cost",
+            "p50",
+            "p90",
+            "p99",
+            "worst",
+            "rate",
+            "utilisation",
+            "drops",
+        ] {
+            assert!(val(r, k).is_finite(), "{k} in {r:?}");
+        }
+        // Quantiles are ordered and bounded by the worst loop.
+        assert!(val(r, "p50") <= val(r, "p90") && val(r, "p90") <= val(r, "p99"));
+        assert!(val(r, "p99") <= val(r, "worst"));
+        let sched = r["scheduler"];
+        if sched == "price" {
+            // Calibrated on another seed (the 1 % requirement is tested
+            // at N = 2000 × 2000 steps in the core tests; 300 loops × 400
+            // steps with c = 6 leave a few per cent of sampling noise).
+            assert!((val(r, "rate") - c / n).abs() < 0.15 * c / n, "{r:?}");
+            assert!(val(r, "utilisation") <= 1.0);
+            assert!(val(r, "theta") > 0.0);
+        } else {
+            // Centralised schedulers use the whole channel and drop nothing.
+            assert_eq!(val(r, "rate"), c / n, "{r:?}");
+            assert_eq!(val(r, "utilisation"), 1.0);
+            assert_eq!(val(r, "drops"), 0.0);
+        }
+        if sched == "exact" {
+            assert!(val(r, "theta") > 0.0);
+        }
+    }
+    let cost = |sched: &str, c: usize| -> f64 {
+        rows.iter()
+            .find(|r| r["scheduler"] == sched && r["c"] == c.to_string())
+            .map(|r| val(r, "mean_cost"))
+            .unwrap()
+    };
+    let (lo, hi) = (spec.capacities[0], *spec.capacities.last().unwrap());
+    for s in ["voip", "exact", "aoi", "round_robin", "random", "price"] {
+        // More capacity never hurts (by a wide margin on these runs).
+        assert!(cost(s, hi) < cost(s, lo), "{s}");
+    }
+    for &c in &spec.capacities {
+        // State-aware top-c beats the schedule-only rules at equal capacity.
+        assert!(cost("voip", c) < cost("round_robin", c), "c = {c}");
+        assert!(cost("voip", c) < cost("random", c), "c = {c}");
+    }
+    // The figures decode, are of the drawn size and are not blank.
+    for (f, w, h) in [
+        ("cost_vs_c.png", 900, 1200),
+        ("cost_distribution.png", 900, 480),
+    ] {
+        let img = image::open(dir.join(f)).unwrap().to_rgb8();
+        assert_eq!(img.dimensions(), (w, h), "{f}");
+        let dark = img
+            .pixels()
+            .filter(|p| p.0.iter().all(|&v| v < 100))
+            .count();
+        let coloured = img
+            .pixels()
+            .filter(|p| p.0.iter().max().unwrap() - p.0.iter().min().unwrap() > 80)
+            .count();
+        assert!(
+            dark > 1000 && coloured > 1000,
+            "{f}: {dark} dark, {coloured} coloured"
+        );
+    }
+    // summary.json round-trips and agrees with the CSV.
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(json["rows"].as_array().unwrap().len(), rows.len());
+    assert_eq!(json["loops"].as_u64().unwrap() as f64, n);
+    // The recorded spec reproduces the run's spec.
+    let again = parse_multi_spec(&std::fs::read_to_string(dir.join("spec.toml")).unwrap()).unwrap();
+    assert_eq!(again, spec);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn shipped_spec_parses() {
+    let s = parse_multi_spec(MULTILOOP_SPEC).unwrap();
+    assert_eq!(s.n_loops(), 2000);
+    assert_eq!(s.schedulers.len(), 6);
+    assert!(s.population().unwrap().types.len() == 8);
+}
+
+#[test]
+fn systems_list_with_presets_and_tables() {
+    let text = r#"
+[multiloop]
+name = "two"
+seed = 1
+steps = 50
+systems = ["paper", { A = [[0.9, 0.1], [0.0, 0.8]], B = [[1.0, 0.0], [0.0, 1.0]], W = [[1.0, 0.0], [0.0, 1.0]], Q = [[1.0, 0.0], [0.0, 1.0]], R = [[1.0, 0.0], [0.0, 1.0]], delay = 1, horizon = 10 }]
+loops_per_system = 20
+capacities = [4]
+schedulers = ["voip", "round_robin"]
+"#;
+    let spec = parse_multi_spec(text).unwrap();
+    let pop = spec.population().unwrap();
+    assert_eq!(pop.assignment.len(), 40);
+    assert_eq!(pop.assignment[19], 0);
+    assert_eq!(pop.assignment[20], 1);
+    let dir = scratch("systems");
+    let s = run(&spec, &dir, true).unwrap();
+    assert_eq!(s.rows.len(), 2);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_specs_are_refused_with_one_line() {
+    let base = QUICK.to_string();
+    let cases: Vec<(String, &str)> = vec![
+        (
+            base.replace("capacities = [6, 30, 100]", "capacities = [0]"),
+            "capacities",
+        ),
+        (
+            base.replace("capacities = [6, 30, 100]", "capacities = [300]"),
+            "1 ≤ c < N",
+        ),
+        (base.replace("loops = 300", "loops = 0"), "loops"),
+        (base.replace("steps = 400\n", "steps = 0\n"), "steps"),
+        (base.replace("grid = 17", "grid = 16"), "grid"),
+        (
+            base.replace("seed = 5", "seed = 5\ncolour = 1"),
+            "unknown field",
+        ),
+        (
+            base.replace(
+                "[multiloop.family]\ntypes = 4",
+                "[multiloop.family]\ntypes = 0",
+            ),
+            "family.types",
+        ),
+        (
+            base.replace("name = \"multiloop_quick\"", "name = \" \""),
+            "name",
+        ),
+        (
+            base.replace("grid = 17", "grid = 17\nschedulers = [\"voip\", \"voip\"]"),
+            "twice",
+        ),
+        (
+            base.replace("grid = 17", "grid = 17\nschedulers = [\"fifo\"]"),
+            "unknown variant",
+        ),
+    ];
+    for (text, needle) in cases {
+        let e = parse_multi_spec(&text).unwrap_err();
+        assert_eq!(e.status, 2, "{}", e.message);
+        assert!(!e.message.contains('\n'), "{}", e.message);
+        assert!(e.message.contains(needle), "{needle}: {}", e.message);
+    }
+}
