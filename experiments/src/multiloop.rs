@@ -542,11 +542,26 @@ pub fn run(spec: &MultiSpec, dir: &Path, quiet: bool) -> Result<MultiSummary, Cl
     p2.headroom = 0.15;
     let state_aware =
         |s: SchedulerName| !matches!(s, SchedulerName::RoundRobin | SchedulerName::Random);
+    // The state-aware schedulers relative to a reference (the exact VoI
+    // index when it ran, else the first scheduler), at equal c.
+    let reference = if spec.schedulers.contains(&SchedulerName::Exact) {
+        SchedulerName::Exact
+    } else {
+        spec.schedulers[0]
+    };
+    let ref_cost = |c: usize| {
+        rows.iter()
+            .find(|r| r.capacity == c && r.run.scheduler == reference.as_str())
+            .map_or(f64::NAN, |r| r.run.mean_cost)
+    };
     let mut p_lin = Panel::new(
-        "State-aware schedulers, linear scale",
+        format!("State-aware schedulers relative to {}", reference.label()),
         "channel capacity c / N (packets per step per loop)",
-        "mean LQG cost per loop",
-        series(&|r: &Row| r.run.mean_cost, &state_aware),
+        format!("mean cost / that of {}", reference.label()),
+        series(
+            &|r: &Row| r.run.mean_cost / ref_cost(r.capacity),
+            &state_aware,
+        ),
     );
     p_lin.legend = Legend::UpperRight;
     p_lin.headroom = 0.3;
