@@ -961,7 +961,8 @@ fn check_steps(steps: usize) -> Result<()> {
 /// Settings of [`calibrate_price`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PriceOptions {
-    /// Calibrate on the first `sample` loops only (capacity scaled to
+    /// Calibrate on `sample` loops only, evenly spread over the loop
+    /// indices (loop ⌊j·N/sample⌋ for j < sample; capacity scaled to
     /// round(c · sample / N)); None: all loops.
     pub sample: Option<usize>,
     /// Stop when |rate − c/N| ≤ tolerance · c/N.
@@ -1027,7 +1028,12 @@ pub fn calibrate_price(
     if sample == 0 {
         return Err(Error::param("sample", 0, "must be at least 1"));
     }
-    let sub = &assignment[..sample];
+    // Loops evenly spread over the index range (the types of a systems
+    // list come in blocks), each with the stream of its new index.
+    let sub: Vec<u32> = (0..sample)
+        .map(|j| assignment[(j as u128 * nl as u128 / sample as u128) as usize])
+        .collect();
+    let sub = &sub[..];
     let c_sub = ((capacity as f64 * sample as f64 / nl as f64).round() as usize).max(1);
     let mut runs = 0;
     let mut rate_at = |theta: f64| -> Result<f64> {

@@ -245,6 +245,9 @@ fn calibrated_price_meets_the_rate_on_another_seed() {
     let nl = 2000;
     let assignment = family.assignment(nl);
     let c = 100;
+    // Over the evaluation seeds 2..=11 (calibration seed 1) the rate of
+    // this setting deviated from c/N by −0.63 % … +0.55 %: the 1 %
+    // requirement holds with that margin, not more.
     let steps = 2000;
     let cal = calibrate_price(&types, &assignment, c, steps, 1, &PriceOptions::default()).unwrap();
     let target = c as f64 / nl as f64;
@@ -291,7 +294,7 @@ fn calibrated_price_meets_the_rate_on_another_seed() {
         &types,
         &assignment,
         c,
-        steps,
+        1000,
         1,
         &PriceOptions {
             sample: Some(1000),
