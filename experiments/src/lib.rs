@@ -188,6 +188,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CliError> {
 }
 
 pub mod channel_study;
+pub mod multiloop;
 pub mod plot;
 pub mod reproduce;
 pub mod shard;

@@ -8,7 +8,9 @@ use voi_experiments::shard::{
     merge_rows, parse_shard, part, run_cells, shard_spec, write_shard, Cells,
 };
 use voi_experiments::spec::{parse_spec, PAPER_SPEC};
-use voi_experiments::{channel_study, parse_args, reproduce, run_main, CliError, OutputDir};
+use voi_experiments::{
+    channel_study, multiloop, parse_args, reproduce, run_main, CliError, OutputDir,
+};
 
 /// Reproduces the paper's Figs. 3–5 with the exact optimum added, the total
 /// cost and suboptimality gaps against θ, an equal-rate table and a delay
@@ -20,7 +22,9 @@ use voi_experiments::{channel_study, parse_args, reproduce, run_main, CliError, 
 /// marker last. The folder appears only when complete.
 ///
 /// A spec with a [channel_study] table runs the imperfect-network study
-/// instead (lossy and random-delay channels, docs/channel.md). Such sweeps
+/// instead (lossy and random-delay channels, docs/channel.md); one with a
+/// [multiloop] table the many-loops-one-channel experiment
+/// (docs/multiloop.md). These sweeps
 /// split over machines: `--shard I/N` runs part I of N into --out, and
 /// `--merge DIR…` combines all N parts into the single run's output
 /// (docs/cluster.md).
@@ -57,6 +61,7 @@ fn main() -> ExitCode {
 fn kind_of(text: &str) -> &'static str {
     match toml::from_str::<toml::Table>(text) {
         Ok(t) if t.contains_key("channel_study") => "channel_study",
+        Ok(t) if t.contains_key("multiloop") => "multiloop",
         _ => "paper",
     }
 }
@@ -98,6 +103,31 @@ fn reproduce_main(args: Args) -> Result<(), CliError> {
         done(&args, start);
         return Ok(());
     }
+    if kind_of(&text) == "multiloop" {
+        let study = multiloop::Study::new(multiloop::parse_multi_spec(&text)?)?;
+        let cells = part(study.count(), shard);
+        if cells.is_empty() {
+            return Err(CliError::input(format!(
+                "--shard {}: this part of {} capacities is empty; use at most {} shards",
+                args.shard.as_deref().unwrap_or(""),
+                study.count(),
+                study.count()
+            )));
+        }
+        let dir = OutputDir::begin(&args.out, "--out")?;
+        let rows = run_cells(&study, &cells, args.quiet, "multiloop")?;
+        match shard {
+            Some(sh) => write_shard(dir.path(), "multiloop", &text, sh, rows)?,
+            None => {
+                let cells = rows.into_iter().flat_map(|(_, r)| r).collect();
+                let summary = multiloop::render(&study, cells, dir.path())?;
+                print_multiloop(&summary, args.quiet);
+            }
+        }
+        dir.finish()?;
+        done(&args, start);
+        return Ok(());
+    }
     if shard.is_some() {
         return Err(CliError::input(
             "--shard: the paper-figure experiment runs as one job (its Monte Carlo shares draws across θ and its figures need every θ); shard [channel_study] specs, or split a θ sweep with dp_solve --shard",
@@ -129,6 +159,38 @@ fn print_checks(checks: &[reproduce::Check], quiet: bool) {
     }
 }
 
+/// The multiloop table on stderr: one row per (c, scheduler).
+fn print_multiloop(summary: &multiloop::MultiSummary, quiet: bool) {
+    if quiet {
+        return;
+    }
+    eprintln!(
+        "{:>6} {:>12} {:>10} {:>10} {:>10} {:>8} {:>8}",
+        "c", "scheduler", "mean cost", "p99", "worst", "rate", "util"
+    );
+    for r in &summary.rows {
+        let s = &r.run;
+        // Scientific notation where a scheduler lets costs explode.
+        let g = |x: f64| {
+            if x.abs() >= 1e6 {
+                format!("{x:.3e}")
+            } else {
+                format!("{x:.4}")
+            }
+        };
+        eprintln!(
+            "{:>6} {:>12} {:>10} {:>10} {:>10} {:>8.4} {:>8.4}",
+            s.capacity,
+            s.scheduler,
+            g(s.mean_cost),
+            g(s.p99),
+            g(s.max_cost),
+            s.attempt_rate,
+            s.utilisation
+        );
+    }
+}
+
 fn done(args: &Args, start: std::time::Instant) {
     if !args.quiet {
         eprintln!(
@@ -151,6 +213,14 @@ fn merge(args: &Args) -> Result<(), CliError> {
             let summary = channel_study::render(&study, &text, rows, dir.path())?;
             dir.finish()?;
             print_checks(&summary.checks, args.quiet);
+        }
+        "multiloop" => {
+            let study = multiloop::Study::new(multiloop::parse_multi_spec(&text)?)?;
+            let cells = merge_rows(&args.merge, &kind, &text, study.count())?;
+            let dir = OutputDir::begin(&args.out, "--out")?;
+            let summary = multiloop::render(&study, cells, dir.path())?;
+            dir.finish()?;
+            print_multiloop(&summary, args.quiet);
         }
         other => {
             return Err(CliError::input(format!(
