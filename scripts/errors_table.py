@@ -61,6 +61,11 @@ ROWS = [
     ("malformed shard", "dp_solve --shard 3/2 --out OUT", "—"),
     ("merge of a folder that is not a complete dp_solve output", f"dp_solve --merge {BAD} --out OUT", "cli.rs: dp_solve_shards_merge_into_the_single_run_byte_for_byte"),
     ("unknown key in an experiment spec", f"reproduce --spec {BAD}/unknown_key_spec.toml --out OUT", "reproduce.rs: bad_specs_are_refused_without_output"),
+    ("DP loss probability of 1", "dp_solve --loss 1 --out OUT", "tests/loss_dp.rs (the rule: voi::problem::check_loss)"),
+    ("DP loss with the stationary solver", "dp_solve --loss 0.2 --stationary --out OUT", "—"),
+    ("--shard on the paper-figure spec", "reproduce --shard 1/2 --out OUT", "channel_study.rs: channel_study_shards_merge_into_the_single_run_byte_for_byte"),
+    ("reproduce --merge of a folder that is not a shard", f"reproduce --merge {BAD} --out OUT", "channel_study.rs: channel_study_shards_merge_into_the_single_run_byte_for_byte"),
+    ("channel study with a delay beyond the horizon", f"reproduce --spec {BAD}/channel_bad_pmf.toml --out OUT", "—"),
 ]
 
 

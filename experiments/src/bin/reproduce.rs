@@ -130,7 +130,7 @@ fn reproduce_main(args: Args) -> Result<(), CliError> {
     }
     if shard.is_some() {
         return Err(CliError::input(
-            "--shard: the paper-figure experiment runs as one job (its Monte Carlo shares draws across θ and its figures need every θ); shard [channel_study] specs, or split a θ sweep with dp_solve --shard",
+            "--shard: the paper-figure experiment runs as one job (its Monte Carlo shares draws across θ and its figures need every θ); shard [channel_study] or [multiloop] specs, or split a θ sweep with dp_solve --shard",
         ));
     }
     let spec = parse_spec(&text)?;
