@@ -191,6 +191,7 @@ pub mod channel_study;
 pub mod multiloop;
 pub mod plot;
 pub mod reproduce;
+pub mod scale_study;
 pub mod shard;
 pub mod spec;
 

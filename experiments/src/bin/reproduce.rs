@@ -9,7 +9,7 @@ use voi_experiments::shard::{
 };
 use voi_experiments::spec::{parse_spec, PAPER_SPEC};
 use voi_experiments::{
-    channel_study, multiloop, parse_args, reproduce, run_main, CliError, OutputDir,
+    channel_study, multiloop, parse_args, reproduce, run_main, scale_study, CliError, OutputDir,
 };
 
 /// Reproduces the paper's Figs. 3–5 with the exact optimum added, the total
@@ -24,7 +24,8 @@ use voi_experiments::{
 /// A spec with a [channel_study] table runs the imperfect-network study
 /// instead (lossy and random-delay channels, docs/channel.md); one with a
 /// [multiloop] table the many-loops-one-channel experiment
-/// (docs/multiloop.md). These sweeps
+/// (docs/multiloop.md); one with a [scale_study] table the simulator's
+/// throughput and memory against the number of loops. These sweeps
 /// split over machines: `--shard I/N` runs part I of N into --out, and
 /// `--merge DIR…` combines all N parts into the single run's output
 /// (docs/cluster.md).
@@ -62,6 +63,7 @@ fn kind_of(text: &str) -> &'static str {
     match toml::from_str::<toml::Table>(text) {
         Ok(t) if t.contains_key("channel_study") => "channel_study",
         Ok(t) if t.contains_key("multiloop") => "multiloop",
+        Ok(t) if t.contains_key("scale_study") => "scale_study",
         _ => "paper",
     }
 }
@@ -97,6 +99,31 @@ fn reproduce_main(args: Args) -> Result<(), CliError> {
                 let rows = rows.into_iter().flat_map(|(_, r)| r).collect();
                 let summary = channel_study::render(&study, &text, rows, dir.path())?;
                 print_checks(&summary.checks, args.quiet);
+            }
+        }
+        dir.finish()?;
+        done(&args, start);
+        return Ok(());
+    }
+    if kind_of(&text) == "scale_study" {
+        let spec = scale_study::parse(&text)?;
+        let cells = part(spec.count(), shard);
+        if cells.is_empty() {
+            return Err(CliError::input(format!(
+                "--shard {}: this part of {} cells is empty; use at most {} shards",
+                args.shard.as_deref().unwrap_or(""),
+                spec.count(),
+                spec.count()
+            )));
+        }
+        let dir = OutputDir::begin(&args.out, "--out")?;
+        let rows = run_cells(&spec, &cells, args.quiet, "scale study")?;
+        match shard {
+            Some(sh) => write_shard(dir.path(), "scale_study", &text, sh, rows)?,
+            None => {
+                let rows = rows.into_iter().flat_map(|(_, r)| r).collect();
+                let summary = scale_study::render(&spec, &text, rows, dir.path())?;
+                print_scale(&summary, args.quiet);
             }
         }
         dir.finish()?;
@@ -159,6 +186,19 @@ fn print_checks(checks: &[reproduce::Check], quiet: bool) {
     }
 }
 
+/// The scale table on stderr.
+fn print_scale(summary: &scale_study::Summary, quiet: bool) {
+    if quiet {
+        return;
+    }
+    for r in &summary.rows {
+        eprintln!(
+            "N {:>8} {:>12}: {:.3e} loop-steps/s, {} state bytes a loop, peak RSS {:.1} MiB",
+            r.loops, r.scheduler, r.loop_steps_per_second, r.state_bytes_per_loop, r.peak_rss_mib
+        );
+    }
+}
+
 /// The multiloop table on stderr: one row per (c, scheduler).
 fn print_multiloop(summary: &multiloop::MultiSummary, quiet: bool) {
     if quiet {
@@ -213,6 +253,14 @@ fn merge(args: &Args) -> Result<(), CliError> {
             let summary = channel_study::render(&study, &text, rows, dir.path())?;
             dir.finish()?;
             print_checks(&summary.checks, args.quiet);
+        }
+        "scale_study" => {
+            let spec = scale_study::parse(&text)?;
+            let rows = merge_rows(&args.merge, &kind, &text, spec.count())?;
+            let dir = OutputDir::begin(&args.out, "--out")?;
+            let summary = scale_study::render(&spec, &text, rows, dir.path())?;
+            dir.finish()?;
+            print_scale(&summary, args.quiet);
         }
         "multiloop" => {
             let study = multiloop::Study::new(multiloop::parse_multi_spec(&text)?)?;
