@@ -193,3 +193,49 @@ fn scalar_lossy_dp_matches_monte_carlo_with_acks() {
     let ncs = NcsProblem::new(&scalar_system()).unwrap();
     check(&ncs, 0.4, 1.0, 4000, 23);
 }
+
+/// A loss of 1e-300 changes no number beyond rounding, but it sends the
+/// solve down the lossy path, which has none of the lossless path's
+/// shortcuts (no skipped nodes, no support-restricted or folded blur, no
+/// halved crossing search): the two must agree, in 1, 2 and 3 dimensions.
+#[test]
+fn the_lossless_shortcuts_agree_with_the_plain_recursion() {
+    let three = voi::model::parse_system(include_str!("../benches/three_dim.toml")).unwrap();
+    let cases = [
+        (NcsProblem::new(&scalar_system()).unwrap(), 1.0, 65),
+        (
+            NcsProblem::new(&voi::preset("paper").unwrap()).unwrap(),
+            0.3,
+            65,
+        ),
+        (NcsProblem::new(&three).unwrap(), 0.3, 17),
+    ];
+    for (ncs, theta, grid) in cases {
+        let opts = SolveOptions {
+            grid,
+            ..SolveOptions::default()
+        };
+        let fast = dp::solve(&ncs.trigger, theta, &opts).unwrap();
+        let plain = dp::solve(&ncs.trigger.with_loss(1e-300).unwrap(), theta, &opts).unwrap();
+        let n = ncs.trigger.n();
+        let rel = (fast.expected_cost - plain.expected_cost).abs() / plain.expected_cost;
+        assert!(
+            rel < 1e-12,
+            "n = {n}: {} vs {}",
+            fast.expected_cost,
+            plain.expected_cost
+        );
+        for k in [0, fast.stages() / 2] {
+            let (a, b) = (&fast.g[k], &plain.g[k]);
+            let scale = b.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            let err = a
+                .iter()
+                .zip(b)
+                .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+            assert!(
+                err <= 1e-12 * scale,
+                "n = {n}, stage {k}: G differs by {err:e} of {scale}"
+            );
+        }
+    }
+}
