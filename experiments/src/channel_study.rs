@@ -178,8 +178,9 @@ pub struct Row {
     pub policy: String,
     pub dp: DpPoint,
     pub mc: McPoint,
-    /// |DP − MC| of the total cost in Monte Carlo standard errors.
-    pub z_total: f64,
+    /// |DP − MC| of the total cost in Monte Carlo standard errors (None
+    /// when the Monte Carlo total has no spread).
+    pub z_total: Option<f64>,
     /// Whether the Monte Carlo standard error means anything: under loss p
     /// a policy that retries r steps after a failure lets the error grow
     /// like A^r per lost attempt, and when p·ρ(A)^{4r} ≥ 1 the cost has no
@@ -242,6 +243,10 @@ impl Study {
     pub fn precheck(&self) -> Result<(), CliError> {
         let ncs = NcsProblem::new(&self.system)?;
         dp::prepare(&ncs.trigger, self.spec.theta, &self.opts())?;
+        // The lossy problems too (their tails can overflow).
+        for &p in &self.spec.losses {
+            dp::prepare(&ncs.trigger.with_loss(p)?, self.spec.theta, &self.opts())?;
+        }
         Ok(())
     }
 
@@ -330,7 +335,8 @@ impl Study {
                 },
                 policy: name.to_string(),
                 dp: DpPoint::from(m),
-                z_total: (m.total_cost - mcp.total_cost.mean).abs() / mcp.total_cost.se,
+                z_total: (mcp.total_cost.se > 0.0)
+                    .then(|| (m.total_cost - mcp.total_cost.mean).abs() / mcp.total_cost.se),
                 mc: mcp,
                 mc_reliable: loss * rho.powi(4 * retry as i32) < 1.0,
             });
@@ -422,7 +428,7 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
             r.dp.mse,
             r.mc.mse.mean,
             r.mc.mse.se,
-            r.z_total
+            r.z_total.map(|z| z.to_string()).unwrap_or_default()
         ));
     }
     write("channel_study.csv", csv.as_bytes(), &mut files)?;
@@ -485,10 +491,18 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
             .filter(|r| r.kind == "loss" && !r.mc_reliable)
             .map(|r| format!("{} at p = {}", r.policy, r.parameter))
             .collect();
-        let worst = loss_rows.iter().map(|r| r.z_total).fold(0.0, f64::max);
+        let worst = loss_rows
+            .iter()
+            .filter_map(|r| r.z_total)
+            .fold(0.0, f64::max);
+        // Without spread the Monte Carlo total must equal the prediction.
+        let agrees = |r: &Row| match r.z_total {
+            Some(z) => z <= 3.0,
+            None => (r.dp.total_cost - r.mc.total_cost.mean).abs() <= 1e-9 * r.dp.total_cost.abs(),
+        };
         checks.push(crate::reproduce::Check {
             what: "exact DP under acknowledged loss agrees with Monte Carlo (total cost within 3 se)".into(),
-            passed: loss_rows.iter().all(|r| r.z_total <= 3.0),
+            passed: loss_rows.iter().all(|r| agrees(r)),
             detail: format!(
                 "{} policy-loss pairs, largest deviation {:.2} se{}",
                 loss_rows.len(),
@@ -564,13 +578,13 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
     report.push_str("| channel | policy | DP Ψ | MC Ψ ± se | \\|DP−MC\\|/se | DP rate | MC rate |\n|---|---|---|---|---|---|---|\n");
     for r in &rows {
         report.push_str(&format!(
-            "| {} | {} | {:.6} | {:.6} ± {:.1e} | {:.2}{} | {:.4} | {:.4} |\n",
+            "| {} | {} | {:.6} | {:.6} ± {:.1e} | {}{} | {:.4} | {:.4} |\n",
             r.channel,
             r.policy,
             r.dp.total_cost,
             r.mc.total_cost.mean,
             r.mc.total_cost.se,
-            r.z_total,
+            r.z_total.map_or("—".into(), |z| format!("{z:.2}")),
             if r.mc_reliable { "" } else { " (heavy tail)" },
             r.dp.rate,
             r.mc.rate.mean

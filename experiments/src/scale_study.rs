@@ -133,14 +133,16 @@ pub struct Row {
     /// The simulator's state arrays per loop.
     pub state_bytes_per_loop: usize,
     /// The process's peak resident memory after the run (monotone over
-    /// the cells of one process).
-    pub peak_rss_mib: f64,
+    /// the cells of one process; None where the system does not say).
+    pub peak_rss_mib: Option<f64>,
+    /// Worker threads of the process that timed it.
+    pub threads: usize,
     /// Mean cost per loop (a sanity figure).
     pub mean_cost: f64,
 }
 
-/// Peak resident set size in MiB (Linux; NaN elsewhere).
-fn peak_rss_mib() -> f64 {
+/// Peak resident set size in MiB (Linux; None elsewhere).
+fn peak_rss_mib() -> Option<f64> {
     std::fs::read_to_string("/proc/self/status")
         .ok()
         .and_then(|s| {
@@ -151,7 +153,7 @@ fn peak_rss_mib() -> f64 {
                 .parse::<f64>()
                 .ok()
         })
-        .map_or(f64::NAN, |kb| kb / 1024.0)
+        .map(|kb| kb / 1024.0)
 }
 
 impl Cells for ScaleSpec {
@@ -202,6 +204,7 @@ impl Cells for ScaleSpec {
                 loop_steps_per_second: n as f64 * self.steps as f64 / seconds,
                 state_bytes_per_loop: bytes_per_loop_for(self.dim, &sched),
                 peak_rss_mib: peak_rss_mib(),
+                threads: rayon::current_num_threads(),
                 mean_cost: r.summary.mean_cost,
             });
         }
@@ -215,7 +218,9 @@ pub struct Summary {
     pub experiment: String,
     pub kind: &'static str,
     pub version: String,
-    pub threads: usize,
+    /// Worker threads of the timing processes ("2", or "1/2" when shards
+    /// differed).
+    pub threads: String,
     pub rows: Vec<Row>,
     pub files: Vec<String>,
 }
@@ -236,19 +241,20 @@ pub fn render(
     };
     write("spec.toml", text.as_bytes(), &mut files)?;
     let mut csv = String::from(
-        "loops,scheduler,capacity,steps,seconds,loop_steps_per_second,state_bytes_per_loop,peak_rss_mib,mean_cost\n",
+        "loops,scheduler,capacity,steps,threads,seconds,loop_steps_per_second,state_bytes_per_loop,peak_rss_mib,mean_cost\n",
     );
     for r in &rows {
         csv.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{}\n",
             r.loops,
             r.scheduler,
             r.capacity,
             r.steps,
+            r.threads,
             r.seconds,
             r.loop_steps_per_second,
             r.state_bytes_per_loop,
-            r.peak_rss_mib,
+            r.peak_rss_mib.map(|m| m.to_string()).unwrap_or_default(),
             r.mean_cost
         ));
     }
@@ -282,8 +288,10 @@ pub fn render(
     // the loops of that cell).
     let rss: Vec<(f64, f64)> = rows
         .iter()
-        .filter(|r| r.peak_rss_mib.is_finite())
-        .map(|r| (x(r), r.peak_rss_mib * 1048576.0 / r.loops as f64))
+        .filter_map(|r| {
+            r.peak_rss_mib
+                .map(|m| (x(r), m * 1048576.0 / r.loops as f64))
+        })
         .collect();
     if rss.iter().any(|p| p.0 == hi) {
         memory.push(Series::new(
@@ -293,7 +301,16 @@ pub fn render(
             rss.into_iter().filter(|p| p.0 == hi).collect(),
         ));
     }
-    let threads = rayon::current_num_threads();
+    // The threads of the processes that timed the rows (a merge may join
+    // shards timed on different machines).
+    let mut counts: Vec<usize> = rows.iter().map(|r| r.threads).collect();
+    counts.sort_unstable();
+    counts.dedup();
+    let threads = counts
+        .iter()
+        .map(|t| t.to_string())
+        .collect::<Vec<_>>()
+        .join("/");
     let mut p1 = Panel::new(
         format!(
             "{}: {} steps of N loops (dimension {}), c = {} N, {threads} threads",
@@ -337,7 +354,7 @@ pub fn render(
             r.seconds,
             r.loop_steps_per_second,
             r.state_bytes_per_loop,
-            r.peak_rss_mib
+            r.peak_rss_mib.map_or("—".into(), |m| format!("{m:.1}"))
         ));
     }
     write("REPORT.md", report.as_bytes(), &mut files)?;

@@ -52,6 +52,8 @@ struct CellRows<R> {
 #[serde(bound = "R: Serialize + DeserializeOwned")]
 struct ShardFile<R> {
     kind: String,
+    /// The toolkit version that computed the rows.
+    version: String,
     spec: String,
     index: usize,
     count: usize,
@@ -87,8 +89,20 @@ pub fn write_shard<R: Serialize + DeserializeOwned>(
     (index, count): (usize, usize),
     cells: Vec<(usize, Vec<R>)>,
 ) -> Result<(), CliError> {
+    // JSON has no NaN or infinity (serde_json writes null, which does not
+    // read back as a number): refuse such a row now, with its cell, rather
+    // than at the merge.
+    for (cell, rows) in &cells {
+        let text = serde_json::to_string(rows).map_err(CliError::internal)?;
+        if serde_json::from_str::<Vec<R>>(&text).is_err() {
+            return Err(CliError::input(format!(
+                "--shard: cell {cell} holds a non-finite number, which a shard file cannot carry; run this spec unsharded"
+            )));
+        }
+    }
     let file = ShardFile {
         kind: kind.into(),
+        version: voi::VERSION.into(),
         spec: spec.into(),
         index,
         count,
@@ -155,6 +169,33 @@ pub fn merge_rows<R: Serialize + DeserializeOwned>(
                 d.display()
             )));
         }
+        if f.version != voi::VERSION {
+            return Err(CliError::input(format!(
+                "--merge {}: computed by version {}, this is {}; merge with the version that ran the shards",
+                d.display(),
+                f.version,
+                voi::VERSION
+            )));
+        }
+        if f.index == 0 || f.index > f.count {
+            return Err(CliError::input(format!(
+                "--merge {}: shard {}/{} is not a part of {} (1 ≤ I ≤ N)",
+                d.display(),
+                f.index,
+                f.count,
+                f.count
+            )));
+        }
+        let mut held: Vec<usize> = f.cells.iter().map(|c| c.cell).collect();
+        held.sort_unstable();
+        if held != part(count, Some((f.index, f.count))) {
+            return Err(CliError::input(format!(
+                "--merge {}: shard {}/{} does not hold exactly its part's cells",
+                d.display(),
+                f.index,
+                f.count
+            )));
+        }
         parts = Some(f.count);
         if seen.contains(&f.index) {
             return Err(CliError::input(format!(
@@ -174,6 +215,8 @@ pub fn merge_rows<R: Serialize + DeserializeOwned>(
                     count
                 )));
             }
+            // Each part's cells are disjoint (checked above), so no cell is
+            // set twice.
             cells[c.cell] = Some(c.rows);
         }
     }

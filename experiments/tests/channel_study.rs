@@ -151,6 +151,32 @@ fn channel_study_shards_merge_into_the_single_run_byte_for_byte() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("missing"), "{err}");
     assert!(!bad.exists());
+    // A shard whose index or cells were altered is refused.
+    let forged = d.join("forged");
+    std::fs::create_dir_all(&forged).unwrap();
+    for f in ["shard.json", "COMPLETE"] {
+        std::fs::copy(parts[1].join(f), forged.join(f)).unwrap();
+    }
+    let text = std::fs::read_to_string(forged.join("shard.json")).unwrap();
+    std::fs::write(
+        forged.join("shard.json"),
+        text.replace("\"index\": 2", "\"index\": 1"),
+    )
+    .unwrap();
+    let o = reproduce(&[
+        "--out".as_ref(),
+        bad.as_os_str(),
+        "--merge".as_ref(),
+        parts[0].as_os_str(),
+        forged.as_os_str(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("given twice") || err.contains("exactly its part"),
+        "{err}"
+    );
+    assert!(!bad.exists());
     // The paper experiment refuses --shard with a reason.
     let o = reproduce(&[
         "--out".as_ref(),

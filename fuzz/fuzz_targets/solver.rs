@@ -1,6 +1,7 @@
-//! The solver entry point on small random triggering problems: the solve,
-//! the exact evaluation and the age-only DP either succeed with finite,
-//! consistent numbers or return an error; nothing panics or hangs.
+//! The solver entry point on small random triggering problems, with and
+//! without acknowledged packet loss: the solve, the exact evaluation and
+//! the age-only DP either succeed with finite, consistent numbers or
+//! return an error; nothing panics or hangs.
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
@@ -49,6 +50,8 @@ fuzz_target!(|bytes: &[u8]| {
     let theta = take(&mut data, -1.0, 20.0);
     let grid = 9 + 2 * (take(&mut data, 0.0, 8.99) as usize);
     let margin = take(&mut data, 0.5, 6.0);
+    // Acknowledged loss: half the inputs lossless, the others up to 0.95.
+    let loss = (take(&mut data, -0.95, 0.95)).max(0.0);
     let Ok(tp) = (TriggerSpec {
         a,
         w,
@@ -56,7 +59,8 @@ fuzz_target!(|bytes: &[u8]| {
         stages,
         eta0_cov: None,
     })
-    .check() else {
+    .check()
+    .and_then(|t| t.with_loss(loss)) else {
         return;
     };
     let opts = SolveOptions {

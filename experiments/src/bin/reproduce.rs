@@ -193,8 +193,13 @@ fn print_scale(summary: &scale_study::Summary, quiet: bool) {
     }
     for r in &summary.rows {
         eprintln!(
-            "N {:>8} {:>12}: {:.3e} loop-steps/s, {} state bytes a loop, peak RSS {:.1} MiB",
-            r.loops, r.scheduler, r.loop_steps_per_second, r.state_bytes_per_loop, r.peak_rss_mib
+            "N {:>8} {:>12}: {:.3e} loop-steps/s, {} state bytes a loop, peak RSS {}",
+            r.loops,
+            r.scheduler,
+            r.loop_steps_per_second,
+            r.state_bytes_per_loop,
+            r.peak_rss_mib
+                .map_or("unknown".into(), |m| format!("{m:.1} MiB"))
         );
     }
 }
