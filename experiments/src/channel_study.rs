@@ -88,10 +88,7 @@ fn bad(field: &str, why: impl std::fmt::Display) -> CliError {
 
 /// Parses and checks a `[channel_study]` spec.
 pub fn parse(text: &str) -> Result<Study, CliError> {
-    let file: File = toml::from_str(text).map_err(|e| {
-        let m = voi::model::toml_error(text, e).to_string();
-        CliError::input(format!("spec: {}", m.trim_start_matches("config: ")))
-    })?;
+    let file: File = crate::parse_toml(text)?;
     let s = file.channel_study;
     let system = match (&s.preset, file.system) {
         (Some(_), Some(_)) => {
@@ -612,11 +609,6 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
         checks,
         files,
     };
-    crate::write_atomic(
-        &dir.join("summary.json"),
-        serde_json::to_string_pretty(&summary)
-            .map_err(CliError::internal)?
-            .as_bytes(),
-    )?;
+    crate::write_json(&dir.join("summary.json"), &summary)?;
     Ok(summary)
 }

@@ -187,6 +187,42 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CliError> {
     Ok(())
 }
 
+/// Writes `value` as pretty-printed JSON to `path`, atomically.
+pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<(), CliError> {
+    let text = serde_json::to_string_pretty(value)
+        .map_err(|e| CliError::internal(format!("{}: {e}", path.display())))?;
+    write_atomic(path, text.as_bytes())
+}
+
+/// Parses a spec's TOML text, reporting the line and column of an error.
+pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, CliError> {
+    toml::from_str(text).map_err(|e| {
+        let m = voi::model::toml_error(text, e).to_string();
+        CliError::input(format!("spec: {}", m.trim_start_matches("config: ")))
+    })
+}
+
+/// `f` over `items` in parallel, one tick of `bar` per item. An error is
+/// that of the first failing item in order, so which one is reported does
+/// not depend on timing (a parallel collect into `Result` returns any).
+pub fn par_map_ordered<T: Sync, R: Send>(
+    items: &[T],
+    bar: &indicatif::ProgressBar,
+    f: impl Fn(&T) -> Result<R, CliError> + Sync + Send,
+) -> Result<Vec<R>, CliError> {
+    use rayon::prelude::*;
+    let out: Vec<Result<R, CliError>> = items
+        .par_iter()
+        .map(|x| {
+            let r = f(x);
+            bar.inc(1);
+            r
+        })
+        .collect();
+    bar.finish_and_clear();
+    out.into_iter().collect()
+}
+
 pub mod channel_study;
 pub mod multiloop;
 pub mod plot;

@@ -311,10 +311,7 @@ impl MultiSpec {
 
 /// Parses and checks a `[multiloop]` spec.
 pub fn parse_multi_spec(text: &str) -> Result<MultiSpec, CliError> {
-    let file: MultiFile = toml::from_str(text).map_err(|e| {
-        let m = voi::model::toml_error(text, e).to_string();
-        CliError::input(format!("spec: {}", m.trim_start_matches("config: ")))
-    })?;
+    let file: MultiFile = crate::parse_toml(text)?;
     file.multiloop.check()?;
     Ok(file.multiloop)
 }
@@ -699,8 +696,6 @@ pub fn render(study: &Study, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummar
         files,
     };
     summary.files.push("summary.json".into());
-    let json = serde_json::to_string_pretty(&summary)
-        .map_err(|e| CliError::internal(format!("summary.json: {e}")))?;
-    write_atomic(&dir.join("summary.json"), json.as_bytes())?;
+    crate::write_json(&dir.join("summary.json"), &summary)?;
     Ok(summary)
 }

@@ -259,19 +259,7 @@ pub fn run(spec: &Spec, dir: &Path, quiet: bool) -> Result<Summary, CliError> {
 
     // 1. DP over θ: optimal, VoIP, AoI, age-optimal.
     let bar = progress_bar(ex.thetas.len() as u64, quiet, "DP sweep");
-    let dps: Vec<ThetaDp> = ex
-        .thetas
-        .par_iter()
-        .map(|&theta| {
-            let r = theta_dp(&cx, theta);
-            bar.inc(1);
-            r
-        })
-        // In θ order, so the error reported does not depend on timing.
-        .collect::<Vec<_>>()
-        .into_iter()
-        .collect::<Result<_, _>>()?;
-    bar.finish_and_clear();
+    let dps = crate::par_map_ordered(&ex.thetas, &bar, |&theta| theta_dp(&cx, theta))?;
     let tp = &cx.ncs.trigger;
     let periods: Vec<usize> = (1..=ex
         .max_period
@@ -408,8 +396,7 @@ pub fn run(spec: &Spec, dir: &Path, quiet: bool) -> Result<Summary, CliError> {
     let mut summary = summary;
     cx.files.push("summary.json".into());
     summary.files = cx.files.clone();
-    let json = serde_json::to_string_pretty(&summary).map_err(CliError::internal)?;
-    write_atomic(&dir.join("summary.json"), json.as_bytes())?;
+    crate::write_json(&dir.join("summary.json"), &summary)?;
     Ok(summary)
 }
 

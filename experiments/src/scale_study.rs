@@ -75,10 +75,7 @@ const SCHEDULERS: [&str; 5] = ["voip", "aoi", "round_robin", "random", "price"];
 
 /// Parses and checks a `[scale_study]` spec.
 pub fn parse(text: &str) -> Result<ScaleSpec, CliError> {
-    let f: File = toml::from_str(text).map_err(|e| {
-        let m = voi::model::toml_error(text, e).to_string();
-        CliError::input(format!("spec: {}", m.trim_start_matches("config: ")))
-    })?;
+    let f: File = crate::parse_toml(text)?;
     let s = f.scale_study;
     if s.name.trim().is_empty() {
         return Err(bad("name", "must not be empty"));
@@ -366,11 +363,6 @@ pub fn render(
         rows,
         files,
     };
-    crate::write_atomic(
-        &dir.join("summary.json"),
-        serde_json::to_string_pretty(&summary)
-            .map_err(CliError::internal)?
-            .as_bytes(),
-    )?;
+    crate::write_json(&dir.join("summary.json"), &summary)?;
     Ok(summary)
 }

@@ -111,12 +111,7 @@ pub fn write_shard<R: Serialize + DeserializeOwned>(
             .map(|(cell, rows)| CellRows { cell, rows })
             .collect(),
     };
-    crate::write_atomic(
-        &dir.join("shard.json"),
-        serde_json::to_string_pretty(&file)
-            .map_err(CliError::internal)?
-            .as_bytes(),
-    )
+    crate::write_json(&dir.join("shard.json"), &file)
 }
 
 /// The spec text and kind recorded in a shard folder.

@@ -213,10 +213,7 @@ fn bad(field: &str, why: impl std::fmt::Display) -> CliError {
 
 /// Parses and checks a spec.
 pub fn parse_spec(text: &str) -> Result<Spec, CliError> {
-    let file: SpecFile = toml::from_str(text).map_err(|e| {
-        let m = voi::model::toml_error(text, e).to_string();
-        CliError::input(format!("spec: {}", m.trim_start_matches("config: ")))
-    })?;
+    let file: SpecFile = crate::parse_toml(text)?;
     let e = file.experiment;
     let system = match (&e.preset, file.system) {
         (Some(_), Some(_)) => {

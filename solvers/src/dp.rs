@@ -752,8 +752,9 @@ impl Solution {
                 t.v[idx] = vmax.min(cont);
                 t.decision[idx] = u8::from(cont > vmax);
             } else {
-                let d = quad_form(q_k, xi) + gi - g1_0 - reach;
-                let tail = quad_form(q_k, xi) - quad_form(m, xi);
+                let qk = quad_form(q_k, xi);
+                let d = qk + gi - g1_0 - reach;
+                let tail = qk - quad_form(m, xi);
                 t.rho[idx] = tail + gi - g1_0;
                 let sigma = tr1 + g1_0 + reach;
                 t.v[idx] = sigma + if d > 0.0 { loss * d } else { d };
@@ -932,6 +933,8 @@ pub fn evaluate_prepared(
     let loss = prep.loss;
     let keep = 1.0 - loss;
     let mut w = Work::new(total, loss > 0.0);
+    // The (zero) quadratic weight of the send count under loss.
+    let zero = vec![0.0; d * d];
     let mut eta = vec![0.0; d];
     let mut at0 = [0.0f64; 3];
     // The exact-VoI policy of a solve on these very grids.
@@ -996,7 +999,6 @@ pub fn evaluate_prepared(
         crate::grid::find_crossings(&sg.grid, &w.send, &mut w.t, |i| {
             policy_crossing(sg, &s, policy, k, i)
         });
-        let zero = vec![0.0; if loss > 0.0 { d * d } else { 0 }];
         let support = if loss == 0.0 {
             crate::grid::no_send_support(&sg.grid, &w.send)
         } else {

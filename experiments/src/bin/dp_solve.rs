@@ -4,7 +4,6 @@
 
 use clap::Parser;
 use ndarray::{Array, Array2, IxDyn};
-use rayon::prelude::*;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -13,7 +12,10 @@ use voi::policy::{Aoi, Voip};
 use voi::problem::TriggerProblem;
 use voi::NcsProblem;
 use voi_experiments::shard::parse_shard;
-use voi_experiments::{load_config, parse_args, run_main, write_atomic, CliError, OutputDir};
+use voi_experiments::{
+    load_config, par_map_ordered, parse_args, run_main, write_atomic, write_json, CliError,
+    OutputDir,
+};
 use voi_solvers::dp::{self, SolveOptions, DEFAULT_GRID, DEFAULT_MAX_MEMORY};
 use voi_solvers::{age, stationary};
 
@@ -80,12 +82,7 @@ struct Args {
 /// Writes summary.json (the one writer, so a single run and a merge of
 /// shards format it alike) and completes the folder.
 fn write_summary(dir: OutputDir, summary: &serde_json::Value) -> Result<(), CliError> {
-    write_atomic(
-        &dir.path().join("summary.json"),
-        serde_json::to_string_pretty(summary)
-            .map_err(CliError::internal)?
-            .as_bytes(),
-    )?;
+    write_json(&dir.path().join("summary.json"), summary)?;
     dir.finish()
 }
 
@@ -383,12 +380,7 @@ fn solve_theta(
             "decision": "1 = send (VoI_k > 0), uint8",
         },
     });
-    write_atomic(
-        &tdir.join("meta.json"),
-        serde_json::to_string_pretty(&meta)
-            .map_err(CliError::internal)?
-            .as_bytes(),
-    )?;
+    write_json(&tdir.join("meta.json"), &meta)?;
     let summary = json!({
         "theta": theta,
         "optimal_cost": optimal_cost,
@@ -578,18 +570,7 @@ fn run_sweep(
         },
     });
     if args.stationary {
-        let results: Vec<serde_json::Value> = thetas
-            .par_iter()
-            .map(|&t| {
-                let r = stationary_theta(target, t, opts);
-                bar.inc(1);
-                r
-            })
-            // In θ order, so the error reported does not depend on timing.
-            .collect::<Vec<_>>()
-            .into_iter()
-            .collect::<Result<_, _>>()?;
-        bar.finish_and_clear();
+        let results = par_map_ordered(thetas, &bar, |&t| stationary_theta(target, t, opts))?;
         if !args.quiet {
             println!(
                 "{:>8} {:>14} {:>10} {:>12}",
@@ -612,18 +593,7 @@ fn run_sweep(
         s["results"] = json!(results);
         return Ok(s);
     }
-    let rows: Vec<Row> = thetas
-        .par_iter()
-        .map(|&t| {
-            let r = solve_theta(target, t, opts, tmp);
-            bar.inc(1);
-            r
-        })
-        // In θ order, so the error reported does not depend on timing.
-        .collect::<Vec<_>>()
-        .into_iter()
-        .collect::<Result<_, _>>()?;
-    bar.finish_and_clear();
+    let rows = par_map_ordered(thetas, &bar, |&t| solve_theta(target, t, opts, tmp))?;
     if !args.quiet {
         println!(
             "{:>7} {:>12} {:>12} {:>8} {:>12} {:>12} {:>9} {:>9}",

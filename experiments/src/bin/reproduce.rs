@@ -79,85 +79,14 @@ fn reproduce_main(args: Args) -> Result<(), CliError> {
     };
     let shard = args.shard.as_deref().map(parse_shard).transpose()?;
     let start = std::time::Instant::now();
-    if kind_of(&text) == "channel_study" {
-        let study = channel_study::parse(&text)?;
-        study.precheck()?;
-        let cells = part(study.count(), shard);
-        if cells.is_empty() {
-            return Err(CliError::input(format!(
-                "--shard {}: this part of {} cells is empty; use at most {} shards",
-                args.shard.as_deref().unwrap_or(""),
-                study.count(),
-                study.count()
-            )));
-        }
-        let dir = OutputDir::begin(&args.out, "--out")?;
-        let rows = run_cells(&study, &cells, args.quiet, "channel study")?;
-        match shard {
-            Some(sh) => write_shard(dir.path(), "channel_study", &text, sh, rows)?,
-            None => {
-                let rows = rows.into_iter().flat_map(|(_, r)| r).collect();
-                let summary = channel_study::render(&study, &text, rows, dir.path())?;
-                print_checks(&summary.checks, args.quiet);
-            }
-        }
-        dir.finish()?;
-        done(&args, start);
-        return Ok(());
-    }
-    if kind_of(&text) == "scale_study" {
-        let spec = scale_study::parse(&text)?;
-        let cells = part(spec.count(), shard);
-        if cells.is_empty() {
-            return Err(CliError::input(format!(
-                "--shard {}: this part of {} cells is empty; use at most {} shards",
-                args.shard.as_deref().unwrap_or(""),
-                spec.count(),
-                spec.count()
-            )));
-        }
-        let dir = OutputDir::begin(&args.out, "--out")?;
-        let rows = run_cells(&spec, &cells, args.quiet, "scale study")?;
-        match shard {
-            Some(sh) => write_shard(dir.path(), "scale_study", &text, sh, rows)?,
-            None => {
-                let rows = rows.into_iter().flat_map(|(_, r)| r).collect();
-                let summary = scale_study::render(&spec, &text, rows, dir.path())?;
-                print_scale(&summary, args.quiet);
-            }
-        }
-        dir.finish()?;
-        done(&args, start);
-        return Ok(());
-    }
-    if kind_of(&text) == "multiloop" {
-        let study = multiloop::Study::new(multiloop::parse_multi_spec(&text)?)?;
-        let cells = part(study.count(), shard);
-        if cells.is_empty() {
-            return Err(CliError::input(format!(
-                "--shard {}: this part of {} capacities is empty; use at most {} shards",
-                args.shard.as_deref().unwrap_or(""),
-                study.count(),
-                study.count()
-            )));
-        }
-        let dir = OutputDir::begin(&args.out, "--out")?;
-        let rows = run_cells(&study, &cells, args.quiet, "multiloop")?;
-        match shard {
-            Some(sh) => write_shard(dir.path(), "multiloop", &text, sh, rows)?,
-            None => {
-                let cells = rows.into_iter().flat_map(|(_, r)| r).collect();
-                let summary = multiloop::render(&study, cells, dir.path())?;
-                print_multiloop(&summary, args.quiet);
-            }
-        }
-        dir.finish()?;
+    if kind_of(&text) != "paper" {
+        sweep(&args, &text, Source::Run(shard))?;
         done(&args, start);
         return Ok(());
     }
     if shard.is_some() {
         return Err(CliError::input(
-            "--shard: the paper-figure experiment runs as one job (its Monte Carlo shares draws across θ and its figures need every θ); shard [channel_study] or [multiloop] specs, or split a θ sweep with dp_solve --shard",
+            "--shard: the paper-figure experiment runs as one job (its Monte Carlo shares draws across θ and its figures need every θ); shard [channel_study], [multiloop] or [scale_study] specs, or split a θ sweep with dp_solve --shard",
         ));
     }
     let spec = parse_spec(&text)?;
@@ -246,42 +175,98 @@ fn done(args: &Args, start: std::time::Instant) {
     }
 }
 
+/// Where the rows of a cell sweep come from.
+#[derive(Clone, Copy)]
+enum Source<'a> {
+    /// Computed here: every cell, or one shard's (written as shard.json).
+    Run(Option<(usize, usize)>),
+    /// Read from the shard folders.
+    Merge(&'a [PathBuf]),
+}
+
+/// A cell-sweep spec (`[channel_study]`, `[multiloop]`, `[scale_study]`):
+/// its rows computed or merged, then rendered (or, for a shard, written)
+/// into --out.
+fn sweep(args: &Args, text: &str, source: Source) -> Result<(), CliError> {
+    let quiet = args.quiet;
+    match kind_of(text) {
+        "channel_study" => {
+            let study = channel_study::parse(text)?;
+            study.precheck()?;
+            sweep_cells(args, "channel_study", text, &study, source, |rows, dir| {
+                let s = channel_study::render(&study, text, rows, dir)?;
+                Ok(Box::new(move || print_checks(&s.checks, quiet)))
+            })
+        }
+        "scale_study" => {
+            let spec = scale_study::parse(text)?;
+            sweep_cells(args, "scale_study", text, &spec, source, |rows, dir| {
+                let s = scale_study::render(&spec, text, rows, dir)?;
+                Ok(Box::new(move || print_scale(&s, quiet)))
+            })
+        }
+        "multiloop" => {
+            let study = multiloop::Study::new(multiloop::parse_multi_spec(text)?)?;
+            sweep_cells(args, "multiloop", text, &study, source, |cells, dir| {
+                let s = multiloop::render(&study, cells, dir)?;
+                Ok(Box::new(move || print_multiloop(&s, quiet)))
+            })
+        }
+        other => Err(CliError::input(format!(
+            "experiment kind `{other}` is not a cell sweep (no --shard or --merge)"
+        ))),
+    }
+}
+
+/// What a render leaves to print once the folder is complete.
+type Print = Box<dyn FnOnce()>;
+
+fn sweep_cells<C: Cells>(
+    args: &Args,
+    kind: &str,
+    text: &str,
+    cells: &C,
+    source: Source,
+    render: impl FnOnce(Vec<C::Row>, &std::path::Path) -> Result<Print, CliError>,
+) -> Result<(), CliError> {
+    let dir = OutputDir::begin(&args.out, "--out")?;
+    let rows = match source {
+        Source::Merge(dirs) => merge_rows(dirs, kind, text, cells.count())?,
+        Source::Run(shard) => {
+            let part = part(cells.count(), shard);
+            if part.is_empty() {
+                return Err(CliError::input(format!(
+                    "--shard {}: this part of {} cells is empty; use at most {} shards",
+                    args.shard.as_deref().unwrap_or(""),
+                    cells.count(),
+                    cells.count()
+                )));
+            }
+            let rows = run_cells(cells, &part, args.quiet, kind)?;
+            if let Some(sh) = shard {
+                write_shard(dir.path(), kind, text, sh, rows)?;
+                return dir.finish();
+            }
+            rows.into_iter().flat_map(|(_, r)| r).collect()
+        }
+    };
+    let print = render(rows, dir.path())?;
+    dir.finish()?;
+    print();
+    Ok(())
+}
+
 /// `--merge`: the shards' rows, rendered as the single run renders them.
 fn merge(args: &Args) -> Result<(), CliError> {
     let start = std::time::Instant::now();
     let (kind, text) = shard_spec(&args.merge[0])?;
-    match kind.as_str() {
-        "channel_study" => {
-            let study = channel_study::parse(&text)?;
-            let rows = merge_rows(&args.merge, &kind, &text, study.count())?;
-            let dir = OutputDir::begin(&args.out, "--out")?;
-            let summary = channel_study::render(&study, &text, rows, dir.path())?;
-            dir.finish()?;
-            print_checks(&summary.checks, args.quiet);
-        }
-        "scale_study" => {
-            let spec = scale_study::parse(&text)?;
-            let rows = merge_rows(&args.merge, &kind, &text, spec.count())?;
-            let dir = OutputDir::begin(&args.out, "--out")?;
-            let summary = scale_study::render(&spec, &text, rows, dir.path())?;
-            dir.finish()?;
-            print_scale(&summary, args.quiet);
-        }
-        "multiloop" => {
-            let study = multiloop::Study::new(multiloop::parse_multi_spec(&text)?)?;
-            let cells = merge_rows(&args.merge, &kind, &text, study.count())?;
-            let dir = OutputDir::begin(&args.out, "--out")?;
-            let summary = multiloop::render(&study, cells, dir.path())?;
-            dir.finish()?;
-            print_multiloop(&summary, args.quiet);
-        }
-        other => {
-            return Err(CliError::input(format!(
-                "--merge {}: unknown experiment kind `{other}`",
-                args.merge[0].display()
-            )))
-        }
+    if kind_of(&text) != kind {
+        return Err(CliError::input(format!(
+            "--merge {}: shard.json says `{kind}`, its spec is not one",
+            args.merge[0].display()
+        )));
     }
+    sweep(args, &text, Source::Merge(&args.merge))?;
     done(args, start);
     Ok(())
 }
