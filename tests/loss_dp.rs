@@ -4,11 +4,11 @@
 //! errors.
 
 mod common;
-use common::{scalar_system, within_3se};
+use common::{assert_dp_matches_mc, scalar_system, FivePolicies};
 use std::sync::atomic::AtomicBool;
 use voi::linalg::{trace_prod, Matrix};
 use voi::montecarlo::{run_with_channel, Channel, Entry, Loss, McConfig};
-use voi::policy::{Aoi, Periodic, Policy, Voip};
+use voi::policy::{Aoi, Periodic, Voip};
 use voi::{NcsProblem, TriggerProblem};
 use voi_solvers::{age, dp, SolveOptions};
 
@@ -132,15 +132,8 @@ fn under_loss_the_optimum_beats_every_policy_and_loss_costs() {
 
 fn check(ncs: &NcsProblem, p: f64, theta: f64, trials: usize, seed: u64) {
     let lossy = lossy(ncs, p);
-    let tp = &lossy.trigger;
-    let opts = SolveOptions::default();
-    let sol = dp::solve(tp, theta, &opts).unwrap();
-    let opt = sol.policy();
-    let voip = Voip::new(tp, theta).unwrap();
-    let aoi = Aoi::new(tp, theta).unwrap();
-    let per = Periodic::new(3, 1).unwrap();
-    let (_, age_opt) = age::age_optimal(tp, theta).unwrap();
-    let policies: Vec<&dyn Policy> = vec![&opt, &voip, &aoi, &per, &age_opt];
+    let five = FivePolicies::new(&lossy.trigger, theta);
+    let policies = five.list();
     let entries: Vec<Entry> = policies
         .iter()
         .map(|p| Entry { policy: *p, theta })
@@ -162,23 +155,7 @@ fn check(ncs: &NcsProblem, p: f64, theta: f64, trials: usize, seed: u64) {
         &AtomicBool::new(false),
     )
     .unwrap();
-    for (pol, rep) in policies.iter().zip(&mc.reports) {
-        let ev = dp::evaluate(tp, theta, *pol, &opts).unwrap();
-        let m = lossy.metrics(theta, ev.cost, ev.sends, ev.mse_part);
-        eprintln!(
-            "p {p} theta {theta} {:>12}: DP psi {:.6} rate {:.5} mse {:.6} | MC psi {:.6}±{:.1e} rate {:.5}±{:.1e} mse {:.6}±{:.1e}",
-            rep.policy, m.total_cost, m.rate, m.mse, rep.total_cost.mean, rep.total_cost.se,
-            rep.rate.mean, rep.rate.se, rep.mse.mean, rep.mse.se
-        );
-        within_3se(
-            &format!("{} total cost", rep.policy),
-            m.total_cost,
-            &rep.total_cost,
-        );
-        within_3se(&format!("{} rate", rep.policy), m.rate, &rep.rate);
-        within_3se(&format!("{} mse", rep.policy), m.mse, &rep.mse);
-        within_3se(&format!("{} lqg", rep.policy), m.lqg_cost, &rep.lqg_cost);
-    }
+    assert_dp_matches_mc(&lossy, theta, &policies, &mc.reports, &format!("p {p}"));
 }
 
 #[test]

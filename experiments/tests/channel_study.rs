@@ -2,34 +2,12 @@
 //! the exact lossy DP agrees with Monte Carlo on that channel, and a sweep
 //! split into shards merges into the single run byte for byte.
 
+mod common;
+use common::{assert_drawn, ok, reproduce, scratch};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 
 const QUICK: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/specs/channel_quick.toml");
-
-fn reproduce(args: &[&std::ffi::OsStr]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_reproduce"))
-        .args(args)
-        .arg("--quiet")
-        .output()
-        .unwrap()
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("voi-channel-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn ok(o: &Output) {
-    assert!(
-        o.status.success(),
-        "status {:?}: {}",
-        o.status,
-        String::from_utf8_lossy(&o.stderr)
-    );
-}
 
 fn run_spec(out: &Path, shard: Option<&str>) {
     let mut a: Vec<&std::ffi::OsStr> = vec![
@@ -47,7 +25,7 @@ fn run_spec(out: &Path, shard: Option<&str>) {
 
 #[test]
 fn channel_study_outputs_and_lossy_dp_matches_monte_carlo() {
-    let d = scratch("single");
+    let d = scratch("channel", "single");
     let out = d.join("out");
     run_spec(&out, None);
     for f in [
@@ -63,19 +41,7 @@ fn channel_study_outputs_and_lossy_dp_matches_monte_carlo() {
         assert!(out.join(f).is_file(), "missing {f}");
     }
     for png in ["loss.png", "random_delay.png"] {
-        let img = image::open(out.join(png)).unwrap().to_rgb8();
-        assert!(
-            img.width() >= 800 && img.height() >= 400,
-            "{png} is {}x{}",
-            img.width(),
-            img.height()
-        );
-        // Something is drawn: not one flat colour.
-        let first = img.get_pixel(0, 0);
-        assert!(
-            img.pixels().filter(|p| *p != first).count() > 1000,
-            "{png} is blank"
-        );
+        assert_drawn(&out.join(png), 800, 400);
     }
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
@@ -112,7 +78,7 @@ fn channel_study_outputs_and_lossy_dp_matches_monte_carlo() {
 
 #[test]
 fn channel_study_shards_merge_into_the_single_run_byte_for_byte() {
-    let d = scratch("shards");
+    let d = scratch("channel", "shards");
     let single = d.join("single");
     run_spec(&single, None);
     let parts: Vec<PathBuf> = (1..=2).map(|i| d.join(format!("part{i}"))).collect();

@@ -1,5 +1,7 @@
 //! The binaries as a user runs them: output, determinism, bad input.
 
+mod common;
+use common::scratch;
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
@@ -9,13 +11,6 @@ fn bin(name: &str) -> Command {
         _ => env!("CARGO_BIN_EXE_dp_solve"),
     };
     Command::new(path)
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("voi-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
 }
 
 fn assert_bad_input(out: &Output) {
@@ -72,7 +67,7 @@ fn simulate_json_is_identical_for_one_and_two_threads() {
 
 #[test]
 fn simulate_bad_inputs() {
-    let dir = scratch("sim");
+    let dir = scratch("cli", "sim");
     let bad = dir.join("bad.toml");
     std::fs::write(&bad, "[system]\nA = [[1.0]]\nB = [[1.0]]\nW = [[-1.0]]\nQ = [[1.0]]\nR = [[1.0]]\ndelay = 0\nhorizon = 5\n").unwrap();
     let cases: Vec<Vec<String>> = vec![
@@ -124,7 +119,7 @@ fn simulate_bad_inputs() {
 
 #[test]
 fn dp_solve_writes_tables_that_numpy_reads() {
-    let dir = scratch("dp");
+    let dir = scratch("cli", "dp");
     let out_dir = dir.join("out");
     let out = bin("dp_solve")
         .args([
@@ -165,7 +160,7 @@ fn dp_solve_writes_tables_that_numpy_reads() {
 
 #[test]
 fn dp_solve_bad_inputs_leave_no_output() {
-    let dir = scratch("dpbad");
+    let dir = scratch("cli", "dpbad");
     let four = dir.join("four.toml");
     std::fs::write(
         &four,
@@ -221,7 +216,7 @@ fn dp_solve_bad_inputs_leave_no_output() {
 
 #[test]
 fn dp_solve_stationary_scalar_threshold() {
-    let dir = scratch("stat");
+    let dir = scratch("cli", "stat");
     let cfg = dir.join("scalar.toml");
     std::fs::write(
         &cfg,
@@ -283,7 +278,7 @@ fn assert_complete_or_absent(out: &std::path::Path, reference: &[u8]) {
 
 #[test]
 fn dp_solve_killed_at_any_moment_leaves_previous_results_or_none() {
-    let dir = scratch("kill");
+    let dir = scratch("cli", "kill");
     let out = dir.join("res");
     let reference = {
         let r = bin("dp_solve")
@@ -345,7 +340,7 @@ fn dp_solve_killed_at_any_moment_leaves_previous_results_or_none() {
 
 #[test]
 fn sigint_stops_a_long_run_within_a_second_and_keeps_previous_results() {
-    let dir = scratch("sigint");
+    let dir = scratch("cli", "sigint");
     let out = dir.join("res");
     let r = bin("dp_solve")
         .args(["--quiet", "--out"])
@@ -393,7 +388,7 @@ fn sigint_stops_a_long_run_within_a_second_and_keeps_previous_results() {
 
 #[test]
 fn dp_solve_tables_are_byte_identical_for_one_and_two_threads() {
-    let dir = scratch("threads");
+    let dir = scratch("cli", "threads");
     let run = |threads: &str| {
         let out = dir.join(format!("t{threads}"));
         let r = bin("dp_solve")
@@ -430,7 +425,7 @@ fn dp_solve_tables_are_byte_identical_for_one_and_two_threads() {
 
 #[test]
 fn dp_solve_shards_merge_into_the_single_run_byte_for_byte() {
-    let dir = scratch("shards");
+    let dir = scratch("cli", "shards");
     let thetas = [
         "--theta", "0", "--theta", "0.1", "--theta", "0.2", "--theta", "0.3",
     ];

@@ -3,23 +3,18 @@
 //! valid PNGs of sensible size, the invariants of the model hold, the
 //! shipped default spec parses, and bad specs are refused with one line.
 
+mod common;
+use common::{ok, scratch};
 use std::collections::HashMap;
 use std::path::PathBuf;
 use voi_experiments::multiloop::{parse_multi_spec, run, MULTILOOP_SPEC};
 
 const QUICK: &str = include_str!("../specs/multiloop_quick.toml");
 
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("voi-multiloop-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
 #[test]
 fn quick_spec_writes_every_output_and_the_invariants_hold() {
     let spec = parse_multi_spec(QUICK).unwrap();
-    let dir = scratch("quick");
+    let dir = scratch("multiloop", "quick");
     let summary = run(&spec, &dir, true).unwrap();
     for f in [
         "multiloop.csv",
@@ -169,7 +164,7 @@ schedulers = ["voip", "round_robin"]
     assert_eq!(pop.assignment.len(), 40);
     assert_eq!(pop.assignment[19], 0);
     assert_eq!(pop.assignment[20], 1);
-    let dir = scratch("systems");
+    let dir = scratch("multiloop", "systems");
     let s = run(&spec, &dir, true).unwrap();
     assert_eq!(s.rows.len(), 2);
     let _ = std::fs::remove_dir_all(&dir);
@@ -227,17 +222,9 @@ fn bad_specs_are_refused_with_one_line() {
 /// byte.
 #[test]
 fn reproduce_shards_of_a_multiloop_spec_merge_into_the_single_run() {
-    use std::process::Command;
     let spec = concat!(env!("CARGO_MANIFEST_DIR"), "/specs/multiloop_quick.toml");
-    let d = scratch("shards");
-    let run = |args: &[&std::ffi::OsStr]| {
-        let o = Command::new(env!("CARGO_BIN_EXE_reproduce"))
-            .args(args)
-            .arg("--quiet")
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    };
+    let d = scratch("multiloop", "shards");
+    let run = |args: &[&std::ffi::OsStr]| ok(&common::reproduce(args));
     let single = d.join("single");
     run(&[
         "--spec".as_ref(),

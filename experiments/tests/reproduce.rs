@@ -3,7 +3,9 @@
 //! drawing, the computed invariants hold, reruns are byte-identical, and
 //! bad specs are refused with one line and no output folder.
 
-use std::path::{Path, PathBuf};
+mod common;
+use common::{assert_drawn, scratch};
+use std::path::Path;
 use std::process::{Command, Output};
 
 const QUICK: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/specs/quick.toml");
@@ -18,13 +20,6 @@ fn reproduce(spec: &Path, out: &Path, threads: &str) -> Output {
         .env("RAYON_NUM_THREADS", threads)
         .output()
         .unwrap()
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("voi-reproduce-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
 }
 
 /// The columns each CSV must have; `text` columns hold names, the rest
@@ -141,7 +136,7 @@ const FIGURES: [&str; 6] = [
 
 #[test]
 fn quick_spec_produces_every_output() {
-    let dir = scratch("quick");
+    let dir = scratch("reproduce", "quick");
     let out = dir.join("results");
     let run = reproduce(Path::new(QUICK), &out, "2");
     assert!(
@@ -183,21 +178,7 @@ fn quick_spec_produces_every_output() {
     for stem in FIGURES {
         let svg = std::fs::read_to_string(out.join(format!("{stem}.svg"))).unwrap();
         assert!(svg.contains("<svg") && svg.contains("</svg>"), "{stem}.svg");
-        let img = image::open(out.join(format!("{stem}.png")))
-            .unwrap_or_else(|e| panic!("{stem}.png does not decode: {e}"))
-            .to_rgb8();
-        assert!(
-            img.width() >= 800 && img.height() >= 400,
-            "{stem}: {}x{}",
-            img.width(),
-            img.height()
-        );
-        // Something is drawn: a fair share of the pixels is not white.
-        let inked = img.pixels().filter(|p| p.0 != [255, 255, 255]).count();
-        assert!(
-            inked * 50 > (img.width() * img.height()) as usize,
-            "{stem}.png is nearly blank"
-        );
+        assert_drawn(&out.join(format!("{stem}.png")), 800, 400);
     }
     // The invariants of the produced numbers.
     let summary: serde_json::Value =
@@ -232,7 +213,7 @@ fn quick_spec_produces_every_output() {
 
 #[test]
 fn reruns_are_byte_identical_for_one_and_two_threads() {
-    let dir = scratch("rerun");
+    let dir = scratch("reproduce", "rerun");
     let (a, b) = (dir.join("a"), dir.join("b"));
     assert!(reproduce(Path::new(QUICK), &a, "1").status.success());
     assert!(reproduce(Path::new(QUICK), &b, "2").status.success());
@@ -255,7 +236,7 @@ fn reruns_are_byte_identical_for_one_and_two_threads() {
 
 #[test]
 fn bad_specs_are_refused_without_output() {
-    let dir = scratch("bad");
+    let dir = scratch("reproduce", "bad");
     let good = std::fs::read_to_string(QUICK).unwrap();
     for (case, text, needle) in [
         (
@@ -313,7 +294,7 @@ fn bad_specs_are_refused_without_output() {
 
 #[test]
 fn the_policies_of_a_spec_choose_what_is_shown() {
-    let dir = scratch("policies");
+    let dir = scratch("reproduce", "policies");
     let text = std::fs::read_to_string(QUICK).unwrap().replace(
         "max_period = 12",
         "max_period = 12\npolicies = [\"voip\", \"periodic\"]",

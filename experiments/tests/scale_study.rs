@@ -2,25 +2,14 @@
 //! decodes, every measurement is a positive finite rate, the state memory
 //! per loop is bounded, and shards merge in cell order.
 
+mod common;
+use common::{assert_drawn, ok, scratch};
 use std::path::PathBuf;
-use std::process::Command;
 
 const QUICK: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/specs/scale_quick.toml");
 
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("voi-scale-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
 fn reproduce(args: &[&std::ffi::OsStr]) {
-    let o = Command::new(env!("CARGO_BIN_EXE_reproduce"))
-        .args(args)
-        .arg("--quiet")
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    ok(&common::reproduce(args));
 }
 
 fn rows(dir: &std::path::Path) -> Vec<serde_json::Value> {
@@ -31,7 +20,7 @@ fn rows(dir: &std::path::Path) -> Vec<serde_json::Value> {
 
 #[test]
 fn scale_study_measures_every_cell_and_merges_shards() {
-    let d = scratch("run");
+    let d = scratch("scale", "run");
     let single = d.join("single");
     reproduce(&[
         "--spec".as_ref(),
@@ -49,13 +38,7 @@ fn scale_study_measures_every_cell_and_merges_shards() {
     ] {
         assert!(single.join(f).is_file(), "missing {f}");
     }
-    let img = image::open(single.join("scale.png")).unwrap().to_rgb8();
-    assert!(img.width() >= 800 && img.height() >= 600);
-    let first = img.get_pixel(0, 0);
-    assert!(
-        img.pixels().filter(|p| *p != first).count() > 1000,
-        "blank figure"
-    );
+    assert_drawn(&single.join("scale.png"), 800, 600);
     let r = rows(&single);
     // 2 loop counts × 2 schedulers, in spec order.
     assert_eq!(r.len(), 4);
