@@ -90,20 +90,7 @@ fn bad(field: &str, why: impl std::fmt::Display) -> CliError {
 pub fn parse(text: &str) -> Result<Study, CliError> {
     let file: File = crate::parse_toml(text)?;
     let s = file.channel_study;
-    let system = match (&s.preset, file.system) {
-        (Some(_), Some(_)) => {
-            return Err(CliError::input(
-                "spec: give either channel_study.preset or a [system] table, not both",
-            ))
-        }
-        (Some(p), None) => voi::preset(p)?,
-        (None, Some(sys)) => sys.check()?,
-        (None, None) => {
-            return Err(CliError::input(
-                "spec: no system: give channel_study.preset or a [system] table",
-            ))
-        }
-    };
+    let system = crate::spec::spec_system("channel_study", s.preset.as_deref(), file.system)?;
     if s.name.trim().is_empty() {
         return Err(bad("name", "must not be empty"));
     }

@@ -211,24 +211,30 @@ fn bad(field: &str, why: impl std::fmt::Display) -> CliError {
     CliError::input(format!("spec: experiment.{field}: {why}"))
 }
 
+/// The system of a spec: `TABLE.preset` or an inline `[system]` table,
+/// exactly one of them.
+pub fn spec_system(
+    table: &str,
+    preset: Option<&str>,
+    system: Option<SystemSpec>,
+) -> Result<System, CliError> {
+    match (preset, system) {
+        (Some(_), Some(_)) => Err(CliError::input(format!(
+            "spec: give either {table}.preset or a [system] table, not both"
+        ))),
+        (Some(p), None) => Ok(voi::preset(p)?),
+        (None, Some(s)) => Ok(s.check()?),
+        (None, None) => Err(CliError::input(format!(
+            "spec: no system: give {table}.preset or a [system] table"
+        ))),
+    }
+}
+
 /// Parses and checks a spec.
 pub fn parse_spec(text: &str) -> Result<Spec, CliError> {
     let file: SpecFile = crate::parse_toml(text)?;
     let e = file.experiment;
-    let system = match (&e.preset, file.system) {
-        (Some(_), Some(_)) => {
-            return Err(CliError::input(
-                "spec: give either experiment.preset or a [system] table, not both",
-            ))
-        }
-        (Some(p), None) => voi::preset(p)?,
-        (None, Some(s)) => s.check()?,
-        (None, None) => {
-            return Err(CliError::input(
-                "spec: no system: give experiment.preset or a [system] table",
-            ))
-        }
-    };
+    let system = spec_system("experiment", e.preset.as_deref(), file.system)?;
     if system.delay_exceeds_horizon() {
         return Err(CliError::input(format!(
             "spec: delay {} exceeds horizon {}: no packet arrives, no policy can matter",
