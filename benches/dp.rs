@@ -29,7 +29,7 @@ fn stage(c: &mut Criterion) {
         }
     };
     let paper = problem(&voi::preset("paper").unwrap());
-    let three = problem(&voi::model::parse_system(THREE).unwrap());
+    let three = problem(&voi::config::parse_system(THREE).unwrap());
     let mut g = c.benchmark_group("dp/stage");
     g.sample_size(10);
     for (name, tp, grid) in [

@@ -7,7 +7,7 @@
 //! answer shows.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use voi::model::parse_system;
+use voi::config::parse_system;
 use voi::montecarlo::{plant_steps, run, Entry, McConfig};
 use voi::policy::{Periodic, Policy, Voip};
 use voi::{NcsProblem, System};

@@ -4,15 +4,19 @@
 //! Ugo Abara, Baras, Hirche ("Value of Information in Networked Control
 //! Systems Subject to Delay"), with the conventions of `MODEL.md`.
 //!
-//! - [`model`]: the plant, its weights, the delay, config parsing (§1–2);
+//! - [`model`]: the plant, its weights, the delay, presets (§1–2);
+//! - [`config`]: TOML config files (`[system]` or `[trigger]`);
 //! - [`lqg`]: finite-horizon Riccati recursion and the DARE (§3);
-//! - [`problem`]: the reduction to an event-triggered problem (§4);
+//! - [`trigger`]: the abstract event-triggering problem (§5), what the
+//!   solver crate consumes;
+//! - [`problem`]: a plant's reduction to it, and back to Ψ, rate, mse (§4);
 //! - [`policy`]: the triggering policies behind one trait (§6);
 //! - [`montecarlo`]: reproducible, parallel Monte Carlo with common random
 //!   numbers;
 //! - [`multiloop`]: many heterogeneous loops sharing one channel of
 //!   capacity c packets per step (schedulers, price calibration).
 
+pub mod config;
 pub mod error;
 pub mod linalg;
 pub mod lqg;
@@ -21,6 +25,7 @@ pub mod montecarlo;
 pub mod multiloop;
 pub mod policy;
 pub mod problem;
+pub mod trigger;
 
 pub use error::{Error, Result};
 pub use model::{preset, System};

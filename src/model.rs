@@ -9,7 +9,6 @@
 
 use crate::error::{Error, Result};
 use crate::linalg::{check_pd, check_psd, check_shape, from_rows, to_rows, Matrix};
-use crate::problem::TriggerProblem;
 use serde::{Deserialize, Serialize};
 
 /// Names of the built-in presets.
@@ -170,89 +169,9 @@ pub fn preset(name: &str) -> Result<System> {
     }
 }
 
-/// A parsed config file: a plant (`[system]`) or an abstract triggering
-/// problem (`[trigger]`).
-#[derive(Debug, Clone)]
-pub enum Config {
-    System(System),
-    Trigger(TriggerProblem),
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct ConfigFile {
-    system: Option<SystemSpec>,
-    trigger: Option<crate::problem::TriggerSpec>,
-}
-
-/// Line and column (1-based) of a byte offset.
-fn line_col(text: &str, offset: usize) -> (usize, usize) {
-    let offset = offset.min(text.len());
-    let before = &text[..offset];
-    let line = before.matches('\n').count() + 1;
-    let col = before.rfind('\n').map_or(offset, |p| offset - p - 1) + 1;
-    (line, col)
-}
-
-/// A TOML error as [`Error::Toml`], with the line and column of its span.
-pub fn toml_error(text: &str, e: toml::de::Error) -> Error {
-    let (line, column) = e.span().map_or((0, 0), |s| line_col(text, s.start));
-    Error::Toml {
-        message: e
-            .message()
-            .trim()
-            .lines()
-            .map(str::trim)
-            .collect::<Vec<_>>()
-            .join("; "),
-        line,
-        column,
-    }
-}
-
-/// Parses a config from TOML text.
-pub fn parse_config(text: &str) -> Result<Config> {
-    let file: ConfigFile = toml::from_str(text).map_err(|e| toml_error(text, e))?;
-    match (file.system, file.trigger) {
-        (Some(s), None) => Ok(Config::System(s.check()?)),
-        (None, Some(t)) => Ok(Config::Trigger(t.check()?)),
-        (Some(_), Some(_)) => Err(Error::ConfigStructure(
-            "give either a [system] or a [trigger] table, not both".into(),
-        )),
-        (None, None) => Err(Error::ConfigStructure(
-            "no [system] or [trigger] table found".into(),
-        )),
-    }
-}
-
-/// Parses a config that must hold a `[system]` table.
-pub fn parse_system(text: &str) -> Result<System> {
-    match parse_config(text)? {
-        Config::System(s) => Ok(s),
-        Config::Trigger(_) => Err(Error::ConfigStructure(
-            "this command needs a [system] table (a plant), not a [trigger] problem".into(),
-        )),
-    }
-}
-
-/// Reads and parses a config file.
-pub fn load_config(path: &std::path::Path) -> Result<Config> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::ReadConfig {
-        path: path.display().to_string(),
-        message: e.to_string(),
-    })?;
-    parse_config(&text)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn line_col_counts_from_one() {
-        assert_eq!(line_col("ab\ncd", 0), (1, 1));
-        assert_eq!(line_col("ab\ncd", 4), (2, 2));
-    }
 
     #[test]
     fn paper_preset_is_valid() {

@@ -115,7 +115,7 @@ fn mse_closed_form(alpha: f64, w: f64, ages: &[(usize, f64)]) -> f64 {
 }
 
 fn scalar(delay: usize, horizon: usize) -> NcsProblem {
-    let sys = voi::model::parse_system(&format!(
+    let sys = voi::config::parse_system(&format!(
         "[system]\nA = [[0.9]]\nB = [[1.0]]\nW = [[1.0]]\nQ = [[1.0]]\nR = [[1.0]]\ndelay = {delay}\nhorizon = {horizon}\n"
     ))
     .unwrap();

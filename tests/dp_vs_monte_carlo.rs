@@ -6,7 +6,7 @@ mod common;
 use common::{assert_dp_matches_mc, scalar_system, FivePolicies};
 use voi::montecarlo::{run, Entry, McConfig};
 use voi::NcsProblem;
-use voi_solvers::{dp, SolveOptions};
+use voi_solvers::SolveOptions;
 
 fn check(ncs: &NcsProblem, theta: f64, trials: usize, seed: u64) {
     let tp = &ncs.trigger;
@@ -33,7 +33,7 @@ fn check(ncs: &NcsProblem, theta: f64, trials: usize, seed: u64) {
     // the solve where the interpolated VoI is 0, the evaluation by
     // bisection on the off-grid VoI).
     let (sol, opt) = (&five.solution, &five.optimal);
-    let ev = dp::evaluate(tp, theta, opt, &opts).unwrap();
+    let ev = voi_solvers::evaluate(tp, theta, opt, &opts).unwrap();
     assert!(
         (ev.cost - sol.expected_cost).abs() <= 1e-4 * sol.expected_cost.abs(),
         "solve {} vs evaluation {}",

@@ -51,7 +51,7 @@ fn always_sending_under_loss_matches_the_covariance_recursion() {
             sol.expected_cost
         );
         let voip = Voip::new(&tp, theta).unwrap();
-        let ev = dp::evaluate(&tp, theta, &voip, &opts).unwrap();
+        let ev = voi_solvers::evaluate(&tp, theta, &voip, &opts).unwrap();
         assert!((ev.cost - cost).abs() <= tol, "voip {} vs {cost}", ev.cost);
         assert!(
             (ev.mse_part - mse).abs() <= 1e-9 * mse.abs(),
@@ -70,7 +70,7 @@ fn a_vanishing_loss_gives_the_lossless_solution() {
     let opts = SolveOptions::default();
     let theta = 0.3;
     let exact = dp::solve(&ncs.trigger, theta, &opts).unwrap();
-    let voip0 = dp::evaluate(
+    let voip0 = voi_solvers::evaluate(
         &ncs.trigger,
         theta,
         &Voip::new(&ncs.trigger, theta).unwrap(),
@@ -87,7 +87,7 @@ fn a_vanishing_loss_gives_the_lossless_solution() {
             sol.expected_cost,
             exact.expected_cost
         );
-        let ev = dp::evaluate(&tp, theta, &Voip::new(&tp, theta).unwrap(), &opts).unwrap();
+        let ev = voi_solvers::evaluate(&tp, theta, &Voip::new(&tp, theta).unwrap(), &opts).unwrap();
         for (a, b) in [
             (ev.cost, voip0.cost),
             (ev.sends, voip0.sends),
@@ -114,9 +114,11 @@ fn under_loss_the_optimum_beats_every_policy_and_loss_costs() {
         let voip = Voip::new(&tp, theta).unwrap();
         let aoi = Aoi::new(&tp, theta).unwrap();
         let per = Periodic::new(3, 0).unwrap();
-        let voip_c = dp::evaluate(&tp, theta, &voip, &opts).unwrap().cost;
-        let aoi_c = dp::evaluate(&tp, theta, &aoi, &opts).unwrap().cost;
-        let per_c = dp::evaluate(&tp, theta, &per, &opts).unwrap().cost;
+        let voip_c = voi_solvers::evaluate(&tp, theta, &voip, &opts)
+            .unwrap()
+            .cost;
+        let aoi_c = voi_solvers::evaluate(&tp, theta, &aoi, &opts).unwrap().cost;
+        let per_c = voi_solvers::evaluate(&tp, theta, &per, &opts).unwrap().cost;
         for (name, c) in [("voip", voip_c), ("age-optimal", age_ev.cost)] {
             assert!(opt <= c * (1.0 + 1e-6), "p {p}: optimal {opt} > {name} {c}");
         }
@@ -177,7 +179,7 @@ fn scalar_lossy_dp_matches_monte_carlo_with_acks() {
 /// halved crossing search): the two must agree, in 1, 2 and 3 dimensions.
 #[test]
 fn the_lossless_shortcuts_agree_with_the_plain_recursion() {
-    let three = voi::model::parse_system(include_str!("../benches/three_dim.toml")).unwrap();
+    let three = voi::config::parse_system(include_str!("../benches/three_dim.toml")).unwrap();
     let cases = [
         (NcsProblem::new(&scalar_system()).unwrap(), 1.0, 65),
         (

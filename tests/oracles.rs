@@ -161,7 +161,7 @@ fn optimal_is_below_every_evaluated_policy_and_monotone_in_theta() {
         let aoi = voi::policy::Aoi::new(tp, theta).unwrap();
         let per = voi::policy::Periodic::new(3, 0).unwrap();
         for p in [&voip as &dyn voi::policy::Policy, &aoi, &per] {
-            let ev = dp::evaluate(tp, theta, p, &o).unwrap();
+            let ev = voi_solvers::evaluate(tp, theta, p, &o).unwrap();
             assert!(
                 opt <= ev.cost + tol,
                 "theta {theta}: optimal {opt} > {} {}",
@@ -172,7 +172,7 @@ fn optimal_is_below_every_evaluated_policy_and_monotone_in_theta() {
         let (age_ev, _) = age::age_optimal(tp, theta).unwrap();
         assert!(opt <= age_ev.cost + tol);
         // Age-optimal is the best schedule-only policy: below AoI and periodic.
-        let aoi_ev = dp::evaluate(tp, theta, &aoi, &o).unwrap();
+        let aoi_ev = voi_solvers::evaluate(tp, theta, &aoi, &o).unwrap();
         assert!(age_ev.cost <= aoi_ev.cost + 1e-12);
         if let Some((c0, r0)) = last {
             assert!(opt >= c0 - 1e-12, "cost not monotone");

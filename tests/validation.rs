@@ -1,7 +1,8 @@
 //! Every validation rule of the system model has a test that matches its
 //! error variant.
 
-use voi::model::{paper_spec, parse_config, parse_system, SystemSpec};
+use voi::config::{parse_config, parse_system};
+use voi::model::{paper_spec, SystemSpec};
 use voi::Error;
 
 fn spec() -> SystemSpec {

@@ -157,13 +157,13 @@ pub fn run_main(main: impl FnOnce() -> Result<(), CliError> + std::panic::Unwind
 pub fn load_config(
     preset: Option<&str>,
     config: Option<&Path>,
-) -> Result<voi::model::Config, CliError> {
+) -> Result<voi::config::Config, CliError> {
     match (preset, config) {
         (Some(_), Some(_)) => Err(CliError::input(
             "give either --preset or --config, not both",
         )),
-        (_, Some(path)) => Ok(voi::model::load_config(path)?),
-        (p, None) => Ok(voi::model::Config::System(voi::preset(
+        (_, Some(path)) => Ok(voi::config::load_config(path)?),
+        (p, None) => Ok(voi::config::Config::System(voi::preset(
             p.unwrap_or("paper"),
         )?)),
     }
@@ -197,7 +197,7 @@ pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<(), CliE
 /// Parses a spec's TOML text, reporting the line and column of an error.
 pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, CliError> {
     toml::from_str(text).map_err(|e| {
-        let m = voi::model::toml_error(text, e).to_string();
+        let m = voi::config::toml_error(text, e).to_string();
         CliError::input(format!("spec: {}", m.trim_start_matches("config: ")))
     })
 }

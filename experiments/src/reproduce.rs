@@ -967,7 +967,9 @@ fn equal_rate_table(
                         let sol = dp::solve(&tp, theta, &cxr.opts)?;
                         dp::evaluate_prepared(&sol.prep, theta, &sol.policy(), &cxr.opts)?
                     }
-                    "voip" => dp::evaluate(&tp, theta, &Voip::new(&tp, theta)?, &cxr.opts)?,
+                    "voip" => {
+                        voi_solvers::evaluate(&tp, theta, &Voip::new(&tp, theta)?, &cxr.opts)?
+                    }
                     _ => age::evaluate_schedule(&tp, theta, &Aoi::new(&tp, theta)?)?,
                 };
                 Ok(cxr.metrics(theta, &ev))

@@ -9,8 +9,8 @@ fuzz_target!(|data: &[u8]| {
     let Ok(text) = std::str::from_utf8(data) else {
         return;
     };
-    match voi::model::parse_config(text) {
-        Ok(voi::model::Config::System(sys)) => {
+    match voi::config::parse_config(text) {
+        Ok(voi::config::Config::System(sys)) => {
             // Keep the work per input small: the horizon is the user's.
             if sys.horizon > 400 || sys.n() > 6 {
                 return;
@@ -21,7 +21,7 @@ fuzz_target!(|data: &[u8]| {
                 let _ = ncs.stationary_weight();
             }
         }
-        Ok(voi::model::Config::Trigger(tp)) => {
+        Ok(voi::config::Config::Trigger(tp)) => {
             let _ = voi::policy::Voip::new(&tp, 0.5);
         }
         Err(e) => {

@@ -13,8 +13,8 @@
 //! and the age-optimal DP takes the expectation over the delivery, both
 //! still exact.
 
-use crate::dp::Evaluation;
 use crate::error::{Result, SolverError};
+use crate::evaluation::Evaluation;
 use voi::policy::{AgeCostTable, Policy, PolicyKind, SensorView};
 use voi::problem::TriggerProblem;
 

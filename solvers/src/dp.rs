@@ -13,6 +13,7 @@
 //! stencil computed once per problem and θ (Ã is time-invariant).
 
 use crate::error::{Result, SolverError};
+pub use crate::evaluation::Evaluation;
 use crate::grid::{fill_nodes, fill_nodes_many, Blur, Grid, Stencil, Whitening};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -817,34 +818,6 @@ impl Policy for ExactVoi {
     }
     fn as_any(&self) -> Option<&dyn std::any::Any> {
         Some(self)
-    }
-}
-
-/// Expected totals of a policy over the K stages.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Evaluation {
-    /// E Σ [θ δ_k + (1−δ_k) η_k'M_kη_k].
-    pub cost: f64,
-    /// E Σ δ_k.
-    pub sends: f64,
-    /// E Σ (1−δ_k) η_k'Eη_k (E the problem's mse weight).
-    pub mse_part: f64,
-}
-
-/// Exact evaluation of any policy: (k, η)-feedback policies on the grid,
-/// schedule-only policies exactly over the schedule.
-pub fn evaluate(
-    problem: &TriggerProblem,
-    theta: f64,
-    policy: &dyn Policy,
-    opts: &SolveOptions,
-) -> Result<Evaluation> {
-    match policy.kind() {
-        PolicyKind::ScheduleOnly => crate::age::evaluate_schedule(problem, theta, policy),
-        PolicyKind::StateFeedback => {
-            let prep = prepare(problem, theta, opts)?;
-            evaluate_prepared(&prep, theta, policy, opts)
-        }
     }
 }
 

@@ -14,13 +14,17 @@
 //!   (MODEL.md §7).
 
 pub mod age;
+pub mod compare;
 pub mod dp;
 pub mod error;
+pub mod evaluation;
 pub mod grid;
 pub mod stationary;
 
-pub use dp::{evaluate, solve, Evaluation, ExactVoi, Solution, SolveOptions};
+pub use compare::evaluate;
+pub use dp::{solve, ExactVoi, Solution, SolveOptions};
 pub use error::SolverError;
+pub use evaluation::Evaluation;
 
 /// Asks the C allocator to keep freed memory for reuse instead of giving
 /// it back to the kernel (glibc: `M_MMAP_THRESHOLD` raised to its maximum, 32 MiB,

@@ -18,7 +18,7 @@ pub fn within_3se(what: &str, dp: f64, mc: &Estimate) {
 
 /// A scalar plant with a Gaussian initial state and delay 1.
 pub fn scalar_system() -> voi::System {
-    voi::model::parse_system(
+    voi::config::parse_system(
         r#"
 [system]
 A = [[1.1]]
@@ -46,7 +46,7 @@ pub fn assert_dp_matches_mc(
 ) {
     let opts = voi_solvers::SolveOptions::default();
     for (p, rep) in policies.iter().zip(reports) {
-        let ev = voi_solvers::dp::evaluate(&ncs.trigger, theta, *p, &opts).unwrap();
+        let ev = voi_solvers::evaluate(&ncs.trigger, theta, *p, &opts).unwrap();
         let m = ncs.metrics(theta, ev.cost, ev.sends, ev.mse_part);
         eprintln!(
             "{what} theta {theta} {:>12}: DP psi {:.6} rate {:.5} mse {:.6} | MC psi {:.6}±{:.1e} rate {:.5}±{:.1e} mse {:.6}±{:.1e}",

@@ -7,7 +7,7 @@ use ndarray::{Array, Array2, IxDyn};
 use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use voi::model::Config;
+use voi::config::Config;
 use voi::policy::{Aoi, Voip};
 use voi::problem::TriggerProblem;
 use voi::NcsProblem;

@@ -135,8 +135,8 @@ fn main() -> ExitCode {
 
 fn simulate(args: Args) -> Result<(), CliError> {
     let system = match load_config(args.preset.as_deref(), args.config.as_deref())? {
-        voi::model::Config::System(s) => s,
-        voi::model::Config::Trigger(_) => {
+        voi::config::Config::System(s) => s,
+        voi::config::Config::Trigger(_) => {
             return Err(CliError::input(
                 "simulate needs a [system] table (a plant), not a [trigger] problem",
             ))

@@ -1,0 +1,190 @@
+//! The abstract event-triggering problem of MODEL.md §5, independent of
+//! LQG: error dynamics A, noise W, stage weights M_k, K stages, the
+//! distribution of η_0 and the channel's acknowledged loss.
+//!
+//! ```text
+//! minimise E Σ_{k=0}^{K−1} [ θ δ_k + (1−δ_k) η_k' M_k η_k ]
+//! s.t.     η_{k+1} = (1−δ_k) A η_k + w_k,   w_k ~ N(0, W)
+//! ```
+//!
+//! [`TriggerProblem`] is what the solver crate consumes; a plant's instance
+//! is built by [`crate::problem::NcsProblem`]; a config's `[trigger]` table
+//! is a [`TriggerSpec`].
+
+use crate::error::{Error, Result};
+use crate::linalg::{check_psd, check_shape, from_rows, to_rows, Matrix};
+use serde::{Deserialize, Serialize};
+
+/// Stage weight of the triggering problem.
+#[derive(Debug, Clone)]
+pub enum StageWeights {
+    /// One matrix for every stage (time-invariant problem).
+    Constant(Matrix),
+    /// M_k for k = 0..K−1.
+    Sequence(Vec<Matrix>),
+}
+
+/// The abstract event-triggering problem of MODEL.md §5.
+#[derive(Debug, Clone)]
+pub struct TriggerProblem {
+    /// Error dynamics A (n×n).
+    pub a: Matrix,
+    /// Noise covariance W (n×n, PSD).
+    pub w: Matrix,
+    /// Stage weights M_k.
+    pub weights: StageWeights,
+    /// Number of stages K (decisions k = 0..K−1).
+    pub stages: usize,
+    /// Covariance of η_0 (all zeros: η_0 = 0).
+    pub eta0_cov: Matrix,
+    /// Weight E of the "mse" functional E Σ (1−δ_k) η_k'Eη_k (identity for
+    /// abstract problems, (A^τ)'A^τ for a plant).
+    pub mse_weight: Matrix,
+    /// Probability that a sent packet is lost (i.i.d.), the sensor learning
+    /// it at once (acknowledgements): the error restarts only on delivery.
+    /// 0 is the paper's channel. See docs/channel.md.
+    pub loss: f64,
+}
+
+impl TriggerProblem {
+    /// State dimension n.
+    pub fn n(&self) -> usize {
+        self.a.nrows()
+    }
+    /// Stage weight M_k.
+    pub fn m(&self, k: usize) -> &Matrix {
+        match &self.weights {
+            StageWeights::Constant(m) => m,
+            StageWeights::Sequence(v) => &v[k],
+        }
+    }
+    /// True when η_0 = 0.
+    pub fn eta0_is_zero(&self) -> bool {
+        crate::linalg::max_abs(&self.eta0_cov) == 0.0
+    }
+    /// Unconditional covariance of η_k for a sensor that never sent:
+    /// A^k Cov(η_0) A^k' + Σ_k, for k = 0..=K.
+    pub fn never_sent_covariances(&self) -> Vec<Matrix> {
+        let mut out = Vec::with_capacity(self.stages + 1);
+        let mut c = self.eta0_cov.clone();
+        for _ in 0..=self.stages {
+            out.push(c.clone());
+            c = &self.a * &c * self.a.transpose() + &self.w;
+        }
+        out
+    }
+    /// Σ_j = Σ_{r<j} A^r W A^r' for j = 0..=jmax: the covariance of η after
+    /// j steps without a send, starting from a send.
+    pub fn sigmas(&self, jmax: usize) -> Vec<Matrix> {
+        sigma_sequence(&self.a, &self.w, jmax)
+    }
+    /// A copy with i.i.d. packet loss `p` (acknowledged), checked.
+    pub fn with_loss(&self, p: f64) -> Result<TriggerProblem> {
+        check_loss(p)?;
+        Ok(TriggerProblem {
+            loss: p,
+            ..self.clone()
+        })
+    }
+    /// A copy with one constant stage weight, for a stationary solve.
+    pub fn with_constant_weight(&self, m: Matrix) -> TriggerProblem {
+        TriggerProblem {
+            weights: StageWeights::Constant(m),
+            ..self.clone()
+        }
+    }
+}
+
+/// A loss probability must lie in [0, 1): with certain loss no packet
+/// ever arrives and sending is pointless.
+pub fn check_loss(p: f64) -> Result<()> {
+    if p.is_finite() && (0.0..1.0).contains(&p) {
+        Ok(())
+    } else {
+        Err(Error::param(
+            "loss",
+            p,
+            "must be a probability in [0, 1) (1 would lose every packet)",
+        ))
+    }
+}
+
+/// Σ_j = Σ_{r=0}^{j−1} A^r W A^r' for j = 0..=jmax.
+pub fn sigma_sequence(a: &Matrix, w: &Matrix, jmax: usize) -> Vec<Matrix> {
+    let n = a.nrows();
+    let mut out = Vec::with_capacity(jmax + 1);
+    let mut s = Matrix::zeros(n, n);
+    out.push(s.clone());
+    for _ in 0..jmax {
+        s = a * &s * a.transpose() + w;
+        out.push(s.clone());
+    }
+    out
+}
+
+/// The `[trigger]` table of a config (unchecked).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TriggerSpec {
+    #[serde(rename = "A")]
+    pub a: Vec<Vec<f64>>,
+    #[serde(rename = "W")]
+    pub w: Vec<Vec<f64>>,
+    /// Constant stage weight M.
+    #[serde(rename = "M")]
+    pub m: Vec<Vec<f64>>,
+    /// Number of stages K (ignored by stationary solves).
+    pub stages: i64,
+    /// Covariance of η_0; default zero (η_0 = 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eta0_cov: Option<Vec<Vec<f64>>>,
+}
+
+impl TriggerSpec {
+    /// Validates into a [`TriggerProblem`].
+    pub fn check(&self) -> Result<TriggerProblem> {
+        let a = from_rows("A", &self.a)?;
+        let n = a.nrows();
+        check_shape("A", &a, n, n)?;
+        let w = from_rows("W", &self.w)?;
+        check_shape("W", &w, n, n)?;
+        let m = from_rows("M", &self.m)?;
+        check_shape("M", &m, n, n)?;
+        let eta0 = match &self.eta0_cov {
+            Some(r) => from_rows("eta0_cov", r)?,
+            None => Matrix::zeros(n, n),
+        };
+        check_shape("eta0_cov", &eta0, n, n)?;
+        check_psd("W", &w)?;
+        check_psd("M", &m)?;
+        check_psd("eta0_cov", &eta0)?;
+        if self.stages < 1 {
+            return Err(Error::param("stages", self.stages, "must be at least 1"));
+        }
+        Ok(TriggerProblem {
+            a,
+            w,
+            weights: StageWeights::Constant(m),
+            stages: self.stages as usize,
+            eta0_cov: eta0,
+            mse_weight: crate::linalg::eye(n),
+            loss: 0.0,
+        })
+    }
+}
+
+impl TriggerProblem {
+    /// The spec of a constant-weight problem (for provenance records).
+    pub fn spec(&self) -> Option<TriggerSpec> {
+        match &self.weights {
+            StageWeights::Constant(m) => Some(TriggerSpec {
+                a: to_rows(&self.a),
+                w: to_rows(&self.w),
+                m: to_rows(m),
+                stages: self.stages as i64,
+                eta0_cov: Some(to_rows(&self.eta0_cov)),
+            }),
+            StageWeights::Sequence(_) => None,
+        }
+    }
+}
