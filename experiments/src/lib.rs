@@ -169,21 +169,32 @@ pub fn load_config(
     }
 }
 
-/// Writes `bytes` to `path` atomically: a temporary file in the same folder,
-/// flushed and synced, then renamed into place.
+/// Writes `bytes` to `path` atomically: a temporary file in the same folder
+/// (removed again if anything fails), flushed and synced, then renamed into
+/// place. The file gets the permissions a plain create would give (0666
+/// less the umask), not the 0600 of a private temporary.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CliError> {
-    let dir = path.parent().unwrap_or(Path::new("."));
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
     let name = path
         .file_name()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| "out".into());
-    let tmp: PathBuf = dir.join(format!(".{name}.tmp{}", std::process::id()));
     let io = |e: std::io::Error| CliError::internal(format!("{}: {e}", path.display()));
-    let mut f = std::fs::File::create(&tmp).map_err(io)?;
+    let prefix = format!(".{name}.");
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(&prefix).suffix(".tmp");
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        builder.permissions(std::fs::Permissions::from_mode(0o666));
+    }
+    let mut f = builder.tempfile_in(dir).map_err(io)?;
     f.write_all(bytes).map_err(io)?;
-    f.sync_all().map_err(io)?;
-    drop(f);
-    std::fs::rename(&tmp, path).map_err(io)?;
+    f.as_file().sync_all().map_err(io)?;
+    f.persist(path).map_err(|e| io(e.error))?;
     Ok(())
 }
 
@@ -235,14 +246,21 @@ pub mod spec;
 /// and renamed into place only when complete (with a `COMPLETE` marker
 /// written last), so a killed run leaves the previous results or none.
 /// Dropped unfinished, it removes its temporary folder.
+///
+/// While it lives it holds [`OutLock`] on the destination: a second run
+/// given the same folder is refused instead of silently replacing the
+/// first one's results.
 pub struct OutputDir {
     tmp: PathBuf,
     out: PathBuf,
     done: bool,
+    // Dropped after `Drop::drop` has removed the temporary folder.
+    _lock: OutLock,
 }
 
 impl OutputDir {
-    /// Checks `out` and creates the temporary folder.
+    /// Checks `out`, takes its lock, cleans up after killed runs and
+    /// creates the temporary folder.
     pub fn begin(out: &Path, flag: &str) -> Result<OutputDir, CliError> {
         if out.is_file() {
             return Err(CliError::input(format!(
@@ -260,7 +278,10 @@ impl OutputDir {
             .file_name()
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_else(|| "out".into());
-        recover_stale(&parent, &name, out);
+        let lock = OutLock::take(&parent, &name, out, flag)?;
+        if lock.held() {
+            recover_stale(&parent, &name, out);
+        }
         let tmp = parent.join(format!(".{name}.tmp-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&tmp);
         std::fs::create_dir_all(&tmp)
@@ -269,6 +290,7 @@ impl OutputDir {
             tmp,
             out: out.to_path_buf(),
             done: false,
+            _lock: lock,
         })
     }
     /// The folder to write into.
@@ -292,16 +314,96 @@ impl Drop for OutputDir {
     }
 }
 
-/// True when no process `pid` runs (Linux: no /proc entry); elsewhere
-/// nothing is known, so every pid counts as alive.
-fn pid_is_dead(pid: u32) -> bool {
-    cfg!(target_os = "linux") && !Path::new(&format!("/proc/{pid}")).exists()
+/// An exclusive claim on one output folder: an advisory lock (`flock`) on
+/// the file `.NAME.lock` beside it. The operating system releases the lock
+/// when the process ends, however it ends, so a killed run never blocks the
+/// next one, and a live run on another host of a shared file system (NFS
+/// v4, or Lustre mounted with `flock`) still counts as live: no process-id
+/// guess is involved. The lock file is removed when the run ends normally.
+pub struct OutLock {
+    /// The locked file (None where the file system has no locks: then
+    /// nothing is claimed and nothing is cleaned up).
+    file: Option<(std::fs::File, PathBuf)>,
+}
+
+impl OutLock {
+    /// Takes the lock of `parent/NAME`, or refuses when another run holds it.
+    pub fn take(parent: &Path, name: &str, out: &Path, flag: &str) -> Result<OutLock, CliError> {
+        let path = parent.join(format!(".{name}.lock"));
+        loop {
+            let file = std::fs::OpenOptions::new()
+                .create(true)
+                .truncate(false)
+                .read(true)
+                .write(true)
+                .open(&path)
+                .map_err(|e| CliError::input(format!("{flag} {}: {e}", out.display())))?;
+            match file.try_lock() {
+                Ok(()) => {}
+                Err(std::fs::TryLockError::WouldBlock) => {
+                    return Err(CliError::input(format!(
+                        "{flag} {}: another run is writing this folder (it holds the lock {}); wait for it to finish or give another {flag}",
+                        out.display(),
+                        path.display()
+                    )))
+                }
+                Err(std::fs::TryLockError::Error(e)) => {
+                    eprintln!(
+                        "warning: {flag} {}: cannot lock {} ({e}); a concurrent run into the same folder would not be noticed",
+                        out.display(),
+                        path.display()
+                    );
+                    return Ok(OutLock { file: None });
+                }
+            }
+            // A run that ended between our open and our lock has removed
+            // the file we hold: lock the current one instead.
+            if same_file(&file, &path) {
+                return Ok(OutLock {
+                    file: Some((file, path)),
+                });
+            }
+        }
+    }
+    /// True when the lock is held (false on a file system without locks).
+    pub fn held(&self) -> bool {
+        self.file.is_some()
+    }
+}
+
+impl Drop for OutLock {
+    fn drop(&mut self) {
+        // Removed while still locked; a run waiting on this very file
+        // then sees that it is gone and locks a fresh one.
+        if let Some((file, path)) = self.file.take() {
+            let _ = std::fs::remove_file(&path);
+            drop(file);
+        }
+    }
+}
+
+/// True when the open `file` is the file now at `path`.
+fn same_file(file: &std::fs::File, path: &Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        match (file.metadata(), std::fs::metadata(path)) {
+            (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+            _ => false,
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = (file, path);
+        true
+    }
 }
 
 /// Cleans up after runs that were killed (SIGKILL gives no chance to
 /// clean): their temporary folders are removed, and previous results that
 /// a run had moved aside just before putting its own in place are put back
-/// when `out` is missing.
+/// when `out` is missing. Called only by the holder of `out`'s lock, so
+/// every such folder belongs to a run that has ended.
 fn recover_stale(parent: &Path, name: &str, out: &Path) {
     let Ok(entries) = std::fs::read_dir(parent) else {
         return;
@@ -310,13 +412,11 @@ fn recover_stale(parent: &Path, name: &str, out: &Path) {
         let file = e.file_name().to_string_lossy().into_owned();
         for (kind, restore) in [("tmp", false), ("old", true)] {
             let prefix = format!(".{name}.{kind}-");
-            let Some(pid) = file
+            if file
                 .strip_prefix(&prefix)
                 .and_then(|p| p.parse::<u32>().ok())
-            else {
-                continue;
-            };
-            if !pid_is_dead(pid) {
+                .is_none()
+            {
                 continue;
             }
             if restore && !out.exists() && e.path().join("COMPLETE").is_file() {
@@ -364,4 +464,70 @@ pub fn progress_bar(len: u64, quiet: bool, what: &str) -> indicatif::ProgressBar
     }
     b.set_prefix(what.to_string());
     b
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scratch(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("voi-lib-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    fn names(d: &Path) -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(d)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn a_failed_atomic_write_leaves_no_temporary_behind() {
+        let d = scratch("atomic");
+        // The rename onto a folder fails after the data were written.
+        std::fs::create_dir(d.join("x")).unwrap();
+        assert!(write_atomic(&d.join("x"), b"data").is_err());
+        assert_eq!(names(&d), vec!["x".to_string()]);
+        // A good write replaces the file and leaves nothing else.
+        write_atomic(&d.join("y"), b"one").unwrap();
+        write_atomic(&d.join("y"), b"two").unwrap();
+        assert_eq!(std::fs::read(d.join("y")).unwrap(), b"two");
+        assert_eq!(names(&d), vec!["x".to_string(), "y".to_string()]);
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            // The permissions of a plain create (whatever the umask), not
+            // those of a private 0600 temporary.
+            std::fs::File::create(d.join("z")).unwrap();
+            let mode = |f: &str| std::fs::metadata(d.join(f)).unwrap().permissions().mode();
+            assert_eq!(mode("y"), mode("z"));
+        }
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn the_lock_is_exclusive_and_released_with_its_holder() {
+        let d = scratch("lock");
+        let out = d.join("res");
+        let a = OutLock::take(&d, "res", &out, "--out").unwrap();
+        assert!(a.held());
+        let e = OutLock::take(&d, "res", &out, "--out").err().unwrap();
+        assert_eq!(e.status, 2);
+        assert!(
+            e.message.contains("another run is writing"),
+            "{}",
+            e.message
+        );
+        drop(a);
+        assert!(names(&d).is_empty(), "{:?}", names(&d));
+        let b = OutLock::take(&d, "res", &out, "--out").unwrap();
+        assert!(b.held());
+        drop(b);
+        let _ = std::fs::remove_dir_all(&d);
+    }
 }

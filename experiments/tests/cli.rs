@@ -487,3 +487,89 @@ fn dp_solve_shards_merge_into_the_single_run_byte_for_byte() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The lock file a run holds on `out` (see `OutLock`).
+fn lock_path(out: &std::path::Path) -> PathBuf {
+    let name = out.file_name().unwrap().to_string_lossy().into_owned();
+    out.with_file_name(format!(".{name}.lock"))
+}
+
+#[test]
+fn a_second_run_into_the_same_out_is_refused_while_the_first_runs() {
+    let dir = scratch("cli", "twice");
+    let out = dir.join("res");
+    // A run of many seconds (fine grid) holds the lock once it has started.
+    let mut first = bin("dp_solve")
+        .args(["--quiet", "--grid", "257", "--out"])
+        .arg(&out)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let lock = lock_path(&out);
+    let started = std::time::Instant::now();
+    while !lock.exists() && started.elapsed() < std::time::Duration::from_secs(20) {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    assert!(lock.exists(), "the first run took no lock");
+    assert!(
+        first.try_wait().unwrap().is_none(),
+        "the first run ended too soon"
+    );
+    let second = bin("dp_solve")
+        .args(["--quiet", "--grid", "17", "--theta", "0.1", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_bad_input(&second);
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert!(err.contains("another run is writing this folder"), "{err}");
+    assert!(
+        first.try_wait().unwrap().is_none(),
+        "the refused run disturbed the first"
+    );
+    signal(&first, "-INT");
+    assert_eq!(first.wait().unwrap().code(), Some(130));
+    // Nothing left: no results, no temporary folder, no lock file.
+    assert_eq!(dir.read_dir().unwrap().count(), 0);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_live_lock_protects_the_runs_temporary_folder_whatever_its_pid() {
+    // A run on another host of a shared file system: its process id means
+    // nothing here (999999999 is no process on this host), only its lock
+    // counts. The test process holds the lock in its place.
+    let dir = scratch("cli", "remote");
+    let out = dir.join("res");
+    let foreign = dir.join(".res.tmp-999999999");
+    std::fs::create_dir_all(&foreign).unwrap();
+    let held = std::fs::File::create(lock_path(&out)).unwrap();
+    held.try_lock().unwrap();
+    let refused = bin("dp_solve")
+        .args(["--quiet", "--grid", "17", "--theta", "0.1", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_bad_input(&refused);
+    assert!(
+        foreign.is_dir(),
+        "a live run's temporary folder was removed"
+    );
+    assert!(!out.exists());
+    // Once that run has ended (its lock released), the next run cleans up.
+    drop(held);
+    let r = bin("dp_solve")
+        .args(["--quiet", "--grid", "17", "--theta", "0.1", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(out.join("COMPLETE").is_file());
+    let names: Vec<String> = dir
+        .read_dir()
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(names, vec!["res".to_string()]);
+    let _ = std::fs::remove_dir_all(&dir);
+}
