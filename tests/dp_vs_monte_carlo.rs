@@ -3,23 +3,18 @@
 //! and on a scalar plant with Gaussian x_0.
 
 mod common;
-use common::{assert_dp_matches_mc, scalar_system, FivePolicies};
-use voi::montecarlo::{run, Entry, McConfig};
+use common::{assert_dp_matches_mc, compare_five, entries, scalar_system};
+use voi::montecarlo::{run, McConfig};
 use voi::NcsProblem;
-use voi_solvers::SolveOptions;
+use voi_solvers::{PolicyId, Rule, SolveOptions};
 
 fn check(ncs: &NcsProblem, theta: f64, trials: usize, seed: u64) {
     let tp = &ncs.trigger;
     let opts = SolveOptions::default();
-    let five = FivePolicies::new(tp, theta);
-    let policies = five.list();
-    let entries: Vec<Entry> = policies
-        .iter()
-        .map(|p| Entry { policy: *p, theta })
-        .collect();
+    let cmp = compare_five(ncs, theta);
     let mc = run(
         ncs,
-        &entries,
+        &entries(&cmp),
         &McConfig {
             trials,
             seed,
@@ -27,12 +22,15 @@ fn check(ncs: &NcsProblem, theta: f64, trials: usize, seed: u64) {
         },
     )
     .unwrap();
-    assert_dp_matches_mc(ncs, theta, &policies, &mc.reports, "lossless");
-    // The solve's value and the evaluation of its policy agree to the
-    // discretisation level (they place the switching surface differently:
-    // the solve where the interpolated VoI is 0, the evaluation by
-    // bisection on the off-grid VoI).
-    let (sol, opt) = (&five.solution, &five.optimal);
+    assert_dp_matches_mc(&cmp, &mc.reports, "lossless");
+    // The solve's value and the evaluation of its policy (on a grid
+    // prepared afresh) agree to the discretisation level (they place the
+    // switching surface differently: the solve where the interpolated VoI
+    // is 0, the evaluation by bisection on the off-grid VoI).
+    let sol = cmp.solution.as_ref().unwrap();
+    let Some(Rule::Optimal(opt)) = cmp.get(PolicyId::Optimal).map(|c| &c.rule) else {
+        panic!("no optimum")
+    };
     let ev = voi_solvers::evaluate(tp, theta, opt, &opts).unwrap();
     assert!(
         (ev.cost - sol.expected_cost).abs() <= 1e-4 * sol.expected_cost.abs(),

@@ -4,10 +4,10 @@
 //! errors.
 
 mod common;
-use common::{assert_dp_matches_mc, scalar_system, FivePolicies};
+use common::{assert_dp_matches_mc, compare_five, entries, scalar_system};
 use std::sync::atomic::AtomicBool;
 use voi::linalg::{trace_prod, Matrix};
-use voi::montecarlo::{run_with_channel, Channel, Entry, Loss, McConfig};
+use voi::montecarlo::{run_with_channel, Channel, Loss, McConfig};
 use voi::policy::{Aoi, Periodic, Voip};
 use voi::{NcsProblem, TriggerProblem};
 use voi_solvers::{age, dp, SolveOptions};
@@ -134,12 +134,7 @@ fn under_loss_the_optimum_beats_every_policy_and_loss_costs() {
 
 fn check(ncs: &NcsProblem, p: f64, theta: f64, trials: usize, seed: u64) {
     let lossy = lossy(ncs, p);
-    let five = FivePolicies::new(&lossy.trigger, theta);
-    let policies = five.list();
-    let entries: Vec<Entry> = policies
-        .iter()
-        .map(|p| Entry { policy: *p, theta })
-        .collect();
+    let cmp = compare_five(&lossy, theta);
     let channel = Channel {
         delay: vec![(ncs.system.delay, 1.0)],
         loss: Loss::Bernoulli(p),
@@ -147,7 +142,7 @@ fn check(ncs: &NcsProblem, p: f64, theta: f64, trials: usize, seed: u64) {
     };
     let mc = run_with_channel(
         &lossy,
-        &entries,
+        &entries(&cmp),
         &McConfig {
             trials,
             seed,
@@ -157,7 +152,7 @@ fn check(ncs: &NcsProblem, p: f64, theta: f64, trials: usize, seed: u64) {
         &AtomicBool::new(false),
     )
     .unwrap();
-    assert_dp_matches_mc(&lossy, theta, &policies, &mc.reports, &format!("p {p}"));
+    assert_dp_matches_mc(&cmp, &mc.reports, &format!("p {p}"));
 }
 
 #[test]

@@ -28,10 +28,9 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use voi::model::SystemSpec;
 use voi::montecarlo::{run_with_channel, Channel, Entry, Loss, McConfig};
-use voi::policy::{Aoi, Periodic, Policy, PolicyKind, Voip};
 use voi::problem::StageWeights;
 use voi::{NcsProblem, System};
-use voi_solvers::{age, dp, SolveOptions};
+use voi_solvers::{compare, dp, PolicyId, SolveOptions, Target};
 
 /// The `[channel_study]` table.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -259,22 +258,19 @@ impl Study {
             };
             ("delay", mean, averaged_problem(&self.system, pmf)?, ch)
         };
-        let tp = &ncs.trigger;
-        let sol = dp::solve(tp, theta, &opts)?;
-        let opt = sol.policy();
-        let voip = Voip::new(tp, theta)?;
-        let aoi = Aoi::new(tp, theta)?;
-        let per = Periodic::new(s.period, 0)?;
-        let (age_ev, age_opt) = age::age_optimal(tp, theta)?;
-        let mut policies: Vec<(&str, &dyn Policy)> = vec![("optimal", &opt), ("voip", &voip)];
+        let mut ids = vec![PolicyId::Optimal, PolicyId::Voip];
         if kind == "loss" {
-            policies.push(("aoi", &aoi));
-            policies.push(("age_optimal", &age_opt));
+            ids.extend([PolicyId::Aoi, PolicyId::AgeOptimal]);
         }
-        policies.push(("periodic", &per));
-        let entries: Vec<Entry> = policies
+        ids.push(PolicyId::periodic(s.period));
+        let cmp = compare(&Target::Plant(&ncs), theta, &ids, &opts)?;
+        let entries: Vec<Entry> = cmp
+            .results
             .iter()
-            .map(|(_, p)| Entry { policy: *p, theta })
+            .map(|c| Entry {
+                policy: c.rule.as_policy(),
+                theta,
+            })
             .collect();
         let flag = crate::interrupt_flag();
         let mc = run_with_channel(
@@ -298,14 +294,13 @@ impl Study {
             .fold(0.0, f64::max);
         let loss = if kind == "loss" { parameter } else { 0.0 };
         let mut rows = Vec::new();
-        for ((name, pol), rep) in policies.iter().zip(&mc.reports) {
-            let retry = if *name == "periodic" { s.period } else { 1 };
-            let ev = match (*name, pol.kind()) {
-                ("age_optimal", _) => age_ev,
-                (_, PolicyKind::ScheduleOnly) => age::evaluate_schedule(tp, theta, *pol)?,
-                _ => dp::evaluate_prepared(&sol.prep, theta, *pol, &opts)?,
+        for (c, rep) in cmp.results.iter().zip(&mc.reports) {
+            let name = c.policy.name();
+            let retry = match c.policy {
+                PolicyId::Periodic { period, .. } => period,
+                _ => 1,
             };
-            let m = ncs.metrics(theta, ev.cost, ev.sends, ev.mse_part);
+            let m = c.metrics;
             let mcp = McPoint::from(rep);
             rows.push(Row {
                 kind: kind.into(),

@@ -12,10 +12,10 @@ use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::Path;
 use voi::montecarlo::{self, Entry, Estimate, McConfig, PolicyReport, Trace};
-use voi::policy::{Aoi, Periodic, Policy, Voip};
+use voi::policy::{Periodic, Policy};
 use voi::{Metrics, NcsProblem};
-use voi_solvers::age;
-use voi_solvers::dp::{self, Evaluation, Solution, SolveOptions};
+use voi_solvers::dp::{self, SolveOptions};
+use voi_solvers::{best_period, compare, Comparison, PolicyId, Target};
 
 /// Palette slots, the same policy in the same colour in every figure.
 const C_OPT: usize = 0;
@@ -184,10 +184,14 @@ struct Ctx<'a> {
 }
 
 impl Ctx<'_> {
-    fn metrics(&self, theta: f64, ev: &Evaluation) -> DpPoint {
-        self.ncs
-            .metrics(theta, ev.cost, ev.sends, ev.mse_part)
-            .into()
+    /// The comparison of `policies` on the spec's plant at θ.
+    fn compare(&self, theta: f64, policies: &[PolicyId]) -> Result<Comparison, CliError> {
+        Ok(compare(
+            &Target::Plant(&self.ncs),
+            theta,
+            policies,
+            &self.opts,
+        )?)
     }
     fn write(&mut self, name: &str, bytes: &[u8]) -> Result<(), CliError> {
         write_atomic(&self.dir.join(name), bytes)?;
@@ -228,11 +232,26 @@ impl Ctx<'_> {
 /// The DP results at one θ.
 struct ThetaDp {
     theta: f64,
-    sol: Solution,
     opt: DpPoint,
     voip: DpPoint,
     aoi: DpPoint,
     age: DpPoint,
+    /// The comparison they come from (its rules run in the Monte Carlo).
+    cmp: Comparison,
+}
+
+/// The figures of `id` in a comparison.
+fn point(cmp: &Comparison, id: PolicyId) -> Result<DpPoint, CliError> {
+    cmp.metrics(id)
+        .map(DpPoint::from)
+        .ok_or_else(|| CliError::internal(format!("{} was not compared", id.name())))
+}
+
+/// The rule of `id` in a comparison, for a Monte Carlo.
+fn rule(cmp: &Comparison, id: PolicyId) -> Result<&dyn Policy, CliError> {
+    cmp.get(id)
+        .map(|c| c.rule.as_policy())
+        .ok_or_else(|| CliError::internal(format!("{} was not compared", id.name())))
 }
 
 /// Runs the spec into `dir` (a fresh folder) and returns the summary.
@@ -260,16 +279,17 @@ pub fn run(spec: &Spec, dir: &Path, quiet: bool) -> Result<Summary, CliError> {
     // 1. DP over θ: optimal, VoIP, AoI, age-optimal.
     let bar = progress_bar(ex.thetas.len() as u64, quiet, "DP sweep");
     let dps = crate::par_map_ordered(&ex.thetas, &bar, |&theta| theta_dp(&cx, theta))?;
-    let tp = &cx.ncs.trigger;
     let periods: Vec<usize> = (1..=ex
         .max_period
         .max(ex.periods.iter().cloned().max().unwrap_or(1)))
         .collect();
     let periodic_dp: Vec<DpPoint> = periods
         .iter()
-        .map(|&p| -> Result<DpPoint, CliError> {
-            let ev = age::evaluate_schedule(tp, 0.0, &Periodic::new(p, 0)?)?;
-            Ok(cx.metrics(0.0, &ev))
+        .map(|&p| {
+            point(
+                &cx.compare(0.0, &[PolicyId::periodic(p)])?,
+                PolicyId::periodic(p),
+            )
         })
         .collect::<Result<_, _>>()?;
 
@@ -280,36 +300,19 @@ pub fn run(spec: &Spec, dir: &Path, quiet: bool) -> Result<Summary, CliError> {
     if needs_mc {
         let bar = progress_bar(1, quiet, "Monte Carlo");
         bar.set_message(format!("{} trials", ex.trials));
-        let voips: Vec<Voip> = ex
-            .thetas
-            .iter()
-            .map(|&t| Voip::new(tp, t))
-            .collect::<Result<_, _>>()?;
-        let aois: Vec<Aoi> = ex
-            .thetas
-            .iter()
-            .map(|&t| Aoi::new(tp, t))
-            .collect::<Result<_, _>>()?;
-        let opts_p: Vec<_> = dps.iter().map(|d| d.sol.policy()).collect();
         let pers: Vec<Periodic> = ex
             .periods
             .iter()
             .map(|&p| Periodic::new(p, 0))
             .collect::<Result<_, _>>()?;
         let mut entries = Vec::new();
-        for (i, &theta) in ex.thetas.iter().enumerate() {
-            entries.push(Entry {
-                policy: &opts_p[i] as &dyn Policy,
-                theta,
-            });
-            entries.push(Entry {
-                policy: &voips[i],
-                theta,
-            });
-            entries.push(Entry {
-                policy: &aois[i],
-                theta,
-            });
+        for d in &dps {
+            for id in [PolicyId::Optimal, PolicyId::Voip, PolicyId::Aoi] {
+                entries.push(Entry {
+                    policy: rule(&d.cmp, id)?,
+                    theta: d.theta,
+                });
+            }
         }
         for p in &pers {
             entries.push(Entry {
@@ -401,19 +404,14 @@ pub fn run(spec: &Spec, dir: &Path, quiet: bool) -> Result<Summary, CliError> {
 }
 
 fn theta_dp(cx: &Ctx, theta: f64) -> Result<ThetaDp, CliError> {
-    let tp = &cx.ncs.trigger;
-    let sol = dp::solve(tp, theta, &cx.opts)?;
-    let opt = dp::evaluate_prepared(&sol.prep, theta, &sol.policy(), &cx.opts)?;
-    let voip = dp::evaluate_prepared(&sol.prep, theta, &Voip::new(tp, theta)?, &cx.opts)?;
-    let aoi = age::evaluate_schedule(tp, theta, &Aoi::new(tp, theta)?)?;
-    let (age_ev, _) = age::age_optimal(tp, theta)?;
+    let cmp = cx.compare(theta, &PolicyId::STATE_AND_AGE)?;
     Ok(ThetaDp {
         theta,
-        opt: cx.metrics(theta, &opt),
-        voip: cx.metrics(theta, &voip),
-        aoi: cx.metrics(theta, &aoi),
-        age: cx.metrics(theta, &age_ev),
-        sol,
+        opt: point(&cmp, PolicyId::Optimal)?,
+        voip: point(&cmp, PolicyId::Voip)?,
+        aoi: point(&cmp, PolicyId::Aoi)?,
+        age: point(&cmp, PolicyId::AgeOptimal)?,
+        cmp,
     })
 }
 
@@ -539,23 +537,24 @@ fn equal_rate_checks(rows: &[EqualRateRow]) -> Vec<Check> {
 fn trace_figures(cx: &mut Ctx, dps: &[ThetaDp]) -> Result<(), CliError> {
     let ex = &cx.spec.experiment;
     let theta = cx.spec.trace_theta();
-    let tp = &cx.ncs.trigger;
-    let sol = match dps.iter().find(|d| d.theta == theta) {
-        Some(d) => d.sol.clone(),
-        None => dp::solve(tp, theta, &cx.opts)?,
+    let ids = [PolicyId::Voip, PolicyId::Optimal];
+    let own;
+    let cmp = match dps.iter().find(|d| d.theta == theta) {
+        Some(d) => &d.cmp,
+        None => {
+            own = cx.compare(theta, &ids)?;
+            &own
+        }
     };
-    let voip = Voip::new(tp, theta)?;
-    let opt = sol.policy();
-    let entries = [
-        Entry {
-            policy: &voip,
-            theta,
-        },
-        Entry {
-            policy: &opt,
-            theta,
-        },
-    ];
+    let entries = ids
+        .iter()
+        .map(|&id| -> Result<Entry, CliError> {
+            Ok(Entry {
+                policy: rule(cmp, id)?,
+                theta,
+            })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
     let res = cx.mc(&entries, Some(ex.trace_trial))?;
     let (tv, to): (&Trace, &Trace) = (&res.traces[0], &res.traces[1]);
     // Fig. 3: VoIP and exact VoI with their sends.
@@ -949,37 +948,29 @@ fn equal_rate_table(
     periodic_dp: &[DpPoint],
 ) -> Result<Vec<EqualRateRow>, CliError> {
     let ex = cx.spec.experiment.clone();
-    let tp = cx.ncs.trigger.clone();
     let bar = progress_bar(ex.equal_rates.len() as u64, cx.quiet, "equal rate");
     // θ for each (rate, policy), by bisection on the DP rate.
-    let jobs: Vec<(f64, &str)> = ex
+    let jobs: Vec<(f64, PolicyId)> = ex
         .equal_rates
         .iter()
-        .flat_map(|&r| ["optimal", "voip", "aoi"].map(|p| (r, p)))
+        .flat_map(|&r| [PolicyId::Optimal, PolicyId::Voip, PolicyId::Aoi].map(|p| (r, p)))
         .collect();
     let cxr = &*cx;
-    let found: Vec<(f64, bool, DpPoint)> = jobs
+    let found: Vec<(f64, bool, DpPoint, Comparison)> = jobs
         .par_iter()
         .map(|&(r, policy)| -> Result<_, CliError> {
-            let eval = |theta: f64| -> Result<DpPoint, CliError> {
-                let ev = match policy {
-                    "optimal" => {
-                        let sol = dp::solve(&tp, theta, &cxr.opts)?;
-                        dp::evaluate_prepared(&sol.prep, theta, &sol.policy(), &cxr.opts)?
-                    }
-                    "voip" => {
-                        voi_solvers::evaluate(&tp, theta, &Voip::new(&tp, theta)?, &cxr.opts)?
-                    }
-                    _ => age::evaluate_schedule(&tp, theta, &Aoi::new(&tp, theta)?)?,
-                };
-                Ok(cxr.metrics(theta, &ev))
-            };
-            let (theta, matched) = match_rate(r, ex.rate_tolerance, &|t| Ok(eval(t)?.rate))?;
-            let point = eval(theta)?;
-            if policy == "aoi" {
+            let eval = |theta: f64| cxr.compare(theta, &[policy]);
+            let (theta, matched) =
+                match_rate(
+                    r,
+                    ex.rate_tolerance,
+                    &|t| Ok(point(&eval(t)?, policy)?.rate),
+                )?;
+            let cmp = eval(theta)?;
+            if policy == PolicyId::Aoi {
                 bar.inc(1);
             }
-            Ok((theta, matched, point))
+            Ok((theta, matched, point(&cmp, policy)?, cmp))
         })
         // In θ order, so the error reported does not depend on timing.
         .collect::<Vec<_>>()
@@ -988,47 +979,16 @@ fn equal_rate_table(
     bar.finish_and_clear();
     // Monte Carlo at the matched θ, and of every period for the
     // interpolated periodic row.
-    let mut sols = Vec::new();
-    for (i, &(r, policy)) in jobs.iter().enumerate() {
-        if policy == "optimal" {
-            sols.push((r, dp::solve(&tp, found[i].0, &cx.opts)?));
-        }
-    }
-    let voips: Vec<Voip> = jobs
-        .iter()
-        .zip(&found)
-        .filter(|(j, _)| j.1 == "voip")
-        .map(|(_, f)| Voip::new(&tp, f.0))
-        .collect::<Result<_, _>>()?;
-    let aois: Vec<Aoi> = jobs
-        .iter()
-        .zip(&found)
-        .filter(|(j, _)| j.1 == "aoi")
-        .map(|(_, f)| Aoi::new(&tp, f.0))
-        .collect::<Result<_, _>>()?;
-    let opt_pols: Vec<_> = sols.iter().map(|(_, s)| s.policy()).collect();
     let pers: Vec<Periodic> = periods
         .iter()
         .map(|&p| Periodic::new(p, 0))
         .collect::<Result<_, _>>()?;
     let mut entries: Vec<Entry> = Vec::new();
-    let (mut io, mut iv, mut ia) = (0, 0, 0);
     for (j, f) in jobs.iter().zip(&found) {
-        let policy: &dyn Policy = match j.1 {
-            "optimal" => {
-                io += 1;
-                &opt_pols[io - 1]
-            }
-            "voip" => {
-                iv += 1;
-                &voips[iv - 1]
-            }
-            _ => {
-                ia += 1;
-                &aois[ia - 1]
-            }
-        };
-        entries.push(Entry { policy, theta: f.0 });
+        entries.push(Entry {
+            policy: rule(&f.3, j.1)?,
+            theta: f.0,
+        });
     }
     for p in &pers {
         entries.push(Entry {
@@ -1042,10 +1002,11 @@ fn equal_rate_table(
         let voip_theta = found[3 * ri + 1].0;
         for k in 0..3 {
             let i = 3 * ri + k;
-            let (theta, matched, dpp) = found[i];
+            let (theta, matched, dpp, _) = &found[i];
+            let (theta, matched, dpp) = (*theta, *matched, *dpp);
             rows.push(EqualRateRow {
                 target_rate: r,
-                policy: jobs[i].1.into(),
+                policy: jobs[i].1.name().into(),
                 parameter: theta,
                 matched,
                 dp: dpp,
@@ -1145,22 +1106,12 @@ fn delay_sweep(cx: &mut Ctx) -> Result<Vec<DelayRow>, CliError> {
         .par_iter()
         .map(|&(tau, theta)| -> Result<_, CliError> {
             let ncs = NcsProblem::new(&cxr.spec.system.with_delay(tau))?;
-            let tp = &ncs.trigger;
-            let m = |ev: &Evaluation| -> DpPoint {
-                ncs.metrics(theta, ev.cost, ev.sends, ev.mse_part).into()
-            };
-            let sol = dp::solve(tp, theta, &cxr.opts)?;
-            let opt = dp::evaluate_prepared(&sol.prep, theta, &sol.policy(), &cxr.opts)?;
-            let voip = dp::evaluate_prepared(&sol.prep, theta, &Voip::new(tp, theta)?, &cxr.opts)?;
-            let aoi = age::evaluate_schedule(tp, theta, &Aoi::new(tp, theta)?)?;
-            let mut best: Option<(usize, DpPoint)> = None;
-            for p in 1..=ex.max_period {
-                let e = m(&age::evaluate_schedule(tp, theta, &Periodic::new(p, 0)?)?);
-                if best.is_none_or(|(_, b)| e.total_cost < b.total_cost) {
-                    best = Some((p, e));
-                }
-            }
-            let (bp, bpt) = best.ok_or_else(|| CliError::internal("no period evaluated"))?;
+            let target = Target::Plant(&ncs);
+            let ids = [PolicyId::Optimal, PolicyId::Voip, PolicyId::Aoi];
+            let cmp = compare(&target, theta, &ids, &cxr.opts)?;
+            let (bp, bpt) = best_period(&target, theta, ex.max_period)?
+                .ok_or_else(|| CliError::internal("no period evaluated"))?;
+            let m = |id| point(&cmp, id);
             bar.inc(1);
             let row = |policy: &str, parameter: f64, dp: DpPoint| DelayRow {
                 tau,
@@ -1170,10 +1121,10 @@ fn delay_sweep(cx: &mut Ctx) -> Result<Vec<DelayRow>, CliError> {
                 dp,
             };
             Ok(vec![
-                row("optimal", theta, m(&opt)),
-                row("voip", theta, m(&voip)),
-                row("aoi", theta, m(&aoi)),
-                row("periodic_best", bp as f64, bpt),
+                row("optimal", theta, m(PolicyId::Optimal)?),
+                row("voip", theta, m(PolicyId::Voip)?),
+                row("aoi", theta, m(PolicyId::Aoi)?),
+                row("periodic_best", bp as f64, bpt.into()),
             ])
         })
         .collect::<Result<_, _>>()?;

@@ -573,3 +573,60 @@ fn a_live_lock_protects_the_runs_temporary_folder_whatever_its_pid() {
     assert_eq!(names, vec!["res".to_string()]);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn dp_solve_reports_the_best_period_and_the_named_ones() {
+    let dir = scratch("cli", "periodic");
+    let out = dir.join("out");
+    let mut args: Vec<String> = [
+        "--quiet", "--grid", "17", "--theta", "0.1", "--theta", "0.3",
+    ]
+    .map(String::from)
+    .to_vec();
+    args.extend(["--max-period".into(), "6".into()]);
+    for p in 1..=6 {
+        args.extend(["--period".into(), p.to_string()]);
+    }
+    let r = bin("dp_solve")
+        .args(&args)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let s: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["max_period"], 6);
+    for row in s["results"].as_array().unwrap() {
+        let named = row["periodic"].as_array().unwrap();
+        assert_eq!(named.len(), 6);
+        // The best period is the argmin of the named periods 1..=6 (the
+        // same recursion), and no schedule-only policy beats age-optimal.
+        let (argmin, min) = named
+            .iter()
+            .map(|n| (n["period"].as_u64().unwrap(), n["cost"].as_f64().unwrap()))
+            .fold((0, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a });
+        assert_eq!(row["periodic_best_period"].as_u64().unwrap(), argmin);
+        assert_eq!(row["periodic_best_cost"].as_f64().unwrap(), min);
+        let age = row["age_optimal_cost"].as_f64().unwrap();
+        assert!(
+            age <= min * (1.0 + 1e-12),
+            "age-optimal {age} > periodic {min}"
+        );
+        let opt = row["optimal_cost"].as_f64().unwrap();
+        let gap = row["gap_periodic_best"].as_f64().unwrap();
+        assert!((gap - (min - opt) / opt).abs() < 1e-15);
+        // Period 1 sends at every decision stage: rate K/(T+1) exactly.
+        let k = 149.0 / 151.0;
+        assert!((named[0]["rate"].as_f64().unwrap() - k).abs() < 1e-15);
+    }
+    // A period of 0 is refused before anything is written.
+    let bad = bin("dp_solve")
+        .args(["--period", "0", "--out"])
+        .arg(&out.with_file_name("bad"))
+        .output()
+        .unwrap();
+    assert_bad_input(&bad);
+    assert!(!dir.join("bad").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}

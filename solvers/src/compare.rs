@@ -1,14 +1,27 @@
-//! Valuing policies: one entry point that sends each policy to the exact
-//! recursion that fits it — the grid recursion of [`dp`] for
-//! (k, η)-feedback policies, the schedule recursion of [`age`] for
-//! schedule-only ones.
+//! Valuing and comparing policies: the one place that knows which exact
+//! recursion values which policy.
+//!
+//! - [`evaluate`] sends a policy to the recursion that fits it: the grid
+//!   recursion of [`dp`] for (k, η)-feedback policies, the schedule
+//!   recursion of [`age`] for schedule-only ones.
+//! - [`compare`] values a set of policies, named by [`PolicyId`], on one
+//!   problem at one θ: it solves the optimum once (when a grid is needed),
+//!   values every policy on the same grids by the same recursion (so gaps
+//!   are exact, QuantEcon's `DiscreteDP` style), and turns the expected
+//!   totals into the reported figures once ([`Target::metrics`]). Every
+//!   binary, study and test that compares policies calls it.
+//!
+//! A new policy is added here: a [`PolicyId`] variant, its name, how it is
+//! built ([`Rule`]) and valued (the match in [`compare`]).
 
-use crate::age;
-use crate::dp::{self, SolveOptions};
+use crate::age::{self, FixedSchedule};
+use crate::dp::{self, ExactVoi, Prepared, Solution, SolveOptions};
 use crate::error::Result;
 use crate::evaluation::Evaluation;
-use voi::policy::{Policy, PolicyKind};
+use std::sync::Arc;
+use voi::policy::{Aoi, Periodic, Policy, PolicyKind, Voip};
 use voi::problem::TriggerProblem;
+use voi::{Metrics, NcsProblem};
 
 /// Exact evaluation of any policy: (k, η)-feedback policies on the grid,
 /// schedule-only policies exactly over the schedule.
@@ -25,4 +38,245 @@ pub fn evaluate(
             dp::evaluate_prepared(&prep, theta, policy, opts)
         }
     }
+}
+
+/// The policies the toolkit compares (MODEL.md §6), by what defines them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum PolicyId {
+    /// The exact optimum of the problem's channel (§5).
+    Optimal,
+    /// The VoI proxy: ρ_k := 0 (send iff η'M_kη > θ; under acknowledged
+    /// loss the solver's rule is the loss-aware one, (1 − p)·η'M_kη > θ).
+    Voip,
+    /// The AoI-based rule: send iff tr(M_k C_k) > θ.
+    Aoi,
+    /// The best schedule-only policy (a DP over the age).
+    AgeOptimal,
+    /// Send iff k ≡ offset (mod period).
+    Periodic { period: usize, offset: usize },
+}
+
+impl PolicyId {
+    /// The name every output uses.
+    pub fn name(&self) -> &'static str {
+        match self {
+            PolicyId::Optimal => "optimal",
+            PolicyId::Voip => "voip",
+            PolicyId::Aoi => "aoi",
+            PolicyId::AgeOptimal => "age_optimal",
+            PolicyId::Periodic { .. } => "periodic",
+        }
+    }
+    /// The θ-driven policies of the mission, in the order outputs list them.
+    pub const STATE_AND_AGE: [PolicyId; 4] = [
+        PolicyId::Optimal,
+        PolicyId::Voip,
+        PolicyId::Aoi,
+        PolicyId::AgeOptimal,
+    ];
+    /// Periodic with period p and offset 0.
+    pub fn periodic(period: usize) -> PolicyId {
+        PolicyId::Periodic { period, offset: 0 }
+    }
+    /// True when the policy needs the grid (a (k, η)-feedback rule).
+    fn needs_grid(&self) -> bool {
+        matches!(self, PolicyId::Optimal | PolicyId::Voip)
+    }
+}
+
+/// A built policy: the rule a Monte Carlo runs.
+#[derive(Debug, Clone)]
+pub enum Rule {
+    Optimal(ExactVoi),
+    Voip(Voip),
+    Aoi(Aoi),
+    AgeOptimal(FixedSchedule),
+    Periodic(Periodic),
+}
+
+impl Rule {
+    /// The rule behind the [`Policy`] trait.
+    pub fn as_policy(&self) -> &dyn Policy {
+        match self {
+            Rule::Optimal(p) => p,
+            Rule::Voip(p) => p,
+            Rule::Aoi(p) => p,
+            Rule::AgeOptimal(p) => p,
+            Rule::Periodic(p) => p,
+        }
+    }
+}
+
+/// What the expected totals of the triggering problem are reported as.
+#[derive(Debug, Clone, Copy)]
+pub enum Target<'a> {
+    /// A plant: Ψ, rate, mse and lqg cost per step (MODEL.md §2).
+    Plant(&'a NcsProblem),
+    /// An abstract problem: totals per stage (V_0/K).
+    Abstract(&'a TriggerProblem),
+}
+
+impl<'a> Target<'a> {
+    /// The triggering problem that is solved.
+    pub fn trigger(&self) -> &'a TriggerProblem {
+        match self {
+            Target::Plant(n) => &n.trigger,
+            Target::Abstract(t) => t,
+        }
+    }
+    /// The reported figures of an evaluation at price θ.
+    pub fn metrics(&self, theta: f64, ev: &Evaluation) -> Metrics {
+        match self {
+            Target::Plant(n) => n.metrics(theta, ev.cost, ev.sends, ev.mse_part),
+            Target::Abstract(t) => {
+                let k = t.stages as f64;
+                Metrics {
+                    rate: ev.sends / k,
+                    mse: ev.mse_part / k,
+                    lqg_cost: (ev.cost - theta * ev.sends) / k,
+                    total_cost: ev.cost / k,
+                }
+            }
+        }
+    }
+    /// The reported total cost of an expected E V_0.
+    pub fn cost_of(&self, expected: f64) -> f64 {
+        match self {
+            Target::Plant(n) => (n.constant + expected) / n.steps(),
+            Target::Abstract(t) => expected / t.stages as f64,
+        }
+    }
+}
+
+/// One policy's exact values at the comparison's θ.
+#[derive(Debug, Clone)]
+pub struct Compared {
+    pub policy: PolicyId,
+    /// The expected totals of the triggering problem.
+    pub evaluation: Evaluation,
+    /// The reported figures (θ applied once, here).
+    pub metrics: Metrics,
+    /// The built rule, for a Monte Carlo of the same policy.
+    pub rule: Rule,
+}
+
+/// The policies of one (problem, θ), valued exactly.
+#[derive(Debug, Clone)]
+pub struct Comparison {
+    pub theta: f64,
+    /// The optimum's tables (when [`PolicyId::Optimal`] was asked for).
+    pub solution: Option<Solution>,
+    /// The policies in the order asked for.
+    pub results: Vec<Compared>,
+}
+
+impl Comparison {
+    /// The result of `policy`, if it was compared.
+    pub fn get(&self, policy: PolicyId) -> Option<&Compared> {
+        self.results.iter().find(|c| c.policy == policy)
+    }
+    /// The reported figures of `policy`, if it was compared.
+    pub fn metrics(&self, policy: PolicyId) -> Option<Metrics> {
+        self.get(policy).map(|c| c.metrics)
+    }
+    /// The optimum's reported total cost from its own backward pass (E V_0
+    /// of the solve, not of the evaluation; the two agree to the grid's
+    /// resolution).
+    pub fn optimal_cost(&self, target: &Target) -> Option<f64> {
+        self.solution
+            .as_ref()
+            .map(|s| target.cost_of(s.expected_cost))
+    }
+}
+
+/// Values `policies` on `target`'s problem at price θ. The grid is prepared
+/// once, the optimum solved once on it, and every (k, η)-feedback policy
+/// valued on those same grids; schedule-only policies by the exact
+/// schedule recursion.
+pub fn compare(
+    target: &Target,
+    theta: f64,
+    policies: &[PolicyId],
+    opts: &SolveOptions,
+) -> Result<Comparison> {
+    let tp = target.trigger();
+    voi::policy::check_theta(theta)?;
+    let wants_optimal = policies.contains(&PolicyId::Optimal);
+    let prep: Option<Arc<Prepared>> = if policies.iter().any(PolicyId::needs_grid) {
+        Some(Arc::new(dp::prepare(tp, theta, opts)?))
+    } else {
+        None
+    };
+    let solution = match (&prep, wants_optimal) {
+        (Some(p), true) => Some(dp::solve_prepared(p.clone(), theta, opts)?),
+        _ => None,
+    };
+    let mut results = Vec::with_capacity(policies.len());
+    for &id in policies {
+        let (evaluation, rule) = match id {
+            PolicyId::Optimal => {
+                let sol = solution.as_ref().expect("solved when asked for");
+                let rule = sol.policy();
+                (
+                    dp::evaluate_prepared(&sol.prep, theta, &rule, opts)?,
+                    Rule::Optimal(rule),
+                )
+            }
+            PolicyId::Voip => {
+                let rule = Voip::new(tp, theta)?;
+                let p = prep.as_ref().expect("prepared for a grid policy");
+                (
+                    dp::evaluate_prepared(p, theta, &rule, opts)?,
+                    Rule::Voip(rule),
+                )
+            }
+            PolicyId::Aoi => {
+                let rule = Aoi::new(tp, theta)?;
+                (age::evaluate_schedule(tp, theta, &rule)?, Rule::Aoi(rule))
+            }
+            PolicyId::AgeOptimal => {
+                let (ev, rule) = age::age_optimal(tp, theta)?;
+                (ev, Rule::AgeOptimal(rule))
+            }
+            PolicyId::Periodic { period, offset } => {
+                let rule = Periodic::new(period, offset)?;
+                (
+                    age::evaluate_schedule(tp, theta, &rule)?,
+                    Rule::Periodic(rule),
+                )
+            }
+        };
+        results.push(Compared {
+            policy: id,
+            metrics: target.metrics(theta, &evaluation),
+            evaluation,
+            rule,
+        });
+    }
+    Ok(Comparison {
+        theta,
+        solution,
+        results,
+    })
+}
+
+/// The period p ∈ 1..=max_period (offset 0) of least total cost at θ, and
+/// its figures; the first such p on ties.
+pub fn best_period(
+    target: &Target,
+    theta: f64,
+    max_period: usize,
+) -> Result<Option<(usize, Metrics)>> {
+    let tp = target.trigger();
+    let mut best: Option<(usize, Metrics)> = None;
+    for p in 1..=max_period {
+        let m = target.metrics(
+            theta,
+            &age::evaluate_schedule(tp, theta, &Periodic::new(p, 0)?)?,
+        );
+        if best.is_none_or(|(_, b)| m.total_cost < b.total_cost) {
+            best = Some((p, m));
+        }
+    }
+    Ok(best)
 }

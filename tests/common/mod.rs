@@ -34,20 +34,27 @@ horizon = 40
     .unwrap()
 }
 
-/// The DP's Ψ, rate, mse and LQG cost of each policy (exact evaluation on
-/// `ncs`'s triggering problem) against its Monte Carlo report, within
-/// three standard errors (MODEL.md §8).
+/// The DP's Ψ, rate, mse and LQG cost of each compared policy against its
+/// Monte Carlo report (`reports` in the comparison's order), within three
+/// standard errors (MODEL.md §8).
 pub fn assert_dp_matches_mc(
-    ncs: &voi::NcsProblem,
-    theta: f64,
-    policies: &[&dyn voi::policy::Policy],
+    cmp: &voi_solvers::Comparison,
     reports: &[voi::montecarlo::PolicyReport],
     what: &str,
 ) {
-    let opts = voi_solvers::SolveOptions::default();
-    for (p, rep) in policies.iter().zip(reports) {
-        let ev = voi_solvers::evaluate(&ncs.trigger, theta, *p, &opts).unwrap();
-        let m = ncs.metrics(theta, ev.cost, ev.sends, ev.mse_part);
+    assert_eq!(
+        cmp.results.len(),
+        reports.len(),
+        "{what}: one report a policy"
+    );
+    let theta = cmp.theta;
+    for (c, rep) in cmp.results.iter().zip(reports) {
+        let m = c.metrics;
+        assert_eq!(
+            c.rule.as_policy().name(),
+            rep.policy,
+            "{what}: report order"
+        );
         eprintln!(
             "{what} theta {theta} {:>12}: DP psi {:.6} rate {:.5} mse {:.6} | MC psi {:.6}±{:.1e} rate {:.5}±{:.1e} mse {:.6}±{:.1e}",
             rep.policy, m.total_cost, m.rate, m.mse, rep.total_cost.mean, rep.total_cost.se,
@@ -68,38 +75,37 @@ pub fn assert_dp_matches_mc(
     }
 }
 
-/// The five policies the DP-versus-Monte-Carlo tests compare, built for
-/// one triggering problem and θ: the optimum, VoIP, AoI, periodic (period
-/// 3, offset 1) and age-optimal.
-pub struct FivePolicies {
-    pub solution: voi_solvers::Solution,
-    pub optimal: voi_solvers::ExactVoi,
-    pub voip: voi::policy::Voip,
-    pub aoi: voi::policy::Aoi,
-    pub periodic: voi::policy::Periodic,
-    pub age_optimal: voi_solvers::age::FixedSchedule,
+/// The five policies the DP-versus-Monte-Carlo tests compare: the
+/// optimum, VoIP, AoI, periodic (period 3, offset 1) and age-optimal.
+pub const FIVE: [voi_solvers::PolicyId; 5] = [
+    voi_solvers::PolicyId::Optimal,
+    voi_solvers::PolicyId::Voip,
+    voi_solvers::PolicyId::Aoi,
+    voi_solvers::PolicyId::Periodic {
+        period: 3,
+        offset: 1,
+    },
+    voi_solvers::PolicyId::AgeOptimal,
+];
+
+/// The [`FIVE`] policies compared on a plant at θ (default grid).
+pub fn compare_five(ncs: &voi::NcsProblem, theta: f64) -> voi_solvers::Comparison {
+    voi_solvers::compare(
+        &voi_solvers::Target::Plant(ncs),
+        theta,
+        &FIVE,
+        &voi_solvers::SolveOptions::default(),
+    )
+    .unwrap()
 }
 
-impl FivePolicies {
-    pub fn new(tp: &voi::TriggerProblem, theta: f64) -> FivePolicies {
-        let solution =
-            voi_solvers::dp::solve(tp, theta, &voi_solvers::SolveOptions::default()).unwrap();
-        FivePolicies {
-            optimal: solution.policy(),
-            solution,
-            voip: voi::policy::Voip::new(tp, theta).unwrap(),
-            aoi: voi::policy::Aoi::new(tp, theta).unwrap(),
-            periodic: voi::policy::Periodic::new(3, 1).unwrap(),
-            age_optimal: voi_solvers::age::age_optimal(tp, theta).unwrap().1,
-        }
-    }
-    pub fn list(&self) -> Vec<&dyn voi::policy::Policy> {
-        vec![
-            &self.optimal,
-            &self.voip,
-            &self.aoi,
-            &self.periodic,
-            &self.age_optimal,
-        ]
-    }
+/// Monte Carlo entries of every compared policy at the comparison's θ.
+pub fn entries(cmp: &voi_solvers::Comparison) -> Vec<voi::montecarlo::Entry<'_>> {
+    cmp.results
+        .iter()
+        .map(|c| voi::montecarlo::Entry {
+            policy: c.rule.as_policy(),
+            theta: cmp.theta,
+        })
+        .collect()
 }

@@ -8,7 +8,6 @@ use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use voi::config::Config;
-use voi::policy::{Aoi, Voip};
 use voi::problem::TriggerProblem;
 use voi::NcsProblem;
 use voi_experiments::shard::parse_shard;
@@ -17,15 +16,16 @@ use voi_experiments::{
     OutputDir,
 };
 use voi_solvers::dp::{self, SolveOptions, DEFAULT_GRID, DEFAULT_MAX_MEMORY};
-use voi_solvers::{age, stationary};
+use voi_solvers::{best_period, compare, stationary, PolicyId};
 
 /// Exact Value-of-Information triggering by backward induction (MODEL.md §5).
 ///
 /// With no arguments: the paper preset, θ ∈ {0, 0.03, …, 0.30}. Prints, per
-/// θ, the optimal total cost Ψ, the VoI proxy's (and its gap), the AoI-based
-/// and age-optimal costs and the rates, and writes the value tables to
-/// `--out`: summary.json and, per θ, theta_<θ>/{V,rho,decision}.npy,
-/// axes.npz and meta.json.
+/// θ, the optimal total cost Ψ, the VoI proxy's (and its gap), the
+/// AoI-based, age-optimal and best periodic costs (the best period up to
+/// --max-period, with that period) and the rates, and writes the value
+/// tables to `--out`: summary.json (also the periods named by --period)
+/// and, per θ, theta_<θ>/{V,rho,decision}.npy, axes.npz and meta.json.
 #[derive(Parser, Debug)]
 #[command(name = "dp_solve", version)]
 struct Args {
@@ -38,6 +38,18 @@ struct Args {
     /// Transmission cost θ (repeatable; default 0, 0.03, …, 0.30).
     #[arg(long, allow_hyphen_values = true)]
     theta: Vec<f64>,
+    /// Periodic policies to value besides the best one (repeatable): send
+    /// iff k ≡ 0 (mod P).
+    #[arg(long, value_name = "P", allow_hyphen_values = true)]
+    period: Vec<usize>,
+    /// The best periodic policy is searched over periods 1..=N.
+    #[arg(
+        long,
+        value_name = "N",
+        default_value_t = 20,
+        allow_hyphen_values = true
+    )]
+    max_period: usize,
     /// Grid nodes per axis (odd).
     #[arg(long, default_value_t = DEFAULT_GRID, allow_hyphen_values = true)]
     grid: usize,
@@ -214,29 +226,13 @@ enum Target {
 
 impl Target {
     fn trigger(&self) -> &TriggerProblem {
-        match self {
-            Target::Plant(n) => &n.trigger,
-            Target::Abstract(t) => t,
-        }
+        self.target().trigger()
     }
-    fn metrics(&self, theta: f64, ev: &dp::Evaluation) -> voi::Metrics {
+    /// The library's view: how totals become reported figures.
+    fn target(&self) -> voi_solvers::Target<'_> {
         match self {
-            Target::Plant(n) => n.metrics(theta, ev.cost, ev.sends, ev.mse_part),
-            Target::Abstract(t) => {
-                let k = t.stages as f64;
-                voi::Metrics {
-                    rate: ev.sends / k,
-                    mse: ev.mse_part / k,
-                    lqg_cost: (ev.cost - theta * ev.sends) / k,
-                    total_cost: ev.cost / k,
-                }
-            }
-        }
-    }
-    fn cost_of(&self, expected: f64) -> f64 {
-        match self {
-            Target::Plant(n) => (n.constant + expected) / n.steps(),
-            Target::Abstract(t) => expected / t.stages as f64,
+            Target::Plant(n) => voi_solvers::Target::Plant(n),
+            Target::Abstract(t) => voi_solvers::Target::Abstract(t),
         }
     }
     fn config_json(&self) -> serde_json::Value {
@@ -264,7 +260,7 @@ impl Target {
 /// One θ's results.
 struct Row {
     summary: serde_json::Value,
-    table: [f64; 8],
+    table: [f64; 10],
 }
 
 fn theta_dir_name(theta: f64) -> String {
@@ -328,23 +324,33 @@ fn write_tables(dir: &Path, sol: &dp::Solution) -> Result<(), CliError> {
 fn solve_theta(
     target: &Target,
     theta: f64,
+    periods: &[usize],
+    max_period: usize,
     opts: &SolveOptions,
     dir: &Path,
 ) -> Result<Row, CliError> {
     let tp = target.trigger();
-    let sol = dp::solve(tp, theta, opts)?;
-    let opt_ev = dp::evaluate_prepared(&sol.prep, theta, &sol.policy(), opts)?;
-    let opt = target.metrics(theta, &opt_ev);
-    let optimal_cost = target.cost_of(sol.expected_cost);
-    let voip = Voip::new(tp, theta)?;
-    let voip_m = target.metrics(
-        theta,
-        &dp::evaluate_prepared(&sol.prep, theta, &voip, opts)?,
+    let t = target.target();
+    let mut ids = PolicyId::STATE_AND_AGE.to_vec();
+    ids.extend(periods.iter().map(|&p| PolicyId::periodic(p)));
+    let cmp = compare(&t, theta, &ids, opts)?;
+    let sol = cmp
+        .solution
+        .as_ref()
+        .ok_or_else(|| CliError::internal("the optimum was not solved"))?;
+    let optimal_cost = t.cost_of(sol.expected_cost);
+    let metrics = |id: PolicyId| {
+        cmp.metrics(id)
+            .ok_or_else(|| CliError::internal(format!("{} was not compared", id.name())))
+    };
+    let (opt, voip_m, aoi_m, age_m) = (
+        metrics(PolicyId::Optimal)?,
+        metrics(PolicyId::Voip)?,
+        metrics(PolicyId::Aoi)?,
+        metrics(PolicyId::AgeOptimal)?,
     );
-    let aoi = Aoi::new(tp, theta)?;
-    let aoi_m = target.metrics(theta, &age::evaluate_schedule(tp, theta, &aoi)?);
-    let (age_ev, _) = age::age_optimal(tp, theta)?;
-    let age_m = target.metrics(theta, &age_ev);
+    let (best_p, best_m) = best_period(&t, theta, max_period)?
+        .ok_or_else(|| CliError::internal("no period evaluated"))?;
     // Discretisation error: the change against a grid of half the resolution.
     let coarse_nodes = {
         let c = (opts.grid - 1) / 2 + 1;
@@ -358,12 +364,13 @@ fn solve_theta(
         grid: coarse_nodes.max(dp::MIN_GRID),
         ..opts.clone()
     };
-    let coarse_cost = target.cost_of(dp::solve(tp, theta, &coarse)?.expected_cost);
+    let coarse_cost = t.cost_of(dp::solve(tp, theta, &coarse)?.expected_cost);
     let disc = (optimal_cost - coarse_cost).abs();
-    let gap = (voip_m.total_cost - optimal_cost) / optimal_cost;
+    let gap_of = |m: &voi::Metrics| (m.total_cost - optimal_cost) / optimal_cost;
+    let gap = gap_of(&voip_m);
     let tdir = dir.join(theta_dir_name(theta));
     std::fs::create_dir_all(&tdir).map_err(|e| npy_err(&tdir, e))?;
-    write_tables(&tdir, &sol)?;
+    write_tables(&tdir, sol)?;
     let meta = json!({
         "theta": theta,
         "config": target.config_json(),
@@ -381,7 +388,7 @@ fn solve_theta(
         },
     });
     write_json(&tdir.join("meta.json"), &meta)?;
-    let summary = json!({
+    let mut summary = json!({
         "theta": theta,
         "optimal_cost": optimal_cost,
         "optimal_rate": opt.rate,
@@ -396,12 +403,33 @@ fn solve_theta(
         "age_optimal_cost": age_m.total_cost,
         "age_optimal_rate": age_m.rate,
         "age_optimal_mse": age_m.mse,
+        "periodic_best_period": best_p,
+        "periodic_best_cost": best_m.total_cost,
+        "periodic_best_rate": best_m.rate,
+        "periodic_best_mse": best_m.mse,
         "gap_voip": gap,
-        "gap_aoi": (aoi_m.total_cost - optimal_cost) / optimal_cost,
-        "gap_age_optimal": (age_m.total_cost - optimal_cost) / optimal_cost,
+        "gap_aoi": gap_of(&aoi_m),
+        "gap_age_optimal": gap_of(&age_m),
+        "gap_periodic_best": gap_of(&best_m),
         "grid": opts.grid,
         "discretisation_error": disc,
     });
+    if !periods.is_empty() {
+        let named: Vec<serde_json::Value> = periods
+            .iter()
+            .map(|&p| {
+                let m = metrics(PolicyId::periodic(p))?;
+                Ok(json!({
+                    "period": p,
+                    "cost": m.total_cost,
+                    "rate": m.rate,
+                    "mse": m.mse,
+                    "gap": gap_of(&m),
+                }))
+            })
+            .collect::<Result<_, CliError>>()?;
+        summary["periodic"] = json!(named);
+    }
     Ok(Row {
         summary,
         table: [
@@ -411,6 +439,8 @@ fn solve_theta(
             100.0 * gap,
             aoi_m.total_cost,
             age_m.total_cost,
+            best_m.total_cost,
+            best_p as f64,
             opt.rate,
             voip_m.rate,
         ],
@@ -497,6 +527,14 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
             all_thetas.len(),
             all_thetas.len()
         )));
+    }
+    if !args.stationary {
+        if args.max_period == 0 {
+            return Err(voi::Error::param("max_period", 0, "must be at least 1").into());
+        }
+        for &p in &args.period {
+            voi::policy::Periodic::new(p, 0)?;
+        }
     }
     let opts = SolveOptions {
         grid: args.grid,
@@ -593,22 +631,47 @@ fn run_sweep(
         s["results"] = json!(results);
         return Ok(s);
     }
-    let rows = par_map_ordered(thetas, &bar, |&t| solve_theta(target, t, opts, tmp))?;
+    let rows = par_map_ordered(thetas, &bar, |&t| {
+        solve_theta(target, t, &args.period, args.max_period, opts, tmp)
+    })?;
     if !args.quiet {
         println!(
-            "{:>7} {:>12} {:>12} {:>8} {:>12} {:>12} {:>9} {:>9}",
-            "theta", "optimal", "voip", "gap %", "aoi", "age-opt", "opt rate", "voip rate"
+            "{:>7} {:>12} {:>12} {:>8} {:>12} {:>12} {:>12} {:>4} {:>9} {:>9}",
+            "theta",
+            "optimal",
+            "voip",
+            "gap %",
+            "aoi",
+            "age-opt",
+            "periodic",
+            "p",
+            "opt rate",
+            "voip rate"
         );
         for r in &rows {
             let t = &r.table;
             println!(
-                "{:>7.3} {:>12.6} {:>12.6} {:>8.2} {:>12.6} {:>12.6} {:>9.4} {:>9.4}",
-                t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7]
+                "{:>7.3} {:>12.6} {:>12.6} {:>8.2} {:>12.6} {:>12.6} {:>12.6} {:>4} {:>9.4} {:>9.4}",
+                t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8], t[9]
             );
         }
+        println!(
+            "(costs: {}; voip = the paper's proxy{}; periodic = the best period p ≤ {})",
+            match target {
+                Target::Plant(_) => "total cost Ψ per step",
+                Target::Abstract(_) => "V_0(0)/K per stage",
+            },
+            if target.trigger().loss > 0.0 {
+                ", loss-aware: (1 − p)·η'Mη > θ"
+            } else {
+                ""
+            },
+            args.max_period
+        );
     }
     let mut s = header;
     s["mode"] = json!("finite-horizon");
+    s["max_period"] = json!(args.max_period);
     s["results"] = json!(rows.into_iter().map(|r| r.summary).collect::<Vec<_>>());
     Ok(s)
 }
