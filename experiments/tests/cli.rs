@@ -623,7 +623,7 @@ fn dp_solve_reports_the_best_period_and_the_named_ones() {
     // A period of 0 is refused before anything is written.
     let bad = bin("dp_solve")
         .args(["--period", "0", "--out"])
-        .arg(&out.with_file_name("bad"))
+        .arg(out.with_file_name("bad"))
         .output()
         .unwrap();
     assert_bad_input(&bad);
