@@ -4,7 +4,10 @@
 use voi::linalg::from_rows;
 use voi::problem::{StageWeights, TriggerProblem};
 use voi_solvers::dp::SolveOptions;
-use voi_solvers::stationary::{solve_stationary, solve_stationary_tables};
+use voi_solvers::stationary::solve_stationary_tables;
+
+#[path = "common/renewal.rs"]
+mod renewal;
 
 fn scalar(a: f64, w: f64, m: f64) -> TriggerProblem {
     TriggerProblem {
@@ -19,31 +22,48 @@ fn scalar(a: f64, w: f64, m: f64) -> TriggerProblem {
 }
 
 #[test]
-fn send_value_is_zero_at_the_origin_and_theta_at_the_threshold() {
-    let p = scalar(1.0, 1.0, 1.0);
-    let opts = SolveOptions {
-        grid: 401,
-        ..SolveOptions::default()
-    };
-    let theta = 2.0;
-    let (st, tab) = solve_stationary_tables(&p, theta, &opts, 1e-10, 100_000).unwrap();
-    // The plain solve is the same computation.
-    let plain = solve_stationary(&p, theta, &opts, 1e-10, 100_000).unwrap();
-    assert_eq!(plain.average_cost, st.average_cost);
-    assert_eq!(tab.send_value(&[0.0]), 0.0);
-    // The optimal rule sends iff send_value > θ: at its threshold the
-    // value of sending equals θ.
-    let x = st.threshold.unwrap();
-    assert!(
-        (tab.send_value(&[x]) - theta).abs() < 1e-6,
-        "{}",
-        tab.send_value(&[x])
-    );
-    // Even, and at least the proxy's η'Mη (ρ ≥ 0 in 1-D).
-    for &e in &[0.3, 0.9, 1.4] {
-        let v = tab.send_value(&[e]);
-        assert!((v - tab.send_value(&[-e])).abs() < 1e-9);
-        assert!(v >= e * e - 1e-9, "{e}: {v}");
+fn average_cost_and_threshold_match_the_renewal_oracle() {
+    // An independent method (common/renewal.rs): renewal–reward over
+    // symmetric thresholds, each valued by a Nyström solve, minimised
+    // over the threshold. Nothing of the grid solver is shared.
+    for (a, w, m, theta) in [
+        (1.0, 1.0, 1.0, 2.0),
+        (0.8, 1.0, 1.0, 0.5),
+        (1.1, 0.5, 2.0, 3.0),
+    ] {
+        let p = scalar(a, w, m);
+        let opts = SolveOptions {
+            grid: 401,
+            ..SolveOptions::default()
+        };
+        let (st, tab) = solve_stationary_tables(&p, theta, &opts, 1e-10, 100_000).unwrap();
+        let oracle = renewal::Scalar { a, w, m, theta };
+        let (g, beta) = oracle.optimum(4.0 * (theta / m).sqrt());
+        let x = st.threshold.unwrap();
+        eprintln!(
+            "a {a} w {w} m {m} θ {theta}: RVI g {} threshold {x}; oracle g {g} β {beta}",
+            st.average_cost
+        );
+        assert!(
+            (st.average_cost - g).abs() <= 1e-6 * g,
+            "average cost {} vs oracle {g}",
+            st.average_cost
+        );
+        assert!(
+            (x - beta).abs() <= 1e-5 * beta,
+            "threshold {x} vs oracle {beta}"
+        );
+        // The oracle's cost at the solver's threshold is within the
+        // solver's cost error of the optimum (g is flat at its minimum).
+        assert!(oracle.average_cost(x) - g <= 1e-6 * g);
+        // The value of sending is 0 at the origin, even, and at least the
+        // proxy's η'Mη (ρ ≥ 0 in 1-D).
+        assert_eq!(tab.send_value(&[0.0]), 0.0);
+        for &e in &[0.3 * x, 0.9 * x, 1.4 * x] {
+            let v = tab.send_value(&[e]);
+            assert!((v - tab.send_value(&[-e])).abs() < 1e-9);
+            assert!(v >= m * e * e - 1e-9, "{e}: {v}");
+        }
     }
 }
 

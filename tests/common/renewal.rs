@@ -1,0 +1,160 @@
+//! An oracle for the scalar stationary triggering problem that shares no
+//! code with the grid solver: renewal theory plus a Nyström solve.
+//!
+//! For η_{k+1} = (1−δ_k) a η_k + w_k, w ~ N(0, σ²), stage cost
+//! θδ + (1−δ) m η², the optimal stationary policy is a symmetric threshold
+//! (Lipsa & Martins 2011): send iff |η| > β. A send starts a cycle whose
+//! next state is η = w. With c(x) the expected cost and n(x) the expected
+//! number of steps until the next send from state x,
+//!
+//! ```text
+//! c(x) = m x² + ∫_{−β}^{β} φ_σ(y − a x) c(y) dy,   n(x) = 1 + ∫ φ_σ(y − a x) n(y) dy   (|x| ≤ β)
+//! g(β) = (θ + E c(w)) / (1 + E n(w))
+//! ```
+//!
+//! (renewal–reward), and the optimal average cost is min_β g(β). The
+//! integral equations have a smooth kernel on [−β, β], so Gauss–Legendre
+//! Nyström converges spectrally.
+#![allow(dead_code)]
+
+/// Gauss–Legendre nodes and weights on [−1, 1].
+pub fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
+    let mut x = vec![0.0; n];
+    let mut w = vec![0.0; n];
+    for i in 0..n {
+        let mut z = (std::f64::consts::PI * (i as f64 + 0.75) / (n as f64 + 0.5)).cos();
+        for _ in 0..100 {
+            let (mut p0, mut p1) = (1.0, z);
+            for k in 2..=n {
+                let p2 = ((2 * k - 1) as f64 * z * p1 - (k - 1) as f64 * p0) / k as f64;
+                p0 = p1;
+                p1 = p2;
+            }
+            // p1 = P_n(z), p0 = P_{n−1}(z).
+            let dp = n as f64 * (z * p1 - p0) / (z * z - 1.0);
+            let dz = p1 / dp;
+            z -= dz;
+            if dz.abs() < 1e-15 {
+                let (mut q0, mut q1) = (1.0, z);
+                for k in 2..=n {
+                    let q2 = ((2 * k - 1) as f64 * z * q1 - (k - 1) as f64 * q0) / k as f64;
+                    q0 = q1;
+                    q1 = q2;
+                }
+                let d = n as f64 * (z * q1 - q0) / (z * z - 1.0);
+                x[i] = z;
+                w[i] = 2.0 / ((1.0 - z * z) * d * d);
+                break;
+            }
+        }
+    }
+    (x, w)
+}
+
+/// Solves A u = b in place (Gaussian elimination, partial pivoting).
+fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Vec<f64> {
+    let n = b.len();
+    for c in 0..n {
+        let p = (c..n)
+            .max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))
+            .unwrap();
+        a.swap(c, p);
+        b.swap(c, p);
+        for r in c + 1..n {
+            let f = a[r][c] / a[c][c];
+            for k in c..n {
+                a[r][k] -= f * a[c][k];
+            }
+            b[r] -= f * b[c];
+        }
+    }
+    let mut u = vec![0.0; n];
+    for r in (0..n).rev() {
+        let s: f64 = (r + 1..n).map(|k| a[r][k] * u[k]).sum();
+        u[r] = (b[r] - s) / a[r][r];
+    }
+    u
+}
+
+fn phi(x: f64, sigma: f64) -> f64 {
+    (-(x * x) / (2.0 * sigma * sigma)).exp() / (sigma * (2.0 * std::f64::consts::PI).sqrt())
+}
+
+/// The scalar problem (a, σ², m, θ).
+#[derive(Debug, Clone, Copy)]
+pub struct Scalar {
+    pub a: f64,
+    pub w: f64,
+    pub m: f64,
+    pub theta: f64,
+}
+
+impl Scalar {
+    /// g(β): the average cost per stage of "send iff |η| > β".
+    pub fn average_cost(&self, beta: f64) -> f64 {
+        let sigma = self.w.sqrt();
+        let (z, wz) = gauss_legendre(96);
+        let y: Vec<f64> = z.iter().map(|z| beta * z).collect();
+        let wy: Vec<f64> = wz.iter().map(|w| beta * w).collect();
+        let n = y.len();
+        let a: Vec<Vec<f64>> = (0..n)
+            .map(|i| {
+                (0..n)
+                    .map(|j| f64::from(i == j) - phi(y[j] - self.a * y[i], sigma) * wy[j])
+                    .collect()
+            })
+            .collect();
+        let c = solve(a.clone(), y.iter().map(|x| self.m * x * x).collect());
+        let steps = solve(a, vec![1.0; n]);
+        let start = |f: &[f64]| -> f64 { (0..n).map(|j| phi(y[j], sigma) * wy[j] * f[j]).sum() };
+        (self.theta + start(&c)) / (1.0 + start(&steps))
+    }
+    /// min_β g(β) and its argmin: a scan over (0, β_max], then golden
+    /// section around the best scan point.
+    pub fn optimum(&self, beta_max: f64) -> (f64, f64) {
+        let scan = 200;
+        let mut best = (f64::INFINITY, 0.0);
+        for i in 1..=scan {
+            let b = beta_max * i as f64 / scan as f64;
+            let g = self.average_cost(b);
+            if g < best.0 {
+                best = (g, b);
+            }
+        }
+        let h = beta_max / scan as f64;
+        let (mut lo, mut hi) = ((best.1 - h).max(1e-9), best.1 + h);
+        let r = (5f64.sqrt() - 1.0) / 2.0;
+        let (mut x1, mut x2) = (hi - r * (hi - lo), lo + r * (hi - lo));
+        let (mut f1, mut f2) = (self.average_cost(x1), self.average_cost(x2));
+        for _ in 0..80 {
+            if f1 < f2 {
+                hi = x2;
+                x2 = x1;
+                f2 = f1;
+                x1 = hi - r * (hi - lo);
+                f1 = self.average_cost(x1);
+            } else {
+                lo = x1;
+                x1 = x2;
+                f1 = f2;
+                x2 = lo + r * (hi - lo);
+                f2 = self.average_cost(x2);
+            }
+        }
+        let b = 0.5 * (lo + hi);
+        (self.average_cost(b), b)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gauss_legendre_integrates_polynomials_exactly() {
+        let (x, w) = gauss_legendre(10);
+        // ∫_{−1}^{1} z^18 dz = 2/19 (degree 2n − 2 = 18 is within 2n − 1).
+        let s: f64 = x.iter().zip(&w).map(|(x, w)| w * x.powi(18)).sum();
+        assert!((s - 2.0 / 19.0).abs() < 1e-14, "{s}");
+    }
+}
