@@ -65,7 +65,12 @@ fn always_sending_under_loss_matches_the_covariance_recursion() {
 #[test]
 fn a_vanishing_loss_gives_the_lossless_solution() {
     // The lossy recursion (quadratic tails, two projections) is a different
-    // code path from the lossless one; as p → 0 it must converge to it.
+    // code path from the lossless one; as p → 0 it must converge to it
+    // with a finite slope: J(p) = J(0) + p J'(0) + O(p²). Any offset ε
+    // between the two paths would show as a difference quotient ε/p that
+    // changes a hundredfold between p = 1e-6 and p = 1e-8, so the
+    // quotients must agree with each other, not just be small (measured:
+    // to about 1e-6 of the slope; asserted to 2e-5).
     let ncs = NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
     let opts = SolveOptions::default();
     let theta = 0.3;
@@ -77,25 +82,32 @@ fn a_vanishing_loss_gives_the_lossless_solution() {
         &opts,
     )
     .unwrap();
-    for p in [1e-6, 1e-8] {
+    let quotients = |p: f64| {
         let tp = ncs.trigger.with_loss(p).unwrap();
         let sol = dp::solve(&tp, theta, &opts).unwrap();
-        let rel = (sol.expected_cost - exact.expected_cost).abs() / exact.expected_cost;
-        assert!(
-            rel < 1e3 * p,
-            "p {p}: optimal {} vs {}",
-            sol.expected_cost,
-            exact.expected_cost
-        );
         let ev = voi_solvers::evaluate(&tp, theta, &Voip::new(&tp, theta).unwrap(), &opts).unwrap();
-        for (a, b) in [
-            (ev.cost, voip0.cost),
-            (ev.sends, voip0.sends),
-            (ev.mse_part, voip0.mse_part),
-        ] {
-            assert!((a - b).abs() <= 1e3 * p * b.abs(), "p {p}: voip {a} vs {b}");
-        }
+        [
+            (sol.expected_cost - exact.expected_cost) / p,
+            (ev.cost - voip0.cost) / p,
+            (ev.sends - voip0.sends) / p,
+            (ev.mse_part - voip0.mse_part) / p,
+        ]
+    };
+    let (q6, q8) = (quotients(1e-6), quotients(1e-8));
+    eprintln!("difference quotients at p = 1e-6: {q6:?}, at 1e-8: {q8:?}");
+    let names = ["optimal cost", "voip cost", "voip sends", "voip mse"];
+    for i in 0..4 {
+        let scale = q6[i].abs().max(q8[i].abs()).max(1.0);
+        assert!(
+            (q6[i] - q8[i]).abs() <= 2e-5 * scale,
+            "{}: dJ/dp {} at p = 1e-6 but {} at 1e-8",
+            names[i],
+            q6[i],
+            q8[i]
+        );
     }
+    // Losing packets costs: the optimum's slope is positive.
+    assert!(q6[0] > 0.0, "optimal slope {}", q6[0]);
 }
 
 #[test]
