@@ -287,6 +287,23 @@ impl ChannelDraws {
 pub struct McResult {
     pub reports: Vec<PolicyReport>,
     pub traces: Vec<Trace>,
+    /// Per entry, the total cost per step of every trial (trial order):
+    /// the runs share their random numbers, so two policies are compared
+    /// by [`McResult::paired_difference`], not by their separate SEs.
+    pub totals: Vec<Vec<f64>>,
+}
+
+impl McResult {
+    /// The mean total-cost difference of entries `a` and `b` with the
+    /// standard error of the paired differences (common random numbers).
+    pub fn paired_difference(&self, a: usize, b: usize) -> Estimate {
+        let d: Vec<f64> = self.totals[a]
+            .iter()
+            .zip(&self.totals[b])
+            .map(|(x, y)| x - y)
+            .collect();
+        Estimate::of(&d)
+    }
 }
 
 fn splitmix64(mut z: u64) -> u64 {
@@ -605,6 +622,7 @@ pub fn run_with_channel(
         .collect::<Result<_>>()?;
     let steps = ncs.steps();
     let mut reports = Vec::with_capacity(entries.len());
+    let mut totals = Vec::with_capacity(entries.len());
     for (j, e) in entries.iter().enumerate() {
         let col = |f: &dyn Fn(&TrialSums) -> f64| -> Vec<f64> {
             per_trial.iter().map(|r| f(&r[j])).collect()
@@ -626,6 +644,7 @@ pub fn run_with_channel(
             decomposition: Estimate::of(&dec),
             decomposition_gap: Estimate::of(&gap),
         });
+        totals.push(total);
     }
     let mut traces = Vec::new();
     if let Some(tt) = cfg.trace_trial {
@@ -641,7 +660,11 @@ pub fn run_with_channel(
             traces.push(tr);
         }
     }
-    Ok(McResult { reports, traces })
+    Ok(McResult {
+        reports,
+        traces,
+        totals,
+    })
 }
 
 /// Plant-steps simulated by a run: trials × policies × (T+1).

@@ -322,6 +322,16 @@ pub fn run(spec: &Spec, dir: &Path, quiet: bool) -> Result<Summary, CliError> {
         }
         let res = cx.mc(&entries, None)?;
         bar.finish_and_clear();
+        // Optimal − VoIP and optimal − AoI per θ, paired over the shared
+        // draws (entries 3i, 3i + 1, 3i + 2).
+        let pairs: Vec<(f64, &str, Estimate)> = dps
+            .iter()
+            .enumerate()
+            .flat_map(|(i, d)| {
+                [(1, "voip"), (2, "aoi")]
+                    .map(|(j, name)| (d.theta, name, res.paired_difference(3 * i, 3 * i + j)))
+            })
+            .collect();
         let mut it = res.reports.iter();
         for d in &dps {
             for (name, dpp) in [("optimal", d.opt), ("voip", d.voip), ("aoi", d.aoi)] {
@@ -353,7 +363,7 @@ pub fn run(spec: &Spec, dir: &Path, quiet: bool) -> Result<Summary, CliError> {
                 mc: Some(r.into()),
             });
         }
-        checks.extend(optimality_checks(&points));
+        checks.extend(optimality_checks(&points, &pairs));
         checks.push(agreement_check(&points));
     }
     // Everything is computed (the checks need the optimum beside every
@@ -417,10 +427,12 @@ fn theta_dp(cx: &Ctx, theta: f64) -> Result<ThetaDp, CliError> {
 
 /// At every θ the optimum is below VoIP, AoI and age-optimal (DP, to the
 /// grid's resolution) and below VoIP and AoI in Monte Carlo (within the
-/// family-wise bound on the standard error of the difference).
-fn optimality_checks(points: &[Point]) -> Vec<Check> {
+/// family-wise bound on the standard error of the paired difference:
+/// `pairs` holds (θ, other policy, optimal − other over the same draws)).
+fn optimality_checks(points: &[Point], pairs: &[(f64, &str, Estimate)]) -> Vec<Check> {
     let mut dp_fail = Vec::new();
     let mut mc_z: Vec<(f64, String)> = Vec::new();
+    let mut ties = 0;
     let mut n = 0;
     for o in points.iter().filter(|p| p.policy == "optimal") {
         for q in points.iter().filter(|q| {
@@ -431,16 +443,22 @@ fn optimality_checks(points: &[Point]) -> Vec<Check> {
             if o.dp.total_cost > q.dp.total_cost * (1.0 + 1e-4) {
                 dp_fail.push(label(&q.policy, q.parameter));
             }
-            if let (Some(a), Some(b)) = (&o.mc, &q.mc) {
-                let se = (a.total_cost.se.powi(2) + b.total_cost.se.powi(2)).sqrt();
-                mc_z.push((
-                    (a.total_cost.mean - b.total_cost.mean) / se,
-                    label(&q.policy, q.parameter),
-                ));
+            if let Some((_, _, d)) = pairs
+                .iter()
+                .find(|(t, name, _)| *t == q.parameter && *name == q.policy)
+            {
+                // Identical decisions on every draw give a difference of
+                // exactly 0 with SE 0: no evidence either way, counted
+                // apart.
+                if d.mean == 0.0 && d.se == 0.0 {
+                    ties += 1;
+                } else {
+                    mc_z.push((d.mean / d.se, label(&q.policy, q.parameter)));
+                }
             }
         }
     }
-    let zc = family_z(mc_z.len(), false);
+    let zc = family_z(mc_z.len() + ties, false);
     let worst_z = mc_z.iter().map(|z| z.0).fold(f64::NEG_INFINITY, f64::max);
     let mc_fail: Vec<String> = mc_z
         .iter()
@@ -458,10 +476,14 @@ fn optimality_checks(points: &[Point]) -> Vec<Check> {
             },
         },
         Check {
-            what: "Monte Carlo: optimal total cost ≤ VoIP and AoI at every θ, within Monte Carlo error (one-sided family-wise 1 % Bonferroni bound)".into(),
+            what: "Monte Carlo: optimal total cost ≤ VoIP and AoI at every θ, within Monte Carlo error (standard error of the paired difference over the shared draws; one-sided family-wise 1 % Bonferroni bound)".into(),
             passed: mc_fail.is_empty(),
             detail: if mc_fail.is_empty() {
-                format!("{} comparisons, bound {zc:.2}, largest (optimal − other)/SE = {worst_z:.2}", mc_z.len())
+                format!(
+                    "{} comparisons ({ties} with the same cost on every draw), bound {zc:.2}, largest (optimal − other)/SE(paired) of the others = {}",
+                    mc_z.len() + ties,
+                    if mc_z.is_empty() { "-".to_string() } else { format!("{worst_z:.2}") }
+                )
             } else {
                 format!("fails against {}", mc_fail.join(", "))
             },
@@ -1358,4 +1380,55 @@ fn report_md(cx: &Ctx, s: &Summary) -> String {
         }
     }
     r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn point(policy: &str, theta: f64, total: f64) -> Point {
+        Point {
+            policy: policy.into(),
+            parameter: theta,
+            dp: DpPoint {
+                rate: 0.1,
+                mse: 0.01,
+                lqg_cost: total,
+                total_cost: total,
+            },
+            mc: None,
+        }
+    }
+
+    fn estimate(mean: f64, se: f64) -> Estimate {
+        Estimate {
+            mean,
+            se,
+            ci_low: mean - 2.0 * se,
+            ci_high: mean + 2.0 * se,
+        }
+    }
+
+    /// The Monte Carlo optimality check judges the paired difference: an
+    /// optimum 5 paired SEs above VoIP fails, even where the separate SEs
+    /// of the two runs would have hidden it; a tie is no evidence.
+    #[test]
+    fn the_paired_optimality_check_can_fail() {
+        let points = [point("optimal", 0.3, 0.1), point("voip", 0.3, 0.2)];
+        let mc = |pairs: &[(f64, &str, Estimate)]| optimality_checks(&points, pairs)[1].clone();
+        let bad = mc(&[(0.3, "voip", estimate(0.005, 0.001))]);
+        assert!(!bad.passed, "{}", bad.detail);
+        assert!(bad.detail.contains("voip θ = 0.3"), "{}", bad.detail);
+        let good = mc(&[(0.3, "voip", estimate(-0.005, 0.001))]);
+        assert!(good.passed, "{}", good.detail);
+        let tie = mc(&[(0.3, "voip", estimate(0.0, 0.0))]);
+        assert!(
+            tie.passed && tie.detail.contains("1 with the same cost"),
+            "{}",
+            tie.detail
+        );
+        // And the DP check fails when the optimum's DP cost is the larger.
+        let worse = [point("optimal", 0.3, 0.3), point("voip", 0.3, 0.2)];
+        assert!(!optimality_checks(&worse, &[])[0].passed);
+    }
 }
