@@ -390,27 +390,41 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
         Ok::<(), CliError>(())
     };
     write("spec.toml", text.as_bytes(), &mut files)?;
-    let mut csv = String::from("kind,parameter,channel,policy,dp_total_cost,mc_total_cost,mc_total_cost_se,dp_rate,mc_rate,mc_rate_se,dp_mse,mc_mse,mc_mse_se,z_total\n");
+    let mut csv = crate::table::Csv::new(&[
+        "kind",
+        "parameter",
+        "channel",
+        "policy",
+        "dp_total_cost",
+        "mc_total_cost",
+        "mc_total_cost_se",
+        "dp_rate",
+        "mc_rate",
+        "mc_rate_se",
+        "dp_mse",
+        "mc_mse",
+        "mc_mse_se",
+        "z_total",
+    ]);
     for r in &rows {
-        csv.push_str(&format!(
-            "{},{},\"{}\",{},{},{},{},{},{},{},{},{},{},{}\n",
-            r.kind,
-            r.parameter,
-            r.channel,
-            r.policy,
-            r.dp.total_cost,
-            r.mc.total_cost.mean,
-            r.mc.total_cost.se,
-            r.dp.rate,
-            r.mc.rate.mean,
-            r.mc.rate.se,
-            r.dp.mse,
-            r.mc.mse.mean,
-            r.mc.mse.se,
-            r.z_total.map(|z| z.to_string()).unwrap_or_default()
-        ));
+        csv.push(vec![
+            r.kind.clone(),
+            r.parameter.to_string(),
+            r.channel.clone(),
+            r.policy.clone(),
+            r.dp.total_cost.to_string(),
+            r.mc.total_cost.mean.to_string(),
+            r.mc.total_cost.se.to_string(),
+            r.dp.rate.to_string(),
+            r.mc.rate.mean.to_string(),
+            r.mc.rate.se.to_string(),
+            r.dp.mse.to_string(),
+            r.mc.mse.mean.to_string(),
+            r.mc.mse.se.to_string(),
+            r.z_total.map(|z| z.to_string()).unwrap_or_default(),
+        ]);
     }
-    write("channel_study.csv", csv.as_bytes(), &mut files)?;
+    write("channel_study.csv", csv.text().as_bytes(), &mut files)?;
     let mut checks = Vec::new();
     if !s.losses.is_empty() {
         let mut cost = Vec::new();

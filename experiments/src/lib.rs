@@ -241,6 +241,7 @@ pub mod reproduce;
 pub mod scale_study;
 pub mod shard;
 pub mod spec;
+pub mod table;
 
 /// A results folder built under a temporary name beside its destination
 /// and renamed into place only when complete (with a `COMPLETE` marker

@@ -25,7 +25,6 @@ use crate::plot::{write_figure, Legend, Mark, Panel, Series};
 use crate::{write_atomic, CliError};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::fmt::Write as _;
 use std::path::Path;
 use std::sync::Arc;
 use voi::model::SystemSpec;
@@ -528,31 +527,42 @@ pub fn render(study: &Study, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummar
         Ok(())
     };
     // The table.
-    let mut csv = String::from(
-        "c,capacity_fraction,scheduler,mean_cost,cost_se,p50,p90,p99,worst,worst_loop,rate,utilisation,drops,theta\n",
-    );
+    let mut csv = crate::table::Csv::new(&[
+        "c",
+        "capacity_fraction",
+        "scheduler",
+        "mean_cost",
+        "cost_se",
+        "p50",
+        "p90",
+        "p99",
+        "worst",
+        "worst_loop",
+        "rate",
+        "utilisation",
+        "drops",
+        "theta",
+    ]);
     for r in &rows {
         let s = &r.run;
-        let _ = writeln!(
-            csv,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-            r.run.capacity,
+        csv.push(vec![
+            r.run.capacity.to_string(),
             num(r.capacity_fraction),
-            s.scheduler,
+            s.scheduler.to_string(),
             num(s.mean_cost),
             num(s.cost_se),
             num(s.p50),
             num(s.p90),
             num(s.p99),
             num(s.max_cost),
-            s.worst_loop,
+            s.worst_loop.to_string(),
             num(s.attempt_rate),
             num(s.utilisation),
-            s.drops,
-            r.price.map(num).unwrap_or_default()
-        );
+            s.drops.to_string(),
+            r.price.map(num).unwrap_or_default(),
+        ]);
     }
-    write("multiloop.csv", csv.as_bytes())?;
+    write("multiloop.csv", csv.text().as_bytes())?;
     let spec_text = toml::to_string(&MultiFile {
         multiloop: spec.clone(),
     })

@@ -6,6 +6,7 @@
 
 use crate::plot::{write_figure, Legend, Mark, Panel, Series};
 use crate::spec::{Output, Spec};
+use crate::table::Csv;
 use crate::{progress_bar, write_atomic, CliError};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -124,34 +125,6 @@ pub struct Summary {
     pub delay: Vec<DelayRow>,
     pub checks: Vec<Check>,
     pub files: Vec<String>,
-}
-
-/// A CSV table: a header and rows of already formatted cells.
-struct Csv {
-    header: Vec<String>,
-    rows: Vec<Vec<String>>,
-}
-
-impl Csv {
-    fn new(header: &[&str]) -> Csv {
-        Csv {
-            header: header.iter().map(|s| s.to_string()).collect(),
-            rows: Vec::new(),
-        }
-    }
-    fn push(&mut self, row: Vec<String>) {
-        debug_assert_eq!(row.len(), self.header.len());
-        self.rows.push(row);
-    }
-    fn text(&self) -> String {
-        let mut s = self.header.join(",");
-        s.push('\n');
-        for r in &self.rows {
-            s.push_str(&r.join(","));
-            s.push('\n');
-        }
-        s
-    }
 }
 
 /// Shortest round-trip decimal of a number (deterministic).
@@ -658,10 +631,7 @@ fn trace_figures(cx: &mut Ctx, dps: &[ThetaDp]) -> Result<(), CliError> {
     header.extend((1..=n).map(|i| format!("x{i}")));
     header.extend((1..=n).map(|i| format!("xhat{i}")));
     header.extend((1..=m).map(|i| format!("u{i}")));
-    let mut csv = Csv {
-        header,
-        rows: Vec::new(),
-    };
+    let mut csv = Csv::new(&header);
     for k in 0..=t_end {
         let mut r = vec![k.to_string()];
         r.extend(tv.x[k].iter().map(|&v| num(v)));

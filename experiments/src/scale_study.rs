@@ -237,25 +237,33 @@ pub fn render(
         Ok(())
     };
     write("spec.toml", text.as_bytes(), &mut files)?;
-    let mut csv = String::from(
-        "loops,scheduler,capacity,steps,threads,seconds,loop_steps_per_second,state_bytes_per_loop,peak_rss_mib,mean_cost\n",
-    );
+    let mut csv = crate::table::Csv::new(&[
+        "loops",
+        "scheduler",
+        "capacity",
+        "steps",
+        "threads",
+        "seconds",
+        "loop_steps_per_second",
+        "state_bytes_per_loop",
+        "peak_rss_mib",
+        "mean_cost",
+    ]);
     for r in &rows {
-        csv.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{}\n",
-            r.loops,
-            r.scheduler,
-            r.capacity,
-            r.steps,
-            r.threads,
-            r.seconds,
-            r.loop_steps_per_second,
-            r.state_bytes_per_loop,
+        csv.push(vec![
+            r.loops.to_string(),
+            r.scheduler.to_string(),
+            r.capacity.to_string(),
+            r.steps.to_string(),
+            r.threads.to_string(),
+            r.seconds.to_string(),
+            r.loop_steps_per_second.to_string(),
+            r.state_bytes_per_loop.to_string(),
             r.peak_rss_mib.map(|m| m.to_string()).unwrap_or_default(),
-            r.mean_cost
-        ));
+            r.mean_cost.to_string(),
+        ]);
     }
-    write("scale.csv", csv.as_bytes(), &mut files)?;
+    write("scale.csv", csv.text().as_bytes(), &mut files)?;
     let x = |r: &Row| (r.loops as f64).log10();
     let mut speed = Vec::new();
     let mut memory = Vec::new();
