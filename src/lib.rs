@@ -11,11 +11,14 @@
 //!   solver crate consumes;
 //! - [`problem`]: a plant's reduction to it, and back to Ψ, rate, mse (§4);
 //! - [`policy`]: the triggering policies behind one trait (§6);
+//! - [`channel`]: the network (delay pmf, loss, acknowledgements), one type
+//!   for the simulator and the DP;
 //! - [`montecarlo`]: reproducible, parallel Monte Carlo with common random
 //!   numbers;
 //! - [`multiloop`]: many heterogeneous loops sharing one channel of
 //!   capacity c packets per step (schedulers, price calibration).
 
+pub mod channel;
 pub mod config;
 pub mod error;
 pub mod linalg;

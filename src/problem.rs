@@ -12,6 +12,7 @@
 //! consumes); [`NcsProblem`] builds it from a [`System`] and keeps what is
 //! needed to turn its values back into Ψ, rate, mse and lqg cost.
 
+use crate::channel::{Channel, Loss};
 use crate::error::{Error, Result};
 use crate::linalg::{all_finite, mat_pow, trace, trace_prod, Matrix};
 use crate::lqg::{dare_of, Lqg};
@@ -26,6 +27,16 @@ pub struct Metrics {
     pub mse: f64,
     pub lqg_cost: f64,
     pub total_cost: f64,
+}
+
+/// How the DP's problem for a channel relates to the channel
+/// ([`NcsProblem::on_channel`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum DpModel {
+    /// The DP's values are the channel's (to the grid's resolution).
+    Exact,
+    /// The pmf-averaged stage weight of a random delay: an approximation.
+    AveragedWeight,
 }
 
 /// A plant reduced to its triggering problem.
@@ -136,6 +147,80 @@ impl NcsProblem {
             lqg_cost: total - theta * rate,
             total_cost: total,
         }
+    }
+
+    /// The triggering problem the DP solves for `system` on `channel`, and
+    /// how it relates to that channel (docs/channel.md):
+    ///
+    /// - a constant delay τ (the channel's, not the system's), no loss or
+    ///   acknowledged i.i.d. loss p: the exact problem with delay τ and loss
+    ///   p ([`DpModel::Exact`]);
+    /// - a random delay without loss: each stage weight, the mse weight and
+    ///   the constants averaged over the delay pmf ([`DpModel::AveragedWeight`],
+    ///   an approximation: the true sensor state would need the packets in
+    ///   flight);
+    /// - anything else (loss without acknowledgements, bursty loss, loss
+    ///   with random delay): refused; the simulator handles it.
+    pub fn on_channel(system: &System, channel: &Channel) -> Result<(NcsProblem, DpModel)> {
+        channel.check()?;
+        let refuse = |why: &str| {
+            Err(Error::param(
+                "channel",
+                format!("{channel:?}"),
+                &format!("has no DP model ({why}); simulate it instead"),
+            ))
+        };
+        match (&channel.delay[..], channel.loss, channel.acks) {
+            ([(tau, _)], Loss::None, _) => {
+                Ok((NcsProblem::new(&system.with_delay(*tau))?, DpModel::Exact))
+            }
+            ([(tau, _)], Loss::Bernoulli(p), true) => {
+                let mut ncs = NcsProblem::new(&system.with_delay(*tau))?;
+                ncs.trigger = ncs.trigger.with_loss(p)?;
+                Ok((ncs, DpModel::Exact))
+            }
+            (_, Loss::Bernoulli(_), false) => refuse(
+                "without acknowledgements the sensor does not know what the controller holds",
+            ),
+            (_, Loss::GilbertElliott { .. }, _) => {
+                refuse("bursty loss needs the channel state in the DP's state")
+            }
+            (pmf, Loss::None, _) => Ok((Self::averaged(system, pmf)?, DpModel::AveragedWeight)),
+            (_, Loss::Bernoulli(_), true) => refuse("loss together with a random delay"),
+        }
+    }
+
+    /// The pmf-averaged problem of a random delay: the reduction of each
+    /// delay d, its stage weights, mse weight and constants weighted by
+    /// P(d) (over the longest horizon of stages).
+    fn averaged(system: &System, pmf: &[(usize, f64)]) -> Result<NcsProblem> {
+        let per: Vec<(f64, NcsProblem)> = pmf
+            .iter()
+            .map(|&(d, p)| Ok((p, NcsProblem::new(&system.with_delay(d))?)))
+            .collect::<Result<_>>()?;
+        let stages = per.iter().map(|(_, n)| n.trigger.stages).max().unwrap_or(1);
+        let n = system.n();
+        let mut out = per
+            .iter()
+            .max_by_key(|(_, x)| x.trigger.stages)
+            .map(|(_, x)| x.clone())
+            .ok_or_else(|| Error::param("delay_pmf", "{}", "give at least one delay"))?;
+        let mut weights = vec![Matrix::zeros(n, n); stages];
+        let mut mse_w = Matrix::zeros(n, n);
+        let (mut c, mut mc) = (0.0, 0.0);
+        for (p, x) in &per {
+            for (k, w) in weights.iter_mut().enumerate().take(x.trigger.stages) {
+                *w = &*w + x.trigger.m(k) * faer::Scale(*p);
+            }
+            mse_w = &mse_w + &x.trigger.mse_weight * faer::Scale(*p);
+            c += p * x.constant;
+            mc += p * x.mse_constant;
+        }
+        out.trigger.weights = StageWeights::Sequence(weights);
+        out.trigger.mse_weight = mse_w;
+        out.constant = c;
+        out.mse_constant = mc;
+        Ok(out)
     }
 
     /// Stationary stage weight M = (A^τ)'Γ A^τ with the DARE's Γ.

@@ -280,3 +280,76 @@ fn bad_channels_are_refused() {
         assert!(e.to_string().contains(needle), "{e}");
     }
 }
+
+/// One channel type for the simulator and the DP: the DP's problem for a
+/// channel is exact where η is a sufficient state, averaged for a random
+/// delay, and refused otherwise, with a message naming why.
+#[test]
+fn the_dp_problem_of_a_channel() {
+    use voi::channel::{Channel, Loss};
+    use voi::problem::DpModel;
+    let sys = voi::preset("paper").unwrap();
+    // A one-point pmf is the constant delay: the plain reduction, exactly.
+    let (c3, m3) = NcsProblem::on_channel(&sys, &Channel::constant(3)).unwrap();
+    let plain = NcsProblem::new(&sys.with_delay(3)).unwrap();
+    assert_eq!(m3, DpModel::Exact);
+    assert_eq!(c3.constant, plain.constant);
+    assert_eq!(c3.trigger.stages, plain.trigger.stages);
+    for k in 0..plain.trigger.stages {
+        assert_eq!(
+            voi::linalg::to_rows(c3.trigger.m(k)),
+            voi::linalg::to_rows(plain.trigger.m(k))
+        );
+    }
+    // Acknowledged i.i.d. loss: exact, with the loss on the problem.
+    let lossy = Channel {
+        delay: vec![(2, 1.0)],
+        loss: Loss::Bernoulli(0.3),
+        acks: true,
+    };
+    let (cl, ml) = NcsProblem::on_channel(&sys, &lossy).unwrap();
+    assert_eq!((ml, cl.trigger.loss), (DpModel::Exact, 0.3));
+    // A random delay: the averaged weight, as long as the longest horizon
+    // of stages (the shortest delay's).
+    let random = Channel {
+        delay: vec![(1, 0.5), (4, 0.5)],
+        loss: Loss::None,
+        acks: false,
+    };
+    let (cr, mr) = NcsProblem::on_channel(&sys, &random).unwrap();
+    assert_eq!(mr, DpModel::AveragedWeight);
+    assert_eq!(cr.trigger.stages, sys.with_delay(1).stages());
+    // What the DP cannot model is refused.
+    for (ch, why) in [
+        (
+            Channel {
+                acks: false,
+                ..lossy.clone()
+            },
+            "without acknowledgements",
+        ),
+        (
+            Channel {
+                loss: Loss::GilbertElliott {
+                    p_gb: 0.1,
+                    p_bg: 0.5,
+                    loss_good: 0.0,
+                    loss_bad: 0.9,
+                },
+                ..lossy.clone()
+            },
+            "bursty loss",
+        ),
+        (
+            Channel {
+                loss: Loss::Bernoulli(0.1),
+                acks: true,
+                ..random.clone()
+            },
+            "random delay",
+        ),
+    ] {
+        let e = NcsProblem::on_channel(&sys, &ch).unwrap_err().to_string();
+        assert!(e.contains(why) && e.contains("simulate it instead"), "{e}");
+    }
+}

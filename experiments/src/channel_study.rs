@@ -28,7 +28,6 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use voi::model::SystemSpec;
 use voi::montecarlo::{run_with_channel, Channel, Entry, Loss, McConfig};
-use voi::problem::StageWeights;
 use voi::{NcsProblem, System};
 use voi_solvers::{compare, dp, PolicyId, SolveOptions, Target};
 
@@ -180,39 +179,6 @@ fn pmf_text(pmf: &[(usize, f64)]) -> String {
         .join(" ")
 }
 
-/// The averaged-weight problem of a delay pmf: M̄_k = Σ_d π_d M_k^{(d)}
-/// (zero where a packet of delay d would arrive after the horizon), the
-/// constants and the mse weight averaged alike.
-fn averaged_problem(system: &System, pmf: &[(usize, f64)]) -> Result<NcsProblem, CliError> {
-    let per: Vec<(f64, NcsProblem)> = pmf
-        .iter()
-        .map(|&(d, p)| Ok((p, NcsProblem::new(&system.with_delay(d))?)))
-        .collect::<Result<_, CliError>>()?;
-    let stages = per.iter().map(|(_, n)| n.trigger.stages).max().unwrap_or(1);
-    let n = system.n();
-    let mut out = per
-        .iter()
-        .max_by_key(|(_, x)| x.trigger.stages)
-        .map(|(_, x)| x.clone())
-        .ok_or_else(|| CliError::internal("empty pmf"))?;
-    let mut weights = vec![voi::linalg::Matrix::zeros(n, n); stages];
-    let mut mse_w = voi::linalg::Matrix::zeros(n, n);
-    let (mut c, mut mc) = (0.0, 0.0);
-    for (p, x) in &per {
-        for (k, w) in weights.iter_mut().enumerate().take(x.trigger.stages) {
-            *w = &*w + x.trigger.m(k) * faer::Scale(*p);
-        }
-        mse_w = &mse_w + &x.trigger.mse_weight * faer::Scale(*p);
-        c += p * x.constant;
-        mc += p * x.mse_constant;
-    }
-    out.trigger.weights = StageWeights::Sequence(weights);
-    out.trigger.mse_weight = mse_w;
-    out.constant = c;
-    out.mse_constant = mc;
-    Ok(out)
-}
-
 impl Study {
     fn opts(&self) -> SolveOptions {
         SolveOptions {
@@ -237,17 +203,17 @@ impl Study {
         let s = &self.spec;
         let theta = s.theta;
         let opts = self.opts();
-        let base = NcsProblem::new(&self.system)?;
-        let (kind, parameter, ncs, channel) = if j < s.losses.len() {
+        // One channel per cell: the Monte Carlo runs it, and the DP's
+        // problem is derived from it (exact for acknowledged loss, the
+        // pmf-averaged weight for a random delay).
+        let (kind, parameter, channel) = if j < s.losses.len() {
             let p = s.losses[j];
-            let mut ncs = base.clone();
-            ncs.trigger = ncs.trigger.with_loss(p)?;
             let ch = Channel {
                 delay: vec![(self.system.delay, 1.0)],
                 loss: Loss::Bernoulli(p),
                 acks: true,
             };
-            ("loss", p, ncs, ch)
+            ("loss", p, ch)
         } else {
             let pmf = &self.pmfs[j - s.losses.len()];
             let mean = pmf.iter().map(|&(d, p)| d as f64 * p).sum();
@@ -256,8 +222,9 @@ impl Study {
                 loss: Loss::None,
                 acks: false,
             };
-            ("delay", mean, averaged_problem(&self.system, pmf)?, ch)
+            ("delay", mean, ch)
         };
+        let (ncs, _) = NcsProblem::on_channel(&self.system, &channel)?;
         let mut ids = vec![PolicyId::Optimal, PolicyId::Voip];
         if kind == "loss" {
             ids.extend([PolicyId::Aoi, PolicyId::AgeOptimal]);
