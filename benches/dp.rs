@@ -1,6 +1,6 @@
 //! Backward induction: one stage at several grid sizes, and the default
-//! sweep (11 θ, paper preset, default grid: solve, exact evaluation of the
-//! optimal and proxy policies, AoI and age-optimal values, the
+//! sweep (11 θ, paper preset, default grid: the comparison of the optimal,
+//! proxy, AoI and age-optimal policies by `voi_solvers::compare`, and the
 //! half-resolution error estimate), without the file writing.
 //!
 //! `cargo bench --bench dp`. Each benchmark prints the solution quality
@@ -10,7 +10,7 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use rayon::prelude::*;
 use std::sync::Arc;
 use voi::NcsProblem;
-use voi_solvers::{age, dp, SolveOptions};
+use voi_solvers::{compare, dp, PolicyId, SolveOptions, Target};
 
 const THREE: &str = include_str!("three_dim.toml");
 
@@ -65,28 +65,21 @@ fn sweep(c: &mut Criterion) {
     voi_solvers::keep_freed_memory();
     let ncs = NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
     let tp = &ncs.trigger;
+    let target = Target::Plant(&ncs);
     let thetas: Vec<f64> = (0..=10).map(|i| (3 * i) as f64 / 100.0).collect();
     let opts = SolveOptions::default();
     let run = || {
         thetas
             .par_iter()
             .map(|&t| {
-                let sol = dp::solve(tp, t, &opts).unwrap();
-                let o = dp::evaluate_prepared(&sol.prep, t, &sol.policy(), &opts).unwrap();
-                let v = voi::policy::Voip::new(tp, t).unwrap();
-                let ve = dp::evaluate_prepared(&sol.prep, t, &v, &opts).unwrap();
-                let a = voi::policy::Aoi::new(tp, t).unwrap();
-                let _ = age::evaluate_schedule(tp, t, &a).unwrap();
-                let _ = age::age_optimal(tp, t).unwrap();
+                let cmp = compare(&target, t, &PolicyId::STATE_AND_AGE, &opts).unwrap();
                 let coarse = SolveOptions {
                     grid: (opts.grid - 1) / 2 + 1,
                     ..opts.clone()
                 };
                 let _ = dp::solve(tp, t, &coarse).unwrap();
-                (
-                    ncs.metrics(t, o.cost, o.sends, o.mse_part).total_cost,
-                    ncs.metrics(t, ve.cost, ve.sends, ve.mse_part).total_cost,
-                )
+                let total = |id| cmp.metrics(id).unwrap().total_cost;
+                (total(PolicyId::Optimal), total(PolicyId::Voip))
             })
             .collect::<Vec<_>>()
     };

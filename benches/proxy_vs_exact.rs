@@ -10,22 +10,28 @@ use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use voi::policy::{Policy, SensorView, Voip};
 use voi::NcsProblem;
-use voi_solvers::{dp, SolveOptions};
+use voi_solvers::{compare, dp, PolicyId, SolveOptions, Target};
 
 fn bench(c: &mut Criterion) {
     let ncs = NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
     let tp = &ncs.trigger;
     let theta = 0.3;
     let opts = SolveOptions::default();
-    let sol = dp::solve(tp, theta, &opts).unwrap();
+    let cmp = compare(
+        &Target::Plant(&ncs),
+        theta,
+        &[PolicyId::Optimal, PolicyId::Voip],
+        &opts,
+    )
+    .unwrap();
+    let sol = cmp.solution.clone().unwrap();
     let exact = sol.policy();
     let voip = Voip::new(tp, theta).unwrap();
     // The quality the two buy, from the exact evaluation.
-    let ev = |p: &dyn Policy| {
-        let e = dp::evaluate_prepared(&sol.prep, theta, p, &opts).unwrap();
-        ncs.metrics(theta, e.cost, e.sends, e.mse_part)
-    };
-    let (mo, mv) = (ev(&exact), ev(&voip));
+    let (mo, mv) = (
+        cmp.metrics(PolicyId::Optimal).unwrap(),
+        cmp.metrics(PolicyId::Voip).unwrap(),
+    );
     eprintln!(
         "paper preset, θ = {theta}: total cost optimal {:.6} (rate {:.4}), proxy {:.6} (rate {:.4}); the proxy's gap {:.2} %",
         mo.total_cost,

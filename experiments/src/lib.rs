@@ -1,6 +1,31 @@
-//! Shared plumbing of the toolkit's binaries: resolving the system,
-//! reporting errors as one line with the right exit status, and writing
-//! files atomically.
+//! # voi-experiments — the binaries and the studies
+//!
+//! The binaries (`dp_solve`, `simulate`, `reproduce`, `multiloop_scale`)
+//! are thin shells over the libraries: parse the arguments, validate,
+//! run, write. This crate holds what they share.
+//!
+//! ## A guided tour
+//!
+//! - this module: resolving the system (`--preset`/`--config`), errors as
+//!   one line with the right exit status ([`CliError`]), Ctrl-C
+//!   ([`interrupt_flag`]), files written atomically ([`write_atomic`]) and
+//!   results folders that appear only when complete and are held by one run
+//!   at a time ([`OutputDir`], [`OutLock`]);
+//! - [`spec`]: the paper-figure experiment spec; [`reproduce`]: that
+//!   experiment (DP sweep, Monte Carlo, figures, checks, REPORT.md);
+//! - [`channel_study`], [`multiloop`], [`scale_study`]: the cell-sweep
+//!   studies, and [`shard`]: splitting them over machines;
+//! - [`plot`]: the figures (PNG and SVG); [`table`]: the CSV tables.
+//!
+//! ## Example
+//!
+//! ```
+//! use voi_experiments::table::Csv;
+//!
+//! let mut t = Csv::new(&["policy", "total_cost"]);
+//! t.push(vec!["voip".into(), 0.16.to_string()]);
+//! assert_eq!(t.text(), "policy,total_cost\nvoip,0.16\n");
+//! ```
 
 use std::fmt::Display;
 use std::io::Write;

@@ -2,16 +2,47 @@
 //!
 //! Dynamic programming on the abstract event-triggering problem of
 //! MODEL.md §5: matrices A, W, stage weights M_k, θ, K stages and η_0. The
-//! crate knows nothing of LQG; [`voi::NcsProblem`] builds the plant's
-//! instance.
+//! crate knows nothing of LQG; [`voi::NcsProblem`] builds a plant's
+//! instance, and [`Target`] says how its expected totals are reported (Ψ
+//! per step of a plant, or per stage of an abstract problem).
 //!
-//! - [`dp`]: the optimal policy (V_k, G_k, ρ_k, decisions) and the exact
-//!   evaluation of any (k, η)-feedback policy by the same recursion;
-//! - [`age`]: schedule-only policies (AoI, periodic) evaluated exactly, and
-//!   the age-optimal policy;
-//! - [`stationary`]: the average-cost optimum by relative value iteration;
-//! - [`grid`]: whitening, box, blur kernel, interpolation stencil
-//!   (MODEL.md §7).
+//! ## A guided tour
+//!
+//! - [`compare`](compare()) is where most users start: it values a set of
+//!   policies, named by [`PolicyId`], on one problem at one θ — the optimum
+//!   solved once on one grid, every other policy valued exactly on the same
+//!   grids — and returns their figures ([`Comparison`]) and the built rules
+//!   for a Monte Carlo of the same policies. [`best_period`] searches the
+//!   periodic schedules.
+//! - [`dp`]: the grid recursion itself — [`dp::prepare`] (whitening, boxes,
+//!   stencils), [`dp::solve`] (V_k, G_k, ρ_k, decisions: [`Solution`]) and
+//!   [`dp::evaluate_prepared`] (any (k, η)-feedback policy, by the same
+//!   recursion with the policy's decisions in place of the min).
+//! - [`age`]: schedule-only policies (AoI, periodic) valued exactly over
+//!   the schedule, and the age-optimal policy.
+//! - [`stationary`]: the average-cost optimum by relative value iteration.
+//! - [`grid`]: whitening, box, blur kernel, interpolation stencil and the
+//!   switching-surface projection (MODEL.md §7).
+//! - [`evaluation`]: the expected totals an exact evaluation returns.
+//!
+//! ## Example
+//!
+//! The paper's example at θ = 0.3: the proxy's exact suboptimality gap.
+//!
+//! ```
+//! use voi_solvers::{compare, PolicyId, SolveOptions, Target};
+//!
+//! let ncs = voi::NcsProblem::new(&voi::preset("paper")?)?;
+//! let opts = SolveOptions { grid: 33, ..SolveOptions::default() };
+//! let cmp = compare(&Target::Plant(&ncs), 0.3, &[PolicyId::Optimal, PolicyId::Voip], &opts)?;
+//! let optimal = cmp.metrics(PolicyId::Optimal).unwrap();
+//! let proxy = cmp.metrics(PolicyId::Voip).unwrap();
+//! // Both valued by the same recursion: the gap is exact (to the grid).
+//! assert!(optimal.total_cost < proxy.total_cost);
+//! let gap = (proxy.total_cost - optimal.total_cost) / optimal.total_cost;
+//! assert!(gap > 0.1 && gap < 0.3, "gap {gap}");
+//! # Ok::<(), voi_solvers::SolverError>(())
+//! ```
 
 pub mod age;
 pub mod compare;
