@@ -141,40 +141,48 @@ pub fn evaluate_schedule(
     theta: f64,
     policy: &dyn Policy,
 ) -> Result<Evaluation> {
+    Ok(evaluate_schedules(problem, theta, &[policy])?.remove(0))
+}
+
+/// [`evaluate_schedule`] of several policies, building the tables of
+/// tr(M_k C) once for all of them.
+pub fn evaluate_schedules(
+    problem: &TriggerProblem,
+    theta: f64,
+    policies: &[&dyn Policy],
+) -> Result<Vec<Evaluation>> {
     voi::policy::check_theta(theta)?;
-    if policy.kind() != PolicyKind::ScheduleOnly {
-        return Err(voi::Error::param(
-            "policy",
-            policy.name(),
-            "is not schedule-only; evaluate it on the grid",
-        )
-        .into());
+    for policy in policies {
+        if policy.kind() != PolicyKind::ScheduleOnly {
+            return Err(voi::Error::param(
+                "policy",
+                policy.name(),
+                "is not schedule-only; evaluate it on the grid",
+            )
+            .into());
+        }
     }
     if problem.stages == 0 {
         return Err(SolverError::NoStages);
     }
     voi::problem::check_loss(problem.loss)?;
     let tables = Tables::new(problem);
-    if problem.loss > 0.0 {
-        return Ok(lossy_totals(
-            &tables,
-            theta,
-            problem.loss,
-            problem.stages,
-            |k, state| {
-                policy.decide(&SensorView {
-                    k,
-                    eta: &[],
-                    since_send: since(state),
+    Ok(policies
+        .iter()
+        .map(|policy| {
+            if problem.loss > 0.0 {
+                lossy_totals(&tables, theta, problem.loss, problem.stages, |k, state| {
+                    policy.decide(&SensorView {
+                        k,
+                        eta: &[],
+                        since_send: since(state),
+                    })
                 })
-            },
-        ));
-    }
-    Ok(schedule_totals(
-        &tables,
-        theta,
-        &schedule_of(problem, policy),
-    ))
+            } else {
+                schedule_totals(&tables, theta, &schedule_of(problem, *policy))
+            }
+        })
+        .collect())
 }
 
 /// A fixed send schedule as a policy (the age-optimal policy is one on a

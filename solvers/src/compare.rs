@@ -268,14 +268,16 @@ pub fn best_period(
     max_period: usize,
 ) -> Result<Option<(usize, Metrics)>> {
     let tp = target.trigger();
+    let rules: Vec<Periodic> = (1..=max_period)
+        .map(|p| Periodic::new(p, 0))
+        .collect::<voi::Result<_>>()?;
+    let refs: Vec<&dyn Policy> = rules.iter().map(|r| r as &dyn Policy).collect();
+    let evs = age::evaluate_schedules(tp, theta, &refs)?;
     let mut best: Option<(usize, Metrics)> = None;
-    for p in 1..=max_period {
-        let m = target.metrics(
-            theta,
-            &age::evaluate_schedule(tp, theta, &Periodic::new(p, 0)?)?,
-        );
+    for (i, ev) in evs.iter().enumerate() {
+        let m = target.metrics(theta, ev);
         if best.is_none_or(|(_, b)| m.total_cost < b.total_cost) {
-            best = Some((p, m));
+            best = Some((i + 1, m));
         }
     }
     Ok(best)
