@@ -240,39 +240,3 @@ impl AgeCostTable {
         AgeCostTable { after_send, never }
     }
 }
-
-/// Policy names the core library builds.
-pub const CORE_POLICIES: &[&str] = &["always", "never", "periodic", "voip", "aoi"];
-
-/// Builds a core policy by name. `theta` is required by `voip` and `aoi`.
-pub fn build(
-    name: &str,
-    problem: &TriggerProblem,
-    theta: Option<f64>,
-    period: usize,
-    offset: usize,
-) -> Result<Box<dyn Policy>> {
-    let need_theta = |n: &str| {
-        theta.ok_or_else(|| {
-            Error::param(
-                "theta",
-                "(missing)",
-                &format!("policy `{n}` needs a transmission cost: pass --theta X"),
-            )
-        })
-    };
-    Ok(match name {
-        "always" => Box::new(Always),
-        "never" => Box::new(Never),
-        "periodic" => Box::new(Periodic::new(period, offset)?),
-        "voip" => Box::new(Voip::new(problem, need_theta(name)?)?),
-        "aoi" => Box::new(Aoi::new(problem, need_theta(name)?)?),
-        _ => {
-            return Err(Error::param(
-                "policy",
-                name,
-                &format!("unknown policy; allowed: {}", CORE_POLICIES.join(", ")),
-            ))
-        }
-    })
-}

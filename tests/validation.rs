@@ -200,12 +200,30 @@ fn trigger_table_rules() {
 
 #[test]
 fn policy_parameter_rules() {
+    use voi_solvers::{build, PolicyId, SolveOptions};
     let tp = voi::NcsProblem::new(&voi::preset("paper").unwrap())
         .unwrap()
         .trigger;
-    assert!(voi::policy::build("voip", &tp, None, 1, 0).is_err());
-    assert!(voi::policy::build("voip", &tp, Some(f64::NAN), 1, 0).is_err());
-    assert!(voi::policy::build("periodic", &tp, None, 0, 0).is_err());
-    assert!(voi::policy::build("periodic", &tp, None, 3, 3).is_err());
-    assert!(voi::policy::build("bogus", &tp, None, 1, 0).is_err());
+    let opts = SolveOptions::default();
+    let name_of = |e: voi_solvers::SolverError| match e {
+        voi_solvers::SolverError::Core(Error::InvalidParameter { name, .. }) => name,
+        other => panic!("{other}"),
+    };
+    let voip = PolicyId::parse("voip", 1, 0).unwrap();
+    assert!(voip.needs_theta());
+    assert_eq!(
+        name_of(build(&tp, voip, f64::NAN, &opts).unwrap_err()),
+        "theta"
+    );
+    for (period, offset, bad) in [(0, 0, "period"), (3, 3, "offset")] {
+        let id = PolicyId::parse("periodic", period, offset).unwrap();
+        assert!(!id.needs_theta());
+        assert_eq!(name_of(build(&tp, id, 0.0, &opts).unwrap_err()), bad);
+    }
+    let e = PolicyId::parse("bogus", 1, 0).unwrap_err().to_string();
+    assert!(e.contains("unknown policy; allowed: optimal, voip"), "{e}");
+    // Every listed name parses back to a policy of that name.
+    for n in PolicyId::NAMES {
+        assert_eq!(PolicyId::parse(n, 2, 1).unwrap().name(), n);
+    }
 }

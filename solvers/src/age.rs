@@ -261,7 +261,7 @@ pub fn age_optimal(problem: &TriggerProblem, theta: f64) -> Result<(Evaluation, 
         return Ok((
             ev,
             FixedSchedule {
-                name: "age-optimal".into(),
+                name: "age_optimal".into(),
                 schedule: Vec::new(),
                 by_state: Some(choice),
             },
@@ -278,7 +278,7 @@ pub fn age_optimal(problem: &TriggerProblem, theta: f64) -> Result<(Evaluation, 
     Ok((
         ev,
         FixedSchedule {
-            name: "age-optimal".into(),
+            name: "age_optimal".into(),
             schedule,
             by_state: None,
         },

@@ -19,7 +19,7 @@ use crate::dp::{self, ExactVoi, Prepared, Solution, SolveOptions};
 use crate::error::Result;
 use crate::evaluation::Evaluation;
 use std::sync::Arc;
-use voi::policy::{Aoi, Periodic, Policy, PolicyKind, Voip};
+use voi::policy::{Always, Aoi, Never, Periodic, Policy, PolicyKind, Voip};
 use voi::problem::TriggerProblem;
 use voi::{Metrics, NcsProblem};
 
@@ -54,6 +54,10 @@ pub enum PolicyId {
     AgeOptimal,
     /// Send iff k ≡ offset (mod period).
     Periodic { period: usize, offset: usize },
+    /// Send at every step.
+    Always,
+    /// Never send.
+    Never,
 }
 
 impl PolicyId {
@@ -65,7 +69,46 @@ impl PolicyId {
             PolicyId::Aoi => "aoi",
             PolicyId::AgeOptimal => "age_optimal",
             PolicyId::Periodic { .. } => "periodic",
+            PolicyId::Always => "always",
+            PolicyId::Never => "never",
         }
+    }
+    /// Every policy name, in the order help texts list them.
+    pub const NAMES: [&'static str; 7] = [
+        "optimal",
+        "voip",
+        "aoi",
+        "age_optimal",
+        "periodic",
+        "always",
+        "never",
+    ];
+    /// The policy of a name; `period` and `offset` serve `periodic` (and
+    /// are checked when it is built).
+    pub fn parse(name: &str, period: usize, offset: usize) -> voi::Result<PolicyId> {
+        Ok(match name {
+            "optimal" => PolicyId::Optimal,
+            "voip" => PolicyId::Voip,
+            "aoi" => PolicyId::Aoi,
+            "age_optimal" => PolicyId::AgeOptimal,
+            "periodic" => PolicyId::Periodic { period, offset },
+            "always" => PolicyId::Always,
+            "never" => PolicyId::Never,
+            _ => {
+                return Err(voi::Error::param(
+                    "policy",
+                    name,
+                    &format!("unknown policy; allowed: {}", Self::NAMES.join(", ")),
+                ))
+            }
+        })
+    }
+    /// True when the rule itself depends on the price θ (not only its cost).
+    pub fn needs_theta(&self) -> bool {
+        matches!(
+            self,
+            PolicyId::Optimal | PolicyId::Voip | PolicyId::Aoi | PolicyId::AgeOptimal
+        )
     }
     /// The θ-driven policies of the mission, in the order outputs list them.
     pub const STATE_AND_AGE: [PolicyId; 4] = [
@@ -92,6 +135,8 @@ pub enum Rule {
     Aoi(Aoi),
     AgeOptimal(FixedSchedule),
     Periodic(Periodic),
+    Always(Always),
+    Never(Never),
 }
 
 impl Rule {
@@ -103,6 +148,8 @@ impl Rule {
             Rule::Aoi(p) => p,
             Rule::AgeOptimal(p) => p,
             Rule::Periodic(p) => p,
+            Rule::Always(p) => p,
+            Rule::Never(p) => p,
         }
     }
 }
@@ -245,6 +292,14 @@ pub fn compare(
                     Rule::Periodic(rule),
                 )
             }
+            PolicyId::Always => (
+                age::evaluate_schedule(tp, theta, &Always)?,
+                Rule::Always(Always),
+            ),
+            PolicyId::Never => (
+                age::evaluate_schedule(tp, theta, &Never)?,
+                Rule::Never(Never),
+            ),
         };
         results.push(Compared {
             policy: id,
@@ -257,6 +312,26 @@ pub fn compare(
         theta,
         solution,
         results,
+    })
+}
+
+/// The rule of `policy` on `problem` at price θ, for a simulation (the
+/// optimum is solved first, on a grid of `opts`).
+pub fn build(
+    problem: &TriggerProblem,
+    policy: PolicyId,
+    theta: f64,
+    opts: &SolveOptions,
+) -> Result<Rule> {
+    voi::policy::check_theta(theta)?;
+    Ok(match policy {
+        PolicyId::Optimal => Rule::Optimal(dp::solve(problem, theta, opts)?.policy()),
+        PolicyId::Voip => Rule::Voip(Voip::new(problem, theta)?),
+        PolicyId::Aoi => Rule::Aoi(Aoi::new(problem, theta)?),
+        PolicyId::AgeOptimal => Rule::AgeOptimal(age::age_optimal(problem, theta)?.1),
+        PolicyId::Periodic { period, offset } => Rule::Periodic(Periodic::new(period, offset)?),
+        PolicyId::Always => Rule::Always(Always),
+        PolicyId::Never => Rule::Never(Never),
     })
 }
 

@@ -14,7 +14,7 @@
 
 use crate::error::{Result, SolverError};
 pub use crate::evaluation::Evaluation;
-use crate::grid::{fill_nodes, fill_nodes_many, Blur, Grid, Stencil, Whitening};
+use crate::grid::{fill_nodes, fill_nodes_many, Blur, Grid, Stencil, Whitening, MAX_DIM};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use voi::linalg::{mat_vec, quad_form, spd_inverse, sym_eig, to_row_major, Matrix};
@@ -234,7 +234,7 @@ pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Res
     voi::policy::check_theta(theta)?;
     voi::problem::check_loss(problem.loss)?;
     let n = problem.n();
-    if n > 3 {
+    if n > MAX_DIM {
         return Err(SolverError::DimensionTooLarge(n));
     }
     if opts.grid < MIN_GRID {
@@ -702,7 +702,7 @@ pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> R
 
 /// G_{k} at Ãξ for an off-grid ξ (the far value outside the box of k).
 fn interp_far(prep: &Prepared, k: usize, g: &[f64], far: f64, xi: &[f64]) -> f64 {
-    let mut y = [0.0; 3];
+    let mut y = [0.0; MAX_DIM];
     let d = prep.dim();
     mat_vec(&prep.a_tilde, xi, &mut y[..d]);
     prep.grid(k).grid.interp(g, &y[..d]).unwrap_or(far)
@@ -774,9 +774,9 @@ impl Solution {
         self.voi_whitened(k, &xi[..self.prep.dim()])
     }
     /// ξ = S^{−1}η.
-    fn whiten(&self, eta: &[f64]) -> [f64; 3] {
+    fn whiten(&self, eta: &[f64]) -> [f64; MAX_DIM] {
         let d = self.prep.dim();
-        let mut xi = [0.0; 3];
+        let mut xi = [0.0; MAX_DIM];
         mat_vec(&self.prep.s_inv, &eta[..d], &mut xi[..d]);
         xi
     }
@@ -830,8 +830,8 @@ fn policy_crossing(sg: &StageGrid, s: &[f64], policy: &dyn Policy, k: usize, idx
     let d = sg.grid.dim;
     let x0 = sg.point(idx);
     let h = sg.grid.h[d - 1];
-    let mut xi = [0.0; 3];
-    let mut eta = [0.0; 3];
+    let mut xi = [0.0; MAX_DIM];
+    let mut eta = [0.0; MAX_DIM];
     let mut score = |t: f64| {
         xi[..d].copy_from_slice(x0);
         xi[d - 1] += t * h;
@@ -1026,7 +1026,7 @@ fn initial_gaussian(
     let mut out = [0.0; 3];
     for (f, o) in out.iter_mut().enumerate() {
         *o = expect_gaussian(cov, |xi| {
-            let mut eta = [0.0; 3];
+            let mut eta = [0.0; MAX_DIM];
             mat_vec(&s, xi, &mut eta[..d]);
             let send = policy.decide(&SensorView {
                 k: 0,

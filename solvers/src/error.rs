@@ -9,8 +9,8 @@ pub enum SolverError {
     /// A core-library error (validation, linear algebra).
     #[error(transparent)]
     Core(#[from] voi::Error),
-    /// The grid solver handles n ≤ 3.
-    #[error("state dimension {0} is above 3: the grid solver stores nodes^n values per stage, which is out of reach beyond n = 3 (use the proxy or a Monte Carlo study instead)")]
+    /// The grid solver handles n ≤ [`crate::grid::MAX_DIM`].
+    #[error("state dimension {0} is above {max}: the grid solver stores nodes^n values per stage, which is out of reach beyond n = {max} (use the proxy or a Monte Carlo study instead)", max = crate::grid::MAX_DIM)]
     DimensionTooLarge(usize),
     /// The stage weight must be positive definite for the box to be bounded.
     #[error("stage weight M_{stage} is not positive definite (smallest eigenvalue {min_eigenvalue:e}): the no-send set is then unbounded and no finite grid holds it")]
@@ -22,14 +22,14 @@ pub enum SolverError {
     #[error("grid = {0}: the number of nodes per axis must be odd (a node at η = 0 keeps V exactly even)")]
     GridEven(usize),
     /// The tables would not fit the memory limit.
-    #[error("the value tables need {needed} bytes ({needed_gib:.2} GiB) but --max-memory is {limit} bytes; lower --grid or raise --max-memory")]
+    #[error("the value tables need {needed} bytes ({needed_gib:.2} GiB) but max_memory is {limit} bytes; lower grid or raise max_memory")]
     MemoryLimit {
         needed: u64,
         needed_gib: f64,
         limit: u64,
     },
     /// A boundary node is a no-send node: the box is too small.
-    #[error("stage {stage}: the grid box is too small (boundary node at whitened coordinates {point:?} is a no-send node); raise --margin")]
+    #[error("stage {stage}: the grid box is too small (boundary node at whitened coordinates {point:?} is a no-send node); raise margin")]
     BoxTooSmall { stage: usize, point: Vec<f64> },
     /// There is nothing to decide.
     #[error(

@@ -15,6 +15,13 @@ use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
 use std::sync::Arc;
 use voi::linalg::{inverse, sym_eig, Matrix};
 
+/// The largest state dimension of the grid solver: the one place that says
+/// it. Cells, stencils and off-grid queries hold coordinates in fixed-size
+/// arrays of this length (no allocation per query); a larger dimension
+/// needs only this constant raised and the memory for nodes^n values per
+/// stage.
+pub const MAX_DIM: usize = 3;
+
 /// Grids of at least this many nodes split each stage's node loops and
 /// blur lines over the rayon pool; smaller ones (the default 65² grid,
 /// solved many θ at a time) stay on one thread. Every node's arithmetic
@@ -221,8 +228,8 @@ impl Grid {
     pub fn locate(&self, y: &[f64]) -> Option<Cell> {
         let mut cell = Cell {
             base: 0,
-            b: [0; 3],
-            t: [0.0; 3],
+            b: [0; MAX_DIM],
+            t: [0.0; MAX_DIM],
         };
         let top = (self.nodes - 1) as f64;
         for i in 0..self.dim {
@@ -258,11 +265,11 @@ impl Grid {
     pub fn interp_cell(&self, v: &[f64], cell: &Cell) -> f64 {
         let n = self.dim;
         let mut lin = 0.0;
-        let mut curv = [0.0; 3];
+        let mut curv = [0.0; MAX_DIM];
         for c in 0..(1usize << n) {
             let mut w = 1.0;
             let mut idx = cell.base;
-            let mut js = [0usize; 3];
+            let mut js = [0usize; MAX_DIM];
             for i in 0..n {
                 let bit = (c >> (n - 1 - i)) & 1;
                 let ti = cell.t[i];
@@ -293,7 +300,7 @@ impl Grid {
         t: &[f64],
     ) -> [f64; F] {
         let mut lin = [0.0; F];
-        let mut curv = [[0.0; 3]; F];
+        let mut curv = [[0.0; MAX_DIM]; F];
         for c in 0..(1usize << N) {
             let mut w = 1.0;
             let mut idx = base;
@@ -327,8 +334,8 @@ impl Grid {
 #[derive(Debug, Clone, Copy)]
 pub struct Cell {
     pub base: usize,
-    pub b: [u32; 3],
-    pub t: [f64; 3],
+    pub b: [u32; MAX_DIM],
+    pub t: [f64; MAX_DIM],
 }
 
 /// The interpolation stencil of y = Ã ξ at every node: fixed for a
@@ -364,7 +371,7 @@ impl Stencil {
         let mut base = vec![0u32; from.total];
         let mut t = vec![0.0; from.total * n];
         let fill = |start: usize, base: &mut [u32], t: &mut [f64]| {
-            let (mut xi, mut y) = ([0.0; 3], [0.0; 3]);
+            let (mut xi, mut y) = ([0.0; MAX_DIM], [0.0; MAX_DIM]);
             for (i, b) in base.iter_mut().enumerate() {
                 from.point(start + i, &mut xi[..n]);
                 voi::linalg::mat_vec(a_tilde, &xi[..n], &mut y[..n]);
@@ -410,8 +417,8 @@ impl Stencil {
         let base = (b & !EDGE) as usize;
         let mut cell = Cell {
             base,
-            b: [0; 3],
-            t: [0.0; 3],
+            b: [0; MAX_DIM],
+            t: [0.0; MAX_DIM],
         };
         for i in 0..self.dim {
             cell.b[i] = ((base / to.stride[i]) % to.nodes) as u32;

@@ -52,7 +52,9 @@ pub mod evaluation;
 pub mod grid;
 pub mod stationary;
 
-pub use compare::{best_period, compare, evaluate, Compared, Comparison, PolicyId, Rule, Target};
+pub use compare::{
+    best_period, build, compare, evaluate, Compared, Comparison, PolicyId, Rule, Target,
+};
 pub use dp::{solve, ExactVoi, Solution, SolveOptions};
 pub use error::SolverError;
 pub use evaluation::Evaluation;

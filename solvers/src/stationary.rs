@@ -9,7 +9,7 @@
 
 use crate::dp::{prepare, Prepared, SolveOptions};
 use crate::error::{Result, SolverError};
-use crate::grid::{find_crossings, lumped_last_axis, Stencil};
+use crate::grid::{find_crossings, lumped_last_axis, Stencil, MAX_DIM};
 use voi::linalg::quad_form;
 use voi::problem::TriggerProblem;
 
@@ -64,7 +64,7 @@ impl StationaryTables {
     /// with θ left out): the index a top-c scheduler ranks loops by.
     pub fn send_value(&self, eta: &[f64]) -> f64 {
         let d = self.prep.dim();
-        let (mut xi, mut y) = ([0.0; 3], [0.0; 3]);
+        let (mut xi, mut y) = ([0.0; MAX_DIM], [0.0; MAX_DIM]);
         voi::linalg::mat_vec(&self.prep.s_inv, &eta[..d], &mut xi[..d]);
         voi::linalg::mat_vec(&self.prep.a_tilde, &xi[..d], &mut y[..d]);
         let grid = &self.prep.grid(0).grid;

@@ -4,15 +4,15 @@ use clap::Parser;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use voi::montecarlo::{run_with_channel, Channel, Entry, Loss, McConfig};
-use voi::policy::Policy;
 use voi_experiments::{load_config, parse_args, run_main, CliError};
+use voi_solvers::PolicyId;
 
 /// Monte Carlo estimate of rate, mse, LQG cost and total cost Ψ of one
 /// triggering policy (MODEL.md §2), with standard errors and 95 % CIs.
 ///
-/// Policies: always, never, periodic (--period, --offset), voip and aoi
-/// (need --theta), optimal (the exact-VoI policy, solved by backward
-/// induction first; needs --theta).
+/// Policies: always, never, periodic (--period, --offset), voip, aoi and
+/// age_optimal (need --theta), optimal (the exact-VoI policy, solved by
+/// backward induction first; needs --theta).
 #[derive(Parser, Debug)]
 #[command(name = "simulate", version)]
 struct Args {
@@ -22,7 +22,8 @@ struct Args {
     /// TOML config with a [system] table.
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
-    /// Triggering policy: always, never, periodic, voip, aoi, optimal.
+    /// Triggering policy: optimal, voip, aoi, age_optimal, periodic,
+    /// always, never.
     #[arg(long)]
     policy: String,
     /// Transmission cost θ (required by voip, aoi and optimal; default 0
@@ -156,27 +157,19 @@ fn simulate(args: Args) -> Result<(), CliError> {
     }
     let ch = channel(&args, system.delay)?;
     let ncs = voi::NcsProblem::new(&system)?;
-    let policy: Box<dyn Policy> = if args.policy == "optimal" {
-        let theta = args.theta.ok_or_else(|| {
-            CliError::input(
-                "theta = (missing): policy `optimal` needs a transmission cost: pass --theta X",
-            )
-        })?;
-        let mut opts = voi_solvers::SolveOptions::default();
-        if let Some(g) = args.grid {
-            opts.grid = g;
-        }
-        let sol = voi_solvers::solve(&ncs.trigger, theta, &opts)?;
-        Box::new(sol.policy())
-    } else {
-        voi::policy::build(
-            &args.policy,
-            &ncs.trigger,
-            args.theta,
-            args.period,
-            args.offset,
-        )?
-    };
+    let id = PolicyId::parse(&args.policy, args.period, args.offset)?;
+    if id.needs_theta() && args.theta.is_none() {
+        return Err(CliError::input(format!(
+            "theta = (missing): policy `{}` needs a transmission cost: pass --theta X",
+            id.name()
+        )));
+    }
+    let mut opts = voi_solvers::SolveOptions::default();
+    if let Some(g) = args.grid {
+        opts.grid = g;
+    }
+    let rule = voi_solvers::build(&ncs.trigger, id, args.theta.unwrap_or(0.0), &opts)?;
+    let policy = rule.as_policy();
     let theta = args.theta.unwrap_or(0.0);
     let cfg = McConfig {
         trials: args.trials,
@@ -185,10 +178,7 @@ fn simulate(args: Args) -> Result<(), CliError> {
     };
     let res = run_with_channel(
         &ncs,
-        &[Entry {
-            policy: policy.as_ref(),
-            theta,
-        }],
+        &[Entry { policy, theta }],
         &cfg,
         &ch,
         &voi_experiments::interrupt_flag(),
