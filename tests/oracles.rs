@@ -257,7 +257,7 @@ fn bad_inputs_are_refused() {
     .unwrap();
     assert!(matches!(
         dp::solve(&four, 1.0, &opts(9)),
-        Err(SolverError::DimensionTooLarge(4))
+        Err(SolverError::DimensionTooLarge { dim: 4, max: 3 })
     ));
     let singular = TriggerSpec {
         a: vec![vec![1.0, 0.0], vec![0.0, 1.0]],

@@ -12,9 +12,11 @@
 //! every boundary node sends. G is interpolated multilinearly at Ãξ with a
 //! stencil computed once per problem and θ (Ã is time-invariant).
 
+use crate::bellman::{check_boundary, expectation, Lossy};
 use crate::error::{Result, SolverError};
 pub use crate::evaluation::Evaluation;
-use crate::grid::{fill_nodes, fill_nodes_many, Blur, Grid, Stencil, Whitening, MAX_DIM};
+pub use crate::grid::StageGrid;
+use crate::grid::{fill_nodes_many, Grid, Stencil, Whitening, MAX_DIM};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use voi::linalg::{mat_vec, quad_form, spd_inverse, sym_eig, to_row_major, Matrix};
@@ -70,40 +72,6 @@ pub fn memory_needed(n: usize, grid: usize, stages: usize) -> u64 {
     let stencil = total * (4 + 8 * (1u64 << n));
     let work = total * 8 * (4 + n as u64);
     tables + stencil + work
-}
-
-/// The grid of one stage, with what is derived from it.
-#[derive(Debug, Clone)]
-pub struct StageGrid {
-    pub grid: Grid,
-    /// Node coordinates, `dim` per node.
-    pub points: Vec<f64>,
-    /// Indices of the boundary nodes.
-    pub boundary: Vec<usize>,
-    pub blur: Blur,
-}
-
-impl StageGrid {
-    fn new(grid: Grid, wh: &Whitening) -> StageGrid {
-        let n = grid.dim;
-        let mut points = vec![0.0; grid.total * n];
-        for idx in 0..grid.total {
-            grid.point(idx, &mut points[idx * n..(idx + 1) * n]);
-        }
-        let boundary = (0..grid.total).filter(|&i| grid.on_boundary(i)).collect();
-        let blur = Blur::new(&grid, wh);
-        StageGrid {
-            grid,
-            points,
-            boundary,
-            blur,
-        }
-    }
-    /// Coordinates of node idx.
-    pub fn point(&self, idx: usize) -> &[f64] {
-        let d = self.grid.dim;
-        &self.points[idx * d..(idx + 1) * d]
-    }
 }
 
 /// Everything about the grids of one (problem, θ), built once.
@@ -235,7 +203,10 @@ pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Res
     voi::problem::check_loss(problem.loss)?;
     let n = problem.n();
     if n > MAX_DIM {
-        return Err(SolverError::DimensionTooLarge(n));
+        return Err(SolverError::DimensionTooLarge {
+            dim: n,
+            max: MAX_DIM,
+        });
     }
     if opts.grid < MIN_GRID {
         return Err(SolverError::GridTooSmall {
@@ -444,48 +415,6 @@ impl Work {
     }
 }
 
-/// The projection of the "not sent" part under loss, into `u` (already
-/// holding the lumped (1 − δ)·D of the nodal `d`): with δ̄ the delivery,
-/// V − σ − ξ'P_kξ − pφ = (1 − p)(1 − δ)·D + e, e = p (G_{k+1}(Ãξ) − far),
-/// and e = p (d − ξ'Q_kξ + vmax − far) at the nodes; e is smooth and
-/// projected over whole cells.
-#[allow(clippy::too_many_arguments)]
-fn lumped_lossy(
-    sg: &StageGrid,
-    p: f64,
-    q: &[f64],
-    d: &[f64],
-    vmax: f64,
-    far: f64,
-    w_e: &mut [f64],
-    w_el: &mut [f64],
-    none: &[bool],
-    t: &[f64],
-    u: &mut [f64],
-) {
-    fill_nodes(w_e, |idx| {
-        p * (d[idx] - quad_form(q, sg.point(idx)) + vmax - far)
-    });
-    crate::grid::lumped_last_axis(&sg.grid, w_e, none, t, w_el, false);
-    let keep = 1.0 - p;
-    for (x, &e) in u.iter_mut().zip(w_el.iter()) {
-        *x = keep * *x + e;
-    }
-}
-
-/// The boundary check: every boundary node of the stage's box must send.
-fn check_boundary(sg: &StageGrid, send: &[bool], k: usize) -> Result<()> {
-    for &b in &sg.boundary {
-        if !send[b] {
-            return Err(SolverError::BoxTooSmall {
-                stage: k,
-                point: sg.point(b).to_vec(),
-            });
-        }
-    }
-    Ok(())
-}
-
 /// D_k = ξ'mξ + G_{k+1}(Ãξ) − V_max at every node of stage k (m = M̃_k,
 /// or Q_k under loss), and the send flags D_k > 0, into `w.d` and `w.send`.
 ///
@@ -641,30 +570,36 @@ pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> R
         crate::grid::find_crossings(&sg.grid, &w.send[..scan], &mut w.t, |i| {
             d[i] / (d[i] - d[i + 1])
         });
-        let mut gk = vec![0.0; total];
-        crate::grid::lumped_last_axis(&sg.grid, &w.d, &w.send, &w.t, &mut gk, even);
-        let mut offset = vmax;
-        if loss > 0.0 {
-            let Work {
-                d,
-                e,
-                e_lumped,
-                none,
-                t,
-                ..
-            } = &mut w;
-            lumped_lossy(
-                sg, loss, q, d, vmax, far_next, e, e_lumped, none, t, &mut gk,
-            );
-            offset = prep.tail_trace(0, k + 1) + (1.0 - loss) * vmax + loss * far_next;
-        }
         let support = if loss == 0.0 {
             crate::grid::no_send_support(&sg.grid, &w.send)
         } else {
             crate::grid::Support::All
         };
-        sg.blur
-            .apply_on(&sg.grid, &mut gk, &mut w.scratch, &support, even);
+        let offset = if loss > 0.0 {
+            prep.tail_trace(0, k + 1) + (1.0 - loss) * vmax + loss * far_next
+        } else {
+            vmax
+        };
+        let mut gk = vec![0.0; total];
+        let Work {
+            d,
+            send,
+            t,
+            scratch,
+            e,
+            e_lumped,
+            none,
+        } = &mut w;
+        let lossy = (loss > 0.0).then(|| Lossy {
+            p: loss,
+            q,
+            vmax,
+            far: far_next,
+            e,
+            e_lumped,
+            none,
+        });
+        expectation(sg, d, send, t, even, lossy, &support, scratch, &mut gk);
         g_floor = add_and_floor(&mut gk, offset, offset, sg.grid.dim);
         g[k] = gk;
         g_far[k] = offset;
@@ -978,24 +913,32 @@ pub fn evaluate_prepared(
             crate::grid::Support::All
         };
         for f in 0..3 {
-            crate::grid::lumped_last_axis(&sg.grid, &dv[f], &w.send, &w.t, &mut g[f], false);
-            let mut offset = sv[f];
-            if loss > 0.0 {
-                let q = [qc, &zero[..], qe][f];
-                let Work {
-                    e,
-                    e_lumped,
-                    none,
-                    t,
-                    ..
-                } = &mut w;
-                lumped_lossy(
-                    sg, loss, q, &dv[f], sv[f], far[f], e, e_lumped, none, t, &mut g[f],
-                );
-                offset = tr1[f] + keep * sv[f] + loss * far[f];
-            }
-            sg.blur
-                .apply_on(&sg.grid, &mut g[f], &mut w.scratch, &support, false);
+            let offset = if loss > 0.0 {
+                tr1[f] + keep * sv[f] + loss * far[f]
+            } else {
+                sv[f]
+            };
+            let Work {
+                send,
+                t,
+                scratch,
+                e,
+                e_lumped,
+                none,
+                ..
+            } = &mut w;
+            let lossy = (loss > 0.0).then(|| Lossy {
+                p: loss,
+                q: [qc, &zero[..], qe][f],
+                vmax: sv[f],
+                far: far[f],
+                e,
+                e_lumped,
+                none,
+            });
+            expectation(
+                sg, &dv[f], send, t, false, lossy, &support, scratch, &mut g[f],
+            );
             g[f].iter_mut().for_each(|x| *x += offset);
             far[f] = offset;
         }

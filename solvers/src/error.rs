@@ -9,9 +9,9 @@ pub enum SolverError {
     /// A core-library error (validation, linear algebra).
     #[error(transparent)]
     Core(#[from] voi::Error),
-    /// The grid solver handles n ≤ [`crate::grid::MAX_DIM`].
-    #[error("state dimension {0} is above {max}: the grid solver stores nodes^n values per stage, which is out of reach beyond n = {max} (use the proxy or a Monte Carlo study instead)", max = crate::grid::MAX_DIM)]
-    DimensionTooLarge(usize),
+    /// The grid solver handles n ≤ `max` (`grid::MAX_DIM`).
+    #[error("state dimension {dim} is above {max}: the grid solver stores nodes^n values per stage, which is out of reach beyond n = {max} (use the proxy or a Monte Carlo study instead)")]
+    DimensionTooLarge { dim: usize, max: usize },
     /// The stage weight must be positive definite for the box to be bounded.
     #[error("stage weight M_{stage} is not positive definite (smallest eigenvalue {min_eigenvalue:e}): the no-send set is then unbounded and no finite grid holds it")]
     SingularWeight { stage: usize, min_eigenvalue: f64 },

@@ -45,6 +45,7 @@
 //! ```
 
 pub mod age;
+mod bellman;
 pub mod compare;
 pub mod dp;
 pub mod error;

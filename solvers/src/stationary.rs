@@ -7,9 +7,10 @@
 //! (Odoni's bounds), and the run stops when their span is below the
 //! tolerance.
 
+use crate::bellman::{check_boundary, expectation};
 use crate::dp::{prepare, Prepared, SolveOptions};
 use crate::error::{Result, SolverError};
-use crate::grid::{find_crossings, lumped_last_axis, Stencil, MAX_DIM};
+use crate::grid::{find_crossings, Stencil, Support, MAX_DIM};
 use voi::linalg::quad_form;
 use voi::problem::TriggerProblem;
 
@@ -127,14 +128,7 @@ pub fn solve_stationary_tables(
             d[idx] = q[idx] + st.apply(grid, idx, &g, g_far) - vmax;
             send[idx] = d[idx] > 0.0;
         }
-        for &b in &sg.boundary {
-            if !send[b] {
-                return Err(SolverError::BoxTooSmall {
-                    stage: 0,
-                    point: sg.point(b).to_vec(),
-                });
-            }
-        }
+        check_boundary(sg, &send, 0)?;
         // Odoni bounds on T h − h over the nodes and the far region.
         let th0 = vmax + d[c].min(0.0);
         lo = vmax - h_far;
@@ -150,8 +144,17 @@ pub fn solve_stationary_tables(
         h_far = vmax - th0;
         // G_{Th − Th(0)} = (V_max − Th(0)) + blur(lumped min(D, 0)).
         find_crossings(grid, &send, &mut t, |i| d[i] / (d[i] - d[i + 1]));
-        lumped_last_axis(grid, &d, &send, &t, &mut g, false);
-        sg.blur.apply(grid, &mut g, &mut scratch);
+        expectation(
+            sg,
+            &d,
+            &send,
+            &t,
+            false,
+            None,
+            &Support::All,
+            &mut scratch,
+            &mut g,
+        );
         g.iter_mut().for_each(|x| *x += h_far);
         g_far = h_far;
         if hi - lo <= tolerance * lo.abs().max(1.0) {
