@@ -39,10 +39,7 @@ fn stage(c: &mut Criterion) {
         ("3d", &three, 65),
     ] {
         let dim = tp.a.nrows();
-        let opts = SolveOptions {
-            grid,
-            ..SolveOptions::default()
-        };
+        let opts = SolveOptions::on_grid(grid).unwrap();
         let prep = Arc::new(dp::prepare(tp, 0.3, &opts).unwrap());
         let sol = dp::solve_prepared(prep.clone(), 0.3, &opts).unwrap();
         eprintln!(
@@ -73,10 +70,7 @@ fn sweep(c: &mut Criterion) {
             .par_iter()
             .map(|&t| {
                 let cmp = compare(&target, t, &PolicyId::STATE_AND_AGE, &opts).unwrap();
-                let coarse = SolveOptions {
-                    grid: (opts.grid - 1) / 2 + 1,
-                    ..opts.clone()
-                };
+                let coarse = opts.with_grid((opts.grid() - 1) / 2 + 1).unwrap();
                 let _ = dp::solve(tp, t, &coarse).unwrap();
                 let total = |id| cmp.metrics(id).unwrap().total_cost;
                 (total(PolicyId::Optimal), total(PolicyId::Voip))
@@ -91,7 +85,9 @@ fn sweep(c: &mut Criterion) {
     );
     let mut g = c.benchmark_group("dp/sweep");
     g.sample_size(10);
-    g.bench_function(format!("paper_11theta_grid{}", opts.grid), |b| b.iter(run));
+    g.bench_function(format!("paper_11theta_grid{}", opts.grid()), |b| {
+        b.iter(run)
+    });
     g.finish();
 }
 

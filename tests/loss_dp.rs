@@ -197,10 +197,7 @@ fn the_lossless_shortcuts_agree_with_the_plain_recursion() {
         (NcsProblem::new(&three).unwrap(), 0.3, 17),
     ];
     for (ncs, theta, grid) in cases {
-        let opts = SolveOptions {
-            grid,
-            ..SolveOptions::default()
-        };
+        let opts = SolveOptions::on_grid(grid).unwrap();
         let fast = dp::solve(&ncs.trigger, theta, &opts).unwrap();
         let plain = dp::solve(&ncs.trigger.with_loss(1e-300).unwrap(), theta, &opts).unwrap();
         let n = ncs.trigger.n();

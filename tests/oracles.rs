@@ -2,7 +2,7 @@
 
 use voi::problem::{TriggerProblem, TriggerSpec};
 use voi::NcsProblem;
-use voi_solvers::{age, dp, stationary, SolveOptions, SolverError};
+use voi_solvers::{age, dp, stationary, SolveOptions, SolveParams, SolverError};
 
 fn scalar(a: f64, m: f64, stages: i64) -> TriggerProblem {
     TriggerSpec {
@@ -29,10 +29,7 @@ fn planar(stages: i64) -> TriggerProblem {
 }
 
 fn opts(grid: usize) -> SolveOptions {
-    SolveOptions {
-        grid,
-        ..SolveOptions::default()
-    }
+    SolveOptions::on_grid(grid).unwrap()
 }
 
 #[test]
@@ -212,21 +209,35 @@ fn stationary_matches_a_long_finite_horizon() {
 #[test]
 fn bad_inputs_are_refused() {
     let tp = scalar(1.0, 1.0, 5);
+    // One rule each, checked once, when the parameters become options.
+    let params = |grid: usize, margin: f64| SolveParams {
+        grid,
+        margin,
+        ..SolveParams::default()
+    };
     assert!(matches!(
-        dp::solve(&tp, 1.0, &opts(64)),
+        params(64, 4.0).check(),
         Err(SolverError::GridEven(64))
     ));
     assert!(matches!(
-        dp::solve(&tp, 1.0, &opts(5)),
-        Err(SolverError::GridTooSmall { .. })
+        params(5, 4.0).check(),
+        Err(SolverError::GridTooSmall { grid: 5, min: 9 })
     ));
+    for margin in [f64::NAN, -1.0, 0.0, f64::INFINITY] {
+        assert!(matches!(
+            params(65, margin).check(),
+            Err(SolverError::Core(voi::Error::InvalidParameter { ref name, .. })) if name == "margin"
+        ));
+    }
     assert!(dp::solve(&tp, f64::NAN, &opts(65)).is_err());
     assert!(dp::solve(&tp, f64::INFINITY, &opts(65)).is_err());
-    let big = SolveOptions {
+    let big = SolveParams {
         grid: 1001,
         max_memory: 1 << 20,
-        ..SolveOptions::default()
-    };
+        ..SolveParams::default()
+    }
+    .check()
+    .unwrap();
     assert!(matches!(
         dp::solve(&planar(100), 1.0, &big),
         Err(SolverError::MemoryLimit { .. })

@@ -125,7 +125,7 @@ proptest! {
         t1 in 0.0..3.0f64,
         dt in 0.01..3.0f64,
     ) {
-        let opts = SolveOptions { grid: 65, ..SolveOptions::default() };
+        let opts = SolveOptions::on_grid(65).unwrap();
         // One grid for both θ (the box of the larger θ holds both no-send
         // sets), so that the comparison is not blurred by two different
         // discretisations: each grid's own box follows its θ, and where

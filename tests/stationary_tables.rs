@@ -32,10 +32,7 @@ fn average_cost_and_threshold_match_the_renewal_oracle() {
         (1.1, 0.5, 2.0, 3.0),
     ] {
         let p = scalar(a, w, m);
-        let opts = SolveOptions {
-            grid: 401,
-            ..SolveOptions::default()
-        };
+        let opts = SolveOptions::on_grid(401).unwrap();
         let (st, tab) = solve_stationary_tables(&p, theta, &opts, 1e-10, 100_000).unwrap();
         let oracle = renewal::Scalar { a, w, m, theta };
         let (g, beta) = oracle.optimum(4.0 * (theta / m).sqrt());
@@ -73,10 +70,7 @@ fn far_from_sending_the_value_is_the_lyapunov_quadratic() {
     // G(y) = y'Sy + const there, S = M/(1 − a²), so the value of sending
     // is η²(M + a²S) = η²(1 + 1/3).
     let p = scalar(0.5, 1.0, 1.0);
-    let opts = SolveOptions {
-        grid: 201,
-        ..SolveOptions::default()
-    };
+    let opts = SolveOptions::on_grid(201).unwrap();
     let (_, tab) = solve_stationary_tables(&p, 400.0, &opts, 1e-10, 100_000).unwrap();
     for &e in &[0.5, 1.0, 2.0] {
         let v = tab.send_value(&[e]);

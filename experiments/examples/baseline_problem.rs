@@ -104,7 +104,7 @@ fn main() {
     add("halves", halves.into_dyn());
     add("thetas", Array1::from(thetas.clone()).into_dyn());
     add("rust_cost", Array1::from(costs.clone()).into_dyn());
-    add("nodes", Array1::from(vec![opts.grid as f64]).into_dyn());
+    add("nodes", Array1::from(vec![opts.grid() as f64]).into_dyn());
     add("A", mat(&sys.a).into_dyn());
     add("B", mat(&sys.b).into_dyn());
     add("W", mat(&sys.w).into_dyn());

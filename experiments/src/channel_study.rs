@@ -29,7 +29,7 @@ use std::path::Path;
 use voi::model::SystemSpec;
 use voi::montecarlo::{run_with_channel, Channel, Entry, Loss, McConfig};
 use voi::{NcsProblem, System};
-use voi_solvers::{compare, dp, PolicyId, SolveOptions, Target};
+use voi_solvers::{compare, dp, PolicyId, SolveOptions, SolveParams, Target};
 
 /// The `[channel_study]` table.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -180,21 +180,22 @@ fn pmf_text(pmf: &[(usize, f64)]) -> String {
 }
 
 impl Study {
-    fn opts(&self) -> SolveOptions {
-        SolveOptions {
+    fn opts(&self) -> Result<SolveOptions, CliError> {
+        Ok(SolveParams {
             grid: self.spec.grid,
             cancel: Some(crate::interrupt_flag()),
-            ..SolveOptions::default()
+            ..SolveParams::default()
         }
+        .check()?)
     }
 
     /// Checks what can fail before long work (grids, boxes).
     pub fn precheck(&self) -> Result<(), CliError> {
         let ncs = NcsProblem::new(&self.system)?;
-        dp::prepare(&ncs.trigger, self.spec.theta, &self.opts())?;
+        dp::prepare(&ncs.trigger, self.spec.theta, &self.opts()?)?;
         // The lossy problems too (their tails can overflow).
         for &p in &self.spec.losses {
-            dp::prepare(&ncs.trigger.with_loss(p)?, self.spec.theta, &self.opts())?;
+            dp::prepare(&ncs.trigger.with_loss(p)?, self.spec.theta, &self.opts()?)?;
         }
         Ok(())
     }
@@ -202,7 +203,7 @@ impl Study {
     fn cell(&self, j: usize) -> Result<Vec<Row>, CliError> {
         let s = &self.spec;
         let theta = s.theta;
-        let opts = self.opts();
+        let opts = self.opts()?;
         // One channel per cell: the Monte Carlo runs it, and the DP's
         // problem is derived from it (exact for acknowledged loss, the
         // pmf-averaged weight for a random delay).

@@ -32,7 +32,7 @@ use voi::multiloop::{
     calibrate_price, simulate, FamilySpec, LoopType, PriceCalibration, PriceOptions, RunSummary,
     Scheduler,
 };
-use voi_solvers::dp::SolveOptions;
+use voi_solvers::dp::SolveParams;
 use voi_solvers::stationary::{solve_stationary_tables, StationaryTables};
 
 /// Salt of the calibration runs' seed.
@@ -369,11 +369,12 @@ fn exact_tables(
     theta: f64,
     spec: &MultiSpec,
 ) -> Result<Vec<StationaryTables>, CliError> {
-    let opts = SolveOptions {
+    let opts = SolveParams {
         grid: spec.grid,
         margin: spec.margin,
-        ..SolveOptions::default()
-    };
+        ..SolveParams::default()
+    }
+    .check()?;
     types
         .par_iter()
         .map(|t| {

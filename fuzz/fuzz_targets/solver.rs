@@ -6,7 +6,7 @@
 
 use libfuzzer_sys::fuzz_target;
 use voi::problem::TriggerSpec;
-use voi_solvers::{age, dp, SolveOptions};
+use voi_solvers::{age, dp, SolveParams};
 
 /// A number in [lo, hi] from two bytes.
 fn take(data: &mut &[u8], lo: f64, hi: f64) -> f64 {
@@ -63,11 +63,14 @@ fuzz_target!(|bytes: &[u8]| {
     .and_then(|t| t.with_loss(loss)) else {
         return;
     };
-    let opts = SolveOptions {
+    let Ok(opts) = SolveParams {
         grid,
         margin,
         max_memory: 64 << 20,
         cancel: None,
+    }
+    .check() else {
+        return;
     };
     if let Ok(sol) = dp::solve(&tp, theta, &opts) {
         assert!(sol.expected_cost.is_finite(), "non-finite optimal cost");

@@ -25,10 +25,7 @@ fn main() {
         stages,
         ..ncs.trigger.with_constant_weight(ncs.trigger.m(0).clone())
     };
-    let opts = SolveOptions {
-        grid,
-        ..SolveOptions::default()
-    };
+    let opts = SolveOptions::on_grid(grid).unwrap();
     let prep = Arc::new(dp::prepare(&tp, 0.3, &opts).unwrap());
     let start = Instant::now();
     let mut cost = 0.0;

@@ -30,13 +30,15 @@ pub const DEFAULT_GRID: usize = 65;
 /// Default memory limit for the value tables (4 GiB).
 pub const DEFAULT_MAX_MEMORY: u64 = 4 << 30;
 
-/// Settings of a grid solve.
+/// Settings of a grid solve as given, unchecked (linfa's `Params`): set
+/// the fields, then [`SolveParams::check`] makes the [`SolveOptions`] every
+/// solver function takes.
 #[derive(Debug, Clone)]
-pub struct SolveOptions {
+pub struct SolveParams {
     /// Nodes per axis (odd, at least [`MIN_GRID`]).
     pub grid: usize,
     /// Margin of the box beyond the no-send ellipsoid and its image under
-    /// Ã, in noise standard deviations.
+    /// Ã, in noise standard deviations (positive, finite).
     pub margin: f64,
     /// Refuse tables larger than this many bytes.
     pub max_memory: u64,
@@ -44,9 +46,9 @@ pub struct SolveOptions {
     pub cancel: Option<Arc<AtomicBool>>,
 }
 
-impl Default for SolveOptions {
+impl Default for SolveParams {
     fn default() -> Self {
-        SolveOptions {
+        SolveParams {
             grid: DEFAULT_GRID,
             margin: 4.0,
             max_memory: DEFAULT_MAX_MEMORY,
@@ -55,9 +57,80 @@ impl Default for SolveOptions {
     }
 }
 
+impl SolveParams {
+    /// Checks every rule once; the error names the parameter.
+    pub fn check(self) -> Result<SolveOptions> {
+        if self.grid < MIN_GRID {
+            return Err(SolverError::GridTooSmall {
+                grid: self.grid,
+                min: MIN_GRID,
+            });
+        }
+        if self.grid.is_multiple_of(2) {
+            return Err(SolverError::GridEven(self.grid));
+        }
+        if !(self.margin.is_finite() && self.margin > 0.0) {
+            return Err(voi::Error::param(
+                "margin",
+                self.margin,
+                "must be a positive finite number",
+            )
+            .into());
+        }
+        Ok(SolveOptions { p: self })
+    }
+}
+
+/// Checked settings of a grid solve (made by [`SolveParams::check`]; the
+/// default is the checked default).
+#[derive(Debug, Clone)]
+pub struct SolveOptions {
+    p: SolveParams,
+}
+
+impl Default for SolveOptions {
+    fn default() -> Self {
+        SolveOptions {
+            p: SolveParams::default(),
+        }
+    }
+}
+
 impl SolveOptions {
+    /// Nodes per axis.
+    pub fn grid(&self) -> usize {
+        self.p.grid
+    }
+    /// Box margin in noise standard deviations.
+    pub fn margin(&self) -> f64 {
+        self.p.margin
+    }
+    /// Memory limit of the tables, bytes.
+    pub fn max_memory(&self) -> u64 {
+        self.p.max_memory
+    }
+    /// The cancellation flag, if any.
+    pub fn cancel(&self) -> Option<&Arc<AtomicBool>> {
+        self.p.cancel.as_ref()
+    }
+    /// The settings as parameters, to change and check again.
+    pub fn params(&self) -> SolveParams {
+        self.p.clone()
+    }
+    /// The same settings on another grid (checked).
+    pub fn with_grid(&self, grid: usize) -> Result<SolveOptions> {
+        SolveParams {
+            grid,
+            ..self.params()
+        }
+        .check()
+    }
+    /// Checked settings on `grid`, the rest default.
+    pub fn on_grid(grid: usize) -> Result<SolveOptions> {
+        SolveOptions::default().with_grid(grid)
+    }
     fn check_cancel(&self) -> Result<()> {
-        match &self.cancel {
+        match &self.p.cancel {
             Some(c) if c.load(Ordering::Relaxed) => Err(SolverError::Interrupted),
             _ => Ok(()),
         }
@@ -208,29 +281,15 @@ pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Res
             max: MAX_DIM,
         });
     }
-    if opts.grid < MIN_GRID {
-        return Err(SolverError::GridTooSmall {
-            grid: opts.grid,
-            min: MIN_GRID,
-        });
-    }
-    if opts.grid.is_multiple_of(2) {
-        return Err(SolverError::GridEven(opts.grid));
-    }
-    if !(opts.margin.is_finite() && opts.margin > 0.0) {
-        return Err(
-            voi::Error::param("margin", opts.margin, "must be a positive finite number").into(),
-        );
-    }
     if problem.stages == 0 {
         return Err(SolverError::NoStages);
     }
-    let needed = memory_needed(n, opts.grid, problem.stages);
-    if needed > opts.max_memory {
+    let needed = memory_needed(n, opts.grid(), problem.stages);
+    if needed > opts.max_memory() {
         return Err(SolverError::MemoryLimit {
             needed,
             needed_gib: needed as f64 / (1u64 << 30) as f64,
-            limit: opts.max_memory,
+            limit: opts.max_memory(),
         });
     }
     let wh = Whitening::new(&problem.w)?;
@@ -250,7 +309,7 @@ pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Res
     let theta = theta / (1.0 - problem.loss);
     let mut halves: Vec<Vec<f64>> = Vec::with_capacity(distinct);
     for (k, mk) in m_t.iter().enumerate() {
-        let mut half = vec![opts.margin; n];
+        let mut half = vec![opts.margin(); n];
         if theta > 0.0 {
             let (vals, _) = sym_eig("M_k", mk)?;
             if vals[0] <= 1e-14 * vals[n - 1].abs().max(f64::MIN_POSITIVE) {
@@ -272,7 +331,7 @@ pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Res
         match grids.last() {
             Some(g) if &g.grid.half == half => grids.push(g.clone()),
             _ => grids.push(Arc::new(StageGrid::new(
-                Grid::new(opts.grid, half.clone()),
+                Grid::new(opts.grid(), half.clone()),
                 &wh,
             ))),
         }
@@ -309,7 +368,7 @@ pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Res
         stages: problem.stages,
         grids,
         xi0_cov,
-        nodes: opts.grid,
+        nodes: opts.grid(),
         loss: problem.loss,
         tails,
         stencil_of,

@@ -33,7 +33,7 @@
 //! use voi_solvers::{compare, PolicyId, SolveOptions, Target};
 //!
 //! let ncs = voi::NcsProblem::new(&voi::preset("paper")?)?;
-//! let opts = SolveOptions { grid: 33, ..SolveOptions::default() };
+//! let opts = SolveOptions::on_grid(33)?;
 //! let cmp = compare(&Target::Plant(&ncs), 0.3, &[PolicyId::Optimal, PolicyId::Voip], &opts)?;
 //! let optimal = cmp.metrics(PolicyId::Optimal).unwrap();
 //! let proxy = cmp.metrics(PolicyId::Voip).unwrap();
@@ -56,7 +56,7 @@ pub mod stationary;
 pub use compare::{
     best_period, build, compare, evaluate, Compared, Comparison, PolicyId, Rule, Target,
 };
-pub use dp::{solve, ExactVoi, Solution, SolveOptions};
+pub use dp::{solve, ExactVoi, Solution, SolveOptions, SolveParams};
 pub use error::SolverError;
 pub use evaluation::Evaluation;
 

@@ -117,7 +117,7 @@ pub fn solve_stationary_tables(
     while it < max_iterations {
         it += 1;
         if it % 64 == 0 {
-            if let Some(cn) = &opts.cancel {
+            if let Some(cn) = opts.cancel() {
                 if cn.load(std::sync::atomic::Ordering::Relaxed) {
                     return Err(SolverError::Interrupted);
                 }

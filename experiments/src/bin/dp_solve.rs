@@ -15,7 +15,7 @@ use voi_experiments::{
     load_config, par_map_ordered, parse_args, run_main, write_atomic, write_json, CliError,
     OutputDir,
 };
-use voi_solvers::dp::{self, SolveOptions, DEFAULT_GRID, DEFAULT_MAX_MEMORY};
+use voi_solvers::dp::{self, SolveOptions, SolveParams, DEFAULT_GRID, DEFAULT_MAX_MEMORY};
 use voi_solvers::{best_period, compare, stationary, PolicyId};
 
 /// Exact Value-of-Information triggering by backward induction (MODEL.md §5).
@@ -353,17 +353,14 @@ fn solve_theta(
         .ok_or_else(|| CliError::internal("no period evaluated"))?;
     // Discretisation error: the change against a grid of half the resolution.
     let coarse_nodes = {
-        let c = (opts.grid - 1) / 2 + 1;
+        let c = (opts.grid() - 1) / 2 + 1;
         if c.is_multiple_of(2) {
             c + 1
         } else {
             c
         }
     };
-    let coarse = SolveOptions {
-        grid: coarse_nodes.max(dp::MIN_GRID),
-        ..opts.clone()
-    };
+    let coarse = opts.with_grid(coarse_nodes.max(dp::MIN_GRID))?;
     let coarse_cost = t.cost_of(dp::solve(tp, theta, &coarse)?.expected_cost);
     let disc = (optimal_cost - coarse_cost).abs();
     let gap_of = |m: &voi::Metrics| (m.total_cost - optimal_cost) / optimal_cost;
@@ -374,12 +371,12 @@ fn solve_theta(
     let meta = json!({
         "theta": theta,
         "config": target.config_json(),
-        "grid": opts.grid,
-        "margin": opts.margin,
+        "grid": opts.grid(),
+        "margin": opts.margin(),
         "stages": sol.stages(),
         "version": voi::VERSION,
         "discretisation_error": disc,
-        "coarse_grid": coarse.grid,
+        "coarse_grid": coarse.grid(),
         "coordinates": "whitened: eta = S xi with S = axes.npz['whitening']; axis_i[k] holds stage k's nodes",
         "arrays": {
             "V": "V_k at the nodes, shape K x grid^n",
@@ -411,7 +408,7 @@ fn solve_theta(
         "gap_aoi": gap_of(&aoi_m),
         "gap_age_optimal": gap_of(&age_m),
         "gap_periodic_best": gap_of(&best_m),
-        "grid": opts.grid,
+        "grid": opts.grid(),
         "discretisation_error": disc,
     });
     if !periods.is_empty() {
@@ -474,7 +471,7 @@ fn stationary_theta(
             "tolerance": r.tolerance,
         },
         "threshold": r.threshold,
-        "grid": opts.grid,
+        "grid": opts.grid(),
     }))
 }
 
@@ -536,13 +533,14 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
             voi::policy::Periodic::new(p, 0)?;
         }
     }
-    let opts = SolveOptions {
+    let opts = SolveParams {
         grid: args.grid,
         margin: args.margin,
         max_memory: args.max_memory,
         cancel: Some(voi_experiments::interrupt_flag()),
-    };
-    // Validate grid, dimension and memory before anything is written.
+    }
+    .check()?;
+    // Validate dimension and memory before anything is written.
     let stages = if args.stationary {
         1
     } else {
@@ -600,8 +598,8 @@ fn run_sweep(
     let header = json!({
         "version": voi::VERSION,
         "config": target.config_json(),
-        "grid": opts.grid,
-        "margin": opts.margin,
+        "grid": opts.grid(),
+        "margin": opts.margin(),
         "cost_units": match target {
             Target::Plant(_) => "Psi: total cost per step (MODEL.md section 2)",
             Target::Abstract(_) => "V_0(0)/K: cost per stage",

@@ -164,10 +164,10 @@ fn simulate(args: Args) -> Result<(), CliError> {
             id.name()
         )));
     }
-    let mut opts = voi_solvers::SolveOptions::default();
-    if let Some(g) = args.grid {
-        opts.grid = g;
-    }
+    let opts = match args.grid {
+        Some(g) => voi_solvers::SolveOptions::on_grid(g)?,
+        None => voi_solvers::SolveOptions::default(),
+    };
     let rule = voi_solvers::build(&ncs.trigger, id, args.theta.unwrap_or(0.0), &opts)?;
     let policy = rule.as_policy();
     let theta = args.theta.unwrap_or(0.0);

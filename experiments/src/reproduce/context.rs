@@ -58,7 +58,7 @@ impl Ctx<'_> {
         entries: &[Entry],
         trace: Option<usize>,
     ) -> Result<montecarlo::McResult, CliError> {
-        let cancel = self.opts.cancel.clone().unwrap_or_default();
+        let cancel = self.opts.cancel().cloned().unwrap_or_default();
         Ok(montecarlo::run_cancellable(
             &self.ncs,
             entries,

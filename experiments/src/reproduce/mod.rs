@@ -31,18 +31,19 @@ use std::path::Path;
 use voi::montecarlo::{Entry, Estimate};
 use voi::policy::Periodic;
 use voi::NcsProblem;
-use voi_solvers::dp::{self, SolveOptions};
+use voi_solvers::dp::{self, SolveParams};
 use voi_solvers::PolicyId;
 
 /// Runs the spec into `dir` (a fresh folder) and returns the summary.
 pub fn run(spec: &Spec, dir: &Path, quiet: bool) -> Result<Summary, CliError> {
     let ex = &spec.experiment;
     let ncs = NcsProblem::new(&spec.system)?;
-    let opts = SolveOptions {
+    let opts = SolveParams {
         grid: ex.grid,
         cancel: Some(crate::interrupt_flag()),
-        ..SolveOptions::default()
-    };
+        ..SolveParams::default()
+    }
+    .check()?;
     // Refuse bad grids and boxes before any long work.
     dp::prepare(&ncs.trigger, ex.thetas[0], &opts)?;
     let mut cx = Ctx {
