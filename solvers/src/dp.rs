@@ -83,17 +83,9 @@ impl SolveParams {
 
 /// Checked settings of a grid solve (made by [`SolveParams::check`]; the
 /// default is the checked default).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct SolveOptions {
     p: SolveParams,
-}
-
-impl Default for SolveOptions {
-    fn default() -> Self {
-        SolveOptions {
-            p: SolveParams::default(),
-        }
-    }
 }
 
 impl SolveOptions {

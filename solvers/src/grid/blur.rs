@@ -1,0 +1,611 @@
+//! The Gaussian blur E V(y + w) as separable 1-D passes: the kernel exact
+//! for the piecewise-linear interpolant, direct (blocked, AVX) and FFT
+//! convolutions, and the pruning of lines outside the no-send support.
+
+use super::lattice::*;
+use super::par::*;
+use super::whitening::*;
+use rayon::prelude::*;
+use realfft::num_complex::Complex;
+use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
+use std::sync::Arc;
+
+/// Blur kernel of spacing h (whitened units), for nodal values that are
+/// lumped projections u_l = (1/h)∫ f hat_l (see [`lumped_last_axis`]).
+///
+/// Then G_i = Σ_l u_l k_{l−i} = ∫ f(x) Σ_l hat_l(x) k_{l−i}/h dx, so the
+/// effective kernel is the piecewise-linear interpolant of k/h, whose
+/// variance is var(k) + h²/6. Sampling a Gaussian of variance 1 − h²/6
+/// makes the effective variance exactly 1 (up to exponentially small
+/// terms), leaving an O(h⁴) error in the higher moments. Taps reach 7 σ
+/// (the neglected tail mass is 3·10⁻¹²).
+///
+/// Along the other axes the nodal values are point samples of a
+/// continuous function, and the plain sampled unit Gaussian is the right
+/// (Riemann-sum) kernel: `lumped = false`.
+pub fn kernel(h: f64, lumped: bool) -> Vec<f64> {
+    let var = if lumped {
+        (1.0 - h * h / 6.0).max(0.25)
+    } else {
+        1.0
+    };
+    let reach = ((7.0 + h) / h).ceil() as i64;
+    let mut w: Vec<f64> = (-reach..=reach)
+        .map(|d| {
+            let x = d as f64 * h;
+            (-0.5 * x * x / var).exp()
+        })
+        .collect();
+    let s: f64 = w.iter().sum();
+    w.iter_mut().for_each(|x| *x /= s);
+    w
+}
+
+/// Kernels of at least this many taps are applied by FFT (measured on this
+/// machine: below it the blocked direct sum is faster; see the README).
+pub const FFT_MIN_TAPS: usize = 64;
+
+/// One axis of the blur: a direct sum for short kernels, an FFT
+/// convolution (zero-padded to a linear one) for long ones.
+#[derive(Clone)]
+pub(super) enum AxisBlur {
+    Direct(Vec<f64>),
+    Fft(Arc<FftConv>),
+}
+
+/// Linear convolution of a line of `nodes` values with a symmetric kernel
+/// by a real FFT of length `len` ≥ nodes + reach (so no wrap-around
+/// reaches the kept outputs). The kernel's spectrum is real (the kernel is
+/// even) and carries the 1/len of the inverse transform.
+pub(super) struct FftConv {
+    nodes: usize,
+    len: usize,
+    spectrum: Vec<f64>,
+    fwd: Arc<dyn RealToComplex<f64>>,
+    inv: Arc<dyn ComplexToReal<f64>>,
+}
+
+/// Smallest 2^a 3^b ≥ n, even (the sizes the FFT is fastest at).
+pub(super) fn fft_len(n: usize) -> usize {
+    let mut best = usize::MAX;
+    let mut p3 = 1;
+    while p3 < 2 * n {
+        let mut v = p3;
+        while v < n || v % 2 == 1 {
+            v *= 2;
+        }
+        best = best.min(v);
+        p3 *= 3;
+    }
+    best
+}
+
+impl FftConv {
+    pub(super) fn new(nodes: usize, k: &[f64]) -> FftConv {
+        let reach = k.len() / 2;
+        let len = fft_len(nodes + reach);
+        let mut planner = RealFftPlanner::<f64>::new();
+        let fwd = planner.plan_fft_forward(len);
+        let inv = planner.plan_fft_inverse(len);
+        let mut circ = vec![0.0; len];
+        for (t, &w) in k.iter().enumerate() {
+            let d = t as isize - reach as isize;
+            circ[d.rem_euclid(len as isize) as usize] += w;
+        }
+        let mut spec = fwd.make_output_vec();
+        fwd.process(&mut circ, &mut spec)
+            .expect("buffer lengths come from the plan");
+        let spectrum = spec.iter().map(|c| c.re / len as f64).collect();
+        FftConv {
+            nodes,
+            len,
+            spectrum,
+            fwd,
+            inv,
+        }
+    }
+    /// Convolves `line` (length `nodes`) into `out` using the buffers.
+    pub(super) fn apply(
+        &self,
+        bufs: &mut FftBuffers,
+        line: impl Iterator<Item = f64>,
+        out: &mut [f64],
+    ) {
+        debug_assert_eq!(out.len(), self.nodes);
+        let b = bufs.fit(self);
+        for (x, v) in b.real.iter_mut().zip(line) {
+            *x = v;
+        }
+        b.real[self.nodes..].iter_mut().for_each(|x| *x = 0.0);
+        self.fwd
+            .process_with_scratch(&mut b.real, &mut b.spec, &mut b.scratch)
+            .expect("buffer lengths come from the plan");
+        for (c, &w) in b.spec.iter_mut().zip(&self.spectrum) {
+            *c *= w;
+        }
+        // Exactly real ends, as the inverse real transform requires.
+        b.spec[0].im = 0.0;
+        if let Some(last) = b.spec.last_mut() {
+            last.im = 0.0;
+        }
+        self.inv
+            .process_with_scratch(&mut b.spec, &mut b.real, &mut b.scratch)
+            .expect("buffer lengths come from the plan");
+        out.copy_from_slice(&b.real[..self.nodes]);
+    }
+}
+
+impl std::fmt::Debug for FftConv {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "FftConv({} nodes, length {})", self.nodes, self.len)
+    }
+}
+
+impl std::fmt::Debug for AxisBlur {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            AxisBlur::Direct(k) => write!(f, "Direct({} taps)", k.len()),
+            AxisBlur::Fft(c) => c.fmt(f),
+        }
+    }
+}
+
+/// Per-thread FFT work buffers, grown on first use and reused.
+#[derive(Default)]
+pub(super) struct FftBuffers {
+    real: Vec<f64>,
+    spec: Vec<Complex<f64>>,
+    scratch: Vec<Complex<f64>>,
+}
+
+impl FftBuffers {
+    pub(super) fn fit(&mut self, c: &FftConv) -> &mut FftBuffers {
+        let ns = c.fwd.get_scratch_len().max(c.inv.get_scratch_len());
+        self.real.resize(c.len, 0.0);
+        self.spec.resize(c.len / 2 + 1, Complex::default());
+        if self.scratch.len() < ns {
+            self.scratch.resize(ns, Complex::default());
+        }
+        self
+    }
+}
+
+thread_local! {
+    /// The transposed block of a strided FFT pass.
+    static COLUMNS: std::cell::RefCell<Vec<f64>> = const { std::cell::RefCell::new(Vec::new()) };
+    static FFT_BUFFERS: std::cell::RefCell<FftBuffers> = std::cell::RefCell::new(FftBuffers::default());
+}
+
+/// Separable blur operator: one kernel per noisy axis.
+#[derive(Debug, Clone)]
+pub struct Blur {
+    axes: Vec<Option<AxisBlur>>,
+}
+
+impl Blur {
+    pub fn new(grid: &Grid, wh: &Whitening) -> Blur {
+        Blur::with_fft_threshold(grid, wh, FFT_MIN_TAPS)
+    }
+    /// [`Blur::new`] with FFT for kernels of at least `fft_min_taps` taps
+    /// (`usize::MAX`: always direct; 0: always FFT).
+    pub fn with_fft_threshold(grid: &Grid, wh: &Whitening, fft_min_taps: usize) -> Blur {
+        Blur {
+            axes: (0..grid.dim)
+                .map(|i| {
+                    if !wh.noisy[i] {
+                        return None;
+                    }
+                    let k = kernel(grid.h[i], i + 1 == grid.dim);
+                    Some(if k.len() >= fft_min_taps {
+                        AxisBlur::Fft(Arc::new(FftConv::new(grid.nodes, &k)))
+                    } else {
+                        AxisBlur::Direct(k)
+                    })
+                })
+                .collect(),
+        }
+    }
+    /// Total taps over axes applied by direct sums (work per node).
+    pub fn taps(&self) -> usize {
+        self.axes
+            .iter()
+            .flatten()
+            .map(|a| match a {
+                AxisBlur::Direct(k) => k.len(),
+                AxisBlur::Fft(_) => 0,
+            })
+            .sum()
+    }
+    /// Blurs `u` in place with zero padding (`scratch` has the same length).
+    pub fn apply(&self, grid: &Grid, u: &mut [f64], scratch: &mut [f64]) {
+        self.apply_on(grid, u, scratch, &Support::All, false)
+    }
+    /// [`Blur::apply`] for a `u` that is zero outside `support`: lines of a
+    /// pass that lie wholly outside the current support are zero on output
+    /// too and are not transformed (the same bits as transforming them).
+    /// The passes run in order of decreasing support extent, which leaves
+    /// the fewest lines for the first one.
+    ///
+    /// With `even` (u(−ξ) = u(ξ), so u[idx] = u[total−1−idx]) each pass
+    /// transforms the lines of one half and mirrors the other, which also
+    /// keeps the result exactly even.
+    pub fn apply_on(
+        &self,
+        grid: &Grid,
+        u: &mut [f64],
+        scratch: &mut [f64],
+        support: &Support,
+        even: bool,
+    ) {
+        let mut bounds: Vec<(usize, usize)> = match support {
+            Support::Empty => {
+                u.iter_mut().for_each(|x| *x = 0.0);
+                return;
+            }
+            Support::All => vec![(0, grid.nodes - 1); grid.dim],
+            Support::Box(b) => b.clone(),
+        };
+        let mut order: Vec<usize> = (0..grid.dim).filter(|&a| self.axes[a].is_some()).collect();
+        if matches!(support, Support::Box(_)) {
+            // Stable: equal extents keep the axis order.
+            order.sort_by_key(|&a| std::cmp::Reverse(bounds[a].1 - bounds[a].0));
+        }
+        // Ping-pong between the two buffers: one copy at most, at the end.
+        let mut in_u = true;
+        for axis in order {
+            let Some(a) = &self.axes[axis] else { continue };
+            let lines = Lines::of(grid, axis, &bounds);
+            let (src, dst): (&[f64], &mut [f64]) = if in_u { (u, scratch) } else { (scratch, u) };
+            let inner = grid.stride[axis];
+            match a {
+                AxisBlur::Direct(k) => blur_axis(src, dst, grid.nodes, inner, k, &lines, even),
+                AxisBlur::Fft(c) => fft_axis(src, dst, grid.nodes, inner, c, &lines, even),
+            }
+            // The blur spreads along the axis.
+            bounds[axis] = (0, grid.nodes - 1);
+            in_u = !in_u;
+        }
+        if !in_u {
+            u.copy_from_slice(scratch);
+        }
+    }
+}
+
+/// Where a table may be nonzero.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Support {
+    /// Anywhere.
+    All,
+    /// Nowhere.
+    Empty,
+    /// Within an inclusive node-index range per axis.
+    Box(Vec<(usize, usize)>),
+}
+
+/// The support of the lumped projection of (1 − δ)·D: the nodes that do
+/// not send, widened by one node along the last axis (the projection
+/// spreads to the neighbours of a no-send node along that axis).
+pub fn no_send_support(grid: &Grid, send: &[bool]) -> Support {
+    let nn = grid.nodes;
+    let n = grid.dim;
+    let mut b = vec![(usize::MAX, 0usize); n];
+    for (l, line) in send.chunks(nn).enumerate() {
+        let Some(first) = line.iter().position(|&s| !s) else {
+            continue;
+        };
+        let last = line.iter().rposition(|&s| !s).unwrap_or(first);
+        let mut r = l;
+        for a in (0..n - 1).rev() {
+            let c = r % nn;
+            r /= nn;
+            b[a] = (b[a].0.min(c), b[a].1.max(c));
+        }
+        let (lo, hi) = (first.saturating_sub(1), (last + 1).min(nn - 1));
+        b[n - 1] = (b[n - 1].0.min(lo), b[n - 1].1.max(hi));
+    }
+    if b[0].0 == usize::MAX {
+        Support::Empty
+    } else {
+        Support::Box(b)
+    }
+}
+
+/// The lines of one blur pass to transform: with the array seen as
+/// [outer][nodes][inner], those with outer index in `outer` and inner
+/// index in `inner` (flat ranges covering the support; the others are
+/// zero).
+pub(super) struct Lines {
+    outer: (usize, usize),
+    inner: (usize, usize),
+}
+
+impl Lines {
+    pub(super) fn of(grid: &Grid, axis: usize, b: &[(usize, usize)]) -> Lines {
+        let line = grid.nodes * grid.stride[axis];
+        let (mut o, mut i) = ((0, 0), (0, 0));
+        for (a, &(lo, hi)) in b.iter().enumerate() {
+            if a < axis {
+                let s = grid.stride[a] / line;
+                o = (o.0 + lo * s, o.1 + hi * s);
+            } else if a > axis {
+                let s = grid.stride[a];
+                i = (i.0 + lo * s, i.1 + hi * s);
+            }
+        }
+        Lines { outer: o, inner: i }
+    }
+
+    #[cfg(test)]
+    pub(super) fn full(total: usize, nodes: usize, inner: usize) -> Lines {
+        Lines {
+            outer: (0, total / (nodes * inner) - 1),
+            inner: (0, inner - 1),
+        }
+    }
+    pub(super) fn has_outer(&self, o: usize) -> bool {
+        (self.outer.0..=self.outer.1).contains(&o)
+    }
+}
+
+/// u[idx] = u[total−1−idx] for idx ≥ start (start ≥ total/2): the second
+/// half of an even table from its first.
+pub(super) fn mirror_tail(u: &mut [f64], start: usize) {
+    let total = u.len();
+    // A single line (1-D): fold at the centre node.
+    let start = start.min(total / 2 + 1);
+    let (lo, hi) = u.split_at_mut(start);
+    for (i, x) in hi.iter_mut().enumerate() {
+        *x = lo[total - 1 - (start + i)];
+    }
+}
+
+/// The first of `count` chunks of an even table that is the mirror image
+/// of an earlier one.
+pub(crate) fn mirrored_from(count: usize) -> usize {
+    (count - 1) / 2 + 1
+}
+
+/// The FFT convolution along one axis, line by line: `u` in, `out` out;
+/// only the `lines` are transformed, the others set to zero.
+pub(super) fn fft_axis(
+    u: &[f64],
+    out: &mut [f64],
+    nodes: usize,
+    inner: usize,
+    c: &FftConv,
+    lines: &Lines,
+    even: bool,
+) {
+    let line = nodes * inner;
+    let outer = u.len() / line;
+    let with_bufs = |f: &mut dyn FnMut(&mut FftBuffers)| {
+        FFT_BUFFERS.with(|cell| f(&mut cell.borrow_mut()));
+    };
+    if inner == 1 {
+        let stop = if even { mirrored_from(outer) } else { outer };
+        for_chunks(&mut out[..stop * line], line, |o, dst| {
+            if lines.has_outer(o) {
+                with_bufs(&mut |b| c.apply(b, u[o * line..(o + 1) * line].iter().copied(), dst));
+            } else {
+                dst.iter_mut().for_each(|x| *x = 0.0);
+            }
+        });
+        if even {
+            mirror_tail(out, stop * line);
+        }
+        return;
+    }
+    // Strided lines: the columns i of each block, gathered from `u` and
+    // written as rows of a transposed block, then put back in place. An
+    // even table with one block: the columns of the first half only.
+    let fold = even && outer == 1;
+    let (i0, mut i1) = lines.inner;
+    if fold {
+        i1 = i1.min(mirrored_from(inner) - 1);
+    }
+    let width = (i1 + 1).saturating_sub(i0);
+    COLUMNS.with(|cell| {
+        let mut cols = cell.borrow_mut();
+        cols.resize(width * nodes, 0.0);
+        for o in 0..outer {
+            let src = &u[o * line..(o + 1) * line];
+            let dst = &mut out[o * line..(o + 1) * line];
+            if !lines.has_outer(o) {
+                dst.iter_mut().for_each(|x| *x = 0.0);
+                continue;
+            }
+            for_chunks(&mut cols, nodes, |ci, col| {
+                let i = i0 + ci;
+                with_bufs(&mut |b| c.apply(b, (0..nodes).map(|l| src[l * inner + i]), col));
+            });
+            let cols = &*cols;
+            for_chunks(dst, inner, |l, row| {
+                row[..i0.min(i1 + 1)].iter_mut().for_each(|x| *x = 0.0);
+                row[i1 + 1..].iter_mut().for_each(|x| *x = 0.0);
+                for (ci, x) in row[i0.min(i1 + 1)..=i1].iter_mut().enumerate() {
+                    *x = cols[ci * nodes + l];
+                }
+            });
+            if fold {
+                // Column i > half of row l is column inner−1−i of row
+                // nodes−1−l.
+                let half = mirrored_from(inner);
+                for l in 0..nodes {
+                    for i in half..inner {
+                        dst[l * inner + i] = dst[(nodes - 1 - l) * inner + (inner - 1 - i)];
+                    }
+                }
+                if inner % 2 == 1 {
+                    // The middle column is its own mirror image.
+                    let mid = inner / 2;
+                    for l in nodes / 2 + 1..nodes {
+                        dst[l * inner + mid] = dst[(nodes - 1 - l) * inner + mid];
+                    }
+                }
+            }
+        }
+    });
+    if even && !fold {
+        // Several blocks (a middle axis in 3-D): all computed, the second
+        // half overwritten by the mirror of the first, to stay exactly even.
+        let total = out.len();
+        mirror_tail(out, total / 2 + 1);
+    }
+}
+
+/// Lanes of one accumulator block of the blur: 16 doubles are four AVX
+/// registers (eight SSE2 ones), enough independent sums to hide the add
+/// latency, few enough to stay in registers.
+pub(super) const LANES: usize = 16;
+
+/// out = in convolved with k along one axis (zero padding). The array is
+/// [outer][nodes][inner] with inner = stride of the axis.
+///
+/// Output-major with a block of [`LANES`] accumulators held in registers
+/// across the taps: one load and one multiply-add per tap and output, no
+/// stores in the tap loop. The arithmetic (each output summed over its
+/// taps in tap order, separate multiply and add) is the same on every
+/// path, so the AVX path chosen at run time gives the same bits as the
+/// portable one.
+pub(super) fn blur_axis(
+    input: &[f64],
+    out: &mut [f64],
+    nodes: usize,
+    inner: usize,
+    k: &[f64],
+    lines: &Lines,
+    even: bool,
+) {
+    // An even table: the rows (along the pass: lines; across it: output
+    // rows) of the first half, the rest mirrored.
+    let rows = if inner == 1 {
+        out.len() / nodes
+    } else {
+        out.len() / inner
+    };
+    let row = if inner == 1 { nodes } else { inner };
+    let stop = if even {
+        mirrored_from(rows) * row
+    } else {
+        out.len()
+    };
+    let part = &mut out[..stop];
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU supports AVX (checked just above).
+            unsafe { blur_axis_avx(input, part, nodes, inner, k, lines) };
+            if even {
+                mirror_tail(out, stop);
+            }
+            return;
+        }
+    }
+    blur_axis_body(input, part, nodes, inner, k, lines);
+    if even {
+        mirror_tail(out, stop);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+pub(super) unsafe fn blur_axis_avx(
+    input: &[f64],
+    out: &mut [f64],
+    nodes: usize,
+    inner: usize,
+    k: &[f64],
+    lines: &Lines,
+) {
+    blur_axis_body(input, out, nodes, inner, k, lines)
+}
+
+#[inline(always)]
+pub(super) fn blur_axis_body(
+    input: &[f64],
+    out: &mut [f64],
+    nodes: usize,
+    inner: usize,
+    k: &[f64],
+    lines: &Lines,
+) {
+    let reach = k.len() / 2;
+    let line = nodes * inner;
+    if inner == 1 {
+        // Each line is copied into a zero-padded buffer, so every block
+        // reads its full tap window without bounds logic.
+        let blocks = nodes.div_ceil(LANES);
+        let one_line = |o: usize, dst: &mut [f64], pad: &mut Vec<f64>| {
+            if !lines.has_outer(o) {
+                dst.iter_mut().for_each(|x| *x = 0.0);
+                return;
+            }
+            pad.resize(blocks * LANES + 2 * reach, 0.0);
+            pad[reach..reach + nodes].copy_from_slice(&input[o * line..(o + 1) * line]);
+            for bl in 0..blocks {
+                let j0 = bl * LANES;
+                let mut acc = [0.0; LANES];
+                for (t, &w) in k.iter().enumerate() {
+                    let seg = &pad[j0 + t..j0 + t + LANES];
+                    for q in 0..LANES {
+                        acc[q] += w * seg[q];
+                    }
+                }
+                let len = LANES.min(nodes - j0);
+                dst[j0..j0 + len].copy_from_slice(&acc[..len]);
+            }
+        };
+        if out.len() >= PAR_MIN_NODES {
+            out.par_chunks_mut(line)
+                .enumerate()
+                .for_each_init(Vec::new, |pad, (o, dst)| one_line(o, dst, pad));
+        } else {
+            let mut pad = Vec::new();
+            for (o, dst) in out.chunks_mut(line).enumerate() {
+                one_line(o, dst, &mut pad);
+            }
+        }
+    } else {
+        // Output row r = (outer o, index j), summed over the source rows.
+        let (first, last) = lines.inner;
+        for_chunks(out, inner, |r, row| {
+            let (o, j) = (r / nodes, r % nodes);
+            if !lines.has_outer(o) {
+                row.iter_mut().for_each(|x| *x = 0.0);
+                return;
+            }
+            row[..first].iter_mut().for_each(|x| *x = 0.0);
+            row[last + 1..].iter_mut().for_each(|x| *x = 0.0);
+            let src = &input[o * line..(o + 1) * line];
+            // Taps l − j + reach for the source rows l in [lo, hi].
+            let lo = j.saturating_sub(reach);
+            let hi = (j + reach).min(nodes - 1);
+            let end = last + 1;
+            let mut i0 = first;
+            while i0 + LANES <= end {
+                let mut acc = [0.0; LANES];
+                for l in lo..=hi {
+                    let w = k[l + reach - j];
+                    let seg = &src[l * inner + i0..l * inner + i0 + LANES];
+                    for q in 0..LANES {
+                        acc[q] += w * seg[q];
+                    }
+                }
+                row[i0..i0 + LANES].copy_from_slice(&acc);
+                i0 += LANES;
+            }
+            if i0 < end {
+                let rest = end - i0;
+                let mut acc = [0.0; LANES];
+                for l in lo..=hi {
+                    let w = k[l + reach - j];
+                    let seg = &src[l * inner + i0..l * inner + end];
+                    for q in 0..rest {
+                        acc[q] += w * seg[q];
+                    }
+                }
+                row[i0..end].copy_from_slice(&acc[..rest]);
+            }
+        });
+    }
+}

@@ -1,0 +1,265 @@
+//! The grid machinery of MODEL.md §7: whitening, the box, the Gaussian
+//! blur kernel and the interpolation stencil.
+//!
+//! In whitened coordinates ξ = S^{−1}η (S S' = W on the axes W excites) the
+//! noise is N(0, I), so E V(y + w) is a separable blur: one 1-D pass per
+//! noisy axis. The kernel is exact for the piecewise-linear interpolant of
+//! the nodal values: tap d is ∫ hat(z/h − d) φ(z) dz, so blur and
+//! multilinear interpolation describe one and the same function.
+//!
+//! The parts: `whitening`, `lattice` (nodes, cells, interpolation),
+//! `stage` (a stage's grid), `stencil`, `blur`, `projection`, and `par`
+//! (parallel node loops).
+
+mod blur;
+mod lattice;
+mod par;
+mod projection;
+mod stage;
+mod stencil;
+mod whitening;
+
+pub(crate) use blur::mirrored_from;
+pub use blur::{kernel, no_send_support, Blur, Support, FFT_MIN_TAPS};
+pub use lattice::{Cell, Grid, MAX_DIM};
+pub(crate) use par::for_chunks;
+pub use par::{fill_nodes, fill_nodes_many, PAR_MIN_NODES};
+pub use projection::{find_crossings, lumped_last_axis};
+pub use stage::StageGrid;
+pub use stencil::Stencil;
+pub use whitening::{Whitening, NOISE_TOL};
+
+#[cfg(test)]
+mod tests {
+    use super::blur::*;
+    use super::lattice::*;
+    use super::stencil::*;
+    use super::whitening::*;
+    use faer::Mat;
+
+    /// The blocked blur equals the textbook convolution, summed in tap
+    /// order, to the bit, along every axis of a 3-D array whose sizes are
+    /// not multiples of the block.
+    #[test]
+    fn blocked_blur_matches_direct_convolution() {
+        let nodes = 21;
+        let total = nodes * nodes * nodes;
+        let input: Vec<f64> = (0..total)
+            .map(|i| ((i * 7919) % 1009) as f64 / 1009.0 - 0.3)
+            .collect();
+        for (h, lumped) in [(0.4, true), (1.1, false), (3.0, false)] {
+            let k = kernel(h, lumped);
+            let reach = (k.len() / 2) as isize;
+            for inner in [1, nodes, nodes * nodes] {
+                let mut out = vec![0.0; total];
+                blur_axis(
+                    &input,
+                    &mut out,
+                    nodes,
+                    inner,
+                    &k,
+                    &Lines::full(total, nodes, inner),
+                    false,
+                );
+                for idx in 0..total {
+                    let j = ((idx / inner) % nodes) as isize;
+                    let mut want = 0.0;
+                    for (t, &w) in k.iter().enumerate() {
+                        let l = j + t as isize - reach;
+                        if (0..nodes as isize).contains(&l) {
+                            let src = (idx as isize + (l - j) * inner as isize) as usize;
+                            want += w * input[src];
+                        }
+                    }
+                    assert_eq!(
+                        out[idx].to_bits(),
+                        want.to_bits(),
+                        "inner {inner} idx {idx}"
+                    );
+                }
+            }
+        }
+    }
+
+    /// The FFT convolution equals the direct sum up to rounding, on every
+    /// axis of 1-, 2- and 3-D grids, for short and long kernels.
+    #[test]
+    fn fft_blur_matches_direct_blur() {
+        for (dim, nodes, half) in [(1, 101, 8.0), (2, 33, 3.0), (2, 65, 7.5), (3, 17, 6.0)] {
+            let g = Grid::new(nodes, vec![half; dim]);
+            let wh = Whitening::new(&Mat::identity(dim, dim)).unwrap();
+            let direct = Blur::with_fft_threshold(&g, &wh, usize::MAX);
+            let fft = Blur::with_fft_threshold(&g, &wh, 0);
+            assert_eq!(fft.taps(), 0);
+            let u0: Vec<f64> = (0..g.total)
+                .map(|i| ((i * 7919) % 1009) as f64 / 1009.0 + 0.5)
+                .collect();
+            let (mut a, mut b) = (u0.clone(), u0.clone());
+            let mut scratch = vec![0.0; g.total];
+            direct.apply(&g, &mut a, &mut scratch);
+            fft.apply(&g, &mut b, &mut scratch);
+            let max = a.iter().cloned().fold(0.0, f64::max);
+            let err = a
+                .iter()
+                .zip(&b)
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0, f64::max);
+            assert!(
+                err <= 1e-13 * max,
+                "dim {dim} nodes {nodes}: {err:e} of {max}"
+            );
+            // Mass is conserved away from the edges; the blur changed u.
+            assert!(a.iter().zip(&u0).any(|(x, y)| (x - y).abs() > 1e-3));
+        }
+    }
+
+    /// The blur of an even table restricted to its support (lines outside
+    /// skipped, passes reordered) and folded (half the lines, the others
+    /// mirrored) equals the plain blur up to rounding and is exactly even,
+    /// for the direct and the FFT kernels, in 1-, 2- and 3-D.
+    #[test]
+    fn support_and_fold_give_the_plain_blur() {
+        for (dim, nodes, half) in [(1, 101, 8.0), (2, 33, 3.0), (2, 65, 7.5), (3, 17, 6.0)] {
+            let g = Grid::new(nodes, vec![half; dim]);
+            let wh = Whitening::new(&Mat::identity(dim, dim)).unwrap();
+            for threshold in [usize::MAX, 0] {
+                let blur = Blur::with_fft_threshold(&g, &wh, threshold);
+                // Even, and zero outside an off-centre-shaped box: nonzero
+                // where |coordinate offset| ≤ r_a on each axis.
+                let radius = [nodes / 5, nodes / 3, nodes / 4];
+                let c = (nodes / 2) as isize;
+                let u0: Vec<f64> = (0..g.total)
+                    .map(|i| {
+                        let mut r = i;
+                        let mut inside = true;
+                        let mut key = 0usize;
+                        for a in (0..dim).rev() {
+                            let j = (r % nodes) as isize;
+                            r /= nodes;
+                            let off = j - c;
+                            inside &= off.unsigned_abs() <= radius[a];
+                            key = key * 31 + off.unsigned_abs() * (a + 3) + usize::from(off > 0);
+                        }
+                        if inside {
+                            ((key * 7919) % 1009) as f64 / 1009.0 + 0.1
+                        } else {
+                            0.0
+                        }
+                    })
+                    .collect();
+                let even: Vec<f64> = (0..g.total).map(|i| u0[i] + u0[g.total - 1 - i]).collect();
+                let mut scratch = vec![0.0; g.total];
+                let mut plain = even.clone();
+                blur.apply(&g, &mut plain, &mut scratch);
+                let b: Vec<(usize, usize)> = (0..dim)
+                    .map(|a| (nodes / 2 - radius[a], nodes / 2 + radius[a]))
+                    .collect();
+                for fold in [false, true] {
+                    let mut fast = even.clone();
+                    blur.apply_on(&g, &mut fast, &mut scratch, &Support::Box(b.clone()), fold);
+                    let max = plain.iter().cloned().fold(0.0, f64::max);
+                    let err = plain
+                        .iter()
+                        .zip(&fast)
+                        .map(|(x, y)| (x - y).abs())
+                        .fold(0.0, f64::max);
+                    assert!(err <= 1e-13 * max, "dim {dim} fold {fold}: {err:e}");
+                    if fold {
+                        let bad = (0..g.total).find(|&i| fast[i] != fast[g.total - 1 - i]);
+                        assert!(
+                            bad.is_none(),
+                            "dim {dim} threshold {threshold}: not even at {bad:?} of {}",
+                            g.total
+                        );
+                    }
+                }
+                let mut empty = even.clone();
+                blur.apply_on(&g, &mut empty, &mut scratch, &Support::Empty, false);
+                assert!(empty.iter().all(|&x| x == 0.0));
+            }
+        }
+    }
+
+    /// The support of a send table covers every node that does not send
+    /// and its neighbours along the last axis.
+    #[test]
+    fn no_send_support_covers_the_no_send_nodes() {
+        let g = Grid::new(9, vec![1.0; 2]);
+        let mut send = vec![true; g.total];
+        assert_eq!(no_send_support(&g, &send), Support::Empty);
+        send[3 * 9 + 4] = false;
+        send[5 * 9 + 2] = false;
+        assert_eq!(
+            no_send_support(&g, &send),
+            Support::Box(vec![(3, 5), (1, 5)])
+        );
+    }
+
+    #[test]
+    fn fft_lengths_are_smooth_and_large_enough() {
+        for n in [2, 7, 96, 97, 200, 385, 1000] {
+            let l = fft_len(n);
+            assert!(l >= n && l.is_multiple_of(2), "{n} -> {l}");
+            let mut r = l;
+            for p in [2, 3] {
+                while r.is_multiple_of(p) {
+                    r /= p;
+                }
+            }
+            assert_eq!(r, 1, "{n} -> {l}");
+            assert!(l < 2 * n + 2, "{n} -> {l}");
+        }
+    }
+
+    /// The stencil's fast interior path and its edge path give the bits
+    /// of the general interpolation, in 1, 2 and 3 dimensions, for points
+    /// inside, at the edge of and outside the box.
+    #[test]
+    fn stencil_interpolation_matches_general_interpolation() {
+        for dim in 1..=3usize {
+            let from = Grid::new(9, vec![2.0; dim]);
+            let to = Grid::new(11, vec![2.2; dim]);
+            let v: Vec<f64> = (0..to.total).map(|i| ((i * 31) % 17) as f64).collect();
+            // A rotation-like map that sends the outer nodes off the box.
+            let a: Vec<f64> = (0..dim * dim)
+                .map(|k| if k % (dim + 1) == 0 { 1.2 } else { 0.1 })
+                .collect();
+            let st = Stencil::new(&from, &to, &a);
+            let (mut xi, mut y) = (vec![0.0; dim], vec![0.0; dim]);
+            let (mut inside, mut edge, mut outside) = (0, 0, 0);
+            for idx in 0..from.total {
+                from.point(idx, &mut xi);
+                voi::linalg::mat_vec(&a, &xi, &mut y);
+                let want = to.interp(&v, &y).unwrap_or(-1.0);
+                assert_eq!(st.apply(&to, idx, &v, -1.0).to_bits(), want.to_bits());
+                match st.base[idx] {
+                    OUTSIDE => outside += 1,
+                    b if b & EDGE != 0 => edge += 1,
+                    _ => inside += 1,
+                }
+            }
+            assert!(
+                inside > 0 && edge > 0 && outside > 0,
+                "{dim}: {inside} {edge} {outside}"
+            );
+        }
+    }
+
+    #[test]
+    fn kernel_variance_plus_hat_variance_is_one() {
+        // The effective kernel (the kernel plus the hat of the lumped
+        // projection) must have the noise's unit variance.
+        for h in [0.05, 0.3, 0.6] {
+            let k = kernel(h, true);
+            let r = (k.len() / 2) as f64;
+            let sum: f64 = k.iter().sum();
+            let var: f64 = k
+                .iter()
+                .enumerate()
+                .map(|(i, w)| w * ((i as f64 - r) * h).powi(2))
+                .sum();
+            assert!((sum - 1.0).abs() < 1e-14);
+            assert!((var + h * h / 6.0 - 1.0).abs() < 1e-7, "h {h}: var {var}");
+        }
+    }
+}

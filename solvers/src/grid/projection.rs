@@ -1,0 +1,95 @@
+//! The projection of a stage's value onto the cells along the last axis,
+//! with the switching surface at the crossings of the decision.
+
+use super::blur::*;
+use super::lattice::*;
+use super::par::*;
+
+/// Marks, for every cell [idx, idx+1] along the last axis whose two nodes
+/// decide differently, where in the cell the decision switches
+/// (t ∈ [0, 1], from `locate`); other cells are left untouched.
+pub fn find_crossings(
+    grid: &Grid,
+    send: &[bool],
+    t: &mut [f64],
+    mut locate: impl FnMut(usize) -> f64,
+) {
+    // `send` may be a prefix of whole lines (the first half of an even
+    // table).
+    let nn = grid.nodes;
+    for (l, line) in send.chunks(nn).enumerate() {
+        for j in 0..nn - 1 {
+            if line[j] != line[j + 1] {
+                let idx = l * nn + j;
+                t[idx] = locate(idx).clamp(0.0, 1.0);
+            }
+        }
+    }
+}
+
+/// Lumped projection along the last axis of f = (1 − δ)·D, where D is the
+/// piecewise-linear interpolant of the nodal values `d` and δ the send
+/// indicator, switching inside a cell at the crossing `t`:
+/// u_j = (1/h) ∫ f hat_j. With these values the hat-exact blur integrates
+/// a discontinuous f to second order (the sampled value would be first
+/// order), which is what evaluating a policy with a jump at its switching
+/// surface (the proxy's ρ-jump, a send count) needs.
+///
+/// With `even` (d, send and the crossings mirror-symmetric) the lines of
+/// the first half are projected and the others mirrored.
+pub fn lumped_last_axis(
+    grid: &Grid,
+    d: &[f64],
+    send: &[bool],
+    t: &[f64],
+    u: &mut [f64],
+    even: bool,
+) {
+    let nn = grid.nodes;
+    let lines = u.len() / nn;
+    let stop = if even {
+        mirrored_from(lines) * nn
+    } else {
+        u.len()
+    };
+    // ∫_a^b of (1−s)², s(1−s), s² over the no-send part of a cell.
+    let moments = |a: f64, b: f64| {
+        let f00 = |s: f64| -(1.0 - s).powi(3) / 3.0;
+        let f01 = |s: f64| s * s / 2.0 - s * s * s / 3.0;
+        let f11 = |s: f64| s * s * s / 3.0;
+        (f00(b) - f00(a), f01(b) - f01(a), f11(b) - f11(a))
+    };
+    // ∫_a^b of s(1−s)·(1−s) and s(1−s)·s.
+    let bump = |a: f64, b: f64| {
+        let f0 = |s: f64| s * s / 2.0 - 2.0 * s * s * s / 3.0 + s.powi(4) / 4.0;
+        let f1 = |s: f64| s * s * s / 3.0 - s.powi(4) / 4.0;
+        (f0(b) - f0(a), f1(b) - f1(a))
+    };
+    let full = (1.0 / 3.0, 1.0 / 6.0, 1.0 / 3.0);
+    let full_bump = (1.0 / 12.0, 1.0 / 12.0);
+    let second = |line: &[f64], j: usize| -> f64 {
+        let j = j.clamp(1, nn - 2);
+        line[j - 1] - 2.0 * line[j] + line[j + 1]
+    };
+    for_chunks(&mut u[..stop], nn, |l, ul| {
+        ul.iter_mut().for_each(|x| *x = 0.0);
+        let base = l * nn;
+        let line = &d[base..base + nn];
+        for j in 0..nn - 1 {
+            let (i0, i1) = (base + j, base + j + 1);
+            let ((i00, i01, i11), (b0, b1)) = match (send[i0], send[i1]) {
+                (true, true) => continue,
+                (false, false) => (full, full_bump),
+                (false, true) => (moments(0.0, t[i0]), bump(0.0, t[i0])),
+                (true, false) => (moments(t[i0], 1.0), bump(t[i0], 1.0)),
+            };
+            // D(s) = lin(s) − c s(1−s) with c = h² D''/2 ≈ mean Δ²/2.
+            let c = 0.25 * (second(line, j) + second(line, j + 1));
+            ul[j] += d[i0] * i00 + d[i1] * i01 - c * b0;
+            ul[j + 1] += d[i0] * i01 + d[i1] * i11 - c * b1;
+        }
+    });
+    if even {
+        mirror_tail(u, stop);
+    }
+}
