@@ -34,10 +34,9 @@
 
 use crate::error::{Error, Result};
 use crate::linalg::{mat_pow, psd_factor, symmetrize, to_row_major, trace_prod, Matrix};
-use crate::lqg::dare_of;
 use crate::model::System;
 use crate::montecarlo::trial_rng;
-use crate::problem::{sigma_sequence, StageWeights, TriggerProblem};
+use crate::problem::{StageWeights, TriggerProblem};
 use faer::Mat;
 use rand::Rng;
 use rand_distr::StandardNormal;
@@ -94,12 +93,12 @@ impl LoopType {
                 "the multi-loop simulator supports n = 1, 2 or 3",
             ));
         }
-        let d = dare_of(sys)?;
         let tau = sys.delay;
-        let a_tau = mat_pow(&sys.a, tau);
-        let m = symmetrize(&(a_tau.transpose() * &d.gamma * &a_tau));
-        let sigma = sigma_sequence(&sys.a, &sys.w, tau);
-        let constant = trace_prod(&d.p, &sys.w) + trace_prod(&d.gamma, &sigma[tau]);
+        let crate::problem::StationaryReduction {
+            weight: m,
+            constant,
+            ..
+        } = crate::problem::stationary_reduction(sys)?;
         let m_rm = to_row_major(&m);
         if !constant.is_finite() || m_rm.iter().any(|x| !x.is_finite()) {
             return Err(Error::Overflow {

@@ -29,6 +29,33 @@ pub struct Metrics {
     pub total_cost: f64,
 }
 
+/// The stationary reduction of a plant (MODEL.md §4 with the DARE in
+/// place of the Riccati recursion): the stage weight M = (A^τ)'ΓA^τ and
+/// the policy-independent cost per step c = tr(PW) + tr(ΓΣ_τ), so that a
+/// policy's average cost per step is c + g, g the average cost of the
+/// triggering problem E[θδ + (1 − δ)η'Mη].
+#[derive(Debug, Clone)]
+pub struct StationaryReduction {
+    pub weight: Matrix,
+    pub constant: f64,
+    pub dare: crate::lqg::Dare,
+}
+
+/// [`StationaryReduction`] of a system (its horizon, Qf and R0 unused).
+pub fn stationary_reduction(sys: &System) -> Result<StationaryReduction> {
+    let d = dare_of(sys)?;
+    let tau = sys.delay;
+    let a_tau = mat_pow(&sys.a, tau);
+    let weight = crate::linalg::symmetrize(&(a_tau.transpose() * &d.gamma * &a_tau));
+    let sigma = sigma_sequence(&sys.a, &sys.w, tau);
+    let constant = trace_prod(&d.p, &sys.w) + trace_prod(&d.gamma, &sigma[tau]);
+    Ok(StationaryReduction {
+        weight,
+        constant,
+        dare: d,
+    })
+}
+
 /// How the DP's problem for a channel relates to the channel
 /// ([`NcsProblem::on_channel`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -225,9 +252,6 @@ impl NcsProblem {
 
     /// Stationary stage weight M = (A^τ)'Γ A^τ with the DARE's Γ.
     pub fn stationary_weight(&self) -> Result<Matrix> {
-        let d = dare_of(&self.system)?;
-        Ok(crate::linalg::symmetrize(
-            &(self.a_tau.transpose() * &d.gamma * &self.a_tau),
-        ))
+        Ok(stationary_reduction(&self.system)?.weight)
     }
 }

@@ -451,12 +451,9 @@ fn stationary_theta(
 ) -> Result<serde_json::Value, CliError> {
     let (tp, offset) = match target {
         Target::Plant(n) => {
-            let m = n.stationary_weight()?;
-            let d = voi::lqg::dare_of(&n.system)?;
             // Per-step cost: tr(P W) + tr(Γ Σ_τ) + g.
-            let off = voi::linalg::trace_prod(&d.p, &n.system.w)
-                + voi::linalg::trace_prod(&d.gamma, &n.sigma[n.system.delay]);
-            (n.trigger.with_constant_weight(m), off)
+            let r = voi::problem::stationary_reduction(&n.system)?;
+            (n.trigger.with_constant_weight(r.weight), r.constant)
         }
         Target::Abstract(t) => (t.clone(), 0.0),
     };
