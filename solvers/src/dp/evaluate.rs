@@ -1,0 +1,265 @@
+//! The exact value of a fixed (k, η)-feedback policy by the same
+//! recursion (T_σ): its decisions in place of the min, three functionals
+//! (cost, sends, mse) on one decision table.
+
+use super::options::*;
+use super::prepare::*;
+use super::solve::*;
+use crate::bellman::{check_boundary, expectation, Lossy};
+use crate::error::Result;
+use crate::evaluation::Evaluation;
+use crate::grid::StageGrid;
+use crate::grid::{fill_nodes_many, MAX_DIM};
+use voi::linalg::{mat_vec, quad_form, to_row_major, Matrix};
+use voi::policy::{Policy, SensorView};
+
+/// Where along the last-axis cell [idx, idx+1] the policy's decision
+/// switches: a bracket on its off-grid decision, narrowed by the Illinois
+/// variant of regula falsi on its score (superlinear where the score is
+/// smooth, as VoIP's and the exact VoI's are) with a bisection step
+/// whenever the secant would leave the bracket; to 1e-12 of the cell.
+pub(super) fn policy_crossing(
+    sg: &StageGrid,
+    s: &[f64],
+    policy: &dyn Policy,
+    k: usize,
+    idx: usize,
+) -> f64 {
+    let d = sg.grid.dim;
+    let x0 = sg.point(idx);
+    let h = sg.grid.h[d - 1];
+    let mut xi = [0.0; MAX_DIM];
+    let mut eta = [0.0; MAX_DIM];
+    let mut score = |t: f64| {
+        xi[..d].copy_from_slice(x0);
+        xi[d - 1] += t * h;
+        mat_vec(s, &xi[..d], &mut eta[..d]);
+        policy.value(&SensorView {
+            k,
+            eta: &eta[..d],
+            since_send: None,
+        })
+    };
+    let (mut a, mut b) = (0.0, 1.0);
+    let (mut fa, mut fb) = (score(a), score(b));
+    let left = fa > 0.0;
+    if (fb > 0.0) == left {
+        // The nodes decide alike after all (a score of exactly 0 at a node).
+        return 0.5;
+    }
+    // Which end was kept last time (for the Illinois halving).
+    let mut kept = 0i8;
+    for _ in 0..100 {
+        if b - a <= 1e-12 {
+            break;
+        }
+        let secant = b - fb * (b - a) / (fb - fa);
+        let c = if secant.is_finite() && secant > a && secant < b {
+            secant
+        } else {
+            0.5 * (a + b)
+        };
+        let fc = score(c);
+        if (fc > 0.0) == left {
+            a = c;
+            fa = fc;
+            if kept == 1 {
+                fb *= 0.5;
+            }
+            kept = 1;
+        } else {
+            b = c;
+            fb = fc;
+            if kept == -1 {
+                fa *= 0.5;
+            }
+            kept = -1;
+        }
+        if fc == 0.0 {
+            return c;
+        }
+    }
+    0.5 * (a + b)
+}
+
+/// Grid evaluation of a (k, η)-feedback policy on prepared grids.
+///
+/// Three functionals share one decision table: the cost, the number of
+/// sends and the mse part. For each, D = (value if not sent) − (value if
+/// sent) is smooth, and the policy's switching surface is located by
+/// bisection, so the jump of the value at the surface is integrated to
+/// second order.
+pub fn evaluate_prepared(
+    prep: &Prepared,
+    theta: f64,
+    policy: &dyn Policy,
+    opts: &SolveOptions,
+) -> Result<Evaluation> {
+    let total = prep.grids[0].grid.total;
+    let d = prep.dim();
+    let s = to_row_major(&prep.whitening.s);
+    let mut g: [Vec<f64>; 3] = [vec![0.0; total], vec![0.0; total], vec![0.0; total]];
+    let mut far = [0.0f64; 3];
+    let mut dv: [Vec<f64>; 3] = [vec![0.0; total], vec![0.0; total], vec![0.0; total]];
+    let loss = prep.loss;
+    let keep = 1.0 - loss;
+    let mut w = Work::new(total, loss > 0.0);
+    // The (zero) quadratic weight of the send count under loss.
+    let zero = vec![0.0; d * d];
+    let mut eta = vec![0.0; d];
+    let mut at0 = [0.0f64; 3];
+    // The exact-VoI policy of a solve on these very grids.
+    let own_solution = policy
+        .as_any()
+        .and_then(|a| a.downcast_ref::<ExactVoi>())
+        .map(|e| &e.sol)
+        .filter(|sol| std::ptr::eq(&*sol.prep, prep));
+    for k in (0..prep.stages).rev() {
+        opts.check_cancel()?;
+        if k == 0 {
+            if let Some(cov) = &prep.xi0_cov {
+                return initial_gaussian(prep, theta, policy, cov, &g, far);
+            }
+        }
+        let sg = prep.grid(k);
+        let st = prep.stencil(k);
+        let (qc, qe) = (prep.quad(0, k), prep.quad(1, k));
+        let to = &prep.grid(k + 1).grid;
+        if let Some(sol) = own_solution {
+            // The node decisions of the solve itself, by the solve's own
+            // step: VoI_k at the node.
+            let (g1, far1) = (&sol.g[k + 1], sol.g_far[k + 1]);
+            let vmax = sol.theta / keep + g1[to.centre()];
+            node_values(prep, k, qc, &st, g1, far1, vmax, f64::NEG_INFINITY, &mut w);
+        } else {
+            for (idx, sd) in w.send.iter_mut().enumerate() {
+                mat_vec(&s, sg.point(idx), &mut eta);
+                *sd = policy.decide(&SensorView {
+                    k,
+                    eta: &eta,
+                    since_send: None,
+                });
+            }
+        }
+        check_boundary(sg, &w.send, k)?;
+        let c1 = to.centre();
+        // Under loss the send values are σ_f − tr P_{f,k+1} (see Tails).
+        let sv = [theta / keep + g[0][c1], 1.0 / keep + g[1][c1], g[2][c1]];
+        // tr P_{f,k+1} for cost, count, mse.
+        let tr1 = [prep.tail_trace(0, k + 1), 0.0, prep.tail_trace(1, k + 1)];
+        {
+            let [g0, g1, g2] = &g;
+            let [d0, d1, d2] = &mut dv;
+            fill_nodes_many([d0, d1, d2], |idx| {
+                let xi = sg.point(idx);
+                let [a0, a1, a2] = st.apply_many(to, idx, [g0, g1, g2], far);
+                [
+                    quad_form(qc, xi) + a0 - sv[0],
+                    a1 - sv[1],
+                    quad_form(qe, xi) + a2 - sv[2],
+                ]
+            });
+        }
+        if k == 0 {
+            let c = sg.grid.centre();
+            for f in 0..3 {
+                at0[f] = tr1[f] + sv[f] + if w.send[c] { loss * dv[f][c] } else { dv[f][c] };
+            }
+            break;
+        }
+        crate::grid::find_crossings(&sg.grid, &w.send, &mut w.t, |i| {
+            policy_crossing(sg, &s, policy, k, i)
+        });
+        let support = if loss == 0.0 {
+            crate::grid::no_send_support(&sg.grid, &w.send)
+        } else {
+            crate::grid::Support::All
+        };
+        for f in 0..3 {
+            let offset = if loss > 0.0 {
+                tr1[f] + keep * sv[f] + loss * far[f]
+            } else {
+                sv[f]
+            };
+            let Work {
+                send,
+                t,
+                scratch,
+                e,
+                e_lumped,
+                none,
+                ..
+            } = &mut w;
+            let lossy = (loss > 0.0).then(|| Lossy {
+                p: loss,
+                q: [qc, &zero[..], qe][f],
+                vmax: sv[f],
+                far: far[f],
+                e,
+                e_lumped,
+                none,
+            });
+            expectation(
+                sg, &dv[f], send, t, false, lossy, &support, scratch, &mut g[f],
+            );
+            g[f].iter_mut().for_each(|x| *x += offset);
+            far[f] = offset;
+        }
+    }
+    Ok(Evaluation {
+        cost: at0[0],
+        sends: at0[1],
+        mse_part: at0[2],
+    })
+}
+
+/// E J_0(η_0) for Gaussian η_0: J_0 off-grid from the policy's stage-0
+/// decision, the exact stage cost and the interpolated G_1.
+pub(super) fn initial_gaussian(
+    prep: &Prepared,
+    theta: f64,
+    policy: &dyn Policy,
+    cov: &Matrix,
+    g1: &[Vec<f64>; 3],
+    far1: [f64; 3],
+) -> Result<Evaluation> {
+    let s = to_row_major(&prep.whitening.s);
+    let c = prep.grid(1).grid.centre();
+    let d = prep.dim();
+    let sv = [theta + g1[0][c], 1.0 + g1[1][c], g1[2][c]];
+    let loss = prep.loss;
+    let tr1 = [prep.tail_trace(0, 1), 0.0, prep.tail_trace(1, 1)];
+    let mut out = [0.0; 3];
+    for (f, o) in out.iter_mut().enumerate() {
+        *o = expect_gaussian(cov, |xi| {
+            let mut eta = [0.0; MAX_DIM];
+            mat_vec(&s, xi, &mut eta[..d]);
+            let send = policy.decide(&SensorView {
+                k: 0,
+                eta: &eta[..d],
+                since_send: None,
+            });
+            if send && loss == 0.0 {
+                return sv[f];
+            }
+            // Not sent, or sent and lost (Q_0 carries the tail of G_1).
+            let stage = match f {
+                0 => quad_form(prep.quad(0, 0), xi),
+                1 => 0.0,
+                _ => quad_form(prep.quad(1, 0), xi),
+            };
+            let wait = stage + tr1[f] + interp_far(prep, 1, &g1[f], far1[f], xi);
+            if send {
+                // σ-form: s_f + p·wait + (1 − p)·G_f(0).
+                [theta, 1.0, 0.0][f] + loss * wait + (1.0 - loss) * (tr1[f] + g1[f][c])
+            } else {
+                wait
+            }
+        })?;
+    }
+    Ok(Evaluation {
+        cost: out[0],
+        sends: out[1],
+        mse_part: out[2],
+    })
+}

@@ -1,0 +1,83 @@
+//! Exact VoI by backward induction on a grid (MODEL.md §5), and exact
+//! evaluation of any (k, η)-feedback policy by the same recursion.
+//!
+//! ```text
+//! V_K ≡ 0,   G_{k+1}(y) = E V_{k+1}(y + w)
+//! V_k(η) = min{ θ + G_{k+1}(0),  η'M_kη + G_{k+1}(Aη) }
+//! VoI_k(η) = −θ + η'M_kη + ρ_k(η),   ρ_k(η) = G_{k+1}(Aη) − G_{k+1}(0)
+//! ```
+//!
+//! In whitened coordinates the blur is separable; U = V − V_max is zero
+//! outside the no-send set, so blurring U with zero padding is exact when
+//! every boundary node sends. G is interpolated multilinearly at Ãξ with a
+//! stencil computed once per problem and θ (Ã is time-invariant).
+//!
+//! The parts: `options` (settings), `prepare` (grids of one problem and
+//! θ), `solve` (backward induction, the optimal policy), `evaluate` (the
+//! exact value of a fixed policy).
+
+mod evaluate;
+mod options;
+mod prepare;
+mod solve;
+
+pub use crate::evaluation::Evaluation;
+pub use crate::grid::StageGrid;
+pub use evaluate::evaluate_prepared;
+pub use options::{
+    memory_needed, SolveOptions, SolveParams, DEFAULT_GRID, DEFAULT_MAX_MEMORY, MIN_GRID,
+};
+pub use prepare::{expect_gaussian, prepare, Prepared, Tails};
+pub use solve::{solve, solve_prepared, ExactVoi, Solution, StageTables};
+
+#[cfg(test)]
+mod tests {
+    use super::options::*;
+    use super::prepare::*;
+    use super::solve::*;
+    use std::sync::Arc;
+
+    /// Skipping the interpolation at nodes that surely send changes
+    /// neither a decision nor anything the projection reads: the lumped
+    /// tables with and without the skip are identical to the bit.
+    #[test]
+    fn skipping_sure_send_nodes_changes_nothing() {
+        let ncs = voi::NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
+        let opts = SolveOptions::default();
+        for theta in [0.05, 0.3] {
+            let prep = Arc::new(prepare(&ncs.trigger, theta, &opts).unwrap());
+            let sol = solve_prepared(prep.clone(), theta, &opts).unwrap();
+            for k in [0, prep.stages / 2, prep.stages - 2] {
+                let sg = prep.grid(k);
+                let total = sg.grid.total;
+                let st = prep.stencil(k);
+                let (g1, far1) = (&sol.g[k + 1], sol.g_far[k + 1]);
+                let vmax = theta + g1[prep.grid(k + 1).grid.centre()];
+                let floor = add_and_floor(&mut g1.clone(), 0.0, far1, sg.grid.dim);
+                let mut out = Vec::new();
+                for f in [floor, f64::NEG_INFINITY] {
+                    let mut w = Work::new(total, false);
+                    node_values(&prep, k, prep.m(k), &st, g1, far1, vmax, f, &mut w);
+                    let d = w.d.clone();
+                    crate::grid::find_crossings(&sg.grid, &w.send, &mut w.t, |i| {
+                        d[i] / (d[i] - d[i + 1])
+                    });
+                    let mut u = vec![0.0; total];
+                    crate::grid::lumped_last_axis(&sg.grid, &w.d, &w.send, &w.t, &mut u, true);
+                    out.push((w.send.clone(), u));
+                }
+                assert!(
+                    out[0].0 == out[1].0,
+                    "θ {theta} stage {k}: decisions differ"
+                );
+                let same = out[0]
+                    .1
+                    .iter()
+                    .zip(&out[1].1)
+                    .all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same, "θ {theta} stage {k}: projections differ");
+                assert!(out[0].0.iter().any(|&s| !s), "a no-send node exists");
+            }
+        }
+    }
+}

@@ -1,0 +1,301 @@
+//! Preparing one (problem, θ): whitening, the per-stage boxes and grids,
+//! the stencils, the loss tails, and off-grid queries of the tables.
+
+use super::options::*;
+use crate::error::{Result, SolverError};
+use crate::grid::StageGrid;
+use crate::grid::{Grid, Stencil, Whitening, MAX_DIM};
+use std::sync::Arc;
+use voi::linalg::{mat_vec, spd_inverse, sym_eig, to_row_major, Matrix};
+use voi::problem::TriggerProblem;
+
+/// Everything about the grids of one (problem, θ), built once.
+///
+/// Each stage k has its own box, sized from the no-send ellipsoid
+/// {ξ'M̃_kξ ≤ θ} of that stage plus a margin (M_k shrinks near the end of
+/// the horizon, and one box for all stages would waste the resolution of
+/// the stationary part). Half-widths are rounded up on a 2 % geometric
+/// ladder so that stages with (nearly) equal M_k share one grid, and with
+/// it one interpolation stencil.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    pub whitening: Whitening,
+    /// S^{−1}, row-major (whitening of off-grid queries).
+    pub s_inv: Vec<f64>,
+    /// Ã = S^{−1} A S, row-major.
+    pub a_tilde: Vec<f64>,
+    /// M̃_k = S'M_kS, row-major, one per stage (or one if constant).
+    pub m_tilde: Vec<Vec<f64>>,
+    /// Ẽ = S'ES (mse weight).
+    pub e_tilde: Vec<f64>,
+    pub stages: usize,
+    /// Grid of G_k for k = 0..=K (G_K ≡ 0 shares the grid of stage K−1).
+    pub grids: Vec<Arc<StageGrid>>,
+    /// Covariance of ξ_0 = S^{−1}η_0 (None: η_0 = 0).
+    pub xi0_cov: Option<Matrix>,
+    /// Nodes per axis.
+    pub nodes: usize,
+    /// Acknowledged loss probability p of the problem.
+    pub loss: f64,
+    /// With p > 0: the quadratic tails of the value functions.
+    pub tails: Option<Tails>,
+    /// The interpolation stencil of each stage transition k → k+1, built
+    /// on first use and shared by every solve and evaluation on these
+    /// grids (MODEL.md §7: Ã is time-invariant). `stencil_of[k]` indexes
+    /// `stencils`; consecutive stages with the same pair of grids share.
+    pub(super) stencil_of: Vec<usize>,
+    pub(super) stencils: Vec<std::sync::OnceLock<Arc<Stencil>>>,
+}
+
+/// Under acknowledged loss p > 0 a send fails with probability p, so far
+/// out (where sending is optimal) V_k keeps growing like ξ'P_kξ instead of
+/// levelling off. The solver carries V_k = ξ'P_kξ + (a bounded part) and
+/// blurs only the bounded part: with C_k the stage weight (M̃_k for the
+/// cost, Ẽ for the mse; 0 for the send count),
+///
+/// ```text
+/// Q_k = C_k + Ã'P_{k+1}Ã,   P_k = p Q_k,   P_K = 0,
+/// ```
+///
+/// the never-delivered continuation's weight (docs/channel.md).
+#[derive(Debug, Clone)]
+pub struct Tails {
+    /// Q_k (row-major) for k = 0..K−1, for the cost [0] and the mse [1].
+    pub q: [Vec<Vec<f64>>; 2],
+    /// tr P_k for k = 0..=K (whitened noise: tr(P_k W̃) = tr P_k).
+    pub tr: [Vec<f64>; 2],
+}
+
+impl Tails {
+    fn new(p: f64, a_t: &Matrix, m_t: &[Matrix], e_t: &Matrix, stages: usize) -> Result<Tails> {
+        let n = a_t.nrows();
+        let mut pk = [Matrix::zeros(n, n), Matrix::zeros(n, n)];
+        let mut q = [vec![Vec::new(); stages], vec![Vec::new(); stages]];
+        let mut tr = [vec![0.0; stages + 1], vec![0.0; stages + 1]];
+        for k in (0..stages).rev() {
+            let ck = [&m_t[if m_t.len() == 1 { 0 } else { k }], e_t];
+            for f in 0..2 {
+                let qk = voi::linalg::symmetrize(&(ck[f] + a_t.transpose() * &pk[f] * a_t));
+                pk[f] = &qk * faer::Scale(p);
+                tr[f][k] = voi::linalg::trace(&pk[f]);
+                if !tr[f][k].is_finite() {
+                    return Err(voi::Error::Overflow {
+                        what: "tail weight P_k of the lossy value function".into(),
+                        stage: k,
+                    }
+                    .into());
+                }
+                q[f][k] = to_row_major(&qk);
+            }
+        }
+        Ok(Tails { q, tr })
+    }
+}
+
+impl Prepared {
+    /// Q_k of functional f (0 cost, 1 mse): the weight of the quadratic
+    /// part of "not sent" (C_k itself without loss).
+    pub fn quad(&self, f: usize, k: usize) -> &[f64] {
+        match &self.tails {
+            Some(t) => &t.q[f][k],
+            None if f == 0 => self.m(k),
+            None => &self.e_tilde,
+        }
+    }
+    /// tr P_k of functional f (0 without loss).
+    pub fn tail_trace(&self, f: usize, k: usize) -> f64 {
+        self.tails.as_ref().map_or(0.0, |t| t.tr[f][k])
+    }
+    /// M̃_k (row-major).
+    pub fn m(&self, k: usize) -> &[f64] {
+        if self.m_tilde.len() == 1 {
+            &self.m_tilde[0]
+        } else {
+            &self.m_tilde[k]
+        }
+    }
+    /// The grid of stage k.
+    pub fn grid(&self, k: usize) -> &StageGrid {
+        &self.grids[k]
+    }
+    /// State dimension.
+    pub fn dim(&self) -> usize {
+        self.whitening.s.nrows()
+    }
+}
+
+/// Rounds a half-width up onto a geometric ladder of ratio 2^(1/32).
+pub(super) fn ladder(x: f64) -> f64 {
+    if x <= 0.0 {
+        return 0.0;
+    }
+    ((x.log2() * 32.0).ceil() / 32.0).exp2()
+}
+
+/// Validates and builds the grids of one (problem, θ).
+pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Prepared> {
+    voi::policy::check_theta(theta)?;
+    voi::problem::check_loss(problem.loss)?;
+    let n = problem.n();
+    if n > MAX_DIM {
+        return Err(SolverError::DimensionTooLarge {
+            dim: n,
+            max: MAX_DIM,
+        });
+    }
+    if problem.stages == 0 {
+        return Err(SolverError::NoStages);
+    }
+    let needed = memory_needed(n, opts.grid(), problem.stages);
+    if needed > opts.max_memory() {
+        return Err(SolverError::MemoryLimit {
+            needed,
+            needed_gib: needed as f64 / (1u64 << 30) as f64,
+            limit: opts.max_memory(),
+        });
+    }
+    let wh = Whitening::new(&problem.w)?;
+    let s = &wh.s;
+    let a_t = &wh.s_inv * &problem.a * s;
+    let distinct = match &problem.weights {
+        voi::problem::StageWeights::Constant(_) => 1,
+        voi::problem::StageWeights::Sequence(v) => v.len(),
+    };
+    let m_t: Vec<Matrix> = (0..distinct)
+        .map(|k| voi::linalg::symmetrize(&(s.transpose() * problem.m(k) * s)))
+        .collect();
+    // Box of stage k: the no-send set lies in {ξ'M̃_kξ ≤ θ} when ρ ≥ 0,
+    // whose extent along axis i is sqrt(θ (M̃_k^{−1})_ii); plus the margin,
+    // beyond which G_k equals its far value to within the Gaussian tail.
+    // Under loss the threshold is θ/(1 − p).
+    let theta = theta / (1.0 - problem.loss);
+    let mut halves: Vec<Vec<f64>> = Vec::with_capacity(distinct);
+    for (k, mk) in m_t.iter().enumerate() {
+        let mut half = vec![opts.margin(); n];
+        if theta > 0.0 {
+            let (vals, _) = sym_eig("M_k", mk)?;
+            if vals[0] <= 1e-14 * vals[n - 1].abs().max(f64::MIN_POSITIVE) {
+                return Err(SolverError::SingularWeight {
+                    stage: k,
+                    min_eigenvalue: vals[0],
+                });
+            }
+            let minv = spd_inverse("M_k", mk)?;
+            for (i, h) in half.iter_mut().enumerate() {
+                *h += ladder((theta * minv[(i, i)]).sqrt());
+            }
+        }
+        halves.push(half);
+    }
+    let mut grids: Vec<Arc<StageGrid>> = Vec::with_capacity(problem.stages + 1);
+    for k in 0..problem.stages {
+        let half = &halves[if distinct == 1 { 0 } else { k }];
+        match grids.last() {
+            Some(g) if &g.grid.half == half => grids.push(g.clone()),
+            _ => grids.push(Arc::new(StageGrid::new(
+                Grid::new(opts.grid(), half.clone()),
+                &wh,
+            ))),
+        }
+    }
+    grids.push(grids[problem.stages - 1].clone());
+    let mut stencil_of = Vec::with_capacity(problem.stages);
+    let mut pairs = 0usize;
+    for k in 0..problem.stages {
+        let same =
+            k > 0 && Arc::ptr_eq(&grids[k], &grids[k - 1]) && Arc::ptr_eq(&grids[k + 1], &grids[k]);
+        if !same {
+            pairs += 1;
+        }
+        stencil_of.push(pairs - 1);
+    }
+    let e_t = voi::linalg::symmetrize(&(s.transpose() * &problem.mse_weight * s));
+    let tails = if problem.loss > 0.0 {
+        Some(Tails::new(problem.loss, &a_t, &m_t, &e_t, problem.stages)?)
+    } else {
+        None
+    };
+    let e_tilde = to_row_major(&e_t);
+    let xi0_cov = if problem.eta0_is_zero() {
+        None
+    } else {
+        Some(&wh.s_inv * &problem.eta0_cov * wh.s_inv.transpose())
+    };
+    Ok(Prepared {
+        s_inv: to_row_major(&wh.s_inv),
+        whitening: wh,
+        a_tilde: to_row_major(&a_t),
+        m_tilde: m_t.iter().map(to_row_major).collect(),
+        e_tilde,
+        stages: problem.stages,
+        grids,
+        xi0_cov,
+        nodes: opts.grid(),
+        loss: problem.loss,
+        tails,
+        stencil_of,
+        stencils: (0..pairs).map(|_| std::sync::OnceLock::new()).collect(),
+    })
+}
+
+impl Prepared {
+    /// The stencil from the grid of stage k to that of k+1 (built once).
+    pub fn stencil(&self, k: usize) -> Arc<Stencil> {
+        self.stencils[self.stencil_of[k]]
+            .get_or_init(|| {
+                Arc::new(Stencil::new(
+                    &self.grids[k].grid,
+                    &self.grids[k + 1].grid,
+                    &self.a_tilde,
+                ))
+            })
+            .clone()
+    }
+}
+
+/// E f(ξ_0) for ξ_0 ~ N(0, cov): tensor midpoint rule on the principal
+/// axes of cov over ±8σ (f is Lipschitz, so this converges fast enough and
+/// needs no smoothness).
+pub fn expect_gaussian(cov: &Matrix, f: impl Fn(&[f64]) -> f64) -> Result<f64> {
+    let n = cov.nrows();
+    let (vals, vecs) = sym_eig("Cov(eta_0)", cov)?;
+    let vmax = vals.iter().cloned().fold(0.0, f64::max);
+    let axes: Vec<usize> = (0..n).filter(|&i| vals[i] > 1e-14 * vmax).collect();
+    let q: usize = match axes.len() {
+        0 => return Ok(f(&vec![0.0; n])),
+        1 => 801,
+        2 => 201,
+        _ => 61,
+    };
+    let dz = 16.0 / q as f64;
+    let z: Vec<f64> = (0..q).map(|i| -8.0 + (i as f64 + 0.5) * dz).collect();
+    let w: Vec<f64> = z.iter().map(|z| (-0.5 * z * z).exp()).collect();
+    let wsum: f64 = w.iter().sum();
+    let mut total = 0.0;
+    let count = q.pow(axes.len() as u32);
+    let mut xi = vec![0.0; n];
+    for c in 0..count {
+        let mut r = c;
+        let mut weight = 1.0;
+        xi.iter_mut().for_each(|x| *x = 0.0);
+        for &ax in &axes {
+            let j = r % q;
+            r /= q;
+            weight *= w[j] / wsum;
+            let amp = vals[ax].sqrt() * z[j];
+            for i in 0..n {
+                xi[i] += amp * vecs[(i, ax)];
+            }
+        }
+        total += weight * f(&xi);
+    }
+    Ok(total)
+}
+
+/// G_{k} at Ãξ for an off-grid ξ (the far value outside the box of k).
+pub(super) fn interp_far(prep: &Prepared, k: usize, g: &[f64], far: f64, xi: &[f64]) -> f64 {
+    let mut y = [0.0; MAX_DIM];
+    let d = prep.dim();
+    mat_vec(&prep.a_tilde, xi, &mut y[..d]);
+    prep.grid(k).grid.interp(g, &y[..d]).unwrap_or(far)
+}
