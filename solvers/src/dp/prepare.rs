@@ -60,7 +60,7 @@ pub struct Prepared {
 /// the never-delivered continuation's weight (docs/channel.md).
 #[derive(Debug, Clone)]
 pub struct Tails {
-    /// Q_k (row-major) for k = 0..K−1, for the cost [0] and the mse [1].
+    /// Q_k (row-major) for k = 0..K−1, for the cost (index 0) and the mse (index 1).
     pub q: [Vec<Vec<f64>>; 2],
     /// tr P_k for k = 0..=K (whitened noise: tr(P_k W̃) = tr P_k).
     pub tr: [Vec<f64>; 2],

@@ -11,7 +11,7 @@ use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
 use std::sync::Arc;
 
 /// Blur kernel of spacing h (whitened units), for nodal values that are
-/// lumped projections u_l = (1/h)∫ f hat_l (see [`lumped_last_axis`]).
+/// lumped projections u_l = (1/h)∫ f hat_l (see [`crate::grid::lumped_last_axis`]).
 ///
 /// Then G_i = Σ_l u_l k_{l−i} = ∫ f(x) Σ_l hat_l(x) k_{l−i}/h dx, so the
 /// effective kernel is the piecewise-linear interpolant of k/h, whose
@@ -226,7 +226,7 @@ impl Blur {
     /// The passes run in order of decreasing support extent, which leaves
     /// the fewest lines for the first one.
     ///
-    /// With `even` (u(−ξ) = u(ξ), so u[idx] = u[total−1−idx]) each pass
+    /// With `even` (u(−ξ) = u(ξ), so `u[idx] = u[total−1−idx]`) each pass
     /// transforms the lines of one half and mirrors the other, which also
     /// keeps the result exactly even.
     pub fn apply_on(

@@ -12,7 +12,7 @@ pub const PAR_MIN_NODES: usize = 1 << 14;
 /// Nodes per parallel work item.
 pub(super) const PAR_CHUNK: usize = 2048;
 
-/// out[idx] = f(idx) for every node, in parallel on large grids.
+/// `out[idx] = f(idx)` for every node, in parallel on large grids.
 pub fn fill_nodes(out: &mut [f64], f: impl Fn(usize) -> f64 + Sync) {
     if out.len() >= PAR_MIN_NODES {
         out.par_chunks_mut(PAR_CHUNK)
@@ -29,7 +29,7 @@ pub fn fill_nodes(out: &mut [f64], f: impl Fn(usize) -> f64 + Sync) {
     }
 }
 
-/// outs[f][idx] = f(idx)[f] for every node and each of F tables.
+/// `outs[f][idx] = f(idx)[f]` for every node and each of F tables.
 pub fn fill_nodes_many<const F: usize>(
     outs: [&mut [f64]; F],
     f: impl Fn(usize) -> [f64; F] + Sync,

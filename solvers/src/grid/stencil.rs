@@ -9,8 +9,8 @@ use rayon::prelude::*;
 /// time-invariant Ã, so it is computed once per pair of grids.
 ///
 /// Stored compactly (4 + 8n bytes a node) because every stage streams it
-/// once: the cell's base node, with [`EDGE`] set when a corner lies on the
-/// box edge (the slow path with the edge rule) and [`OUTSIDE`] when Ãξ
+/// once: the cell's base node, with the `EDGE` bit set when a corner lies on the
+/// box edge (the slow path with the edge rule) and `OUTSIDE` when Ãξ
 /// leaves the box; and the local coordinates t, n per node.
 #[derive(Debug, Clone)]
 pub struct Stencil {
