@@ -32,15 +32,36 @@ pub(crate) struct Lossy<'a> {
     pub q: &'a [f64],
     pub vmax: f64,
     pub far: f64,
-    /// Work arrays: e, its projection, and an all-false send table (e is
+}
+
+/// The work arrays of the expectation step, allocated once per pass.
+pub(crate) struct Scratch {
+    /// The crossings of the decision along the last axis (the caller
+    /// fills them, e.g. by `grid::find_crossings`).
+    pub t: Vec<f64>,
+    blur: Vec<f64>,
+    /// Under loss: e, its projection, and an all-false send table (e is
     /// projected over whole cells).
-    pub e: &'a mut [f64],
-    pub e_lumped: &'a mut [f64],
-    pub none: &'a [bool],
+    e: Vec<f64>,
+    e_lumped: Vec<f64>,
+    none: Vec<bool>,
+}
+
+impl Scratch {
+    pub(crate) fn new(total: usize, lossy: bool) -> Scratch {
+        let extra = if lossy { total } else { 0 };
+        Scratch {
+            t: vec![0.0; total],
+            blur: vec![0.0; total],
+            e: vec![0.0; extra],
+            e_lumped: vec![0.0; extra],
+            none: vec![false; extra],
+        }
+    }
 }
 
 /// blur[lumped (1 − δ)·D (+ the loss part)] into `out`: the expectation of
-/// the stage's value less σ. `d`, `send` and the crossings `t` describe
+/// the stage's value less σ. `d`, `send` and the crossings `s.t` describe
 /// the decision; `support` bounds where the lumped values can be non-zero
 /// (lines outside are not transformed); `even` projects and blurs half the
 /// lines of an even table and mirrors the rest.
@@ -49,25 +70,24 @@ pub(crate) fn expectation(
     sg: &StageGrid,
     d: &[f64],
     send: &[bool],
-    t: &[f64],
     even: bool,
     lossy: Option<Lossy>,
     support: &Support,
-    scratch: &mut [f64],
+    s: &mut Scratch,
     out: &mut [f64],
 ) {
-    lumped_last_axis(&sg.grid, d, send, t, out, even);
+    lumped_last_axis(&sg.grid, d, send, &s.t, out, even);
     if let Some(l) = lossy {
-        fill_nodes(l.e, |idx| {
+        fill_nodes(&mut s.e, |idx| {
             l.p * (d[idx] - quad_form(l.q, sg.point(idx)) + l.vmax - l.far)
         });
-        lumped_last_axis(&sg.grid, l.e, l.none, t, l.e_lumped, false);
+        lumped_last_axis(&sg.grid, &s.e, &s.none, &s.t, &mut s.e_lumped, false);
         let keep = 1.0 - l.p;
-        for (x, &e) in out.iter_mut().zip(l.e_lumped.iter()) {
+        for (x, &e) in out.iter_mut().zip(s.e_lumped.iter()) {
             *x = keep * *x + e;
         }
     }
-    sg.blur.apply_on(&sg.grid, out, scratch, support, even);
+    sg.blur.apply_on(&sg.grid, out, &mut s.blur, support, even);
 }
 
 /// The boundary check: every boundary node of the stage's box must send.

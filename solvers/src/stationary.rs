@@ -7,7 +7,7 @@
 //! (Odoni's bounds), and the run stops when their span is below the
 //! tolerance.
 
-use crate::bellman::{check_boundary, expectation};
+use crate::bellman::{check_boundary, expectation, Scratch};
 use crate::dp::{prepare, Prepared, SolveOptions};
 use crate::error::{Result, SolverError};
 use crate::grid::{find_crossings, Stencil, Support, MAX_DIM};
@@ -110,8 +110,7 @@ pub fn solve_stationary_tables(
     let mut h_far = 0.0;
     let mut d = vec![0.0; total];
     let mut send = vec![false; total];
-    let mut t = vec![0.0; total];
-    let mut scratch = vec![0.0; total];
+    let mut s = Scratch::new(total, false);
     let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
     let mut it = 0;
     while it < max_iterations {
@@ -143,18 +142,8 @@ pub fn solve_stationary_tables(
         }
         h_far = vmax - th0;
         // G_{Th − Th(0)} = (V_max − Th(0)) + blur(lumped min(D, 0)).
-        find_crossings(grid, &send, &mut t, |i| d[i] / (d[i] - d[i + 1]));
-        expectation(
-            sg,
-            &d,
-            &send,
-            &t,
-            false,
-            None,
-            &Support::All,
-            &mut scratch,
-            &mut g,
-        );
+        find_crossings(grid, &send, &mut s.t, |i| d[i] / (d[i] - d[i + 1]));
+        expectation(sg, &d, &send, false, None, &Support::All, &mut s, &mut g);
         g.iter_mut().for_each(|x| *x += h_far);
         g_far = h_far;
         if hi - lo <= tolerance * lo.abs().max(1.0) {

@@ -167,7 +167,7 @@ pub fn evaluate_prepared(
             }
             break;
         }
-        crate::grid::find_crossings(&sg.grid, &w.send, &mut w.t, |i| {
+        crate::grid::find_crossings(&sg.grid, &w.send, &mut w.s.t, |i| {
             policy_crossing(sg, &s, policy, k, i)
         });
         let support = if loss == 0.0 {
@@ -181,26 +181,14 @@ pub fn evaluate_prepared(
             } else {
                 sv[f]
             };
-            let Work {
-                send,
-                t,
-                scratch,
-                e,
-                e_lumped,
-                none,
-                ..
-            } = &mut w;
             let lossy = (loss > 0.0).then(|| Lossy {
                 p: loss,
                 q: [qc, &zero[..], qe][f],
                 vmax: sv[f],
                 far: far[f],
-                e,
-                e_lumped,
-                none,
             });
             expectation(
-                sg, &dv[f], send, t, false, lossy, &support, scratch, &mut g[f],
+                sg, &dv[f], &w.send, false, lossy, &support, &mut w.s, &mut g[f],
             );
             g[f].iter_mut().for_each(|x| *x += offset);
             far[f] = offset;

@@ -59,11 +59,11 @@ mod tests {
                     let mut w = Work::new(total, false);
                     node_values(&prep, k, prep.m(k), &st, g1, far1, vmax, f, &mut w);
                     let d = w.d.clone();
-                    crate::grid::find_crossings(&sg.grid, &w.send, &mut w.t, |i| {
+                    crate::grid::find_crossings(&sg.grid, &w.send, &mut w.s.t, |i| {
                         d[i] / (d[i] - d[i + 1])
                     });
                     let mut u = vec![0.0; total];
-                    crate::grid::lumped_last_axis(&sg.grid, &w.d, &w.send, &w.t, &mut u, true);
+                    crate::grid::lumped_last_axis(&sg.grid, &w.d, &w.send, &w.s.t, &mut u, true);
                     out.push((w.send.clone(), u));
                 }
                 assert!(

@@ -4,7 +4,7 @@
 
 use super::options::*;
 use super::prepare::*;
-use crate::bellman::{check_boundary, expectation, Lossy};
+use crate::bellman::{check_boundary, expectation, Lossy, Scratch};
 use crate::error::Result;
 use crate::grid::{Stencil, MAX_DIM};
 use std::sync::Arc;
@@ -32,26 +32,16 @@ pub struct Solution {
 pub(super) struct Work {
     pub(super) d: Vec<f64>,
     pub(super) send: Vec<bool>,
-    pub(super) t: Vec<f64>,
-    pub(super) scratch: Vec<f64>,
-    /// Under loss: the bounded far part e, its projection, and an
-    /// all-false send table (e is projected over whole cells).
-    pub(super) e: Vec<f64>,
-    pub(super) e_lumped: Vec<f64>,
-    pub(super) none: Vec<bool>,
+    /// The crossings (`s.t`) and the arrays of the expectation step.
+    pub(super) s: Scratch,
 }
 
 impl Work {
     pub(super) fn new(total: usize, lossy: bool) -> Work {
-        let extra = if lossy { total } else { 0 };
         Work {
             d: vec![0.0; total],
             send: vec![false; total],
-            t: vec![0.0; total],
-            scratch: vec![0.0; total],
-            e: vec![0.0; extra],
-            e_lumped: vec![0.0; extra],
-            none: vec![false; extra],
+            s: Scratch::new(total, lossy),
         }
     }
 }
@@ -208,7 +198,7 @@ pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> R
         } else {
             total
         };
-        crate::grid::find_crossings(&sg.grid, &w.send[..scan], &mut w.t, |i| {
+        crate::grid::find_crossings(&sg.grid, &w.send[..scan], &mut w.s.t, |i| {
             d[i] / (d[i] - d[i + 1])
         });
         let support = if loss == 0.0 {
@@ -222,25 +212,13 @@ pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> R
             vmax
         };
         let mut gk = vec![0.0; total];
-        let Work {
-            d,
-            send,
-            t,
-            scratch,
-            e,
-            e_lumped,
-            none,
-        } = &mut w;
-        let lossy = (loss > 0.0).then(|| Lossy {
+        let lossy = (loss > 0.0).then_some(Lossy {
             p: loss,
             q,
             vmax,
             far: far_next,
-            e,
-            e_lumped,
-            none,
         });
-        expectation(sg, d, send, t, even, lossy, &support, scratch, &mut gk);
+        expectation(sg, &w.d, &w.send, even, lossy, &support, &mut w.s, &mut gk);
         g_floor = add_and_floor(&mut gk, offset, offset, sg.grid.dim);
         g[k] = gk;
         g_far[k] = offset;
