@@ -222,8 +222,10 @@ fn policy_parameter_rules() {
     }
     let e = PolicyId::parse("bogus", 1, 0).unwrap_err().to_string();
     assert!(e.contains("unknown policy; allowed: optimal, voip"), "{e}");
-    // Every listed name parses back to a policy of that name.
-    for n in PolicyId::NAMES {
-        assert_eq!(PolicyId::parse(n, 2, 1).unwrap().name(), n);
+    // Every policy parses back from its name, and the names are distinct.
+    let all = PolicyId::all(2, 1);
+    for id in all {
+        assert_eq!(PolicyId::parse(id.name(), 2, 1).unwrap(), id);
+        assert_eq!(all.iter().filter(|o| o.name() == id.name()).count(), 1);
     }
 }

@@ -73,35 +73,34 @@ impl PolicyId {
             PolicyId::Never => "never",
         }
     }
-    /// Every policy name, in the order help texts list them.
-    pub const NAMES: [&'static str; 7] = [
-        "optimal",
-        "voip",
-        "aoi",
-        "age_optimal",
-        "periodic",
-        "always",
-        "never",
-    ];
+    /// Every policy, periodic with this period and offset, in the order
+    /// help texts list them.
+    pub fn all(period: usize, offset: usize) -> [PolicyId; 7] {
+        [
+            PolicyId::Optimal,
+            PolicyId::Voip,
+            PolicyId::Aoi,
+            PolicyId::AgeOptimal,
+            PolicyId::Periodic { period, offset },
+            PolicyId::Always,
+            PolicyId::Never,
+        ]
+    }
     /// The policy of a name; `period` and `offset` serve `periodic` (and
     /// are checked when it is built).
     pub fn parse(name: &str, period: usize, offset: usize) -> voi::Result<PolicyId> {
-        Ok(match name {
-            "optimal" => PolicyId::Optimal,
-            "voip" => PolicyId::Voip,
-            "aoi" => PolicyId::Aoi,
-            "age_optimal" => PolicyId::AgeOptimal,
-            "periodic" => PolicyId::Periodic { period, offset },
-            "always" => PolicyId::Always,
-            "never" => PolicyId::Never,
-            _ => {
-                return Err(voi::Error::param(
+        let all = Self::all(period, offset);
+        all.iter()
+            .copied()
+            .find(|id| id.name() == name)
+            .ok_or_else(|| {
+                let names: Vec<&str> = all.iter().map(PolicyId::name).collect();
+                voi::Error::param(
                     "policy",
                     name,
-                    &format!("unknown policy; allowed: {}", Self::NAMES.join(", ")),
-                ))
-            }
-        })
+                    &format!("unknown policy; allowed: {}", names.join(", ")),
+                )
+            })
     }
     /// True when the rule itself depends on the price θ (not only its cost).
     pub fn needs_theta(&self) -> bool {
@@ -261,6 +260,8 @@ pub fn compare(
     let mut results = Vec::with_capacity(policies.len());
     for &id in policies {
         let (evaluation, rule) = match id {
+            // The optimum of this very grid, and the age-optimal rule with
+            // the value its own DP gives.
             PolicyId::Optimal => {
                 let sol = solution.as_ref().expect("solved when asked for");
                 let rule = sol.policy();
@@ -269,37 +270,25 @@ pub fn compare(
                     Rule::Optimal(rule),
                 )
             }
-            PolicyId::Voip => {
-                let rule = Voip::new(tp, theta)?;
-                let p = prep.as_ref().expect("prepared for a grid policy");
-                (
-                    dp::evaluate_prepared(p, theta, &rule, opts)?,
-                    Rule::Voip(rule),
-                )
-            }
-            PolicyId::Aoi => {
-                let rule = Aoi::new(tp, theta)?;
-                (age::evaluate_schedule(tp, theta, &rule)?, Rule::Aoi(rule))
-            }
             PolicyId::AgeOptimal => {
                 let (ev, rule) = age::age_optimal(tp, theta)?;
                 (ev, Rule::AgeOptimal(rule))
             }
-            PolicyId::Periodic { period, offset } => {
-                let rule = Periodic::new(period, offset)?;
-                (
-                    age::evaluate_schedule(tp, theta, &rule)?,
-                    Rule::Periodic(rule),
-                )
+            // The others are built as for a simulation and valued by the
+            // recursion of their kind, on the shared grid when it is one.
+            _ => {
+                let rule = build(tp, id, theta, opts)?;
+                let ev = match rule.as_policy().kind() {
+                    PolicyKind::ScheduleOnly => {
+                        age::evaluate_schedule(tp, theta, rule.as_policy())?
+                    }
+                    PolicyKind::StateFeedback => {
+                        let p = prep.as_ref().expect("prepared for a grid policy");
+                        dp::evaluate_prepared(p, theta, rule.as_policy(), opts)?
+                    }
+                };
+                (ev, rule)
             }
-            PolicyId::Always => (
-                age::evaluate_schedule(tp, theta, &Always)?,
-                Rule::Always(Always),
-            ),
-            PolicyId::Never => (
-                age::evaluate_schedule(tp, theta, &Never)?,
-                Rule::Never(Never),
-            ),
         };
         results.push(Compared {
             policy: id,

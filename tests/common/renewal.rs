@@ -17,36 +17,36 @@
 //! Nyström converges spectrally.
 #![allow(dead_code)]
 
-/// Gauss–Legendre nodes and weights on [−1, 1].
+/// P_n(z) and P_n'(z) by the three-term recurrence.
+fn legendre(n: usize, z: f64) -> (f64, f64) {
+    let (mut p0, mut p1) = (1.0, z);
+    for k in 2..=n {
+        let p2 = ((2 * k - 1) as f64 * z * p1 - (k - 1) as f64 * p0) / k as f64;
+        p0 = p1;
+        p1 = p2;
+    }
+    // p1 = P_n(z), p0 = P_{n−1}(z).
+    (p1, n as f64 * (z * p1 - p0) / (z * z - 1.0))
+}
+
+/// Gauss–Legendre nodes and weights on [−1, 1] (Newton on P_n from the
+/// Chebyshev-like first guesses).
 pub fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
     let mut x = vec![0.0; n];
     let mut w = vec![0.0; n];
     for i in 0..n {
         let mut z = (std::f64::consts::PI * (i as f64 + 0.75) / (n as f64 + 0.5)).cos();
         for _ in 0..100 {
-            let (mut p0, mut p1) = (1.0, z);
-            for k in 2..=n {
-                let p2 = ((2 * k - 1) as f64 * z * p1 - (k - 1) as f64 * p0) / k as f64;
-                p0 = p1;
-                p1 = p2;
-            }
-            // p1 = P_n(z), p0 = P_{n−1}(z).
-            let dp = n as f64 * (z * p1 - p0) / (z * z - 1.0);
-            let dz = p1 / dp;
+            let (p, dp) = legendre(n, z);
+            let dz = p / dp;
             z -= dz;
             if dz.abs() < 1e-15 {
-                let (mut q0, mut q1) = (1.0, z);
-                for k in 2..=n {
-                    let q2 = ((2 * k - 1) as f64 * z * q1 - (k - 1) as f64 * q0) / k as f64;
-                    q0 = q1;
-                    q1 = q2;
-                }
-                let d = n as f64 * (z * q1 - q0) / (z * z - 1.0);
-                x[i] = z;
-                w[i] = 2.0 / ((1.0 - z * z) * d * d);
                 break;
             }
         }
+        let (_, dp) = legendre(n, z);
+        x[i] = z;
+        w[i] = 2.0 / ((1.0 - z * z) * dp * dp);
     }
     (x, w)
 }
