@@ -47,12 +47,6 @@ pub trait Policy: Send + Sync {
     fn decide(&self, view: &SensorView) -> bool {
         self.value(view) > 0.0
     }
-    /// The concrete policy, so that an evaluator can recognise one it can
-    /// evaluate faster from its own tables (the solver's exact-VoI policy
-    /// on its own grid). `None` by default: evaluated through `decide`.
-    fn as_any(&self) -> Option<&dyn std::any::Any> {
-        None
-    }
 }
 
 /// Checks that θ is finite.

@@ -150,9 +150,7 @@ fn optimal_is_below_every_evaluated_policy_and_monotone_in_theta() {
     for theta in [0.0, 0.05, 0.1, 0.2, 0.4] {
         let sol = dp::solve(tp, theta, &o).unwrap();
         let opt = sol.expected_cost;
-        let rate = dp::evaluate_prepared(&sol.prep, theta, &sol.policy(), &o)
-            .unwrap()
-            .sends;
+        let rate = sol.evaluate(&o).unwrap().sends;
         let tol = 1e-4 * opt.abs().max(1e-9);
         let voip = voi::policy::Voip::new(tp, theta).unwrap();
         let aoi = voi::policy::Aoi::new(tp, theta).unwrap();
@@ -285,31 +283,18 @@ fn bad_inputs_are_refused() {
     ));
 }
 
-/// A policy seen only through `decide`: hides the solver's fast path.
-struct Opaque<'a>(&'a dyn voi::policy::Policy);
-impl voi::policy::Policy for Opaque<'_> {
-    fn name(&self) -> String {
-        self.0.name()
-    }
-    fn kind(&self) -> voi::policy::PolicyKind {
-        self.0.kind()
-    }
-    fn value(&self, v: &voi::policy::SensorView) -> f64 {
-        self.0.value(v)
-    }
-}
-
 #[test]
 fn exact_voi_fast_evaluation_matches_the_generic_path() {
-    // The evaluator reads the optimal policy's node decisions from its own
-    // solve; through `decide` (exact quadratic + interpolated G at S⁻¹Sξ)
-    // the same policy must give the same totals up to rounding.
+    // `Solution::evaluate` reads the optimal policy's node decisions from
+    // the solve's own step; `evaluate_prepared` asks the policy at every
+    // node (exact quadratic + interpolated G at S⁻¹Sξ): the same policy
+    // must give the same totals up to rounding.
     for (tp, theta) in [(planar(30), 2.0), (scalar(1.2, 1.0, 25), 1.5)] {
         let o = opts(65);
         let sol = dp::solve(&tp, theta, &o).unwrap();
         let policy = sol.policy();
-        let fast = dp::evaluate_prepared(&sol.prep, theta, &policy, &o).unwrap();
-        let slow = dp::evaluate_prepared(&sol.prep, theta, &Opaque(&policy), &o).unwrap();
+        let fast = sol.evaluate(&o).unwrap();
+        let slow = dp::evaluate_prepared(&sol.prep, theta, &policy, &o).unwrap();
         for (a, b) in [
             (fast.cost, slow.cost),
             (fast.sends, slow.sends),

@@ -146,8 +146,8 @@ proptest! {
         let tol = 1e-5 * lo.expected_cost.abs().max(1e-9);
         prop_assert!(hi.expected_cost >= lo.expected_cost - tol, "{} < {}", hi.expected_cost, lo.expected_cost);
         prop_assert!(hi.expected_cost <= lo.expected_cost + dt * tp.stages as f64 + 1e-9);
-        let rl = dp::evaluate_prepared(&lo.prep, t1, &lo.policy(), &opts).unwrap().sends;
-        let rh = dp::evaluate_prepared(&hi.prep, t1 + dt, &hi.policy(), &opts).unwrap().sends;
+        let rl = lo.evaluate(&opts).unwrap().sends;
+        let rh = hi.evaluate(&opts).unwrap().sends;
         // Sends fall with θ, up to the same scheme error (when sending is
         // almost never optimal the evaluated sends are up to ~1e-5 from zero,
         // of either sign: found by this property).

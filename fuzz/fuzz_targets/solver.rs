@@ -74,7 +74,7 @@ fuzz_target!(|bytes: &[u8]| {
     };
     if let Ok(sol) = dp::solve(&tp, theta, &opts) {
         assert!(sol.expected_cost.is_finite(), "non-finite optimal cost");
-        if let Ok(ev) = dp::evaluate_prepared(&sol.prep, theta, &sol.policy(), &opts) {
+        if let Ok(ev) = sol.evaluate(&opts) {
             assert!(ev.cost.is_finite() && ev.sends.is_finite() && ev.mse_part.is_finite());
         }
     }

@@ -1,28 +1,56 @@
-//! The expectation half of the Bellman recursion on the grid (MODEL.md §5,
-//! §7), the one operator that backward induction ([`crate::dp::solve`]),
-//! the exact evaluation of a fixed policy ([`crate::dp::evaluate_prepared`],
-//! T_σ) and relative value iteration ([`crate::stationary`]) share.
+//! The Bellman recursion on the grid (MODEL.md §5, §7): the one operator T
+//! that backward induction ([`crate::dp::solve`]) and relative value
+//! iteration ([`crate::stationary`]) apply, and the operator T_σ of a
+//! fixed policy σ that the exact evaluation ([`crate::dp::evaluate_prepared`])
+//! applies. Both are written as two halves, and the second is shared.
 //!
 //! A stage's value at the nodes is V = σ + (1 − δ)·D, σ the value of
-//! sending and D = (value if not sent) − σ, with δ the decision of the
-//! optimum (T) or of the policy being valued (T_σ). Its expectation one
-//! step earlier is
+//! sending and D = (value if not sent) − σ, with δ the decision.
 //!
-//! ```text
-//! G(y) = E V(y + w) = σ + blur[ lumped (1 − δ)·D ](y)
-//! ```
+//! - **The decision half** computes D at the nodes from the next stage's
+//!   expected value G_{k+1}: [`differences`] for T (whose decision is the
+//!   greedy δ = [D > 0]), [`policy_differences`] for T_σ (three functionals
+//!   at once — cost, sends, mse — with σ's decisions given).
+//! - **The expectation half** ([`expectation`]) is the expectation one step
+//!   earlier,
 //!
-//! where the lumped projection integrates (1 − δ)·D over each cell along
-//! the last axis with the switching surface at the crossings t (so the
-//! jump of V there is integrated to second order), and the blur is the
-//! separable Gaussian of the whitened noise. Under acknowledged loss p a
-//! failed send keeps the error, which adds a smooth part projected over
-//! whole cells ([`Lossy`]; docs/channel.md). The caller adds σ (it knows
-//! the far value and, for the optimum, a lower bound on G).
+//!   ```text
+//!   G(y) = E V(y + w) = σ + blur[ lumped (1 − δ)·D ](y)
+//!   ```
+//!
+//!   where the lumped projection integrates (1 − δ)·D over each cell along
+//!   the last axis with the switching surface at the crossings t (so the
+//!   jump of V there is integrated to second order), and the blur is the
+//!   separable Gaussian of the whitened noise. Under acknowledged loss p a
+//!   failed send keeps the error, which adds a smooth part projected over
+//!   whole cells ([`Lossy`]; docs/channel.md). The caller adds σ (it knows
+//!   the far value and, for the optimum, a lower bound on G).
+//!
+//! [`bellman`] is T whole (both halves, the boundary check and the
+//! crossings of the greedy decision).
 
 use crate::error::{Result, SolverError};
-use crate::grid::{fill_nodes, lumped_last_axis, StageGrid, Support};
+use crate::grid::{
+    fill_nodes, fill_nodes_many, for_chunks, lumped_last_axis, mirrored_from, no_send_support,
+    Grid, StageGrid, Stencil, Support, PAR_MIN_NODES,
+};
 use voi::linalg::quad_form;
+
+/// What one step from stage k + 1 back to stage k reads: the grid of stage
+/// k, the grid of stage k + 1 and the stencil of ξ ↦ Ãξ between them.
+pub(crate) struct Step<'a> {
+    pub sg: &'a StageGrid,
+    pub to: &'a Grid,
+    pub st: &'a Stencil,
+}
+
+/// The next stage's expected value: G_{k+1} at the nodes of its grid, and
+/// its value outside the box.
+#[derive(Clone, Copy)]
+pub(crate) struct Next<'a> {
+    pub g: &'a [f64],
+    pub far: f64,
+}
 
 /// The loss part of one expectation step (acknowledged loss p > 0): with
 /// q = Q_k, V − σ − ξ'P_kξ − pφ = (1 − p)(1 − δ)·D + e, where
@@ -60,11 +88,166 @@ impl Scratch {
     }
 }
 
-/// blur[lumped (1 − δ)·D (+ the loss part)] into `out`: the expectation of
-/// the stage's value less σ. `d`, `send` and the crossings `s.t` describe
-/// the decision; `support` bounds where the lumped values can be non-zero
-/// (lines outside are not transformed); `even` projects and blurs half the
-/// lines of an even table and mirrors the rest.
+/// The working arrays of one pass of T or T_σ: D at the nodes, the
+/// decisions, and the expectation step's arrays.
+pub(crate) struct Work {
+    pub d: Vec<f64>,
+    pub send: Vec<bool>,
+    /// The crossings (`s.t`) and the arrays of the expectation step.
+    pub s: Scratch,
+}
+
+impl Work {
+    pub(crate) fn new(total: usize, lossy: bool) -> Work {
+        Work {
+            d: vec![0.0; total],
+            send: vec![false; total],
+            s: Scratch::new(total, lossy),
+        }
+    }
+}
+
+/// T: one step of the Bellman operator, from G_{k+1} (`next`) back to
+/// E V_k(· + w) − σ in `out` (the caller adds σ, see [`add_and_floor`]).
+///
+/// D_k = ξ'mξ + G_{k+1}(Ãξ) − V_max at the nodes (m = M̃_k, or Q_k under
+/// loss) and the greedy decisions δ = [D_k > 0] are left in `w.d` and
+/// `w.send`. `floor` is a lower bound on the interpolated G_{k+1} (−∞ if
+/// none is known, as under loss). Without loss V_k is even: half its lines
+/// are projected and blurred, the others mirrored, and only the lines
+/// where some node does not send are transformed.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn bellman(
+    step: &Step,
+    k: usize,
+    m: &[f64],
+    next: Next,
+    vmax: f64,
+    floor: f64,
+    lossy: Option<Lossy>,
+    w: &mut Work,
+    out: &mut [f64],
+) -> Result<()> {
+    differences(step, m, next, vmax, floor, w);
+    let sg = step.sg;
+    check_boundary(sg, &w.send, k)?;
+    // V = V_max + min(D, 0): the switch is where the interpolated D is 0.
+    // V_k is even (D_k is mirrored exactly): half the lines are projected
+    // and blurred, the others mirrored (and need no crossings).
+    let even = lossy.is_none();
+    let (total, nn) = (sg.grid.total, sg.grid.nodes);
+    let scan = if even {
+        mirrored_from(total / nn) * nn
+    } else {
+        total
+    };
+    let d = &w.d;
+    crate::grid::find_crossings(&sg.grid, &w.send[..scan], &mut w.s.t, |i| {
+        d[i] / (d[i] - d[i + 1])
+    });
+    let support = if even {
+        no_send_support(&sg.grid, &w.send)
+    } else {
+        Support::All
+    };
+    expectation(sg, &w.d, &w.send, even, lossy, &support, &mut w.s, out);
+    Ok(())
+}
+
+/// The decision half of T: D_k = ξ'mξ + G_{k+1}(Ãξ) − V_max at every node
+/// of stage k, and the send flags D_k > 0, into `w.d` and `w.send`.
+///
+/// D_k is even (MODEL.md §8) and the grid is symmetric about its centre
+/// node (flat index total/2), so the node −ξ is the node total−1−idx: the
+/// first half is computed, the second mirrored. This also makes the
+/// computed V_k exactly even.
+pub(crate) fn differences(step: &Step, m: &[f64], next: Next, vmax: f64, floor: f64, w: &mut Work) {
+    let (sg, to, st) = (step.sg, step.to, step.st);
+    let total = w.d.len();
+    let nn = sg.grid.nodes;
+    // The lines along the last axis up to and including the middle one;
+    // the others are their mirror images.
+    let lines = total / nn;
+    let done = lines.div_ceil(2) * nn;
+    // D ≥ ξ'mξ + floor − V_max, so wherever that bound is positive the
+    // node sends whatever G_{k+1}(Ãξ) is. The value of D matters only
+    // within two nodes (along the last axis) of a node that may not send
+    // (the lumped projection reads D there and its second differences);
+    // elsewhere the bound stands in for it and the interpolation is
+    // skipped: the same decisions and the same tables, bit for bit.
+    let cut = vmax - floor;
+    let (g_next, far_next) = (next.g, next.far);
+    for_chunks(&mut w.d[..done], nn, |l, row| {
+        let base = l * nn;
+        if !cut.is_finite() {
+            for (j, x) in row.iter_mut().enumerate() {
+                let idx = base + j;
+                *x = quad_form(m, sg.point(idx)) + st.apply(to, idx, g_next, far_next) - vmax;
+            }
+            return;
+        }
+        for (j, x) in row.iter_mut().enumerate() {
+            *x = quad_form(m, sg.point(base + j));
+        }
+        // Interpolated: from two nodes before the first node of the line
+        // that may not send to two after the last (all of them between,
+        // too); the others surely send.
+        let (first, last) = match row.iter().position(|&q| q <= cut) {
+            None => (nn, 0),
+            Some(f) => (
+                f.saturating_sub(2),
+                (row.iter().rposition(|&q| q <= cut).unwrap_or(f) + 2).min(nn - 1),
+            ),
+        };
+        for (j, x) in row.iter_mut().enumerate() {
+            if (first..=last).contains(&j) {
+                *x = *x + st.apply(to, base + j, g_next, far_next) - vmax;
+            } else {
+                *x -= cut;
+            }
+        }
+    });
+    // Mirror from the centre node on (overwriting the computed right half
+    // of the middle line), so that D is exactly even.
+    let half = total / 2 + 1;
+    let (lo, hi) = w.d.split_at_mut(half);
+    for (i, x) in hi.iter_mut().enumerate() {
+        *x = lo[total - 1 - (half + i)];
+    }
+    for (sd, &dv) in w.send.iter_mut().zip(&w.d) {
+        *sd = dv > 0.0;
+    }
+}
+
+/// The decision half of T_σ for its three functionals (cost, sends, mse):
+/// D_f = (stage part of f) + G_{f,k+1}(Ãξ) − σ_f at every node, with the
+/// stage parts ξ'q_cξ, 0 and ξ'q_eξ. The decisions are the policy's.
+pub(crate) fn policy_differences(
+    step: &Step,
+    [qc, qe]: [&[f64]; 2],
+    next: [&[f64]; 3],
+    far: [f64; 3],
+    sv: [f64; 3],
+    [d0, d1, d2]: [&mut [f64]; 3],
+) {
+    let (sg, to, st) = (step.sg, step.to, step.st);
+    fill_nodes_many([d0, d1, d2], |idx| {
+        let xi = sg.point(idx);
+        let [a0, a1, a2] = st.apply_many(to, idx, next, far);
+        [
+            quad_form(qc, xi) + a0 - sv[0],
+            a1 - sv[1],
+            quad_form(qe, xi) + a2 - sv[2],
+        ]
+    });
+}
+
+/// The expectation half of T and T_σ: blur[lumped (1 − δ)·D (+ the loss
+/// part)] into `out`, the expectation of the stage's value less σ. `d`,
+/// `send` and the crossings `s.t` describe the decision; `support` bounds
+/// where the lumped values can be non-zero (lines outside are not
+/// transformed); `even` projects and blurs half the lines of an even table
+/// and mirrors the rest.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn expectation(
     sg: &StageGrid,
@@ -88,6 +271,29 @@ pub(crate) fn expectation(
         }
     }
     sg.blur.apply_on(&sg.grid, out, &mut s.blur, support, even);
+}
+
+/// Adds σ (`offset`) to an expectation and returns a lower bound on the
+/// curvature-corrected interpolation of the result (with `far` outside the
+/// box): lin − ½ t(1 − t) Σ_i Δ²_i, where each second difference lies
+/// within ±2 (max − min), so at most a quarter of the range per axis below
+/// the smallest value. The bound is the `floor` of the next [`bellman`].
+pub(crate) fn add_and_floor(g: &mut [f64], offset: f64, far: f64, dim: usize) -> f64 {
+    let run = |c: &mut [f64]| {
+        c.iter_mut().fold((far, far), |(a, b), x| {
+            *x += offset;
+            (a.min(*x), b.max(*x))
+        })
+    };
+    let (lo, hi) = if g.len() >= PAR_MIN_NODES {
+        use rayon::prelude::*;
+        g.par_chunks_mut(4096)
+            .map(run)
+            .reduce(|| (far, far), |(a, b), (c, d)| (a.min(c), b.max(d)))
+    } else {
+        run(g)
+    };
+    lo - 0.25 * dim as f64 * (hi - lo)
 }
 
 /// The boundary check: every boundary node of the stage's box must send.

@@ -264,11 +264,7 @@ pub fn compare(
             // the value its own DP gives.
             PolicyId::Optimal => {
                 let sol = solution.as_ref().expect("solved when asked for");
-                let rule = sol.policy();
-                (
-                    dp::evaluate_prepared(&sol.prep, theta, &rule, opts)?,
-                    Rule::Optimal(rule),
-                )
+                (sol.evaluate(opts)?, Rule::Optimal(sol.policy()))
             }
             PolicyId::AgeOptimal => {
                 let (ev, rule) = age::age_optimal(tp, theta)?;

@@ -1,5 +1,6 @@
 //! Average-cost optimal triggering of a time-invariant problem by relative
-//! value iteration on the grid.
+//! value iteration on the grid, built on the Bellman operator of backward
+//! induction ([`crate::bellman`]).
 //!
 //! With T h = min{θ + G_h(0), ξ'M̃ξ + G_h(Ãξ)}, the iteration
 //! h ← T h − (T h)(0) converges to a relative value function; the
@@ -7,10 +8,10 @@
 //! (Odoni's bounds), and the run stops when their span is below the
 //! tolerance.
 
-use crate::bellman::{check_boundary, expectation, Scratch};
+use crate::bellman::{add_and_floor, bellman, Next, Step, Work};
 use crate::dp::{prepare, Prepared, SolveOptions};
 use crate::error::{Result, SolverError};
-use crate::grid::{find_crossings, Stencil, Support, MAX_DIM};
+use crate::grid::{Stencil, MAX_DIM};
 use voi::linalg::quad_form;
 use voi::problem::TriggerProblem;
 
@@ -101,16 +102,21 @@ pub fn solve_stationary_tables(
     let total = grid.total;
     let c = grid.centre();
     let m = prep.m(0).to_vec();
-    let q: Vec<f64> = (0..total).map(|i| quad_form(&m, sg.point(i))).collect();
+    let step = Step {
+        sg,
+        to: grid,
+        st: &st,
+    };
     // h is kept as G_h (its blur) plus the far value; T h − h is measured
-    // at the nodes through D = q + G_h(Ãξ) − V_max.
+    // at the nodes through D = ξ'M̃ξ + G_h(Ãξ) − V_max.
     let mut g = vec![0.0; total];
     let mut g_far = 0.0;
+    // A lower bound on the interpolated G_h (G_h ≡ 0 at the start).
+    let mut g_floor = 0.0;
+    let mut g_new = vec![0.0; total];
     let mut h = vec![0.0; total];
     let mut h_far = 0.0;
-    let mut d = vec![0.0; total];
-    let mut send = vec![false; total];
-    let mut s = Scratch::new(total, false);
+    let mut w = Work::new(total, false);
     let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
     let mut it = 0;
     while it < max_iterations {
@@ -123,11 +129,11 @@ pub fn solve_stationary_tables(
             }
         }
         let vmax = theta + g[c];
-        for idx in 0..total {
-            d[idx] = q[idx] + st.apply(grid, idx, &g, g_far) - vmax;
-            send[idx] = d[idx] > 0.0;
-        }
-        check_boundary(sg, &send, 0)?;
+        let next = Next { g: &g, far: g_far };
+        // T h, by the operator of backward induction: D in w.d, and
+        // G_{Th} − V_max in g_new.
+        bellman(&step, 0, &m, next, vmax, g_floor, None, &mut w, &mut g_new)?;
+        let d = &w.d;
         // Odoni bounds on T h − h over the nodes and the far region.
         let th0 = vmax + d[c].min(0.0);
         lo = vmax - h_far;
@@ -142,9 +148,8 @@ pub fn solve_stationary_tables(
         }
         h_far = vmax - th0;
         // G_{Th − Th(0)} = (V_max − Th(0)) + blur(lumped min(D, 0)).
-        find_crossings(grid, &send, &mut s.t, |i| d[i] / (d[i] - d[i + 1]));
-        expectation(sg, &d, &send, false, None, &Support::All, &mut s, &mut g);
-        g.iter_mut().for_each(|x| *x += h_far);
+        g_floor = add_and_floor(&mut g_new, h_far, h_far, grid.dim);
+        std::mem::swap(&mut g, &mut g_new);
         g_far = h_far;
         if hi - lo <= tolerance * lo.abs().max(1.0) {
             break;

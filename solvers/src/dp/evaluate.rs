@@ -1,15 +1,18 @@
 //! The exact value of a fixed (k, η)-feedback policy by the same
-//! recursion (T_σ): its decisions in place of the min, three functionals
-//! (cost, sends, mse) on one decision table.
+//! recursion: the policy operator T_σ of [`crate::bellman`] (its decisions
+//! in place of the min, three functionals — cost, sends, mse — on one
+//! decision table) applied from stage K − 1 down to 0.
 
 use super::options::*;
 use super::prepare::*;
 use super::solve::*;
-use crate::bellman::{check_boundary, expectation, Lossy};
+use crate::bellman::{
+    check_boundary, differences, expectation, policy_differences, Lossy, Next, Work,
+};
 use crate::error::Result;
 use crate::evaluation::Evaluation;
 use crate::grid::StageGrid;
-use crate::grid::{fill_nodes_many, MAX_DIM};
+use crate::grid::MAX_DIM;
 use voi::linalg::{mat_vec, quad_form, to_row_major, Matrix};
 use voi::policy::{Policy, SensorView};
 
@@ -82,19 +85,51 @@ pub(super) fn policy_crossing(
     0.5 * (a + b)
 }
 
-/// Grid evaluation of a (k, η)-feedback policy on prepared grids.
+/// Grid evaluation of a (k, η)-feedback policy on prepared grids: T_σ
+/// applied from stage K − 1 down to 0.
 ///
 /// Three functionals share one decision table: the cost, the number of
 /// sends and the mse part. For each, D = (value if not sent) − (value if
 /// sent) is smooth, and the policy's switching surface is located by
 /// bisection, so the jump of the value at the surface is integrated to
-/// second order.
+/// second order. To value the optimum of a solve on these grids, use
+/// [`Solution::evaluate`], which reads its decisions from the solve's own
+/// step.
 pub fn evaluate_prepared(
     prep: &Prepared,
     theta: f64,
     policy: &dyn Policy,
     opts: &SolveOptions,
 ) -> Result<Evaluation> {
+    policy_evaluation(prep, theta, Decisions::Policy(policy), opts)
+}
+
+/// Where T_σ's node decisions come from.
+pub(super) enum Decisions<'a> {
+    /// The policy's `decide` at each node.
+    Policy(&'a dyn Policy),
+    /// The greedy decisions of T on a solve's own tables (the optimum of a
+    /// solve on the same grids): D_k by [`differences`], as the solve
+    /// computed it.
+    Greedy(&'a Solution, &'a ExactVoi),
+}
+
+impl Decisions<'_> {
+    fn policy(&self) -> &dyn Policy {
+        match self {
+            Decisions::Policy(p) => *p,
+            Decisions::Greedy(_, p) => *p,
+        }
+    }
+}
+
+pub(super) fn policy_evaluation(
+    prep: &Prepared,
+    theta: f64,
+    decisions: Decisions,
+    opts: &SolveOptions,
+) -> Result<Evaluation> {
+    let policy = decisions.policy();
     let total = prep.grids[0].grid.total;
     let d = prep.dim();
     let s = to_row_major(&prep.whitening.s);
@@ -108,12 +143,6 @@ pub fn evaluate_prepared(
     let zero = vec![0.0; d * d];
     let mut eta = vec![0.0; d];
     let mut at0 = [0.0f64; 3];
-    // The exact-VoI policy of a solve on these very grids.
-    let own_solution = policy
-        .as_any()
-        .and_then(|a| a.downcast_ref::<ExactVoi>())
-        .map(|e| &e.sol)
-        .filter(|sol| std::ptr::eq(&*sol.prep, prep));
     for k in (0..prep.stages).rev() {
         opts.check_cancel()?;
         if k == 0 {
@@ -121,28 +150,32 @@ pub fn evaluate_prepared(
                 return initial_gaussian(prep, theta, policy, cov, &g, far);
             }
         }
-        let sg = prep.grid(k);
         let st = prep.stencil(k);
+        let step = prep.step(k, &st);
+        let sg = step.sg;
         let (qc, qe) = (prep.quad(0, k), prep.quad(1, k));
-        let to = &prep.grid(k + 1).grid;
-        if let Some(sol) = own_solution {
-            // The node decisions of the solve itself, by the solve's own
-            // step: VoI_k at the node.
-            let (g1, far1) = (&sol.g[k + 1], sol.g_far[k + 1]);
-            let vmax = sol.theta / keep + g1[to.centre()];
-            node_values(prep, k, qc, &st, g1, far1, vmax, f64::NEG_INFINITY, &mut w);
-        } else {
-            for (idx, sd) in w.send.iter_mut().enumerate() {
-                mat_vec(&s, sg.point(idx), &mut eta);
-                *sd = policy.decide(&SensorView {
-                    k,
-                    eta: &eta,
-                    since_send: None,
-                });
+        let c1 = step.to.centre();
+        match decisions {
+            Decisions::Greedy(sol, _) => {
+                let next = Next {
+                    g: &sol.g[k + 1],
+                    far: sol.g_far[k + 1],
+                };
+                let vmax = sol.theta / keep + next.g[c1];
+                differences(&step, qc, next, vmax, f64::NEG_INFINITY, &mut w);
+            }
+            Decisions::Policy(policy) => {
+                for (idx, sd) in w.send.iter_mut().enumerate() {
+                    mat_vec(&s, sg.point(idx), &mut eta);
+                    *sd = policy.decide(&SensorView {
+                        k,
+                        eta: &eta,
+                        since_send: None,
+                    });
+                }
             }
         }
         check_boundary(sg, &w.send, k)?;
-        let c1 = to.centre();
         // Under loss the send values are σ_f − tr P_{f,k+1} (see Tails).
         let sv = [theta / keep + g[0][c1], 1.0 / keep + g[1][c1], g[2][c1]];
         // tr P_{f,k+1} for cost, count, mse.
@@ -150,15 +183,7 @@ pub fn evaluate_prepared(
         {
             let [g0, g1, g2] = &g;
             let [d0, d1, d2] = &mut dv;
-            fill_nodes_many([d0, d1, d2], |idx| {
-                let xi = sg.point(idx);
-                let [a0, a1, a2] = st.apply_many(to, idx, [g0, g1, g2], far);
-                [
-                    quad_form(qc, xi) + a0 - sv[0],
-                    a1 - sv[1],
-                    quad_form(qe, xi) + a2 - sv[2],
-                ]
-            });
+            policy_differences(&step, [qc, qe], [g0, g1, g2], far, sv, [d0, d1, d2]);
         }
         if k == 0 {
             let c = sg.grid.centre();

@@ -35,6 +35,7 @@ mod tests {
     use super::options::*;
     use super::prepare::*;
     use super::solve::*;
+    use crate::bellman::{add_and_floor, differences, Next, Work};
     use std::sync::Arc;
 
     /// Skipping the interpolation at nodes that surely send changes
@@ -57,7 +58,8 @@ mod tests {
                 let mut out = Vec::new();
                 for f in [floor, f64::NEG_INFINITY] {
                     let mut w = Work::new(total, false);
-                    node_values(&prep, k, prep.m(k), &st, g1, far1, vmax, f, &mut w);
+                    let next = Next { g: g1, far: far1 };
+                    differences(&prep.step(k, &st), prep.m(k), next, vmax, f, &mut w);
                     let d = w.d.clone();
                     crate::grid::find_crossings(&sg.grid, &w.send, &mut w.s.t, |i| {
                         d[i] / (d[i] - d[i + 1])

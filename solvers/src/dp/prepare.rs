@@ -251,6 +251,15 @@ impl Prepared {
             })
             .clone()
     }
+    /// The step from stage k + 1 back to stage k, over the stencil `st`
+    /// of [`Prepared::stencil`]`(k)`.
+    pub(crate) fn step<'a>(&'a self, k: usize, st: &'a Stencil) -> crate::bellman::Step<'a> {
+        crate::bellman::Step {
+            sg: self.grid(k),
+            to: &self.grid(k + 1).grid,
+            st,
+        }
+    }
 }
 
 /// E f(ξ_0) for ξ_0 ~ N(0, cov): tensor midpoint rule on the principal
