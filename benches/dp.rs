@@ -18,7 +18,6 @@ const THREE: &str = include_str!("three_dim.toml");
 /// outside the timing); the id names the stage count, so time per stage is
 /// the reported time divided by it (one stencil build per solve included).
 fn stage(c: &mut Criterion) {
-    voi_solvers::keep_freed_memory();
     let stages = 8;
     // The stationary middle of each problem: constant M = M_0.
     let problem = |sys: &voi::System| {
@@ -59,7 +58,6 @@ fn stage(c: &mut Criterion) {
 }
 
 fn sweep(c: &mut Criterion) {
-    voi_solvers::keep_freed_memory();
     let ncs = NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
     let tp = &ncs.trigger;
     let target = Target::Plant(&ncs);

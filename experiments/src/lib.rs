@@ -162,7 +162,6 @@ pub fn report(e: CliError) -> ExitCode {
 
 /// Runs `main` with panics caught, so that no backtrace reaches the user.
 pub fn run_main(main: impl FnOnce() -> Result<(), CliError> + std::panic::UnwindSafe) -> ExitCode {
-    voi_solvers::keep_freed_memory();
     std::panic::set_hook(Box::new(|_| {}));
     match std::panic::catch_unwind(main) {
         Ok(Ok(())) => ExitCode::SUCCESS,

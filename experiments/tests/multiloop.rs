@@ -7,7 +7,8 @@ mod common;
 use common::{ok, scratch};
 use std::collections::HashMap;
 use std::path::PathBuf;
-use voi_experiments::multiloop::{parse_multi_spec, run, MULTILOOP_SPEC};
+use voi::multiloop::{simulate, Scheduler};
+use voi_experiments::multiloop::{parse_multi_spec, run, SchedulerName, Study, MULTILOOP_SPEC};
 
 const QUICK: &str = include_str!("../specs/multiloop_quick.toml");
 
@@ -76,10 +77,7 @@ fn quick_spec_writes_every_output_and_the_invariants_hold() {
         assert!(val(r, "p99") <= val(r, "worst"));
         let sched = r["scheduler"];
         if sched == "price" {
-            // Calibrated on another seed (the 1 % requirement is tested
-            // at N = 2000 × 2000 steps in the core tests; 300 loops × 400
-            // steps with c = 6 leave a few per cent of sampling noise).
-            assert!((val(r, "rate") - c / n).abs() < 0.15 * c / n, "{r:?}");
+            // Its rate against c/N: the_price_scheme_meets_its_rate_within_its_sampling_error.
             assert!(val(r, "utilisation") <= 1.0);
             assert!(val(r, "theta") > 0.0);
         } else {
@@ -260,4 +258,66 @@ fn reproduce_shards_of_a_multiloop_spec_merge_into_the_single_run() {
         );
     }
     assert!(merged.join("cost_vs_c.png").is_file());
+}
+
+/// The price scheme's send-attempt rate, calibrated on one seed and run on
+/// another, misses c/N by the calibration run's own miss plus the sampling
+/// error of two runs (the calibration's and the study's). That error is
+/// measured, not assumed: the standard deviation of one run's rate over
+/// independent replications (other seeds) at the same price. (The
+/// calibration's miss is not always within its tolerance: on a run this
+/// small the rate is a step function of the price.)
+#[test]
+fn the_price_scheme_meets_its_rate_within_its_sampling_error() {
+    let spec = parse_multi_spec(QUICK).unwrap();
+    assert!(
+        spec.calibration_loops.is_none()
+            && spec.calibration_steps.unwrap_or(spec.steps) == spec.steps,
+        "the calibration run is the size of the study's run"
+    );
+    let study = Study::new(spec.clone()).unwrap();
+    let (types, assignment) = (&study.pop.types, &study.pop.assignment);
+    let n = assignment.len() as f64;
+    let reps = 16;
+    for j in 0..spec.capacities.len() {
+        let cell = study.cell(j).unwrap();
+        let c = cell.capacity;
+        let cal = cell.calibration.expect("price calibrated");
+        let target = c as f64 / n;
+        let row = cell
+            .rows
+            .iter()
+            .zip(&spec.schedulers)
+            .find(|(_, &s)| s == SchedulerName::Price)
+            .map(|(r, _)| r)
+            .unwrap();
+        let rate = |seed: u64| {
+            let price = Scheduler::Price { theta: cal.theta };
+            simulate(types, assignment, c, price, spec.steps, seed)
+                .unwrap()
+                .summary
+                .attempt_rate
+        };
+        // The study's row is this very run.
+        assert_eq!(row.run.attempt_rate, rate(spec.seed), "c = {c}");
+        let rates: Vec<f64> = (1..=reps).map(|r| rate(spec.seed + 1000 * r)).collect();
+        let mean = rates.iter().sum::<f64>() / reps as f64;
+        let sd = (rates.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (reps - 1) as f64).sqrt();
+        assert!(sd > 0.0, "c = {c}: the runs differ");
+        // |rate − c/N| ≤ |calibrated rate − c/N| + z·√2·sd (z = 4.5: the sd
+        // is estimated from 16 runs, so a heavier tail than the normal's).
+        let bound = (cal.rate - target).abs() + 4.5 * 2f64.sqrt() * sd;
+        let miss = (row.run.attempt_rate - target).abs();
+        assert!(
+            miss <= bound,
+            "c = {c}: rate {} against {target}: miss {miss:.3e} > bound {bound:.3e} (sd of a run {sd:.3e})",
+            row.run.attempt_rate
+        );
+        eprintln!(
+            "c = {c}: miss {:.2} %, bound {:.2} % of c/N (calibration's miss {:.2} %)",
+            100.0 * miss / target,
+            100.0 * bound / target,
+            100.0 * (cal.rate - target).abs() / target
+        );
+    }
 }

@@ -9,7 +9,6 @@ use std::time::Instant;
 use voi_solvers::{dp, SolveOptions};
 
 fn main() {
-    voi_solvers::keep_freed_memory();
     let args: Vec<usize> = std::env::args()
         .skip(1)
         .map(|a| {

@@ -34,6 +34,7 @@ use crate::grid::{
     fill_nodes, fill_nodes_many, for_chunks, lumped_last_axis, mirrored_from, no_send_support,
     Grid, StageGrid, Stencil, Support, PAR_MIN_NODES,
 };
+use crate::pool::Buffer;
 use voi::linalg::quad_form;
 
 /// What one step from stage k + 1 back to stage k reads: the grid of stage
@@ -66,12 +67,12 @@ pub(crate) struct Lossy<'a> {
 pub(crate) struct Scratch {
     /// The crossings of the decision along the last axis (the caller
     /// fills them, e.g. by `grid::find_crossings`).
-    pub t: Vec<f64>,
-    blur: Vec<f64>,
+    pub t: Buffer,
+    blur: Buffer,
     /// Under loss: e, its projection, and an all-false send table (e is
     /// projected over whole cells).
-    e: Vec<f64>,
-    e_lumped: Vec<f64>,
+    e: Buffer,
+    e_lumped: Buffer,
     none: Vec<bool>,
 }
 
@@ -79,10 +80,10 @@ impl Scratch {
     pub(crate) fn new(total: usize, lossy: bool) -> Scratch {
         let extra = if lossy { total } else { 0 };
         Scratch {
-            t: vec![0.0; total],
-            blur: vec![0.0; total],
-            e: vec![0.0; extra],
-            e_lumped: vec![0.0; extra],
+            t: Buffer::zeros(total),
+            blur: Buffer::zeros(total),
+            e: Buffer::zeros(extra),
+            e_lumped: Buffer::zeros(extra),
             none: vec![false; extra],
         }
     }
@@ -91,7 +92,7 @@ impl Scratch {
 /// The working arrays of one pass of T or T_σ: D at the nodes, the
 /// decisions, and the expectation step's arrays.
 pub(crate) struct Work {
-    pub d: Vec<f64>,
+    pub d: Buffer,
     pub send: Vec<bool>,
     /// The crossings (`s.t`) and the arrays of the expectation step.
     pub s: Scratch,
@@ -100,7 +101,7 @@ pub(crate) struct Work {
 impl Work {
     pub(crate) fn new(total: usize, lossy: bool) -> Work {
         Work {
-            d: vec![0.0; total],
+            d: Buffer::zeros(total),
             send: vec![false; total],
             s: Scratch::new(total, lossy),
         }
@@ -214,7 +215,7 @@ pub(crate) fn differences(step: &Step, m: &[f64], next: Next, vmax: f64, floor: 
     for (i, x) in hi.iter_mut().enumerate() {
         *x = lo[total - 1 - (half + i)];
     }
-    for (sd, &dv) in w.send.iter_mut().zip(&w.d) {
+    for (sd, &dv) in w.send.iter_mut().zip(w.d.iter()) {
         *sd = dv > 0.0;
     }
 }

@@ -14,13 +14,20 @@
 //!   grids — and returns their figures ([`Comparison`]) and the built rules
 //!   for a Monte Carlo of the same policies. [`best_period`] searches the
 //!   periodic schedules.
-//! - [`dp`]: the grid recursion itself — [`dp::prepare`] (whitening, boxes,
-//!   stencils), [`dp::solve`] (V_k, G_k, ρ_k, decisions: [`Solution`]) and
-//!   [`dp::evaluate_prepared`] (any (k, η)-feedback policy, by the same
-//!   recursion with the policy's decisions in place of the min).
+//! - [`dp`]: the grid recursion itself, in the vocabulary of QuantEcon's
+//!   DiscreteDP — [`dp::prepare`] (whitening, boxes, stencils),
+//!   [`dp::solve`] (backward induction: the Bellman operator T applied from
+//!   the last stage down; V_k, G_k, ρ_k, decisions: [`Solution`]) and
+//!   [`dp::evaluate_prepared`] (policy evaluation: the operator T_σ of any
+//!   (k, η)-feedback policy σ, the same recursion with σ's decisions in
+//!   place of the min; [`Solution::evaluate`] for the optimum itself). Both
+//!   operators live in one private module, `bellman`, and share their
+//!   expectation half, so a proxy is valued by the same code as the optimum.
 //! - [`age`]: schedule-only policies (AoI, periodic) valued exactly over
 //!   the schedule, and the age-optimal policy.
-//! - [`stationary`]: the average-cost optimum by relative value iteration.
+//! - [`stationary`]: the average-cost optimum by relative value iteration
+//!   (the same operator T).
+//! - [`pool`]: table storage reused across solves.
 //! - [`grid`]: whitening, box, blur kernel, interpolation stencil and the
 //!   switching-surface projection (MODEL.md §7).
 //! - [`evaluation`]: the expected totals an exact evaluation returns.
@@ -51,6 +58,7 @@ pub mod dp;
 pub mod error;
 pub mod evaluation;
 pub mod grid;
+pub mod pool;
 pub mod stationary;
 
 pub use compare::{
@@ -59,25 +67,3 @@ pub use compare::{
 pub use dp::{solve, ExactVoi, Solution, SolveOptions, SolveParams};
 pub use error::SolverError;
 pub use evaluation::Evaluation;
-
-/// Asks the C allocator to keep freed memory for reuse instead of giving
-/// it back to the kernel (glibc: `M_MMAP_THRESHOLD` raised to its maximum, 32 MiB,
-/// and `M_TRIM_THRESHOLD` to 1 GiB; elsewhere a no-op).
-///
-/// A solve allocates one table per stage (528 KB at 257² nodes) and frees
-/// them all when its [`Solution`] is dropped; by default glibc maps each
-/// table afresh and unmaps it on free, so every stage of the next solve
-/// pays for page faults and kernel page clearing (measured: about 30 % of
-/// a 257² stage on this machine). The binaries and benchmarks call this
-/// once at start; a library user running many solves may do the same. It
-/// changes no result.
-pub fn keep_freed_memory() {
-    #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    // SAFETY: mallopt only sets allocator parameters; called before any
-    // concurrent allocation matters (a racing allocation just sees either
-    // setting).
-    unsafe {
-        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
-        libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
-    }
-}

@@ -32,6 +32,7 @@ pub struct Stationary {
 }
 
 /// Relative value iteration; `problem` must have a constant weight.
+#[doc(alias = "relative_value_iteration")]
 pub fn solve_stationary(
     problem: &TriggerProblem,
     theta: f64,

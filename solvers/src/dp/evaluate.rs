@@ -13,6 +13,7 @@ use crate::error::Result;
 use crate::evaluation::Evaluation;
 use crate::grid::StageGrid;
 use crate::grid::MAX_DIM;
+use crate::pool::Buffer;
 use voi::linalg::{mat_vec, quad_form, to_row_major, Matrix};
 use voi::policy::{Policy, SensorView};
 
@@ -95,6 +96,7 @@ pub(super) fn policy_crossing(
 /// second order. To value the optimum of a solve on these grids, use
 /// [`Solution::evaluate`], which reads its decisions from the solve's own
 /// step.
+#[doc(alias = "evaluate_policy")]
 pub fn evaluate_prepared(
     prep: &Prepared,
     theta: f64,
@@ -133,9 +135,9 @@ pub(super) fn policy_evaluation(
     let total = prep.grids[0].grid.total;
     let d = prep.dim();
     let s = to_row_major(&prep.whitening.s);
-    let mut g: [Vec<f64>; 3] = [vec![0.0; total], vec![0.0; total], vec![0.0; total]];
+    let mut g: [Buffer; 3] = std::array::from_fn(|_| Buffer::zeros(total));
     let mut far = [0.0f64; 3];
-    let mut dv: [Vec<f64>; 3] = [vec![0.0; total], vec![0.0; total], vec![0.0; total]];
+    let mut dv: [Buffer; 3] = std::array::from_fn(|_| Buffer::zeros(total));
     let loss = prep.loss;
     let keep = 1.0 - loss;
     let mut w = Work::new(total, loss > 0.0);
@@ -233,7 +235,7 @@ pub(super) fn initial_gaussian(
     theta: f64,
     policy: &dyn Policy,
     cov: &Matrix,
-    g1: &[Vec<f64>; 3],
+    g1: &[Buffer; 3],
     far1: [f64; 3],
 ) -> Result<Evaluation> {
     let s = to_row_major(&prep.whitening.s);

@@ -7,6 +7,7 @@ use super::prepare::*;
 use crate::bellman::{add_and_floor, bellman, Lossy, Next, Work};
 use crate::error::Result;
 use crate::grid::MAX_DIM;
+use crate::pool::Buffer;
 use std::sync::Arc;
 use voi::linalg::{mat_vec, quad_form};
 use voi::policy::{Policy, PolicyKind, SensorView};
@@ -17,10 +18,10 @@ use voi::problem::TriggerProblem;
 pub struct Solution {
     pub theta: f64,
     pub prep: Arc<Prepared>,
-    /// G_k on the grid of stage k, for k = 0..=K (G_K ≡ 0). Under loss
-    /// (p > 0) the bounded part Ĝ_k of G_k(y) = y'P_ky + tr P_k + Ĝ_k(y)
-    /// ([`Tails`]).
-    pub g: Arc<Vec<Vec<f64>>>,
+    /// G_k on the grid of stage k, for k = 0..=K (G_K ≡ 0): `g[k]`. Under
+    /// loss (p > 0) the bounded part Ĝ_k of G_k(y) = y'P_ky + tr P_k +
+    /// Ĝ_k(y) ([`Tails`]).
+    pub g: Arc<Tables>,
     /// Value of G_k (Ĝ_k under loss) far outside the no-send set:
     /// θ + G_{k+1}(0) without loss; 0 at K.
     pub g_far: Arc<Vec<f64>>,
@@ -28,7 +29,46 @@ pub struct Solution {
     pub expected_cost: f64,
 }
 
+/// The tables G_0, …, G_K of one solve: one block of (K + 1) × nodes values
+/// (the `tables` term of [`memory_needed`]), allocated once before the
+/// backward pass from the crate's pool ([`crate::pool`]), not stage by stage.
+#[derive(Debug, Clone)]
+pub struct Tables {
+    data: Buffer,
+    nodes: usize,
+}
+
+impl Tables {
+    fn zeros(count: usize, nodes: usize) -> Tables {
+        Tables {
+            data: Buffer::zeros(count * nodes),
+            nodes,
+        }
+    }
+    /// Number of tables (K + 1).
+    pub fn len(&self) -> usize {
+        self.data.len() / self.nodes
+    }
+    /// Whether there are none (never, for a solve).
+    pub fn is_empty(&self) -> bool {
+        self.data.is_empty()
+    }
+    /// G_k (to write) and G_{k+1} (to read).
+    fn pair_mut(&mut self, k: usize) -> (&mut [f64], &[f64]) {
+        let (lo, hi) = self.data.split_at_mut((k + 1) * self.nodes);
+        (&mut lo[k * self.nodes..], &hi[..self.nodes])
+    }
+}
+
+impl std::ops::Index<usize> for Tables {
+    type Output = [f64];
+    fn index(&self, k: usize) -> &[f64] {
+        &self.data[k * self.nodes..(k + 1) * self.nodes]
+    }
+}
+
 /// Solves the optimal triggering problem for one θ by backward induction.
+#[doc(alias = "backward_induction")]
 pub fn solve(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Solution> {
     let prep = Arc::new(prepare(problem, theta, opts)?);
     solve_prepared(prep, theta, opts)
@@ -38,9 +78,8 @@ pub fn solve(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Resul
 pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> Result<Solution> {
     let k_stages = prep.stages;
     let total = prep.grids[0].grid.total;
-    let mut g = vec![Vec::new(); k_stages + 1];
+    let mut g = Tables::zeros(k_stages + 1, total);
     let mut g_far = vec![0.0; k_stages + 1];
-    g[k_stages] = vec![0.0; total];
     let loss = prep.loss;
     let mut w = Work::new(total, loss > 0.0);
     let mut v0_centre = 0.0;
@@ -50,8 +89,9 @@ pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> R
         opts.check_cancel()?;
         let st = prep.stencil(k);
         let step = prep.step(k, &st);
+        let (gk, g_next) = g.pair_mut(k);
         let next = Next {
-            g: &g[k + 1],
+            g: g_next,
             far: g_far[k + 1],
         };
         let vmax = theta / (1.0 - loss) + next.g[step.to.centre()];
@@ -67,8 +107,7 @@ pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> R
             vmax,
             far: next.far,
         });
-        let mut gk = vec![0.0; total];
-        bellman(&step, k, q, next, vmax, floor, lossy, &mut w, &mut gk)?;
+        bellman(&step, k, q, next, vmax, floor, lossy, &mut w, gk)?;
         if k == 0 {
             let d0 = w.d[step.sg.grid.centre()];
             v0_centre = if loss == 0.0 {
@@ -82,8 +121,7 @@ pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> R
         } else {
             vmax
         };
-        g_floor = add_and_floor(&mut gk, offset, offset, step.sg.grid.dim);
-        g[k] = gk;
+        g_floor = add_and_floor(gk, offset, offset, step.sg.grid.dim);
         g_far[k] = offset;
     }
     let expected_cost = match &prep.xi0_cov {

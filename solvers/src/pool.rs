@@ -1,0 +1,125 @@
+//! Table storage that is reused across solves instead of being handed
+//! back to the system allocator after every solve.
+//!
+//! A solve needs one block for its value tables (sized by the `tables`
+//! term of [`crate::dp::memory_needed`], allocated once, not stage by
+//! stage) and a few node-sized work arrays. When a [`Buffer`] is dropped
+//! its storage returns to a small pool of this crate, and the next request
+//! of at most its size takes it back: a sweep over θ, grids or cells then
+//! allocates (and page-faults) its tables once, not once per solve. The
+//! pool keeps at most [`MAX_POOLED`] bytes; [`release`] empties it.
+//!
+//! This replaces the process-wide allocator tuning (`mallopt`) that the
+//! binaries used to call: it changes no number, only where the memory comes
+//! from.
+
+use std::ops::{Deref, DerefMut};
+use std::sync::Mutex;
+
+/// The most bytes the pool keeps for reuse (larger blocks are freed).
+pub const MAX_POOLED: usize = 1 << 30;
+
+static POOL: Mutex<Vec<Vec<f64>>> = Mutex::new(Vec::new());
+
+/// A zero-filled array of f64 whose storage returns to the pool on drop.
+#[derive(Debug, Default)]
+pub struct Buffer {
+    data: Vec<f64>,
+}
+
+impl Buffer {
+    /// `len` zeros, in pooled storage when a large enough block is free
+    /// (the smallest such), else freshly allocated.
+    pub fn zeros(len: usize) -> Buffer {
+        let reused = {
+            let mut pool = POOL.lock().unwrap_or_else(|e| e.into_inner());
+            let best = pool
+                .iter()
+                .enumerate()
+                .filter(|(_, v)| v.capacity() >= len)
+                .min_by_key(|(_, v)| v.capacity())
+                .map(|(i, _)| i);
+            best.map(|i| pool.swap_remove(i))
+        };
+        let data = match reused {
+            Some(mut v) => {
+                v.clear();
+                v.resize(len, 0.0);
+                v
+            }
+            None => vec![0.0; len],
+        };
+        Buffer { data }
+    }
+}
+
+impl Drop for Buffer {
+    fn drop(&mut self) {
+        let v = std::mem::take(&mut self.data);
+        let bytes = v.capacity() * std::mem::size_of::<f64>();
+        if bytes == 0 || bytes > MAX_POOLED {
+            return;
+        }
+        let mut pool = POOL.lock().unwrap_or_else(|e| e.into_inner());
+        pool.push(v);
+        // Over the limit: free the smallest blocks first (the large ones
+        // are the expensive ones to fault in again).
+        let mut held: usize = pool.iter().map(|v| v.capacity() * 8).sum();
+        while held > MAX_POOLED {
+            let i = (0..pool.len())
+                .min_by_key(|&i| pool[i].capacity())
+                .expect("non-empty");
+            held -= pool.swap_remove(i).capacity() * 8;
+        }
+    }
+}
+
+impl Clone for Buffer {
+    fn clone(&self) -> Buffer {
+        let mut b = Buffer::zeros(self.data.len());
+        b.data.copy_from_slice(&self.data);
+        b
+    }
+}
+
+impl Deref for Buffer {
+    type Target = [f64];
+    fn deref(&self) -> &[f64] {
+        &self.data
+    }
+}
+
+impl DerefMut for Buffer {
+    fn deref_mut(&mut self) -> &mut [f64] {
+        &mut self.data
+    }
+}
+
+/// Frees every block the pool holds (for a long-lived process that is done
+/// solving).
+pub fn release() {
+    POOL.lock().unwrap_or_else(|e| e.into_inner()).clear();
+}
+
+/// Bytes the pool holds now.
+pub fn pooled_bytes() -> usize {
+    let pool = POOL.lock().unwrap_or_else(|e| e.into_inner());
+    pool.iter().map(|v| v.capacity() * 8).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reused_storage_is_zeroed_and_sized() {
+        let mut a = Buffer::zeros(1000);
+        a.iter_mut().for_each(|x| *x = 7.0);
+        drop(a);
+        let b = Buffer::zeros(600);
+        assert_eq!(b.len(), 600);
+        assert!(b.iter().all(|&x| x == 0.0));
+        let c = Buffer::zeros(2000);
+        assert!(c.iter().all(|&x| x == 0.0) && c.len() == 2000);
+    }
+}
