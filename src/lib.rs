@@ -46,6 +46,7 @@
 pub mod channel;
 pub mod config;
 pub mod error;
+pub mod fixed;
 pub mod linalg;
 pub mod lqg;
 pub mod model;

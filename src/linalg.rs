@@ -228,16 +228,12 @@ pub fn fro(m: &Matrix) -> f64 {
 /// Quadratic form x' M x for a row-major M.
 ///
 /// The small-vector helpers below dispatch on the length to fully unrolled
-/// fixed-size kernels for n ≤ 3 (the Monte Carlo hot loop); the branch is
-/// perfectly predicted, the generic loop serves larger n.
+/// fixed-size kernels for the dimensions of [`crate::fixed`] (the Monte
+/// Carlo hot loop); the branch is perfectly predicted, the generic loop
+/// serves the others.
 #[inline(always)]
 pub fn quad_form(m: &[f64], x: &[f64]) -> f64 {
-    match x.len() {
-        1 => quad_form_n::<1>(m, x),
-        2 => quad_form_n::<2>(m, x),
-        3 => quad_form_n::<3>(m, x),
-        _ => quad_form_n_dyn(m, x, x.len()),
-    }
+    crate::fixed_dim!(x.len(), N => quad_form_n::<N>(m, x), _ => quad_form_n_dyn(m, x, x.len()))
 }
 
 #[inline(always)]
@@ -272,14 +268,8 @@ pub fn mat_vec_add(m: &[f64], x: &[f64], y: &mut [f64]) {
 
 #[inline(always)]
 fn mat_vec_into<const ADD: bool>(m: &[f64], x: &[f64], y: &mut [f64]) {
-    match (y.len(), x.len()) {
-        (1, 1) => mat_vec_n::<1, 1, ADD>(m, x, y),
-        (2, 1) => mat_vec_n::<2, 1, ADD>(m, x, y),
-        (1, 2) => mat_vec_n::<1, 2, ADD>(m, x, y),
-        (2, 2) => mat_vec_n::<2, 2, ADD>(m, x, y),
-        (3, 3) => mat_vec_n::<3, 3, ADD>(m, x, y),
-        (r, c) => mat_vec_dyn::<ADD>(m, x, y, r, c),
-    }
+    let (r, c) = (y.len(), x.len());
+    crate::fixed_dims!((r, c), (R, C) => mat_vec_n::<R, C, ADD>(m, x, y), _ => mat_vec_dyn::<ADD>(m, x, y, r, c))
 }
 
 #[inline(always)]

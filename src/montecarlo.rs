@@ -318,7 +318,7 @@ impl Work {
 type TrialSums = [f64; 4];
 
 /// Simulates one trial of one policy; dispatches to a copy of the loop
-/// compiled for fixed (n, m) when the plant is small, so every short vector
+/// compiled for fixed (n, m) when both are dimensions of [`crate::fixed`], so every short vector
 /// loop is unrolled and bounds-checked once.
 fn simulate_one(
     p: &Plant,
@@ -326,14 +326,10 @@ fn simulate_one(
     policy: &dyn Policy,
     trace: Option<&mut Trace>,
 ) -> TrialSums {
-    match (p.n, p.m) {
-        (1, 1) => simulate_dims::<1, 1>(p, ws, policy, trace),
-        (2, 1) => simulate_dims::<2, 1>(p, ws, policy, trace),
-        (2, 2) => simulate_dims::<2, 2>(p, ws, policy, trace),
-        (3, 1) => simulate_dims::<3, 1>(p, ws, policy, trace),
-        (3, 3) => simulate_dims::<3, 3>(p, ws, policy, trace),
+    crate::fixed_dims!(
+        (p.n, p.m), (N, M) => simulate_dims::<N, M>(p, ws, policy, trace),
         _ => simulate_dims::<0, 0>(p, ws, policy, trace),
-    }
+    )
 }
 
 /// The loop itself; `N = M = 0` means "sizes known at run time only".

@@ -48,8 +48,9 @@ const SERIAL_LOOPS: usize = 1 << 14;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
-/// Largest supported state dimension.
-pub const MAX_DIM: usize = 3;
+/// Largest supported state dimension: the many-loop simulation runs only
+/// on the fixed-size paths of [`crate::fixed`].
+pub const MAX_DIM: usize = crate::fixed::FIXED_MAX;
 
 /// Salt of the scheduler's per-step streams (kept away from the loops').
 const SCHED_SALT: u64 = 0x7363_6865_6475_6c65;
@@ -453,6 +454,19 @@ enum StateDim {
     D3(State<3>),
 }
 
+// One variant per dimension of `crate::fixed` (the simulation has no
+// generic path; `fixed_dim!` in `Simulation::new` picks the variant).
+macro_rules! impl_from_state {
+    ($($d:literal => $v:ident),*) => {
+        $(impl From<State<$d>> for StateDim {
+            fn from(s: State<$d>) -> StateDim {
+                StateDim::$v(s)
+            }
+        })*
+    };
+}
+impl_from_state!(1 => D1, 2 => D2, 3 => D3);
+
 macro_rules! with_state {
     ($s:expr, $st:ident => $body:expr) => {
         match $s {
@@ -527,11 +541,10 @@ impl Simulation {
             }
         }
         let mode = scheduler.mode();
-        let state = match n {
-            1 => StateDim::D1(State::new(types, assignment, mode, seed)),
-            2 => StateDim::D2(State::new(types, assignment, mode, seed)),
-            _ => StateDim::D3(State::new(types, assignment, mode, seed)),
-        };
+        let state = crate::fixed_dim!(
+            n, D => StateDim::from(State::<D>::new(types, assignment, mode, seed)),
+            _ => unreachable!("n ≤ MAX_DIM is checked by LoopType"),
+        );
         let aoi = if mode == AOI {
             types.iter().map(AoiTable::new).collect()
         } else {

@@ -93,11 +93,10 @@ impl Grid {
         }
         // Interior cell: the unrolled path (same bits).
         let t = &cell.t[..n];
-        Some(match n {
-            1 => self.interp_interior::<1, 1>([values], cell.base, t)[0],
-            2 => self.interp_interior::<2, 1>([values], cell.base, t)[0],
-            _ => self.interp_interior::<3, 1>([values], cell.base, t)[0],
-        })
+        Some(voi::fixed_dim!(
+            n, D => self.interp_interior::<D, 1>([values], cell.base, t)[0],
+            _ => self.interp_cell(values, &cell),
+        ))
     }
     /// The cell holding y: its base node, per-axis base index and local
     /// coordinates t ∈ [0, 1].

@@ -113,10 +113,9 @@ impl Stencil {
             return self.apply_edge(to, idx, g, far);
         }
         let t = &self.t[idx * self.dim..(idx + 1) * self.dim];
-        match self.dim {
-            1 => to.interp_interior::<1, F>(g, b as usize, t),
-            2 => to.interp_interior::<2, F>(g, b as usize, t),
-            _ => to.interp_interior::<3, F>(g, b as usize, t),
-        }
+        voi::fixed_dim!(
+            self.dim, D => to.interp_interior::<D, F>(g, b as usize, t),
+            _ => self.apply_edge(to, idx, g, far),
+        )
     }
 }
