@@ -22,10 +22,10 @@ fn stage(c: &mut Criterion) {
     // The stationary middle of each problem: constant M = M_0.
     let problem = |sys: &voi::System| {
         let ncs = NcsProblem::new(sys).unwrap();
-        voi::TriggerProblem {
-            stages,
-            ..ncs.trigger.with_constant_weight(ncs.trigger.m(0).clone())
-        }
+        ncs.trigger
+            .with_constant_weight(ncs.trigger.m(0).clone())
+            .with_stages(stages)
+            .unwrap()
     };
     let paper = problem(&voi::preset("paper").unwrap());
     let three = problem(&voi::config::parse_system(THREE).unwrap());
@@ -37,7 +37,7 @@ fn stage(c: &mut Criterion) {
         ("paper_2d", &paper, 513),
         ("3d", &three, 65),
     ] {
-        let dim = tp.a.nrows();
+        let dim = tp.a().nrows();
         let opts = SolveOptions::on_grid(grid).unwrap();
         let prep = Arc::new(dp::prepare(tp, 0.3, &opts).unwrap());
         let sol = dp::solve_prepared(prep.clone(), 0.3, &opts).unwrap();

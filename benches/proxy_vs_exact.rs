@@ -57,7 +57,7 @@ fn bench(c: &mut Criterion) {
         let mut sends = 0usize;
         for (i, e) in etas.iter().enumerate() {
             let v = SensorView {
-                k: i % tp.stages,
+                k: i % tp.stages(),
                 eta: e,
                 since_send: None,
             };
@@ -70,7 +70,7 @@ fn bench(c: &mut Criterion) {
         .enumerate()
         .filter(|(i, e)| {
             let v = SensorView {
-                k: i % tp.stages,
+                k: i % tp.stages(),
                 eta: &e[..],
                 since_send: None,
             };

@@ -39,17 +39,17 @@ pub struct SystemSpec {
 /// A validated delayed networked control system.
 #[derive(Debug, Clone)]
 pub struct System {
-    pub a: Matrix,
-    pub b: Matrix,
-    pub w: Matrix,
-    pub q: Matrix,
-    pub r: Matrix,
-    pub qf: Matrix,
-    pub r0: Matrix,
+    pub(crate) a: Matrix,
+    pub(crate) b: Matrix,
+    pub(crate) w: Matrix,
+    pub(crate) q: Matrix,
+    pub(crate) r: Matrix,
+    pub(crate) qf: Matrix,
+    pub(crate) r0: Matrix,
     /// Constant network delay τ (steps).
-    pub delay: usize,
+    pub(crate) delay: usize,
     /// Horizon T: steps k = 0..T.
-    pub horizon: usize,
+    pub(crate) horizon: usize,
 }
 
 impl SystemSpec {
@@ -103,6 +103,50 @@ impl SystemSpec {
 }
 
 impl System {
+    /// Plant matrix A (n×n).
+    pub fn a(&self) -> &Matrix {
+        &self.a
+    }
+    /// Input matrix B (n×m).
+    pub fn b(&self) -> &Matrix {
+        &self.b
+    }
+    /// Process noise covariance W (n×n, PSD).
+    pub fn w(&self) -> &Matrix {
+        &self.w
+    }
+    /// State weight Q (n×n, PSD).
+    pub fn q(&self) -> &Matrix {
+        &self.q
+    }
+    /// Input weight R (m×m, PD).
+    pub fn r(&self) -> &Matrix {
+        &self.r
+    }
+    /// Terminal state weight Q_f.
+    pub fn qf(&self) -> &Matrix {
+        &self.qf
+    }
+    /// Weight R_0 of the initial input.
+    pub fn r0(&self) -> &Matrix {
+        &self.r0
+    }
+    /// Constant network delay τ (steps).
+    pub fn delay(&self) -> usize {
+        self.delay
+    }
+    /// Horizon T: steps k = 0..T.
+    pub fn horizon(&self) -> usize {
+        self.horizon
+    }
+    /// A copy with another horizon T (checked as the spec is).
+    pub fn with_horizon(&self, horizon: usize) -> Result<System> {
+        SystemSpec {
+            horizon: i64::try_from(horizon).unwrap_or(i64::MAX),
+            ..self.spec()
+        }
+        .check()
+    }
     /// State dimension n.
     pub fn n(&self) -> usize {
         self.a.nrows()

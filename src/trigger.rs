@@ -28,25 +28,77 @@ pub enum StageWeights {
 #[derive(Debug, Clone)]
 pub struct TriggerProblem {
     /// Error dynamics A (n×n).
-    pub a: Matrix,
+    pub(crate) a: Matrix,
     /// Noise covariance W (n×n, PSD).
-    pub w: Matrix,
+    pub(crate) w: Matrix,
     /// Stage weights M_k.
-    pub weights: StageWeights,
+    pub(crate) weights: StageWeights,
     /// Number of stages K (decisions k = 0..K−1).
-    pub stages: usize,
+    pub(crate) stages: usize,
     /// Covariance of η_0 (all zeros: η_0 = 0).
-    pub eta0_cov: Matrix,
+    pub(crate) eta0_cov: Matrix,
     /// Weight E of the "mse" functional E Σ (1−δ_k) η_k'Eη_k (identity for
     /// abstract problems, (A^τ)'A^τ for a plant).
-    pub mse_weight: Matrix,
+    pub(crate) mse_weight: Matrix,
     /// Probability that a sent packet is lost (i.i.d.), the sensor learning
     /// it at once (acknowledgements): the error restarts only on delivery.
     /// 0 is the paper's channel. See docs/channel.md.
-    pub loss: f64,
+    pub(crate) loss: f64,
 }
 
 impl TriggerProblem {
+    /// Error dynamics A (n×n).
+    pub fn a(&self) -> &Matrix {
+        &self.a
+    }
+    /// Noise covariance W (n×n, PSD).
+    pub fn w(&self) -> &Matrix {
+        &self.w
+    }
+    /// The stage weights M_k (one constant, or one per stage).
+    pub fn weights(&self) -> &StageWeights {
+        &self.weights
+    }
+    /// Number of stages K (decisions k = 0..K−1).
+    pub fn stages(&self) -> usize {
+        self.stages
+    }
+    /// Covariance of η_0 (all zeros: η_0 = 0).
+    pub fn eta0_cov(&self) -> &Matrix {
+        &self.eta0_cov
+    }
+    /// Weight E of the "mse" functional E Σ (1−δ_k) η_k'Eη_k.
+    pub fn mse_weight(&self) -> &Matrix {
+        &self.mse_weight
+    }
+    /// Probability that a sent packet is lost (acknowledged, i.i.d.).
+    pub fn loss(&self) -> f64 {
+        self.loss
+    }
+    /// A copy with K stages (the first K weights of a sequence, the constant
+    /// weight otherwise); K ≥ 1, and at most the sequence's length.
+    pub fn with_stages(&self, stages: usize) -> Result<TriggerProblem> {
+        let have = match &self.weights {
+            StageWeights::Constant(_) => usize::MAX,
+            StageWeights::Sequence(v) => v.len(),
+        };
+        if stages == 0 || stages > have {
+            return Err(Error::param(
+                "stages",
+                stages,
+                "must be at least 1 and at most the number of stage weights",
+            ));
+        }
+        let weights = match &self.weights {
+            StageWeights::Constant(m) => StageWeights::Constant(m.clone()),
+            StageWeights::Sequence(v) => StageWeights::Sequence(v[..stages].to_vec()),
+        };
+        Ok(TriggerProblem {
+            weights,
+            stages,
+            ..self.clone()
+        })
+    }
     /// State dimension n.
     pub fn n(&self) -> usize {
         self.a.nrows()

@@ -39,7 +39,7 @@ fn the_paper_channel_is_a_special_case_to_the_bit() {
     ];
     let c = cfg(300);
     let reference = json(&run(&ncs, &entries, &c).unwrap());
-    let tau = ncs.system.delay;
+    let tau = ncs.system.delay();
     for (what, ch) in [
         ("one-point pmf", Channel::constant(tau)),
         (
@@ -294,8 +294,8 @@ fn the_dp_problem_of_a_channel() {
     let plain = NcsProblem::new(&sys.with_delay(3)).unwrap();
     assert_eq!(m3, DpModel::Exact);
     assert_eq!(c3.constant, plain.constant);
-    assert_eq!(c3.trigger.stages, plain.trigger.stages);
-    for k in 0..plain.trigger.stages {
+    assert_eq!(c3.trigger.stages(), plain.trigger.stages());
+    for k in 0..plain.trigger.stages() {
         assert_eq!(
             voi::linalg::to_rows(c3.trigger.m(k)),
             voi::linalg::to_rows(plain.trigger.m(k))
@@ -308,7 +308,7 @@ fn the_dp_problem_of_a_channel() {
         acks: true,
     };
     let (cl, ml) = NcsProblem::on_channel(&sys, &lossy).unwrap();
-    assert_eq!((ml, cl.trigger.loss), (DpModel::Exact, 0.3));
+    assert_eq!((ml, cl.trigger.loss()), (DpModel::Exact, 0.3));
     // A random delay: the averaged weight, as long as the longest horizon
     // of stages (the shortest delay's).
     let random = Channel {
@@ -318,7 +318,7 @@ fn the_dp_problem_of_a_channel() {
     };
     let (cr, mr) = NcsProblem::on_channel(&sys, &random).unwrap();
     assert_eq!(mr, DpModel::AveragedWeight);
-    assert_eq!(cr.trigger.stages, sys.with_delay(1).stages());
+    assert_eq!(cr.trigger.stages(), sys.with_delay(1).stages());
     // What the DP cannot model is refused.
     for (ch, why) in [
         (

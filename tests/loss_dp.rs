@@ -23,13 +23,13 @@ fn lossy(ncs: &NcsProblem, p: f64) -> NcsProblem {
 /// C_{k+1} = p A C_k A' + W (a failed send keeps the error), and
 /// E Σ_k [θ + p η_k'M_kη_k], E Σ_k p η_k'Eη_k.
 fn always_send(tp: &TriggerProblem, theta: f64) -> (f64, f64) {
-    let p = tp.loss;
-    let mut c: Matrix = tp.eta0_cov.clone();
+    let p = tp.loss();
+    let mut c: Matrix = tp.eta0_cov().clone();
     let (mut cost, mut mse) = (0.0, 0.0);
-    for k in 0..tp.stages {
+    for k in 0..tp.stages() {
         cost += theta + p * trace_prod(tp.m(k), &c);
-        mse += p * trace_prod(&tp.mse_weight, &c);
-        c = (&tp.a * &c * tp.a.transpose()) * faer::Scale(p) + &tp.w;
+        mse += p * trace_prod(tp.mse_weight(), &c);
+        c = (tp.a() * &c * tp.a().transpose()) * faer::Scale(p) + tp.w();
     }
     (cost, mse)
 }
@@ -58,7 +58,7 @@ fn always_sending_under_loss_matches_the_covariance_recursion() {
             "mse {} vs {mse}",
             ev.mse_part
         );
-        assert!((ev.sends - tp.stages as f64).abs() <= 1e-9 * tp.stages as f64);
+        assert!((ev.sends - tp.stages() as f64).abs() <= 1e-9 * tp.stages() as f64);
     }
 }
 
@@ -148,7 +148,7 @@ fn check(ncs: &NcsProblem, p: f64, theta: f64, trials: usize, seed: u64) {
     let lossy = lossy(ncs, p);
     let cmp = compare_five(&lossy, theta);
     let channel = Channel {
-        delay: vec![(ncs.system.delay, 1.0)],
+        delay: vec![(ncs.system.delay(), 1.0)],
         loss: Loss::Bernoulli(p),
         acks: true,
     };

@@ -47,16 +47,13 @@ fn scalar_riccati_step_closed_form() {
 #[test]
 fn riccati_iterates_are_symmetric_psd_and_converge_to_the_dare() {
     let sys = voi::preset("paper").unwrap();
-    let long = voi::System {
-        horizon: 2000,
-        ..sys.clone()
-    };
+    let long = sys.with_horizon(2000).unwrap();
     let l = Lqg::finite_horizon(&long).unwrap();
     for p in &l.p {
         assert!(fro(&(p - p.transpose())) == 0.0);
         assert!(voi::linalg::min_eigenvalue("P", p).unwrap() >= -1e-12);
     }
-    let d = dare(&sys.a, &sys.b, &sys.q, &sys.r).unwrap();
+    let d = dare(sys.a(), sys.b(), sys.q(), sys.r()).unwrap();
     assert!(fro(&(&l.p[0] - &d.p)) / fro(&d.p) < 1e-10);
     assert!(d.residual < 1e-12, "residual {}", d.residual);
 }

@@ -58,7 +58,7 @@ fn cost_decomposition_holds_in_monte_carlo() {
 #[test]
 fn periodic_rate_is_exact() {
     let ncs = paper();
-    let (t, tau) = (ncs.system.horizon, ncs.system.delay);
+    let (t, tau) = (ncs.system.horizon(), ncs.system.delay());
     for p in 2..=7 {
         let per = Periodic::new(p, 0).unwrap();
         let r = run(
@@ -199,8 +199,8 @@ fn controller_estimate_is_the_open_loop_prediction_from_the_freshest_packet() {
     .unwrap();
     let tr = &r.traces[0];
     let (a, b) = (
-        voi::linalg::to_row_major(&ncs.system.a),
-        voi::linalg::to_row_major(&ncs.system.b),
+        voi::linalg::to_row_major(ncs.system.a()),
+        voi::linalg::to_row_major(ncs.system.b()),
     );
     let step = |x: &[f64], u: &[f64]| {
         let mut y = vec![0.0; 2];
@@ -210,7 +210,7 @@ fn controller_estimate_is_the_open_loop_prediction_from_the_freshest_packet() {
     };
     assert_eq!(tr.xhat[0], vec![0.0, 0.0]);
     assert_eq!(tr.xhat[1], step(&tr.xhat[0], &tr.u[0]));
-    for k in 2..=ncs.system.horizon {
+    for k in 2..=ncs.system.horizon() {
         assert_eq!(tr.age[k], Some(2));
         let want = step(&step(&tr.x[k - 2], &tr.u[k - 2]), &tr.u[k - 1]);
         for i in 0..2 {

@@ -37,7 +37,7 @@ fn negative_theta_always_sends() {
     for tp in [scalar(1.2, 1.0, 8), planar(6)] {
         let theta = -0.7;
         let sol = dp::solve(&tp, theta, &opts(65)).unwrap();
-        let k_stages = tp.stages;
+        let k_stages = tp.stages();
         assert!((sol.expected_cost - k_stages as f64 * theta).abs() < 1e-12);
         for k in 0..k_stages {
             let t = sol.stage_tables(k);
@@ -50,13 +50,13 @@ fn negative_theta_always_sends() {
 
 /// Never-send closed form: S_k = M + A'S_{k+1}A, s_k = s_{k+1} + tr(S_{k+1}W).
 fn never_send_value(tp: &TriggerProblem) -> (Vec<voi::linalg::Matrix>, Vec<f64>) {
-    let k_stages = tp.stages;
+    let k_stages = tp.stages();
     let n = tp.n();
     let mut s = vec![voi::linalg::Matrix::zeros(n, n); k_stages + 1];
     let mut c = vec![0.0; k_stages + 1];
     for k in (0..k_stages).rev() {
-        s[k] = tp.m(k) + tp.a.transpose() * &s[k + 1] * &tp.a;
-        c[k] = c[k + 1] + voi::linalg::trace_prod(&s[k + 1], &tp.w);
+        s[k] = tp.m(k) + tp.a().transpose() * &s[k + 1] * tp.a();
+        c[k] = c[k + 1] + voi::linalg::trace_prod(&s[k + 1], tp.w());
     }
     (s, c)
 }
@@ -77,7 +77,7 @@ fn large_theta_never_sends_and_matches_the_closed_form() {
         );
         // Near the origin the value is the never-send quadratic.
         let p = &sol.prep;
-        for k in [0, tp.stages / 2] {
+        for k in [0, tp.stages() / 2] {
             let t = sol.stage_tables(k);
             let sg = p.grid(k);
             let sk =
@@ -103,7 +103,7 @@ fn large_theta_never_sends_and_matches_the_closed_form() {
 fn value_is_even_and_rho_nonnegative_in_one_dimension() {
     let tp = scalar(1.2, 1.0, 30);
     let sol = dp::solve(&tp, 2.0, &opts(129)).unwrap();
-    for k in 0..tp.stages {
+    for k in 0..tp.stages() {
         let t = sol.stage_tables(k);
         let n = t.v.len();
         for j in 0..n {
@@ -128,7 +128,7 @@ fn value_is_even_and_rho_checked_in_two_dimensions() {
     let ncs = NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
     let sol = dp::solve(&ncs.trigger, 0.3, &opts(65)).unwrap();
     let mut min_rho = f64::INFINITY;
-    for k in 0..ncs.trigger.stages {
+    for k in 0..ncs.trigger.stages() {
         let t = sol.stage_tables(k);
         let n = t.v.len();
         for j in 0..n {
@@ -184,7 +184,7 @@ fn stationary_matches_a_long_finite_horizon() {
     let st = stationary::solve_stationary(&tp, 2.0, &o, 1e-10, 100_000).unwrap();
     assert!(st.lower <= st.average_cost && st.average_cost <= st.upper);
     let fin = dp::solve(&tp, 2.0, &o).unwrap();
-    let per_stage = fin.expected_cost / tp.stages as f64;
+    let per_stage = fin.expected_cost / tp.stages() as f64;
     assert!(
         (per_stage - st.average_cost).abs() < 0.01 * st.average_cost,
         "{per_stage} vs {}",

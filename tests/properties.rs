@@ -68,23 +68,23 @@ proptest! {
     #[test]
     fn riccati_iterates_are_symmetric_psd_and_satisfy_the_recursion(sys in any_system()) {
         let l = Lqg::finite_horizon(&sys).unwrap();
-        let t = sys.horizon;
+        let t = sys.horizon();
         for k in 0..=t {
             let p = &l.p[k];
             let scale = fro(p).max(1.0);
             prop_assert!(fro(&(p - p.transpose())) <= 1e-12 * scale);
             prop_assert!(min_eigenvalue("P", p).unwrap() >= -1e-9 * scale);
             // P_k = Q + A'P_{k+1}A − A'P_{k+1}B(R + B'P_{k+1}B)⁻¹B'P_{k+1}A.
-            let next = riccati_map(&sys.a, &sys.b, &sys.q, &sys.r, &l.p[k + 1]).unwrap();
+            let next = riccati_map(sys.a(), sys.b(), sys.q(), sys.r(), &l.p[k + 1]).unwrap();
             prop_assert!(fro(&(p - &next)) <= 1e-9 * scale, "stage {k}");
         }
     }
 
     #[test]
     fn dare_solves_with_a_small_residual_or_refuses(sys in any_system()) {
-        match dare(&sys.a, &sys.b, &sys.q, &sys.r) {
+        match dare(sys.a(), sys.b(), sys.q(), sys.r()) {
             Ok(d) => {
-                let res = dare_residual(&sys.a, &sys.b, &sys.q, &sys.r, &d.p).unwrap();
+                let res = dare_residual(sys.a(), sys.b(), sys.q(), sys.r(), &d.p).unwrap();
                 prop_assert!(res <= 1e-9, "residual {res}");
                 prop_assert!(min_eigenvalue("P", &d.p).unwrap() >= -1e-9 * fro(&d.p).max(1.0));
             }
@@ -145,14 +145,14 @@ proptest! {
         // 3000 random cases stay within the bound below.
         let tol = 1e-5 * lo.expected_cost.abs().max(1e-9);
         prop_assert!(hi.expected_cost >= lo.expected_cost - tol, "{} < {}", hi.expected_cost, lo.expected_cost);
-        prop_assert!(hi.expected_cost <= lo.expected_cost + dt * tp.stages as f64 + 1e-9);
+        prop_assert!(hi.expected_cost <= lo.expected_cost + dt * tp.stages() as f64 + 1e-9);
         let rl = lo.evaluate(&opts).unwrap().sends;
         let rh = hi.evaluate(&opts).unwrap().sends;
         // Sends fall with θ, up to the same scheme error (when sending is
         // almost never optimal the evaluated sends are up to ~1e-5 from zero,
         // of either sign: found by this property).
         prop_assert!(rh <= rl + 1e-4, "sends {rl} at θ {t1} < {rh} at θ {}", t1 + dt);
-        for k in 0..tp.stages {
+        for k in 0..tp.stages() {
             let v = lo.stage_tables(k).v;
             let n = v.len();
             for j in 0..n {

@@ -1,8 +1,7 @@
 //! The relative value function returned by `solve_stationary_tables`:
 //! the exact value of sending, η'Mη + G(Aη) − G(0), against closed forms.
 
-use voi::linalg::from_rows;
-use voi::problem::{StageWeights, TriggerProblem};
+use voi::problem::{TriggerProblem, TriggerSpec};
 use voi_solvers::dp::SolveOptions;
 use voi_solvers::stationary::solve_stationary_tables;
 
@@ -10,15 +9,15 @@ use voi_solvers::stationary::solve_stationary_tables;
 mod renewal;
 
 fn scalar(a: f64, w: f64, m: f64) -> TriggerProblem {
-    TriggerProblem {
-        a: from_rows("A", &[vec![a]]).unwrap(),
-        w: from_rows("W", &[vec![w]]).unwrap(),
-        weights: StageWeights::Constant(from_rows("M", &[vec![m]]).unwrap()),
+    TriggerSpec {
+        a: vec![vec![a]],
+        w: vec![vec![w]],
+        m: vec![vec![m]],
         stages: 1,
-        eta0_cov: from_rows("eta0", &[vec![0.0]]).unwrap(),
-        mse_weight: from_rows("E", &[vec![1.0]]).unwrap(),
-        loss: 0.0,
+        eta0_cov: None,
     }
+    .check()
+    .unwrap()
 }
 
 #[test]

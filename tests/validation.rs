@@ -46,8 +46,8 @@ fn qf_defaults_to_q_and_r0_to_zero() {
     sp.qf = None;
     sp.r0 = None;
     let s = sp.check().unwrap();
-    assert_eq!(voi::linalg::to_rows(&s.qf), sp.q);
-    assert_eq!(voi::linalg::max_abs(&s.r0), 0.0);
+    assert_eq!(voi::linalg::to_rows(s.qf()), sp.q);
+    assert_eq!(voi::linalg::max_abs(s.r0()), 0.0);
 }
 
 #[test]

@@ -46,7 +46,7 @@ fn main() {
         .map(|&t| Arc::new(dp::prepare(tp, t, &opts).unwrap()))
         .collect();
     let n = tp.n();
-    let k_stages = tp.stages;
+    let k_stages = tp.stages();
     // Per θ and stage: the half-widths of the grid of G_k, k = 0..=K.
     let halves = Array3::from_shape_fn((thetas.len(), k_stages + 1, n), |(t, k, i)| {
         preps[t].grids[k].grid.half[i]
@@ -105,18 +105,18 @@ fn main() {
     add("thetas", Array1::from(thetas.clone()).into_dyn());
     add("rust_cost", Array1::from(costs.clone()).into_dyn());
     add("nodes", Array1::from(vec![opts.grid() as f64]).into_dyn());
-    add("A", mat(&sys.a).into_dyn());
-    add("B", mat(&sys.b).into_dyn());
-    add("W", mat(&sys.w).into_dyn());
-    add("Q", mat(&sys.q).into_dyn());
-    add("R", mat(&sys.r).into_dyn());
-    add("Qf", mat(&sys.qf).into_dyn());
-    add("R0", mat(&sys.r0).into_dyn());
+    add("A", mat(sys.a()).into_dyn());
+    add("B", mat(sys.b()).into_dyn());
+    add("W", mat(sys.w()).into_dyn());
+    add("Q", mat(sys.q()).into_dyn());
+    add("R", mat(sys.r()).into_dyn());
+    add("Qf", mat(sys.qf()).into_dyn());
+    add("R0", mat(sys.r0()).into_dyn());
     add("L", stack(&ncs.lqg.l).into_dyn());
     add("M", stack(&weights).into_dyn());
     add(
         "delay_horizon",
-        Array1::from(vec![sys.delay as f64, sys.horizon as f64]).into_dyn(),
+        Array1::from(vec![sys.delay() as f64, sys.horizon() as f64]).into_dyn(),
     );
     npz.add_array("noisy", &noisy).unwrap();
     npz.finish().unwrap();

@@ -115,12 +115,12 @@ pub fn parse(text: &str) -> Result<Study, CliError> {
                     format!("entry {i}: key `{k}` is not a delay in steps"),
                 )
             })?;
-            if d > system.horizon {
+            if d > system.horizon() {
                 return Err(bad(
                     "delay_pmfs",
                     format!(
                         "entry {i}: delay {d} exceeds the horizon {}",
-                        system.horizon
+                        system.horizon()
                     ),
                 ));
             }
@@ -210,7 +210,7 @@ impl Study {
         let (kind, parameter, channel) = if j < s.losses.len() {
             let p = s.losses[j];
             let ch = Channel {
-                delay: vec![(self.system.delay, 1.0)],
+                delay: vec![(self.system.delay(), 1.0)],
                 loss: Loss::Bernoulli(p),
                 acks: true,
             };
@@ -254,7 +254,7 @@ impl Study {
         )?;
         let rho = self
             .system
-            .a
+            .a()
             .eigenvalues()
             .map_err(|_| CliError::internal("eigenvalues of A failed"))?
             .iter()
@@ -276,7 +276,7 @@ impl Study {
                 channel: match kind {
                     "loss" => format!(
                         "loss {parameter} (acknowledged), delay {}",
-                        self.system.delay
+                        self.system.delay()
                     ),
                     _ => format!("delay pmf {}", pmf_text(&channel.delay)),
                 },

@@ -238,7 +238,8 @@ pub fn parse_spec(text: &str) -> Result<Spec, CliError> {
     if system.delay_exceeds_horizon() {
         return Err(CliError::input(format!(
             "spec: delay {} exceeds horizon {}: no packet arrives, no policy can matter",
-            system.delay, system.horizon
+            system.delay(),
+            system.horizon()
         )));
     }
     if e.name.trim().is_empty() {
@@ -286,10 +287,10 @@ pub fn parse_spec(text: &str) -> Result<Spec, CliError> {
             format!("{}; must be > 0", e.rate_tolerance),
         ));
     }
-    if let Some(&d) = e.delays.iter().find(|&&d| d > system.horizon) {
+    if let Some(&d) = e.delays.iter().find(|&&d| d > system.horizon()) {
         return Err(bad(
             "delays",
-            format!("{d} exceeds the horizon {}", system.horizon),
+            format!("{d} exceeds the horizon {}", system.horizon()),
         ));
     }
     if e.policies.is_empty() {

@@ -12,7 +12,7 @@ fuzz_target!(|data: &[u8]| {
     match voi::config::parse_config(text) {
         Ok(voi::config::Config::System(sys)) => {
             // Keep the work per input small: the horizon is the user's.
-            if sys.horizon > 400 || sys.n() > 6 {
+            if sys.horizon() > 400 || sys.n() > 6 {
                 return;
             }
             if let Ok(ncs) = voi::NcsProblem::new(&sys) {

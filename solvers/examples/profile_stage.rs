@@ -20,10 +20,11 @@ fn main() {
     let repeats = args.get(1).copied().unwrap_or(100);
     let ncs = voi::NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
     let stages = args.get(2).copied().unwrap_or(8);
-    let tp = voi::TriggerProblem {
-        stages,
-        ..ncs.trigger.with_constant_weight(ncs.trigger.m(0).clone())
-    };
+    let tp = ncs
+        .trigger
+        .with_constant_weight(ncs.trigger.m(0).clone())
+        .with_stages(stages)
+        .unwrap();
     let opts = SolveOptions::on_grid(grid).unwrap();
     let prep = Arc::new(dp::prepare(&tp, 0.3, &opts).unwrap());
     let start = Instant::now();

@@ -28,7 +28,7 @@ impl Tables {
     fn new(problem: &TriggerProblem) -> Tables {
         Tables {
             cost: AgeCostTable::new(problem, |k| problem.m(k).clone()),
-            mse: AgeCostTable::new(problem, |_| problem.mse_weight.clone()),
+            mse: AgeCostTable::new(problem, |_| problem.mse_weight().clone()),
         }
     }
     fn at(t: &AgeCostTable, k: usize, since: Option<usize>) -> f64 {
@@ -64,7 +64,7 @@ fn schedule_totals(tables: &Tables, theta: f64, schedule: &[bool]) -> Evaluation
 /// The schedule a schedule-only policy produces over K stages.
 pub fn schedule_of(problem: &TriggerProblem, policy: &dyn Policy) -> Vec<bool> {
     let mut last: Option<usize> = None;
-    (0..problem.stages)
+    (0..problem.stages())
         .map(|k| {
             let send = policy.decide(&SensorView {
                 k,
@@ -162,22 +162,28 @@ pub fn evaluate_schedules(
             .into());
         }
     }
-    if problem.stages == 0 {
+    if problem.stages() == 0 {
         return Err(SolverError::NoStages);
     }
-    voi::problem::check_loss(problem.loss)?;
+    voi::problem::check_loss(problem.loss())?;
     let tables = Tables::new(problem);
     Ok(policies
         .iter()
         .map(|policy| {
-            if problem.loss > 0.0 {
-                lossy_totals(&tables, theta, problem.loss, problem.stages, |k, state| {
-                    policy.decide(&SensorView {
-                        k,
-                        eta: &[],
-                        since_send: since(state),
-                    })
-                })
+            if problem.loss() > 0.0 {
+                lossy_totals(
+                    &tables,
+                    theta,
+                    problem.loss(),
+                    problem.stages(),
+                    |k, state| {
+                        policy.decide(&SensorView {
+                            k,
+                            eta: &[],
+                            since_send: since(state),
+                        })
+                    },
+                )
             } else {
                 schedule_totals(&tables, theta, &schedule_of(problem, *policy))
             }
@@ -224,12 +230,12 @@ impl Policy for FixedSchedule {
 /// V_{k+1}(a+1)} over the age a (or "never sent"), exact.
 pub fn age_optimal(problem: &TriggerProblem, theta: f64) -> Result<(Evaluation, FixedSchedule)> {
     voi::policy::check_theta(theta)?;
-    let k_stages = problem.stages;
+    let k_stages = problem.stages();
     if k_stages == 0 {
         return Err(SolverError::NoStages);
     }
-    voi::problem::check_loss(problem.loss)?;
-    let p = problem.loss;
+    voi::problem::check_loss(problem.loss())?;
+    let p = problem.loss();
     let tables = Tables::new(problem);
     // State index 0 = never sent, a = 1..=k: sent a steps ago.
     let mut next = vec![0.0; k_stages + 2];

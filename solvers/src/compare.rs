@@ -175,7 +175,7 @@ impl<'a> Target<'a> {
         match self {
             Target::Plant(n) => n.metrics(theta, ev.cost, ev.sends, ev.mse_part),
             Target::Abstract(t) => {
-                let k = t.stages as f64;
+                let k = t.stages() as f64;
                 Metrics {
                     rate: ev.sends / k,
                     mse: ev.mse_part / k,
@@ -189,7 +189,7 @@ impl<'a> Target<'a> {
     pub fn cost_of(&self, expected: f64) -> f64 {
         match self {
             Target::Plant(n) => (n.constant + expected) / n.steps(),
-            Target::Abstract(t) => expected / t.stages as f64,
+            Target::Abstract(t) => expected / t.stages() as f64,
         }
     }
 }

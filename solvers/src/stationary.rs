@@ -75,6 +75,28 @@ impl StationaryTables {
     }
 }
 
+/// The one-stage problem with the constant weight M_0 that relative value
+/// iteration works on; refused under loss.
+fn one_stage(problem: &TriggerProblem) -> Result<TriggerProblem> {
+    if problem.loss() != 0.0 {
+        return Err(voi::Error::param(
+            "loss",
+            problem.loss(),
+            "stationary solves are for the lossless channel only (solve a long finite horizon instead)",
+        )
+        .into());
+    }
+    Ok(problem
+        .with_constant_weight(problem.m(0).clone())
+        .with_stages(1)?)
+}
+
+/// Every rule a stationary solve of `problem` at θ checks, without
+/// building a grid (see [`crate::dp::check`]).
+pub fn check(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<()> {
+    crate::dp::check(&one_stage(problem)?, theta, opts)
+}
+
 /// [`solve_stationary`] that also returns the relative value function.
 pub fn solve_stationary_tables(
     problem: &TriggerProblem,
@@ -83,19 +105,7 @@ pub fn solve_stationary_tables(
     tolerance: f64,
     max_iterations: usize,
 ) -> Result<(Stationary, StationaryTables)> {
-    if problem.loss != 0.0 {
-        return Err(voi::Error::param(
-            "loss",
-            problem.loss,
-            "stationary solves are for the lossless channel only (solve a long finite horizon instead)",
-        )
-        .into());
-    }
-    let one = TriggerProblem {
-        weights: voi::problem::StageWeights::Constant(problem.m(0).clone()),
-        stages: 1,
-        ..problem.clone()
-    };
+    let one = one_stage(problem)?;
     let prep = prepare(&one, theta, opts)?;
     let sg = prep.grid(0);
     let grid = &sg.grid;

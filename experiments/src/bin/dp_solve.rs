@@ -240,7 +240,7 @@ impl Target {
             Target::Plant(n) => json!({ "system": n.system.spec() }),
             Target::Abstract(t) => json!({ "trigger": t.spec() }),
         };
-        let loss = self.trigger().loss;
+        let loss = self.trigger().loss();
         if loss > 0.0 {
             c["channel"] = json!({ "loss": loss, "acknowledgements": true });
         }
@@ -444,19 +444,25 @@ fn solve_theta(
     })
 }
 
-fn stationary_theta(
-    target: &Target,
-    theta: f64,
-    opts: &SolveOptions,
-) -> Result<serde_json::Value, CliError> {
-    let (tp, offset) = match target {
+/// The average-cost problem of a target (a plant's through its DARE) and
+/// the constant its per-step cost adds.
+fn stationary_problem(target: &Target) -> Result<(TriggerProblem, f64), CliError> {
+    Ok(match target {
         Target::Plant(n) => {
             // Per-step cost: tr(P W) + tr(Γ Σ_τ) + g.
             let r = voi::problem::stationary_reduction(&n.system)?;
             (n.trigger.with_constant_weight(r.weight), r.constant)
         }
-        Target::Abstract(t) => (t.clone(), 0.0),
-    };
+        Target::Abstract(t) => ((*t).clone(), 0.0),
+    })
+}
+
+fn stationary_theta(
+    target: &Target,
+    theta: f64,
+    opts: &SolveOptions,
+) -> Result<serde_json::Value, CliError> {
+    let (tp, offset) = stationary_problem(target)?;
     let r = stationary::solve_stationary(&tp, theta, opts, 1e-9, 200_000)?;
     Ok(json!({
         "theta": theta,
@@ -481,7 +487,7 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
             if s.delay_exceeds_horizon() {
                 return Err(CliError::input(format!(
                     "delay {} exceeds horizon {}: no packet arrives within the horizon, so no policy can matter",
-                    s.delay, s.horizon
+                    s.delay(), s.horizon()
                 )));
             }
             Target::Plant(NcsProblem::new(&s)?)
@@ -541,17 +547,16 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
     let stages = if args.stationary {
         1
     } else {
-        target.trigger().stages
-    };
-    let check_problem = TriggerProblem {
-        stages,
-        ..target.trigger().clone()
+        target.trigger().stages()
     };
     // The largest θ too: a θ > 0 also checks that every M_k is definite.
     let top = thetas.iter().cloned().fold(thetas[0], f64::max);
-    dp::prepare(&check_problem, thetas[0], &opts)?;
-    if top != thetas[0] && !args.stationary {
-        dp::prepare(&check_problem, top, &opts)?;
+    for theta in [thetas[0], top] {
+        if args.stationary {
+            stationary::check(&stationary_problem(&target)?.0, theta, &opts)?;
+        } else {
+            dp::check(target.trigger(), theta, &opts)?;
+        }
     }
     let table_bytes = if args.stationary {
         0
@@ -656,7 +661,7 @@ fn run_sweep(
                 Target::Plant(_) => "total cost Ψ per step",
                 Target::Abstract(_) => "V_0(0)/K per stage",
             },
-            if target.trigger().loss > 0.0 {
+            if target.trigger().loss() > 0.0 {
                 ", loss-aware: (1 − p)·η'Mη > θ"
             } else {
                 ""

@@ -152,10 +152,11 @@ fn simulate(args: Args) -> Result<(), CliError> {
     if system.delay_exceeds_horizon() {
         eprintln!(
             "warning: delay {} exceeds horizon {}: no packet arrives in time, no policy can matter",
-            system.delay, system.horizon
+            system.delay(),
+            system.horizon()
         );
     }
-    let ch = channel(&args, system.delay)?;
+    let ch = channel(&args, system.delay())?;
     let ncs = voi::NcsProblem::new(&system)?;
     let id = PolicyId::parse(&args.policy, args.period, args.offset)?;
     if id.needs_theta() && args.theta.is_none() {
@@ -206,8 +207,8 @@ fn simulate(args: Args) -> Result<(), CliError> {
                 "lqg_cost": [r.lqg_cost.ci_low, r.lqg_cost.ci_high],
                 "total_cost": [r.total_cost.ci_low, r.total_cost.ci_high],
             },
-            "delay": system.delay,
-            "horizon": system.horizon,
+            "delay": system.delay(),
+            "horizon": system.horizon(),
             "system": system.spec(),
             "channel": ch,
             "version": voi::VERSION,
@@ -216,9 +217,14 @@ fn simulate(args: Args) -> Result<(), CliError> {
     } else {
         println!(
             "policy {}  theta {}  trials {}  seed {}  (delay {}, horizon {})",
-            r.policy, theta, r.trials, args.seed, system.delay, system.horizon
+            r.policy,
+            theta,
+            r.trials,
+            args.seed,
+            system.delay(),
+            system.horizon()
         );
-        if ch != Channel::constant(system.delay) {
+        if ch != Channel::constant(system.delay()) {
             let pmf: Vec<String> = ch.delay.iter().map(|(d, p)| format!("{d}={p}")).collect();
             println!(
                 "channel: delay pmf {}, loss {:?}, acknowledgements {}",

@@ -106,7 +106,7 @@ pub(crate) fn trace_figures(cx: &mut Ctx, dps: &[ThetaDp]) -> Result<(), CliErro
     // Fig. 4: states, controller estimates and controls under VoIP.
     let n = tv.x[0].len();
     let m = tv.u[0].len();
-    let t_end = cx.ncs.system.horizon;
+    let t_end = cx.ncs.system.horizon();
     let mut header: Vec<String> = vec!["k".into()];
     header.extend((1..=n).map(|i| format!("x{i}")));
     header.extend((1..=n).map(|i| format!("xhat{i}")));

@@ -18,7 +18,7 @@ pub(crate) fn report_md(cx: &Ctx, s: &Summary) -> String {
     let _ = writeln!(
         r,
         "Toolkit version {}, seed {}, {} Monte Carlo trials per point (common random numbers), DP grid {} nodes per axis, horizon T = {}, delay τ = {}. The spec is `spec.toml` beside this file; every number below is in `summary.json` and the CSVs.\n",
-        s.version, s.seed, s.trials, s.grid, cx.ncs.system.horizon, cx.ncs.system.delay
+        s.version, s.seed, s.trials, s.grid, cx.ncs.system.horizon(), cx.ncs.system.delay()
     );
     let _ = writeln!(r, "## Checks\n");
     for c in &s.checks {
@@ -74,7 +74,7 @@ pub(crate) fn report_md(cx: &Ctx, s: &Summary) -> String {
     let th = cx.spec.trace_theta();
     if cx.spec.has(Output::Trace) {
         let _ = writeln!(r, "**fig3_voi_trace** (`.png`, `.svg`, `.csv`): the VoI proxy η'Mη − θ of trial {} at θ = {th} with its sends, and, on the same noise, the exact VoI η'Mη + ρ_k − θ of the optimal policy with its sends. Each sends exactly when its value is positive; the exact VoI adds ρ_k ≥ 0 (what the information is still worth later), which in this trial turns {} proxy sends into {} optimal ones.\n", ex.trace_trial, cx.trace_sends.0, cx.trace_sends.1);
-        let _ = writeln!(r, "**fig4_states**: the states x_i, the controller's estimates x̂_i and the LQG controls of the same trial under the proxy. The estimate jumps to the truth τ = {} steps after each send and drifts open loop in between.\n", cx.ncs.system.delay);
+        let _ = writeln!(r, "**fig4_states**: the states x_i, the controller's estimates x̂_i and the LQG controls of the same trial under the proxy. The estimate jumps to the truth τ = {} steps after each send and drifts open loop in between.\n", cx.ncs.system.delay());
     }
     if let (Some(o), Some(v)) = (get("optimal", th), get("voip", th)) {
         if cx.spec.has(Output::MseRate) {

@@ -27,7 +27,7 @@ pub use evaluate::evaluate_prepared;
 pub use options::{
     memory_needed, SolveOptions, SolveParams, DEFAULT_GRID, DEFAULT_MAX_MEMORY, MIN_GRID,
 };
-pub use prepare::{expect_gaussian, prepare, Prepared, Tails};
+pub use prepare::{check, expect_gaussian, prepare, Prepared, Tails};
 pub use solve::{solve, solve_prepared, ExactVoi, Solution, StageTables, Tables};
 
 #[cfg(test)]

@@ -132,10 +132,29 @@ pub(super) fn ladder(x: f64) -> f64 {
     ((x.log2() * 32.0).ceil() / 32.0).exp2()
 }
 
-/// Validates and builds the grids of one (problem, θ).
-pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Prepared> {
+/// What [`prepare`] computes before it builds a grid: every rule it
+/// checks has been checked.
+struct Plan {
+    wh: Whitening,
+    a_t: Matrix,
+    m_t: Vec<Matrix>,
+    distinct: usize,
+    halves: Vec<Vec<f64>>,
+    e_t: Matrix,
+    tails: Option<Tails>,
+}
+
+/// Every rule [`prepare`] checks (θ, loss, dimension, stages, memory, the
+/// noise's whitening, definite stage weights for θ > 0, the loss tails),
+/// without building a grid: for a caller that must refuse bad input before
+/// it writes anything.
+pub fn check(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<()> {
+    plan(problem, theta, opts).map(|_| ())
+}
+
+fn plan(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Plan> {
     voi::policy::check_theta(theta)?;
-    voi::problem::check_loss(problem.loss)?;
+    voi::problem::check_loss(problem.loss())?;
     let n = problem.n();
     if n > MAX_DIM {
         return Err(SolverError::DimensionTooLarge {
@@ -143,10 +162,10 @@ pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Res
             max: MAX_DIM,
         });
     }
-    if problem.stages == 0 {
+    if problem.stages() == 0 {
         return Err(SolverError::NoStages);
     }
-    let needed = memory_needed(n, opts.grid(), problem.stages);
+    let needed = memory_needed(n, opts.grid(), problem.stages());
     if needed > opts.max_memory() {
         return Err(SolverError::MemoryLimit {
             needed,
@@ -154,10 +173,10 @@ pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Res
             limit: opts.max_memory(),
         });
     }
-    let wh = Whitening::new(&problem.w)?;
+    let wh = Whitening::new(problem.w())?;
     let s = &wh.s;
-    let a_t = &wh.s_inv * &problem.a * s;
-    let distinct = match &problem.weights {
+    let a_t = &wh.s_inv * problem.a() * s;
+    let distinct = match problem.weights() {
         voi::problem::StageWeights::Constant(_) => 1,
         voi::problem::StageWeights::Sequence(v) => v.len(),
     };
@@ -168,7 +187,7 @@ pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Res
     // whose extent along axis i is sqrt(θ (M̃_k^{−1})_ii); plus the margin,
     // beyond which G_k equals its far value to within the Gaussian tail.
     // Under loss the threshold is θ/(1 − p).
-    let theta = theta / (1.0 - problem.loss);
+    let theta = theta / (1.0 - problem.loss());
     let mut halves: Vec<Vec<f64>> = Vec::with_capacity(distinct);
     for (k, mk) in m_t.iter().enumerate() {
         let mut half = vec![opts.margin(); n];
@@ -187,8 +206,42 @@ pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Res
         }
         halves.push(half);
     }
-    let mut grids: Vec<Arc<StageGrid>> = Vec::with_capacity(problem.stages + 1);
-    for k in 0..problem.stages {
+    let e_t = voi::linalg::symmetrize(&(s.transpose() * problem.mse_weight() * s));
+    let tails = if problem.loss() > 0.0 {
+        Some(Tails::new(
+            problem.loss(),
+            &a_t,
+            &m_t,
+            &e_t,
+            problem.stages(),
+        )?)
+    } else {
+        None
+    };
+    Ok(Plan {
+        wh,
+        a_t,
+        m_t,
+        distinct,
+        halves,
+        e_t,
+        tails,
+    })
+}
+
+/// Validates ([`check`]) and builds the grids of one (problem, θ).
+pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Prepared> {
+    let Plan {
+        wh,
+        a_t,
+        m_t,
+        distinct,
+        halves,
+        e_t,
+        tails,
+    } = plan(problem, theta, opts)?;
+    let mut grids: Vec<Arc<StageGrid>> = Vec::with_capacity(problem.stages() + 1);
+    for k in 0..problem.stages() {
         let half = &halves[if distinct == 1 { 0 } else { k }];
         match grids.last() {
             Some(g) if &g.grid.half == half => grids.push(g.clone()),
@@ -198,10 +251,10 @@ pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Res
             ))),
         }
     }
-    grids.push(grids[problem.stages - 1].clone());
-    let mut stencil_of = Vec::with_capacity(problem.stages);
+    grids.push(grids[problem.stages() - 1].clone());
+    let mut stencil_of = Vec::with_capacity(problem.stages());
     let mut pairs = 0usize;
-    for k in 0..problem.stages {
+    for k in 0..problem.stages() {
         let same =
             k > 0 && Arc::ptr_eq(&grids[k], &grids[k - 1]) && Arc::ptr_eq(&grids[k + 1], &grids[k]);
         if !same {
@@ -209,17 +262,11 @@ pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Res
         }
         stencil_of.push(pairs - 1);
     }
-    let e_t = voi::linalg::symmetrize(&(s.transpose() * &problem.mse_weight * s));
-    let tails = if problem.loss > 0.0 {
-        Some(Tails::new(problem.loss, &a_t, &m_t, &e_t, problem.stages)?)
-    } else {
-        None
-    };
     let e_tilde = to_row_major(&e_t);
     let xi0_cov = if problem.eta0_is_zero() {
         None
     } else {
-        Some(&wh.s_inv * &problem.eta0_cov * wh.s_inv.transpose())
+        Some(&wh.s_inv * problem.eta0_cov() * wh.s_inv.transpose())
     };
     Ok(Prepared {
         s_inv: to_row_major(&wh.s_inv),
@@ -227,11 +274,11 @@ pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Res
         a_tilde: to_row_major(&a_t),
         m_tilde: m_t.iter().map(to_row_major).collect(),
         e_tilde,
-        stages: problem.stages,
+        stages: problem.stages(),
         grids,
         xi0_cov,
         nodes: opts.grid(),
-        loss: problem.loss,
+        loss: problem.loss(),
         tails,
         stencil_of,
         stencils: (0..pairs).map(|_| std::sync::OnceLock::new()).collect(),
