@@ -106,8 +106,19 @@ pub fn evaluate_prepared(
     policy_evaluation(prep, theta, Decisions::Policy(policy), opts)
 }
 
+impl Solution {
+    /// The exact value of the optimal policy at the solve's θ (cost, sends
+    /// and mse by T_σ), its node decisions read from the solve's own step.
+    /// [`crate::dp::evaluate_prepared`] of [`Solution::policy`] gives the
+    /// same totals up to rounding (it asks the policy at every node).
+    pub fn evaluate(&self, opts: &SolveOptions) -> Result<Evaluation> {
+        let rule = self.policy();
+        policy_evaluation(&self.prep, self.theta, Decisions::Greedy(self, &rule), opts)
+    }
+}
+
 /// Where T_σ's node decisions come from.
-pub(super) enum Decisions<'a> {
+enum Decisions<'a> {
     /// The policy's `decide` at each node.
     Policy(&'a dyn Policy),
     /// The greedy decisions of T on a solve's own tables (the optimum of a
@@ -125,7 +136,7 @@ impl Decisions<'_> {
     }
 }
 
-pub(super) fn policy_evaluation(
+fn policy_evaluation(
     prep: &Prepared,
     theta: f64,
     decisions: Decisions,

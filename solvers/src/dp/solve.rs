@@ -215,19 +215,6 @@ impl Solution {
     pub fn policy(&self) -> ExactVoi {
         ExactVoi { sol: self.clone() }
     }
-    /// The exact value of the optimal policy at the solve's θ (cost, sends
-    /// and mse by T_σ), its node decisions read from the solve's own step.
-    /// [`crate::dp::evaluate_prepared`] of [`Solution::policy`] gives the
-    /// same totals up to rounding (it asks the policy at every node).
-    pub fn evaluate(&self, opts: &SolveOptions) -> Result<crate::Evaluation> {
-        let rule = self.policy();
-        super::evaluate::policy_evaluation(
-            &self.prep,
-            self.theta,
-            super::evaluate::Decisions::Greedy(self, &rule),
-            opts,
-        )
-    }
     /// The exact VoI_k(η) (off-grid: exact quadratic plus interpolated G).
     pub fn voi(&self, k: usize, eta: &[f64]) -> f64 {
         let xi = self.whiten(eta);
