@@ -35,7 +35,7 @@ ROWS = [
     ("delay larger than the horizon (solver: refused)", f"dp_solve --config {BAD}/delay_gt_horizon.toml --out OUT", "—"),
     ("delay larger than the horizon (simulator: warning, runs)", f"simulate --config {BAD}/delay_gt_horizon.toml --policy always --trials 10", "tests/validation.rs: delay_and_horizon_rules (the flag)"),
     ("(A, B) not stabilisable where a DARE is needed", f"dp_solve --stationary --config {BAD}/unstabilisable.toml --out OUT", "tests/lqg.rs: unstabilisable_pair_is_refused"),
-    ("singular stage weight (finite horizon, same plant)", f"dp_solve --config {BAD}/unstabilisable.toml --out OUT", "tests/oracles.rs: bad_inputs_are_refused"),
+    ("a direction no stage weight sees: (A, M) unobservable (finite horizon, same plant)", f"dp_solve --config {BAD}/unstabilisable.toml --out OUT", "tests/oracles.rs: bad_inputs_are_refused"),
     ("Riccati iterates overflow", f"dp_solve --config {BAD}/overflow.toml --out OUT", "tests/lqg.rs: riccati_overflow_is_reported"),
     ("A^τ overflows", f"simulate --config {BAD}/a_tau_overflow.toml --policy always", "—"),
     ("zero trials", "simulate --policy always --trials 0", "tests/monte_carlo.rs: zero_trials_is_an_error; cli.rs: simulate_bad_inputs"),

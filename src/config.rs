@@ -1,4 +1,6 @@
-//! Config files: a TOML `[system]` table (a plant, [`SystemSpec`]) or a
+//! Config files: a TOML `[system]` table (a plant, [`SystemSpec`]), a
+//! `[continuous]` table (a continuous-time plant sampled by the exact
+//! zero-order hold, [`crate::continuous::ContinuousSpec`]) or a
 //! `[trigger]` table (an abstract triggering problem, [`TriggerSpec`]),
 //! parsed and validated into a [`Config`]. Parse errors carry the line and
 //! column of their span.
@@ -20,6 +22,7 @@ pub enum Config {
 #[serde(deny_unknown_fields)]
 struct ConfigFile {
     system: Option<SystemSpec>,
+    continuous: Option<crate::continuous::ContinuousSpec>,
     trigger: Option<TriggerSpec>,
 }
 
@@ -51,14 +54,15 @@ pub fn toml_error(text: &str, e: toml::de::Error) -> Error {
 /// Parses a config from TOML text.
 pub fn parse_config(text: &str) -> Result<Config> {
     let file: ConfigFile = toml::from_str(text).map_err(|e| toml_error(text, e))?;
-    match (file.system, file.trigger) {
-        (Some(s), None) => Ok(Config::System(s.check()?)),
-        (None, Some(t)) => Ok(Config::Trigger(t.check()?)),
-        (Some(_), Some(_)) => Err(Error::ConfigStructure(
-            "give either a [system] or a [trigger] table, not both".into(),
+    match (file.system, file.continuous, file.trigger) {
+        (Some(s), None, None) => Ok(Config::System(s.check()?)),
+        (None, Some(c), None) => Ok(Config::System(c.check()?)),
+        (None, None, Some(t)) => Ok(Config::Trigger(t.check()?)),
+        (None, None, None) => Err(Error::ConfigStructure(
+            "no [system], [continuous] or [trigger] table found".into(),
         )),
-        (None, None) => Err(Error::ConfigStructure(
-            "no [system] or [trigger] table found".into(),
+        _ => Err(Error::ConfigStructure(
+            "give one of a [system], a [continuous] or a [trigger] table, not several".into(),
         )),
     }
 }

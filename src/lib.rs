@@ -45,6 +45,7 @@
 
 pub mod channel;
 pub mod config;
+pub mod continuous;
 pub mod error;
 pub mod fixed;
 pub mod linalg;

@@ -12,7 +12,7 @@ use crate::linalg::{check_pd, check_psd, check_shape, from_rows, to_rows, Matrix
 use serde::{Deserialize, Serialize};
 
 /// Names of the built-in presets.
-pub const PRESETS: &[&str] = &["paper"];
+pub const PRESETS: &[&str] = &["paper", "double_integrator", "dc_motor"];
 
 /// The `[system]` table of a config, as written (unchecked).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -202,10 +202,65 @@ pub fn paper_spec() -> SystemSpec {
     }
 }
 
+/// A double integrator ẍ = u (position and velocity, one input) sampled
+/// by the exact zero-order hold with h = 0.1 s (A = [[1, h], [0, 1]],
+/// B = [h²/2, h]'), with per-step noise W = diag(1e-4, 1e-3), Q = diag(1,
+/// 0.1), R = 0.1, τ = 2, T = 100 (docs/presets.md).
+pub fn double_integrator_spec() -> SystemSpec {
+    SystemSpec {
+        a: vec![vec![1.0, 0.1], vec![0.0, 1.0]],
+        b: vec![vec![0.005], vec![0.1]],
+        w: vec![vec![0.0001, 0.0], vec![0.0, 0.001]],
+        q: vec![vec![1.0, 0.0], vec![0.0, 0.1]],
+        r: vec![vec![0.1]],
+        qf: None,
+        r0: None,
+        delay: 2,
+        horizon: 100,
+    }
+}
+
+/// A DC motor's angle, speed and current with the parameters of the
+/// Control Tutorials for MATLAB and Simulink (Messner and Tilbury, "DC
+/// Motor Speed: System Modeling"): J = 0.01 kg m², b = 0.1 N m s,
+/// K = 0.01 N m/A, R = 1 Ω, L = 0.5 H; input the voltage; torque and
+/// voltage disturbances of intensity 1; sampled with h = 0.05 s;
+/// Q = diag(1, 0, 0) (the angle), R = 0.1, τ = 2, T = 100
+/// (docs/presets.md).
+pub fn dc_motor_spec() -> crate::continuous::ContinuousSpec {
+    let (j, b, k, r, l) = (0.01, 0.1, 0.01, 1.0, 0.5);
+    crate::continuous::ContinuousSpec {
+        a: vec![
+            vec![0.0, 1.0, 0.0],
+            vec![0.0, -b / j, k / j],
+            vec![0.0, -k / l, -r / l],
+        ],
+        b: vec![vec![0.0], vec![0.0], vec![1.0 / l]],
+        w: vec![
+            vec![0.0, 0.0, 0.0],
+            vec![0.0, 1.0, 0.0],
+            vec![0.0, 0.0, 1.0],
+        ],
+        q: vec![
+            vec![1.0, 0.0, 0.0],
+            vec![0.0, 0.0, 0.0],
+            vec![0.0, 0.0, 0.0],
+        ],
+        r: vec![vec![0.1]],
+        qf: None,
+        r0: None,
+        h: 0.05,
+        delay: 2,
+        horizon: 100,
+    }
+}
+
 /// A built-in preset by name.
 pub fn preset(name: &str) -> Result<System> {
     match name {
         "paper" => paper_spec().check(),
+        "double_integrator" => double_integrator_spec().check(),
+        "dc_motor" => dc_motor_spec().check(),
         _ => Err(Error::UnknownPreset {
             name: name.into(),
             allowed: PRESETS.join(", "),
@@ -216,6 +271,35 @@ pub fn preset(name: &str) -> Result<System> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The double integrator's A and B are the exact zero-order hold of
+    /// ẍ = u with h = 0.1.
+    #[test]
+    fn double_integrator_is_the_sampled_double_integrator() {
+        let s = preset("double_integrator").unwrap();
+        let c = crate::continuous::sample(
+            &from_rows("A", &[vec![0.0, 1.0], vec![0.0, 0.0]]).unwrap(),
+            &from_rows("B", &[vec![0.0], vec![1.0]]).unwrap(),
+            &from_rows("W", &[vec![0.0, 0.0], vec![0.0, 0.0]]).unwrap(),
+            0.1,
+        )
+        .unwrap();
+        for i in 0..2 {
+            assert!((s.b[(i, 0)] - c.b[(i, 0)]).abs() < 1e-15);
+            for j in 0..2 {
+                assert!((s.a[(i, j)] - c.a[(i, j)]).abs() < 1e-15);
+            }
+        }
+        assert_eq!((s.n(), s.m()), (2, 1));
+    }
+
+    #[test]
+    fn every_preset_is_valid() {
+        for name in PRESETS {
+            let s = preset(name).unwrap();
+            assert!(s.stages() > 0, "{name}");
+        }
+    }
 
     #[test]
     fn paper_preset_is_valid() {

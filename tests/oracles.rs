@@ -279,7 +279,7 @@ fn bad_inputs_are_refused() {
     .unwrap();
     assert!(matches!(
         dp::solve(&singular, 1.0, &opts(9)),
-        Err(SolverError::SingularWeight { .. })
+        Err(SolverError::UnseenDirection { .. })
     ));
 }
 

@@ -68,6 +68,7 @@ fuzz_target!(|bytes: &[u8]| {
         margin,
         max_memory: 64 << 20,
         cancel: None,
+        ..SolveParams::default()
     }
     .check() else {
         return;

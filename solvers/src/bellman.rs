@@ -43,6 +43,10 @@ pub(crate) struct Step<'a> {
     pub sg: &'a StageGrid,
     pub to: &'a Grid,
     pub st: &'a Stencil,
+    /// The stage weight is singular: the no-send set is an unbounded strip
+    /// and the boundary of the box need not send (the grid's value is that
+    /// of sending outside the box; docs/singular.md).
+    pub singular: bool,
 }
 
 /// The next stage's expected value: G_{k+1} at the nodes of its grid, and
@@ -131,7 +135,9 @@ pub(crate) fn bellman(
 ) -> Result<()> {
     differences(step, m, next, vmax, floor, w);
     let sg = step.sg;
-    check_boundary(sg, &w.send, k)?;
+    if !step.singular {
+        check_boundary(sg, &w.send, k)?;
+    }
     // V = V_max + min(D, 0): the switch is where the interpolated D is 0.
     // V_k is even (D_k is mirrored exactly): half the lines are projected
     // and blurred, the others mirrored (and need no crossings).

@@ -12,9 +12,10 @@ pub enum SolverError {
     /// The grid solver handles n ≤ `max` (`grid::MAX_DIM`).
     #[error("state dimension {dim} is above {max}: the grid solver stores nodes^n values per stage, which is out of reach beyond n = {max} (use the proxy or a Monte Carlo study instead)")]
     DimensionTooLarge { dim: usize, max: usize },
-    /// The stage weight must be positive definite for the box to be bounded.
-    #[error("stage weight M_{stage} is not positive definite (smallest eigenvalue {min_eigenvalue:e}): the no-send set is then unbounded and no finite grid holds it")]
-    SingularWeight { stage: usize, min_eigenvalue: f64 },
+    /// Some direction of the error is seen by no stage weight within n
+    /// steps ((A, M) unobservable): the grid cannot be sized along it.
+    #[error("stage weights from M_{stage} on never see some direction of the error ((A, M) is unobservable; smallest eigenvalue of the n-step window weight {min_eigenvalue:e}): the value is constant along it while the error may grow without bound there, and the exact reduction to fewer dimensions (MODEL.md §5b) is not implemented")]
+    UnseenDirection { stage: usize, min_eigenvalue: f64 },
     /// Too few nodes.
     #[error("grid = {grid}: needs at least {min} nodes per axis")]
     GridTooSmall { grid: usize, min: usize },

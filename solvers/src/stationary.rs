@@ -1,6 +1,6 @@
 //! Average-cost optimal triggering of a time-invariant problem by relative
 //! value iteration on the grid, built on the Bellman operator of backward
-//! induction ([`crate::bellman`]).
+//! induction (the private module `bellman`).
 //!
 //! With T h = min{θ + G_h(0), ξ'M̃ξ + G_h(Ãξ)}, the iteration
 //! h ← T h − (T h)(0) converges to a relative value function; the
@@ -117,6 +117,7 @@ pub fn solve_stationary_tables(
         sg,
         to: grid,
         st: &st,
+        singular: prep.singular[0],
     };
     // h is kept as G_h (its blur) plus the far value; T h − h is measured
     // at the nodes through D = ξ'M̃ξ + G_h(Ãξ) − V_max.

@@ -25,9 +25,8 @@ const ASSIGN_SALT: u64 = 0x6173_7369_676e_6d74;
 ///
 /// With `single_input = true`, B = [0; 1] (n = 2) or [0 0; 1 0; 0 1]
 /// (n = 3) instead: reachable since sin φ ≠ 0, but then Γ = L'ΛL has rank
-/// m < n, M = (A^τ)'ΓA^τ is singular and the exact-VoI DP (which needs
-/// M ≻ 0 to bound its no-send set) refuses the type; the other schedulers
-/// are unaffected.
+/// m < n and M = (A^τ)'ΓA^τ is singular: the exact-VoI DP then sizes its
+/// box by where the error goes (MODEL.md §5b, docs/singular.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FamilySpec {

@@ -29,10 +29,13 @@ use voi_solvers::{best_period, compare, stationary, PolicyId};
 #[derive(Parser, Debug)]
 #[command(name = "dp_solve", version)]
 struct Args {
-    /// Built-in system (default: paper).
-    #[arg(long, value_name = "NAME")]
+    #[arg(
+        long,
+        value_name = "NAME",
+        help = format!("Built-in system (default: paper): {} (docs/presets.md)", voi::model::PRESETS.join(", "))
+    )]
     preset: Option<String>,
-    /// TOML config with a [system] or a [trigger] table.
+    /// TOML config with a `[system]`, `[continuous]` or `[trigger]` table.
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
     /// Transmission cost θ (repeatable; default 0, 0.03, …, 0.30).
@@ -57,7 +60,7 @@ struct Args {
     #[arg(long, default_value_t = 4.0, allow_hyphen_values = true)]
     margin: f64,
     /// Average-cost optimum of the time-invariant problem (relative value
-    /// iteration; a [system] uses the DARE's Γ).
+    /// iteration; a `[system]` uses the DARE's Γ).
     #[arg(long)]
     stationary: bool,
     /// Probability that a sent packet is lost (i.i.d.), with
@@ -321,6 +324,76 @@ fn write_tables(dir: &Path, sol: &dp::Solution) -> Result<(), CliError> {
     Ok(())
 }
 
+/// What the boxes of a solve are worth (docs/singular.md): exact when every
+/// stage weight is definite (every boundary node sends, checked); for
+/// singular weights the mass that leaves the box under the optimal policy,
+/// the bound on V_0 it implies, and the result with boxes 1.5 times as wide
+/// at the same spacing. Warnings when the box is not good enough.
+fn box_check(
+    target: &Target,
+    theta: f64,
+    sol: &voi_solvers::Solution,
+    optimal_cost: f64,
+    disc: f64,
+    opts: &SolveOptions,
+) -> Result<(serde_json::Value, Vec<String>), CliError> {
+    let singular = sol.prep.singular.iter().filter(|&&s| s).count();
+    if theta <= 0.0 {
+        return Ok((
+            json!({
+                "model": "exact: with θ ≤ 0 sending is optimal everywhere, the box does not matter",
+            }),
+            Vec::new(),
+        ));
+    }
+    if singular == 0 {
+        return Ok((
+            json!({
+                "model": "exact: every stage weight is definite and every boundary node of every box sends (checked)",
+            }),
+            Vec::new(),
+        ));
+    }
+    let t = target.target();
+    let mass = sol.box_mass()?;
+    // In the units of the costs (a difference of expected totals).
+    let bound = t.cost_of(mass.value_bound) - t.cost_of(0.0);
+    let scale = 1.5;
+    let bigger = opts.with_larger_box(scale)?;
+    let big_cost = t.cost_of(dp::solve(target.trigger(), theta, &bigger)?.expected_cost);
+    let change = (big_cost - optimal_cost).abs();
+    let tolerance = (2.0 * disc).max(1e-3 * optimal_cost.abs());
+    let converged = change <= tolerance;
+    let mut warnings = Vec::new();
+    if !converged {
+        warnings.push(format!(
+            "θ = {theta}: the optimal cost changes by {change:.3e} (more than {tolerance:.3e}, twice the discretisation error or 0.1 %) with boxes {scale} times as wide: raise --margin or --grid"
+        ));
+    }
+    if bound > tolerance {
+        warnings.push(format!(
+            "θ = {theta}: {:.3e} of the error's mass leaves the box under the optimal policy, which can move its cost by up to {bound:.3e}: raise --margin",
+            mass.total
+        ));
+    }
+    Ok((
+        json!({
+            "model": "singular stage weights: the grid's value is that of sending outside each box (docs/singular.md)",
+            "singular_stages": singular,
+            "mass_leaving": mass.total,
+            "value_bound": bound,
+            "larger_box": {
+                "scale": scale,
+                "grid": bigger.grid(),
+                "optimal_cost": big_cost,
+                "change": change,
+            },
+            "converged": converged,
+        }),
+        warnings,
+    ))
+}
+
 fn solve_theta(
     target: &Target,
     theta: f64,
@@ -365,6 +438,7 @@ fn solve_theta(
     let disc = (optimal_cost - coarse_cost).abs();
     let gap_of = |m: &voi::Metrics| (m.total_cost - optimal_cost) / optimal_cost;
     let gap = gap_of(&voip_m);
+    let (box_report, box_warnings) = box_check(target, theta, sol, optimal_cost, disc, opts)?;
     let tdir = dir.join(theta_dir_name(theta));
     std::fs::create_dir_all(&tdir).map_err(|e| npy_err(&tdir, e))?;
     write_tables(&tdir, sol)?;
@@ -410,7 +484,11 @@ fn solve_theta(
         "gap_periodic_best": gap_of(&best_m),
         "grid": opts.grid(),
         "discretisation_error": disc,
+        "box": box_report,
     });
+    if !box_warnings.is_empty() {
+        summary["warnings"] = json!(box_warnings);
+    }
     if !periods.is_empty() {
         let named: Vec<serde_json::Value> = periods
             .iter()
@@ -541,6 +619,7 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
         margin: args.margin,
         max_memory: args.max_memory,
         cancel: Some(voi_experiments::interrupt_flag()),
+        ..SolveParams::default()
     }
     .check()?;
     // Validate dimension and memory before anything is written.

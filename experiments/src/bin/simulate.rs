@@ -16,10 +16,13 @@ use voi_solvers::PolicyId;
 #[derive(Parser, Debug)]
 #[command(name = "simulate", version)]
 struct Args {
-    /// Built-in system (default: paper).
-    #[arg(long, value_name = "NAME")]
+    #[arg(
+        long,
+        value_name = "NAME",
+        help = format!("Built-in system (default: paper): {} (docs/presets.md)", voi::model::PRESETS.join(", "))
+    )]
     preset: Option<String>,
-    /// TOML config with a [system] table.
+    /// TOML config with a `[system]` or `[continuous]` table.
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
     /// Triggering policy: optimal, voip, aoi, age_optimal, periodic,
@@ -137,11 +140,9 @@ fn main() -> ExitCode {
 fn simulate(args: Args) -> Result<(), CliError> {
     let system = match load_config(args.preset.as_deref(), args.config.as_deref())? {
         voi::config::Config::System(s) => s,
-        voi::config::Config::Trigger(_) => {
-            return Err(CliError::input(
-                "simulate needs a [system] table (a plant), not a [trigger] problem",
-            ))
-        }
+        voi::config::Config::Trigger(_) => return Err(CliError::input(
+            "simulate needs a [system] or [continuous] table (a plant), not a [trigger] problem",
+        )),
     };
     if args.trials == 0 {
         return Err(CliError::input("trials = 0: must be at least 1"));

@@ -188,7 +188,9 @@ fn policy_evaluation(
                 }
             }
         }
-        check_boundary(sg, &w.send, k)?;
+        if !step.singular {
+            check_boundary(sg, &w.send, k)?;
+        }
         // Under loss the send values are σ_f − tr P_{f,k+1} (see Tails).
         let sv = [theta / keep + g[0][c1], 1.0 / keep + g[1][c1], g[2][c1]];
         // tr P_{f,k+1} for cost, count, mse.

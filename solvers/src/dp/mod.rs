@@ -16,24 +16,28 @@
 //! θ), `solve` (backward induction, the optimal policy), `evaluate` (the
 //! exact value of a fixed policy).
 
+mod adapt;
 mod evaluate;
+mod forward;
 mod options;
 mod prepare;
 mod solve;
 
 pub use crate::evaluation::Evaluation;
 pub use crate::grid::StageGrid;
+pub use adapt::{prepare, solve, REACH_TAIL};
 pub use evaluate::evaluate_prepared;
+pub use forward::BoxMass;
 pub use options::{
     memory_needed, SolveOptions, SolveParams, DEFAULT_GRID, DEFAULT_MAX_MEMORY, MIN_GRID,
 };
-pub use prepare::{check, expect_gaussian, prepare, Prepared, Tails};
-pub use solve::{solve, solve_prepared, ExactVoi, Solution, StageTables, Tables};
+pub use prepare::{check, expect_gaussian, Prepared, Tails};
+pub use solve::{solve_prepared, ExactVoi, Solution, StageTables, Tables};
 
 #[cfg(test)]
 mod tests {
+    use super::adapt::prepare;
     use super::options::*;
-    use super::prepare::*;
     use super::solve::*;
     use crate::bellman::{add_and_floor, differences, Next, Work};
     use std::sync::Arc;

@@ -26,6 +26,9 @@ pub struct SolveParams {
     pub margin: f64,
     /// Refuse tables larger than this many bytes.
     pub max_memory: u64,
+    /// Every box's half-widths times this (≥ 1; 1 is the box rule itself):
+    /// to check that a result has converged in box size.
+    pub box_scale: f64,
     /// Set to stop a long solve early (checked once per stage).
     pub cancel: Option<Arc<AtomicBool>>,
 }
@@ -36,6 +39,7 @@ impl Default for SolveParams {
             grid: DEFAULT_GRID,
             margin: 4.0,
             max_memory: DEFAULT_MAX_MEMORY,
+            box_scale: 1.0,
             cancel: None,
         }
     }
@@ -58,6 +62,14 @@ impl SolveParams {
                 "margin",
                 self.margin,
                 "must be a positive finite number",
+            )
+            .into());
+        }
+        if !(self.box_scale.is_finite() && self.box_scale >= 1.0) {
+            return Err(voi::Error::param(
+                "box_scale",
+                self.box_scale,
+                "must be a finite number of at least 1",
             )
             .into());
         }
@@ -84,6 +96,22 @@ impl SolveOptions {
     /// Memory limit of the tables, bytes.
     pub fn max_memory(&self) -> u64 {
         self.p.max_memory
+    }
+    /// The factor on every box's half-widths.
+    pub fn box_scale(&self) -> f64 {
+        self.p.box_scale
+    }
+    /// The same settings with boxes `scale` times as wide and about as many
+    /// times the nodes per axis (odd), so that the spacing stays: the
+    /// box-convergence check.
+    pub fn with_larger_box(&self, scale: f64) -> Result<SolveOptions> {
+        let nodes = (((self.p.grid - 1) as f64 * scale).ceil() as usize).div_ceil(2) * 2 + 1;
+        SolveParams {
+            grid: nodes,
+            box_scale: self.p.box_scale * scale,
+            ..self.params()
+        }
+        .check()
     }
     /// The cancellation flag, if any.
     pub fn cancel(&self) -> Option<&Arc<AtomicBool>> {

@@ -35,10 +35,17 @@ pub struct Prepared {
     pub xi0_cov: Option<Matrix>,
     /// Nodes per axis.
     pub nodes: usize,
+    /// The margin of the boxes (noise standard deviations).
+    pub margin: f64,
     /// Acknowledged loss probability p of the problem.
     pub loss: f64,
     /// With p > 0: the quadratic tails of the value functions.
     pub tails: Option<Tails>,
+    /// Per stage k = 0..K−1: M̃_k is singular, so its no-send set is an
+    /// unbounded strip and the box is sized by the window weight; the
+    /// boundary of such a stage need not send (MODEL.md §5b,
+    /// docs/singular.md).
+    pub singular: Vec<bool>,
     /// The interpolation stencil of each stage transition k → k+1, built
     /// on first use and shared by every solve and evaluation on these
     /// grids (MODEL.md §7: Ã is time-invariant). `stencil_of[k]` indexes
@@ -132,19 +139,23 @@ pub(super) fn ladder(x: f64) -> f64 {
     ((x.log2() * 32.0).ceil() / 32.0).exp2()
 }
 
-/// What [`prepare`] computes before it builds a grid: every rule it
+/// What [`prepare`](crate::dp::prepare) computes before it builds a grid: every rule it
 /// checks has been checked.
-struct Plan {
+#[derive(Clone)]
+pub(super) struct Plan {
     wh: Whitening,
     a_t: Matrix,
     m_t: Vec<Matrix>,
     distinct: usize,
-    halves: Vec<Vec<f64>>,
+    /// Half-widths of the box of each distinct weight (whitened units).
+    pub(super) halves: Vec<Vec<f64>>,
+    /// Which distinct weights are singular.
+    pub(super) singular: Vec<bool>,
     e_t: Matrix,
     tails: Option<Tails>,
 }
 
-/// Every rule [`prepare`] checks (θ, loss, dimension, stages, memory, the
+/// Every rule [`prepare`](crate::dp::prepare) checks (θ, loss, dimension, stages, memory, the
 /// noise's whitening, definite stage weights for θ > 0, the loss tails),
 /// without building a grid: for a caller that must refuse bad input before
 /// it writes anything.
@@ -173,36 +184,73 @@ fn plan(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Pla
             limit: opts.max_memory(),
         });
     }
-    let wh = Whitening::new(problem.w())?;
-    let s = &wh.s;
-    let a_t = &wh.s_inv * problem.a() * s;
+    let mut wh = Whitening::new(problem.w())?;
     let distinct = match problem.weights() {
         voi::problem::StageWeights::Constant(_) => 1,
         voi::problem::StageWeights::Sequence(v) => v.len(),
     };
-    let m_t: Vec<Matrix> = (0..distinct)
-        .map(|k| voi::linalg::symmetrize(&(s.transpose() * problem.m(k) * s)))
-        .collect();
+    let whitened = |s: &Matrix| -> Vec<Matrix> {
+        (0..distinct)
+            .map(|k| voi::linalg::symmetrize(&(s.transpose() * problem.m(k) * s)))
+            .collect()
+    };
+    let mut m_t = whitened(&wh.s);
+    // A singular weight's no-send set is a strip: align the whitened axes
+    // with the principal axes of M̃_0 (any rotation keeps the noise N(0, I)
+    // when every axis is noisy), so that the box is long along the strip
+    // and narrow across it instead of wasting its corners.
+    let any_singular = m_t.iter().any(|m| !definite(m));
+    if any_singular && wh.noisy.iter().all(|&z| z) {
+        let (_, r) = sym_eig("M_0", &m_t[0])?;
+        wh.s = &wh.s * &r;
+        wh.s_inv = r.transpose() * &wh.s_inv;
+        m_t = whitened(&wh.s);
+    }
+    let s = &wh.s;
+    let a_t = &wh.s_inv * problem.a() * s;
     // Box of stage k: the no-send set lies in {ξ'M̃_kξ ≤ θ} when ρ ≥ 0,
     // whose extent along axis i is sqrt(θ (M̃_k^{−1})_ii); plus the margin,
     // beyond which G_k equals its far value to within the Gaussian tail.
-    // Under loss the threshold is θ/(1 − p).
+    // Under loss the threshold is θ/(1 − p). A singular M̃_k has an
+    // unbounded no-send strip (MODEL.md §5b): its box is sized by the
+    // window weight instead (docs/singular.md), and its boundary need not
+    // send.
     let theta = theta / (1.0 - problem.loss());
     let mut halves: Vec<Vec<f64>> = Vec::with_capacity(distinct);
+    let mut singular = Vec::with_capacity(distinct);
     for (k, mk) in m_t.iter().enumerate() {
         let mut half = vec![opts.margin(); n];
-        if theta > 0.0 {
-            let (vals, _) = sym_eig("M_k", mk)?;
-            if vals[0] <= 1e-14 * vals[n - 1].abs().max(f64::MIN_POSITIVE) {
-                return Err(SolverError::SingularWeight {
-                    stage: k,
-                    min_eigenvalue: vals[0],
-                });
-            }
+        let pd = definite(mk);
+        singular.push(!pd);
+        if pd && theta > 0.0 {
             let minv = spd_inverse("M_k", mk)?;
             for (i, h) in half.iter_mut().enumerate() {
                 *h += ladder((theta * minv[(i, i)]).sqrt());
             }
+        } else if !pd {
+            // Every direction must be seen within n stages, or the value is
+            // constant along an unseen one while the error may grow there.
+            let window = window_weight(&a_t, &m_t, k);
+            let (wv, _) = sym_eig("window weight", &window)?;
+            if wv[0] <= 1e-12 * wv[n - 1].abs().max(f64::MIN_POSITIVE) {
+                return Err(SolverError::UnseenDirection {
+                    stage: k,
+                    min_eigenvalue: wv[0],
+                });
+            }
+            if theta > 0.0 {
+                // A first guess of where the error goes while it is not
+                // sent (refined by `adapt`): one standard deviation of the
+                // never-sent error at the age at which its expected stage
+                // cost reaches θ.
+                let reach = reach_covariance(&a_t, mk, theta, problem.stages());
+                for (i, h) in half.iter_mut().enumerate() {
+                    *h += ladder(reach[(i, i)].sqrt());
+                }
+            }
+        }
+        if opts.box_scale() != 1.0 {
+            half.iter_mut().for_each(|h| *h *= opts.box_scale());
         }
         halves.push(half);
     }
@@ -224,22 +272,83 @@ fn plan(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Pla
         m_t,
         distinct,
         halves,
+        singular,
         e_t,
         tails,
     })
 }
 
-/// Validates ([`check`]) and builds the grids of one (problem, θ).
-pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Prepared> {
+/// Condition number of a (whitened) stage weight above which its no-send
+/// ellipsoid is treated as a strip (MODEL.md §5b): the box rule would size
+/// a box 10³ times longer than wide, far beyond where the error goes.
+pub const STRIP_CONDITION: f64 = 1e6;
+
+/// Whether a (whitened) stage weight is definite enough for the box rule
+/// of MODEL.md §7 (condition number below [`STRIP_CONDITION`]).
+fn definite(m: &Matrix) -> bool {
+    let n = m.nrows();
+    match sym_eig("M_k", m) {
+        Ok((vals, _)) => vals[0] > vals[n - 1].abs().max(f64::MIN_POSITIVE) / STRIP_CONDITION,
+        Err(_) => false,
+    }
+}
+
+/// The window weight of stage k for a singular M̃_k: Σ_{j<n} (Ã^j)'M̃_{k+j}Ã^j
+/// (the last weight standing in past the end of a sequence), the cost the
+/// next n stages charge a state that is not sent. With (A, M) observable it
+/// is definite although M̃_k is not (MODEL.md §5b: a strip point leaves
+/// the strip within n − 1 steps).
+fn window_weight(a_t: &Matrix, m_t: &[Matrix], k: usize) -> Matrix {
+    let n = a_t.nrows();
+    let mut w = Matrix::zeros(n, n);
+    let mut a_j = Matrix::identity(n, n);
+    for j in 0..n {
+        let m = &m_t[(k + j).min(m_t.len() - 1)];
+        w += a_j.transpose() * m * &a_j;
+        a_j = a_t * &a_j;
+    }
+    voi::linalg::symmetrize(&w)
+}
+
+/// The whitened covariance Σ̃_L = Σ_{j<L} Ã^j Ã^j' of an error not sent
+/// for L steps, with L the first age at which its expected stage cost
+/// tr(M̃ Σ̃_L) reaches θ (at most K).
+fn reach_covariance(a_t: &Matrix, m: &Matrix, theta: f64, stages: usize) -> Matrix {
+    let n = a_t.nrows();
+    let mut sigma = Matrix::zeros(n, n);
+    for _ in 0..stages.max(1) {
+        sigma = a_t * &sigma * a_t.transpose() + Matrix::identity(n, n);
+        if voi::linalg::trace_prod(m, &sigma) >= theta {
+            break;
+        }
+    }
+    voi::linalg::symmetrize(&sigma)
+}
+
+/// Validates ([`check`]) and builds the grids of one (problem, θ) by the
+/// box rule alone (the boxes of singular stages are then refined by
+/// [`crate::dp::prepare`]).
+pub(super) fn prepare_plan(
+    problem: &TriggerProblem,
+    theta: f64,
+    opts: &SolveOptions,
+) -> Result<(Prepared, Plan)> {
+    let plan = plan(problem, theta, opts)?;
+    Ok((build(problem, &plan, opts), plan))
+}
+
+/// The grids of a plan.
+pub(super) fn build(problem: &TriggerProblem, plan: &Plan, opts: &SolveOptions) -> Prepared {
     let Plan {
         wh,
         a_t,
         m_t,
         distinct,
         halves,
+        singular,
         e_t,
         tails,
-    } = plan(problem, theta, opts)?;
+    } = plan.clone();
     let mut grids: Vec<Arc<StageGrid>> = Vec::with_capacity(problem.stages() + 1);
     for k in 0..problem.stages() {
         let half = &halves[if distinct == 1 { 0 } else { k }];
@@ -268,21 +377,25 @@ pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Res
     } else {
         Some(&wh.s_inv * problem.eta0_cov() * wh.s_inv.transpose())
     };
-    Ok(Prepared {
+    Prepared {
         s_inv: to_row_major(&wh.s_inv),
         whitening: wh,
         a_tilde: to_row_major(&a_t),
         m_tilde: m_t.iter().map(to_row_major).collect(),
         e_tilde,
         stages: problem.stages(),
+        singular: (0..problem.stages())
+            .map(|k| singular[if distinct == 1 { 0 } else { k }])
+            .collect(),
         grids,
         xi0_cov,
         nodes: opts.grid(),
+        margin: opts.margin(),
         loss: problem.loss(),
         tails,
         stencil_of,
         stencils: (0..pairs).map(|_| std::sync::OnceLock::new()).collect(),
-    })
+    }
 }
 
 impl Prepared {
@@ -305,6 +418,7 @@ impl Prepared {
             sg: self.grid(k),
             to: &self.grid(k + 1).grid,
             st,
+            singular: self.singular[k],
         }
     }
 }

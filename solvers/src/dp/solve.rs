@@ -11,7 +11,6 @@ use crate::pool::Buffer;
 use std::sync::Arc;
 use voi::linalg::{mat_vec, quad_form};
 use voi::policy::{Policy, PolicyKind, SensorView};
-use voi::problem::TriggerProblem;
 
 /// The optimal policy's tables for one θ.
 #[derive(Debug, Clone)]
@@ -67,14 +66,7 @@ impl std::ops::Index<usize> for Tables {
     }
 }
 
-/// Solves the optimal triggering problem for one θ by backward induction.
-#[doc(alias = "backward_induction")]
-pub fn solve(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Solution> {
-    let prep = Arc::new(prepare(problem, theta, opts)?);
-    solve_prepared(prep, theta, opts)
-}
-
-/// [`solve`] on prepared grids.
+/// [`solve`](crate::dp::solve) on prepared grids.
 pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> Result<Solution> {
     let k_stages = prep.stages;
     let total = prep.grids[0].grid.total;
@@ -229,6 +221,11 @@ impl Solution {
     }
     fn voi_whitened(&self, k: usize, xi: &[f64]) -> f64 {
         let p = &self.prep;
+        // The grid's value outside a singular stage's box is that of
+        // sending (docs/singular.md): the policy the tables describe sends.
+        if p.singular[k] && p.grid(k).grid.locate(xi).is_none() {
+            return f64::INFINITY;
+        }
         let g1 = &self.g[k + 1];
         if p.loss == 0.0 {
             let q = quad_form(p.m(k), xi);

@@ -1,0 +1,77 @@
+//! The boxes of singular stages, sized by where the error goes
+//! (docs/singular.md).
+//!
+//! A singular stage weight has an unbounded no-send strip (MODEL.md §5b),
+//! so no box holds the no-send set; what a grid must hold is the error's
+//! distribution. The box rule's first boxes (one standard deviation of the
+//! never-sent error at the age at which its stage cost reaches θ, plus the
+//! margin) are solved; while the optimal policy's forward pass loses more
+//! than [`REACH_TAIL`] of the mass, they are doubled (at most five times);
+//! then they are cut to the reach of the error along each axis plus the
+//! margin.
+
+use super::options::SolveOptions;
+use super::prepare::{build, ladder, prepare_plan, Prepared};
+use super::solve::{solve_prepared, Solution};
+use crate::error::Result;
+use std::sync::Arc;
+use voi::problem::TriggerProblem;
+
+/// The mass beyond the reach a box is cut to.
+pub const REACH_TAIL: f64 = 1e-9;
+
+/// Stages of the horizon over which a stationary (one-stage) problem's
+/// reach is measured.
+pub const PROBE_STAGES: usize = 200;
+
+/// Validates ([`super::check`]) and builds the grids of one (problem, θ):
+/// per stage a box from the no-send ellipsoid of M̃_k plus the margin when
+/// M̃_k is definite (MODEL.md §7), and from the reach of the error under
+/// the optimal policy when it is singular (one extra solve; MODEL.md §5b).
+pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Prepared> {
+    let (mut prep, mut plan) = prepare_plan(problem, theta, opts)?;
+    if theta <= 0.0 || !plan.singular.iter().any(|&s| s) {
+        return Ok(prep);
+    }
+    // A one-stage problem with a constant weight is the stationary
+    // problem of relative value iteration: where its error goes is seen
+    // over a long horizon of the same weight.
+    let probe = match problem.weights() {
+        voi::problem::StageWeights::Constant(_) if problem.stages() == 1 => {
+            let long = problem.with_stages(PROBE_STAGES)?;
+            prep = build(&long, &plan, opts);
+            long
+        }
+        _ => problem.clone(),
+    };
+    let mut tries = 0;
+    let reach = loop {
+        let sol = solve_prepared(Arc::new(prep), theta, opts)?;
+        let (reach, mass) = sol.extent(REACH_TAIL)?;
+        tries += 1;
+        if mass.total <= REACH_TAIL || tries == 6 {
+            break reach;
+        }
+        for (half, &s) in plan.halves.iter_mut().zip(&plan.singular) {
+            if s {
+                half.iter_mut().for_each(|h| *h *= 2.0);
+            }
+        }
+        prep = build(&probe, &plan, opts);
+    };
+    for (half, &s) in plan.halves.iter_mut().zip(&plan.singular) {
+        if s {
+            for (h, &r) in half.iter_mut().zip(&reach) {
+                *h = (ladder(r) + opts.margin()) * opts.box_scale();
+            }
+        }
+    }
+    Ok(build(problem, &plan, opts))
+}
+
+/// Solves the optimal triggering problem for one θ by backward induction.
+#[doc(alias = "backward_induction")]
+pub fn solve(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Solution> {
+    let prep = Arc::new(prepare(problem, theta, opts)?);
+    solve_prepared(prep, theta, opts)
+}
