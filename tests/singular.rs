@@ -32,21 +32,18 @@ horizon = 80
 
 fn dp_matches_mc(sys: &voi::System, theta: f64, grid: usize, trials: usize, what: &str) {
     let ncs = NcsProblem::new(sys).unwrap();
-    assert!(
-        ncs.trigger.m(0).nrows() > sys.m(),
-        "{what}: fewer inputs than states"
-    );
     let opts = SolveOptions::on_grid(grid).unwrap();
     let cmp = compare(&Target::Plant(&ncs), theta, &TWO, &opts).unwrap();
     let sol = cmp.solution.as_ref().unwrap();
     assert!(
-        sol.prep.singular.iter().all(|&s| s),
-        "{what}: every stage weight is singular"
+        sol.prep.singular.iter().any(|&s| s),
+        "{what}: some stage weight is singular"
     );
     let mass = sol.box_mass().unwrap();
     assert!(
-        mass.total < 1e-6,
-        "{what}: mass near the box edge {}",
+        mass.value_bound <= 1e-3 * sol.expected_cost,
+        "{what}: the box can move V_0 by {} (mass near the edge {})",
+        mass.value_bound,
         mass.total
     );
     let mc = run(
@@ -73,6 +70,7 @@ fn dp_matches_mc(sys: &voi::System, theta: f64, grid: usize, trials: usize, what
 #[test]
 fn double_integrator_dp_matches_monte_carlo() {
     let sys = voi::preset("double_integrator").unwrap();
+    assert!(sys.m() < sys.n(), "fewer inputs than states");
     for theta in [0.05, 0.15] {
         dp_matches_mc(&sys, theta, 129, 4000, "double integrator");
     }
@@ -81,6 +79,19 @@ fn double_integrator_dp_matches_monte_carlo() {
 #[test]
 fn single_input_rotation_dp_matches_monte_carlo() {
     dp_matches_mc(&rotation(), 0.1, 97, 4000, "rotation");
+}
+
+/// Qf = 0 makes the last stage weight zero (L_T = 0, so Γ_T = 0): the
+/// paper's plant then has definite weights and one zero weight.
+#[test]
+fn a_zero_stage_weight_is_accepted() {
+    let mut spec = voi::model::paper_spec();
+    spec.qf = Some(vec![vec![0.0, 0.0], vec![0.0, 0.0]]);
+    let sys = spec.check().unwrap();
+    let ncs = NcsProblem::new(&sys).unwrap();
+    let last = ncs.trigger.m(ncs.trigger.stages() - 1);
+    assert!(voi::linalg::fro(last) == 0.0, "M_(K-1) = 0");
+    dp_matches_mc(&sys, 0.15, 65, 2000, "paper with Qf = 0");
 }
 
 #[test]

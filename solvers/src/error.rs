@@ -14,7 +14,7 @@ pub enum SolverError {
     DimensionTooLarge { dim: usize, max: usize },
     /// Some direction of the error is seen by no stage weight within n
     /// steps ((A, M) unobservable): the grid cannot be sized along it.
-    #[error("stage weights from M_{stage} on never see some direction of the error ((A, M) is unobservable; smallest eigenvalue of the n-step window weight {min_eigenvalue:e}): the value is constant along it while the error may grow without bound there, and the exact reduction to fewer dimensions (MODEL.md §5b) is not implemented")]
+    #[error("no stage weight sees some direction of the error ((A, M) is unobservable; smallest eigenvalue of the n-step window of the average weight {min_eigenvalue:e}, first singular weight M_{stage}): the value is constant along it while the error may grow without bound there, and the exact reduction to fewer dimensions (MODEL.md §5b) is not implemented")]
     UnseenDirection { stage: usize, min_eigenvalue: f64 },
     /// Too few nodes.
     #[error("grid = {grid}: needs at least {min} nodes per axis")]

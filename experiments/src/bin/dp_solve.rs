@@ -748,6 +748,15 @@ fn run_sweep(
             args.max_period
         );
     }
+    // Warnings go to stderr even with --quiet: a box that is not good
+    // enough must not pass unseen.
+    for r in &rows {
+        if let Some(w) = r.summary.get("warnings").and_then(|w| w.as_array()) {
+            for m in w.iter().filter_map(|m| m.as_str()) {
+                eprintln!("warning: {m}");
+            }
+        }
+    }
     let mut s = header;
     s["mode"] = json!("finite-horizon");
     s["max_period"] = json!(args.max_period);

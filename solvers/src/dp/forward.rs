@@ -20,12 +20,13 @@ use crate::pool::Buffer;
 /// Where the error's mass goes under a policy: per stage and in total.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct BoxMass {
-    /// Probability that η_{k+1} falls outside the box of stage k + 1, or
-    /// within the margin of its edge (where the far value the box assumes
-    /// reaches the decisions), for k = 0..K−2.
+    /// Probability that η_{k+1} falls outside the box of stage k + 1, or,
+    /// at a singular stage, within the margin of its edge (where the far
+    /// value the box assumes reaches the decisions), for k = 0..K−2.
     pub per_stage: Vec<f64>,
-    /// Σ_k of `per_stage` plus the mass of η_0 there: the probability that
-    /// the error ever comes near the edge.
+    /// Σ_k of `per_stage` plus the mass of η_0 outside the first box: the
+    /// expected number of stages at which the error is there, an upper
+    /// bound on the probability that it ever is.
     pub total: f64,
     /// Σ_k (mass near the edge at k + 1) · V_max,k+1: V_{k+1} lies in
     /// [0, V_max,k+1], and near the edge the grid's value leans on V_max, so
@@ -113,17 +114,23 @@ pub(super) fn forward_mass(
             .apply_on(to, &mut q, &mut scratch, &Support::All, false);
         let after: f64 = q.iter().sum();
         let sg = prep.grid(k + 1);
-        let near: f64 = q
-            .iter()
-            .enumerate()
-            .filter(|&(i, _)| {
-                sg.point(i)
-                    .iter()
-                    .zip(&to.half)
-                    .any(|(x, h)| x.abs() > h - edge)
-            })
-            .map(|(_, &m)| m)
-            .sum();
+        // Near the edge matters only where the boundary need not send: a
+        // definite stage's boundary sends (checked), so its box is exact.
+        let singular = prep.singular.get(k + 1).copied().unwrap_or(false);
+        let near: f64 = if !singular {
+            0.0
+        } else {
+            q.iter()
+                .enumerate()
+                .filter(|&(i, _)| {
+                    sg.point(i)
+                        .iter()
+                        .zip(&to.half)
+                        .any(|(x, h)| x.abs() > h - edge)
+                })
+                .map(|(_, &m)| m)
+                .sum()
+        };
         let out = lost + (before - after).max(0.0) + near;
         per_stage.push(out);
         value_bound += out * vmax[k + 1];

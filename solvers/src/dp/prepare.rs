@@ -218,6 +218,20 @@ fn plan(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Pla
     let theta = theta / (1.0 - problem.loss());
     let mut halves: Vec<Vec<f64>> = Vec::with_capacity(distinct);
     let mut singular = Vec::with_capacity(distinct);
+    // The average weight: what the stages see together. A direction it
+    // does not see within n steps is seen by no stage ((A, M)
+    // unobservable): the value is constant along it while the error grows
+    // there without bound, which only the exact reduction of §5b handles.
+    // (Trailing stages that see less, down to M_k = 0, are harmless: the
+    // error can grow along what they miss only for the few stages left.)
+    let mean = {
+        let mut s = Matrix::zeros(n, n);
+        for m in &m_t {
+            s += m;
+        }
+        s * (1.0 / distinct as f64)
+    };
+    let mut checked = false;
     for (k, mk) in m_t.iter().enumerate() {
         let mut half = vec![opts.margin(); n];
         let pd = definite(mk);
@@ -228,22 +242,23 @@ fn plan(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Pla
                 *h += ladder((theta * minv[(i, i)]).sqrt());
             }
         } else if !pd {
-            // Every direction must be seen within n stages, or the value is
-            // constant along an unseen one while the error may grow there.
-            let window = window_weight(&a_t, &m_t, k);
-            let (wv, _) = sym_eig("window weight", &window)?;
-            if wv[0] <= 1e-12 * wv[n - 1].abs().max(f64::MIN_POSITIVE) {
-                return Err(SolverError::UnseenDirection {
-                    stage: k,
-                    min_eigenvalue: wv[0],
-                });
+            if !checked {
+                let window = window_weight(&a_t, std::slice::from_ref(&mean), 0);
+                let (wv, _) = sym_eig("window weight", &window)?;
+                if wv[0] <= 1e-12 * wv[n - 1].abs().max(f64::MIN_POSITIVE) {
+                    return Err(SolverError::UnseenDirection {
+                        stage: k,
+                        min_eigenvalue: wv[0],
+                    });
+                }
+                checked = true;
             }
             if theta > 0.0 {
                 // A first guess of where the error goes while it is not
                 // sent (refined by `adapt`): one standard deviation of the
                 // never-sent error at the age at which its expected stage
-                // cost reaches θ.
-                let reach = reach_covariance(&a_t, mk, theta, problem.stages());
+                // cost under the average weight reaches θ.
+                let reach = reach_covariance(&a_t, &mean, theta, problem.stages());
                 for (i, h) in half.iter_mut().enumerate() {
                     *h += ladder(reach[(i, i)].sqrt());
                 }
@@ -293,9 +308,9 @@ fn definite(m: &Matrix) -> bool {
     }
 }
 
-/// The window weight of stage k for a singular M̃_k: Σ_{j<n} (Ã^j)'M̃_{k+j}Ã^j
-/// (the last weight standing in past the end of a sequence), the cost the
-/// next n stages charge a state that is not sent. With (A, M) observable it
+/// The window weight Σ_{j<n} (Ã^j)'M̃_{k+j}Ã^j of stage k (the last weight
+/// standing in past the end of a sequence), the cost the next n stages
+/// charge a state that is not sent. With (A, M) observable it
 /// is definite although M̃_k is not (MODEL.md §5b: a strip point leaves
 /// the strip within n − 1 steps).
 fn window_weight(a_t: &Matrix, m_t: &[Matrix], k: usize) -> Matrix {
