@@ -33,6 +33,8 @@ ROWS = [
     ("negative delay", f"dp_solve --config {BAD}/neg_delay.toml --out OUT", "tests/validation.rs: delay_and_horizon_rules"),
     ("horizon 0", f"dp_solve --config {BAD}/zero_horizon.toml --out OUT", "tests/validation.rs: delay_and_horizon_rules"),
     ("delay larger than the horizon (solver: refused)", f"dp_solve --config {BAD}/delay_gt_horizon.toml --out OUT", "—"),
+    ("singular stage weights, box worse than --box-tolerance", "dp_solve --preset double_integrator --grid 33 --margin 1 --theta 0.15 --quiet --box-tolerance 0.01 --out OUT", "experiments/tests/errors_doc.rs"),
+    ("--box-tolerance not positive", "dp_solve --preset double_integrator --box-tolerance -1 --out OUT", "experiments/tests/errors_doc.rs"),
     ("singular stage weights, box not converged (warning, runs)", "dp_solve --preset double_integrator --grid 33 --margin 1 --theta 0.15 --quiet --out OUT", "tests/singular.rs (the box report); experiments/tests/errors_doc.rs"),
     ("delay larger than the horizon (simulator: warning, runs)", f"simulate --config {BAD}/delay_gt_horizon.toml --policy always --trials 10", "tests/validation.rs: delay_and_horizon_rules (the flag)"),
     ("(A, B) not stabilisable where a DARE is needed", f"dp_solve --stationary --config {BAD}/unstabilisable.toml --out OUT", "tests/lqg.rs: unstabilisable_pair_is_refused"),

@@ -93,7 +93,11 @@ fn one_stage(problem: &TriggerProblem) -> Result<TriggerProblem> {
 
 /// Every rule a stationary solve of `problem` at θ checks, without
 /// building a grid (see [`crate::dp::check`]).
-pub fn check(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<()> {
+pub fn check(
+    problem: &TriggerProblem,
+    theta: f64,
+    opts: &SolveOptions,
+) -> Result<crate::dp::Checked> {
     crate::dp::check(&one_stage(problem)?, theta, opts)
 }
 

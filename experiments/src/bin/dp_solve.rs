@@ -80,6 +80,12 @@ struct Args {
     /// Refuse value tables larger than this many bytes.
     #[arg(long, default_value_t = DEFAULT_MAX_MEMORY, allow_hyphen_values = true)]
     max_memory: u64,
+    /// Singular stage weights (docs/singular.md): fail (exit 2, nothing
+    /// written) instead of warning when the box moves the optimal cost by
+    /// more than this fraction of it (the change with 1.5 times wider
+    /// boxes, or the bound from the mass near the box edge).
+    #[arg(long, value_name = "REL", allow_hyphen_values = true)]
+    box_tolerance: Option<f64>,
     /// No table, no progress bar.
     #[arg(long)]
     quiet: bool,
@@ -324,6 +330,9 @@ fn write_tables(dir: &Path, sol: &dp::Solution) -> Result<(), CliError> {
     Ok(())
 }
 
+/// The factor of the box-convergence solve's boxes.
+const LARGER_BOX: f64 = 1.5;
+
 /// What the boxes of a solve are worth (docs/singular.md): exact when every
 /// stage weight is definite (every boundary node sends, checked); for
 /// singular weights the mass that leaves the box under the optimal policy,
@@ -336,6 +345,7 @@ fn box_check(
     optimal_cost: f64,
     disc: f64,
     opts: &SolveOptions,
+    box_tolerance: Option<f64>,
 ) -> Result<(serde_json::Value, Vec<String>), CliError> {
     let singular = sol.prep.singular.iter().filter(|&&s| s).count();
     if theta <= 0.0 {
@@ -358,12 +368,21 @@ fn box_check(
     let mass = sol.box_mass()?;
     // In the units of the costs (a difference of expected totals).
     let bound = t.cost_of(mass.value_bound) - t.cost_of(0.0);
-    let scale = 1.5;
+    let scale = LARGER_BOX;
     let bigger = opts.with_larger_box(scale)?;
     let big_cost = t.cost_of(dp::solve(target.trigger(), theta, &bigger)?.expected_cost);
     let change = (big_cost - optimal_cost).abs();
     let tolerance = (2.0 * disc).max(1e-3 * optimal_cost.abs());
     let converged = change <= tolerance;
+    if let Some(rel) = box_tolerance {
+        let worst = change.max(bound);
+        if worst > rel * optimal_cost.abs() {
+            return Err(CliError::input(format!(
+                "θ = {theta}: the box moves the optimal cost by up to {worst:.3e}, more than --box-tolerance {rel} of it ({:.3e}): raise --margin or --grid",
+                rel * optimal_cost.abs()
+            )));
+        }
+    }
     let mut warnings = Vec::new();
     if !converged {
         warnings.push(format!(
@@ -399,6 +418,7 @@ fn solve_theta(
     theta: f64,
     periods: &[usize],
     max_period: usize,
+    box_tolerance: Option<f64>,
     opts: &SolveOptions,
     dir: &Path,
 ) -> Result<Row, CliError> {
@@ -438,7 +458,8 @@ fn solve_theta(
     let disc = (optimal_cost - coarse_cost).abs();
     let gap_of = |m: &voi::Metrics| (m.total_cost - optimal_cost) / optimal_cost;
     let gap = gap_of(&voip_m);
-    let (box_report, box_warnings) = box_check(target, theta, sol, optimal_cost, disc, opts)?;
+    let (box_report, box_warnings) =
+        box_check(target, theta, sol, optimal_cost, disc, opts, box_tolerance)?;
     let tdir = dir.join(theta_dir_name(theta));
     std::fs::create_dir_all(&tdir).map_err(|e| npy_err(&tdir, e))?;
     write_tables(&tdir, sol)?;
@@ -606,6 +627,13 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
             all_thetas.len()
         )));
     }
+    if let Some(rel) = args.box_tolerance {
+        if !(rel.is_finite() && rel > 0.0) {
+            return Err(
+                voi::Error::param("box_tolerance", rel, "must be a positive number").into(),
+            );
+        }
+    }
     if !args.stationary {
         if args.max_period == 0 {
             return Err(voi::Error::param("max_period", 0, "must be at least 1").into());
@@ -633,8 +661,9 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
     for theta in [thetas[0], top] {
         if args.stationary {
             stationary::check(&stationary_problem(&target)?.0, theta, &opts)?;
-        } else {
-            dp::check(target.trigger(), theta, &opts)?;
+        } else if dp::check(target.trigger(), theta, &opts)?.singular && theta > 0.0 {
+            // The box-convergence solve of singular weights, too.
+            dp::check(target.trigger(), theta, &opts.with_larger_box(LARGER_BOX)?)?;
         }
     }
     let table_bytes = if args.stationary {
@@ -711,7 +740,15 @@ fn run_sweep(
         return Ok(s);
     }
     let rows = par_map_ordered(thetas, &bar, |&t| {
-        solve_theta(target, t, &args.period, args.max_period, opts, tmp)
+        solve_theta(
+            target,
+            t,
+            &args.period,
+            args.max_period,
+            args.box_tolerance,
+            opts,
+            tmp,
+        )
     })?;
     if !args.quiet {
         println!(

@@ -31,7 +31,7 @@ pub use forward::BoxMass;
 pub use options::{
     memory_needed, SolveOptions, SolveParams, DEFAULT_GRID, DEFAULT_MAX_MEMORY, MIN_GRID,
 };
-pub use prepare::{check, expect_gaussian, Prepared, Tails};
+pub use prepare::{check, expect_gaussian, Checked, Prepared, Tails};
 pub use solve::{solve_prepared, ExactVoi, Solution, StageTables, Tables};
 
 #[cfg(test)]

@@ -159,8 +159,19 @@ pub(super) struct Plan {
 /// noise's whitening, definite stage weights for θ > 0, the loss tails),
 /// without building a grid: for a caller that must refuse bad input before
 /// it writes anything.
-pub fn check(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<()> {
-    plan(problem, theta, opts).map(|_| ())
+pub fn check(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Checked> {
+    let p = plan(problem, theta, opts)?;
+    Ok(Checked {
+        singular: p.singular.iter().any(|&s| s),
+    })
+}
+
+/// What [`check`] found besides the rules passing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Checked {
+    /// Some stage weight is singular (its box is sized by where the error
+    /// goes, docs/singular.md).
+    pub singular: bool,
 }
 
 fn plan(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Plan> {
