@@ -130,30 +130,49 @@ fn weights_row_major(p: &TriggerProblem) -> Vec<Vec<f64>> {
     (0..p.stages).map(|k| to_row_major(p.m(k))).collect()
 }
 
-/// The VoI proxy: ρ_k := 0, send iff η_k'M_kη_k > θ; with an
-/// acknowledged loss probability p, iff (1 − p)·η_k'M_kη_k > θ (the
-/// expected gain of an attempt; docs/channel.md).
+/// The VoI proxy of the paper: ρ_k := 0, send iff η_k'M_kη_k > θ, on every
+/// channel (`voip`). [`Voip::loss_aware`] is the variant that discounts an
+/// attempt by its delivery probability (`voip_loss_aware`).
 #[derive(Debug, Clone)]
 pub struct Voip {
     pub theta: f64,
     m: Vec<Vec<f64>>,
-    /// 1 − p.
+    /// 1 for the paper's rule; 1 − p for the loss-aware variant.
     delivery: f64,
+    loss_aware: bool,
 }
 impl Voip {
+    /// The paper's rule: send iff η_k'M_kη_k > θ (whatever the channel).
     pub fn new(problem: &TriggerProblem, theta: f64) -> Result<Voip> {
+        check_theta(theta)?;
+        Ok(Voip {
+            theta,
+            m: weights_row_major(problem),
+            delivery: 1.0,
+            loss_aware: false,
+        })
+    }
+    /// The loss-aware variant under acknowledged loss p: send iff
+    /// (1 − p)·η_k'M_kη_k > θ, the expected gain of an attempt
+    /// (docs/channel.md); the paper's rule when p = 0, under its own name.
+    pub fn loss_aware(problem: &TriggerProblem, theta: f64) -> Result<Voip> {
         check_theta(theta)?;
         crate::problem::check_loss(problem.loss)?;
         Ok(Voip {
             theta,
             m: weights_row_major(problem),
             delivery: 1.0 - problem.loss,
+            loss_aware: true,
         })
     }
 }
 impl Policy for Voip {
     fn name(&self) -> String {
-        "voip".into()
+        if self.loss_aware {
+            "voip_loss_aware".into()
+        } else {
+            "voip".into()
+        }
     }
     fn kind(&self) -> PolicyKind {
         PolicyKind::StateFeedback

@@ -4,7 +4,7 @@
 //! errors.
 
 mod common;
-use common::{assert_dp_matches_mc, compare_five, entries, scalar_system};
+use common::{assert_dp_matches_mc, entries, scalar_system};
 use std::sync::atomic::AtomicBool;
 use voi::linalg::{trace_prod, Matrix};
 use voi::montecarlo::{run_with_channel, Channel, Loss, McConfig};
@@ -146,7 +146,17 @@ fn under_loss_the_optimum_beats_every_policy_and_loss_costs() {
 
 fn check(ncs: &NcsProblem, p: f64, theta: f64, trials: usize, seed: u64) {
     let lossy = lossy(ncs, p);
-    let cmp = compare_five(&lossy, theta);
+    // Every named policy on the lossy channel: the paper's proxy and the
+    // loss-aware one, too.
+    let mut ids = common::FIVE.to_vec();
+    ids.push(voi_solvers::PolicyId::VoipLossAware);
+    let cmp = voi_solvers::compare(
+        &voi_solvers::Target::Plant(&lossy),
+        theta,
+        &ids,
+        &voi_solvers::SolveOptions::default(),
+    )
+    .unwrap();
     let channel = Channel {
         delay: vec![(ncs.system.delay(), 1.0)],
         loss: Loss::Bernoulli(p),

@@ -228,7 +228,7 @@ impl Study {
         let (ncs, _) = NcsProblem::on_channel(&self.system, &channel)?;
         let mut ids = vec![PolicyId::Optimal, PolicyId::Voip];
         if kind == "loss" {
-            ids.extend([PolicyId::Aoi, PolicyId::AgeOptimal]);
+            ids.extend([PolicyId::VoipLossAware, PolicyId::Aoi, PolicyId::AgeOptimal]);
         }
         ids.push(PolicyId::periodic(s.period));
         let cmp = compare(&Target::Plant(&ncs), theta, &ids, &opts)?;
@@ -263,7 +263,13 @@ impl Study {
         let loss = if kind == "loss" { parameter } else { 0.0 };
         let mut rows = Vec::new();
         for (c, rep) in cmp.results.iter().zip(&mc.reports) {
-            let name = c.policy.name();
+            // Under a random delay the proxy is built on the DP's problem,
+            // whose weight is the pmf-averaged one: that rule has its own
+            // name (the paper's rule uses the configured delay's weights).
+            let name = match (kind, c.policy) {
+                ("delay", PolicyId::Voip) => "voip_avg_delay",
+                _ => c.policy.name(),
+            };
             let retry = match c.policy {
                 PolicyId::Periodic { period, .. } => period,
                 _ => 1,
@@ -338,12 +344,18 @@ fn series_for(
     (dp, mc, err)
 }
 
-const POLICIES: [(&str, usize); 5] = [
+/// The policies the figures draw, with their colours: `voip` is the
+/// paper's rule (send iff η'M_kη > θ) on every channel; `voip_loss_aware`
+/// discounts an attempt by 1 − p; `voip_avg_delay` is the rule with the
+/// pmf-averaged weight of a random delay (MODEL.md §6).
+const POLICIES: [(&str, usize); 7] = [
     ("optimal", 0),
     ("voip", 1),
     ("aoi", 2),
     ("periodic", 3),
     ("age_optimal", 4),
+    ("voip_loss_aware", 5),
+    ("voip_avg_delay", 6),
 ];
 
 /// Writes the figures, CSV, REPORT.md and summary.json of the rows (cell

@@ -46,8 +46,31 @@ fn channel_study_outputs_and_lossy_dp_matches_monte_carlo() {
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     let rows = s["rows"].as_array().unwrap();
-    // 2 loss cells × 5 policies + 1 pmf × 3 policies.
-    assert_eq!(rows.len(), 13);
+    // 2 loss cells × 6 policies + 1 pmf × 3 policies.
+    assert_eq!(rows.len(), 15);
+    let names = |kind: &str| -> Vec<String> {
+        let mut v: Vec<String> = rows
+            .iter()
+            .filter(|r| r["kind"] == kind)
+            .map(|r| r["policy"].as_str().unwrap().to_string())
+            .collect();
+        v.sort();
+        v.dedup();
+        v
+    };
+    // One name, one rule: the paper's proxy and its variants apart.
+    assert_eq!(
+        names("loss"),
+        [
+            "age_optimal",
+            "aoi",
+            "optimal",
+            "periodic",
+            "voip",
+            "voip_loss_aware"
+        ]
+    );
+    assert_eq!(names("delay"), ["optimal", "periodic", "voip_avg_delay"]);
     for r in rows
         .iter()
         .filter(|r| r["kind"] == "loss" && r["mc_reliable"] == true)

@@ -645,3 +645,56 @@ fn dp_solve_reports_the_best_period_and_the_named_ones() {
     assert!(!dir.join("bad").exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// One name, one rule: on the same lossy channel, `simulate` and
+/// `dp_solve --loss` give the same Ψ and rate (within 3 standard errors)
+/// for the paper's proxy, the loss-aware proxy and the channel's optimum.
+#[test]
+fn simulate_and_dp_solve_agree_for_every_named_policy_on_a_lossy_channel() {
+    let d = scratch("cli", "lossy_names");
+    let out = d.join("dp");
+    let dp = bin("dp_solve")
+        .args(["--loss", "0.3", "--theta", "0.3", "--quiet", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        dp.status.success(),
+        "{}",
+        String::from_utf8_lossy(&dp.stderr)
+    );
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let row = &s["results"][0];
+    for (policy, key) in [
+        ("voip", "voip"),
+        ("voip_loss_aware", "voip_loss_aware"),
+        ("optimal", "optimal"),
+    ] {
+        let sim = bin("simulate")
+            .args([
+                "--policy", policy, "--theta", "0.3", "--loss", "0.3", "--acks", "--trials",
+                "3000", "--json",
+            ])
+            .output()
+            .unwrap();
+        assert!(
+            sim.status.success(),
+            "{}",
+            String::from_utf8_lossy(&sim.stderr)
+        );
+        let m: serde_json::Value = serde_json::from_slice(&sim.stdout).unwrap();
+        assert_eq!(m["policy"], policy);
+        for (what, se) in [("cost", "total_cost"), ("rate", "rate")] {
+            let dp_v = row[format!("{key}_{what}")].as_f64().unwrap();
+            let (mc, mc_se) = (
+                m[se].as_f64().unwrap(),
+                m[format!("{se}_se")].as_f64().unwrap(),
+            );
+            assert!(
+                (dp_v - mc).abs() <= 3.0 * mc_se,
+                "{policy} {what}: DP {dp_v} vs simulate {mc} ± {mc_se}"
+            );
+        }
+    }
+}

@@ -45,9 +45,12 @@ pub fn evaluate(
 pub enum PolicyId {
     /// The exact optimum of the problem's channel (§5).
     Optimal,
-    /// The VoI proxy: ρ_k := 0 (send iff η'M_kη > θ; under acknowledged
-    /// loss the solver's rule is the loss-aware one, (1 − p)·η'M_kη > θ).
+    /// The paper's VoI proxy on every channel: ρ_k := 0, send iff
+    /// η'M_kη > θ.
     Voip,
+    /// The loss-aware proxy: send iff (1 − p)·η'M_kη > θ under acknowledged
+    /// loss p (the paper's rule when p = 0).
+    VoipLossAware,
     /// The AoI-based rule: send iff tr(M_k C_k) > θ.
     Aoi,
     /// The best schedule-only policy (a DP over the age).
@@ -66,6 +69,7 @@ impl PolicyId {
         match self {
             PolicyId::Optimal => "optimal",
             PolicyId::Voip => "voip",
+            PolicyId::VoipLossAware => "voip_loss_aware",
             PolicyId::Aoi => "aoi",
             PolicyId::AgeOptimal => "age_optimal",
             PolicyId::Periodic { .. } => "periodic",
@@ -75,10 +79,11 @@ impl PolicyId {
     }
     /// Every policy, periodic with this period and offset, in the order
     /// help texts list them.
-    pub fn all(period: usize, offset: usize) -> [PolicyId; 7] {
+    pub fn all(period: usize, offset: usize) -> [PolicyId; 8] {
         [
             PolicyId::Optimal,
             PolicyId::Voip,
+            PolicyId::VoipLossAware,
             PolicyId::Aoi,
             PolicyId::AgeOptimal,
             PolicyId::Periodic { period, offset },
@@ -106,7 +111,11 @@ impl PolicyId {
     pub fn needs_theta(&self) -> bool {
         matches!(
             self,
-            PolicyId::Optimal | PolicyId::Voip | PolicyId::Aoi | PolicyId::AgeOptimal
+            PolicyId::Optimal
+                | PolicyId::Voip
+                | PolicyId::VoipLossAware
+                | PolicyId::Aoi
+                | PolicyId::AgeOptimal
         )
     }
     /// The θ-driven policies of the mission, in the order outputs list them.
@@ -122,7 +131,10 @@ impl PolicyId {
     }
     /// True when the policy needs the grid (a (k, η)-feedback rule).
     fn needs_grid(&self) -> bool {
-        matches!(self, PolicyId::Optimal | PolicyId::Voip)
+        matches!(
+            self,
+            PolicyId::Optimal | PolicyId::Voip | PolicyId::VoipLossAware
+        )
     }
 }
 
@@ -312,6 +324,7 @@ pub fn build(
     Ok(match policy {
         PolicyId::Optimal => Rule::Optimal(dp::solve(problem, theta, opts)?.policy()),
         PolicyId::Voip => Rule::Voip(Voip::new(problem, theta)?),
+        PolicyId::VoipLossAware => Rule::Voip(Voip::loss_aware(problem, theta)?),
         PolicyId::Aoi => Rule::Aoi(Aoi::new(problem, theta)?),
         PolicyId::AgeOptimal => Rule::AgeOptimal(age::age_optimal(problem, theta)?.1),
         PolicyId::Periodic { period, offset } => Rule::Periodic(Periodic::new(period, offset)?),

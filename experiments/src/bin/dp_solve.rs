@@ -425,6 +425,10 @@ fn solve_theta(
     let tp = target.trigger();
     let t = target.target();
     let mut ids = PolicyId::STATE_AND_AGE.to_vec();
+    let lossy = tp.loss() > 0.0;
+    if lossy {
+        ids.push(PolicyId::VoipLossAware);
+    }
     ids.extend(periods.iter().map(|&p| PolicyId::periodic(p)));
     let cmp = compare(&t, theta, &ids, opts)?;
     let sol = cmp
@@ -509,6 +513,13 @@ fn solve_theta(
     });
     if !box_warnings.is_empty() {
         summary["warnings"] = json!(box_warnings);
+    }
+    if lossy {
+        let m = metrics(PolicyId::VoipLossAware)?;
+        summary["voip_loss_aware_cost"] = json!(m.total_cost);
+        summary["voip_loss_aware_rate"] = json!(m.rate);
+        summary["voip_loss_aware_mse"] = json!(m.mse);
+        summary["gap_voip_loss_aware"] = json!(gap_of(&m));
     }
     if !periods.is_empty() {
         let named: Vec<serde_json::Value> = periods
@@ -772,13 +783,13 @@ fn run_sweep(
             );
         }
         println!(
-            "(costs: {}; voip = the paper's proxy{}; periodic = the best period p ≤ {})",
+            "(costs: {}; voip = the paper's proxy, send iff η'M_kη > θ, on every channel{}; periodic = the best period p ≤ {})",
             match target {
                 Target::Plant(_) => "total cost Ψ per step",
                 Target::Abstract(_) => "V_0(0)/K per stage",
             },
             if target.trigger().loss() > 0.0 {
-                ", loss-aware: (1 − p)·η'Mη > θ"
+                "; the loss-aware variant (1 − p)·η'M_kη > θ is in summary.json as voip_loss_aware"
             } else {
                 ""
             },

@@ -170,7 +170,28 @@ fn simulate(args: Args) -> Result<(), CliError> {
         Some(g) => voi_solvers::SolveOptions::on_grid(g)?,
         None => voi_solvers::SolveOptions::default(),
     };
-    let rule = voi_solvers::build(&ncs.trigger, id, args.theta.unwrap_or(0.0), &opts)?;
+    // The optimum and the loss-aware proxy are rules of the channel: built
+    // on the DP's problem of the simulated channel (exact for acknowledged
+    // loss, the pmf-averaged weight for a random delay). The others are
+    // the paper's rules on the configured system.
+    let for_channel = matches!(id, PolicyId::Optimal | PolicyId::VoipLossAware)
+        && ch != Channel::constant(system.delay());
+    let (built_on, built_for) = if for_channel {
+        let (c, model) = voi::NcsProblem::on_channel(&system, &ch)?;
+        let what = match model {
+            voi::problem::DpModel::Exact => "the simulated channel (exact DP model)",
+            voi::problem::DpModel::AveragedWeight => {
+                "the simulated channel (pmf-averaged stage weight, an approximation)"
+            }
+        };
+        (c, what)
+    } else {
+        (
+            ncs.clone(),
+            "the configured system (constant delay, no loss)",
+        )
+    };
+    let rule = voi_solvers::build(&built_on.trigger, id, args.theta.unwrap_or(0.0), &opts)?;
     let policy = rule.as_policy();
     let theta = args.theta.unwrap_or(0.0);
     let cfg = McConfig {
@@ -212,6 +233,7 @@ fn simulate(args: Args) -> Result<(), CliError> {
             "horizon": system.horizon(),
             "system": system.spec(),
             "channel": ch,
+            "rule_built_for": built_for,
             "version": voi::VERSION,
         });
         println!("{}", serde_json::to_string(&v).map_err(CliError::internal)?);
