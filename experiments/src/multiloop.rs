@@ -331,6 +331,36 @@ pub struct Row {
     pub run: RunSummary,
     /// θ_c used by the price scheme and the exact DP (None otherwise).
     pub price: Option<f64>,
+    /// The figures that have no finite long-run value (null in JSON,
+    /// "unbounded" in the CSV): the random scheduler sends to each loop with
+    /// probability q = c/N at every step, independently of its state, so a
+    /// loop's stationary second moment is infinite when (1 − q)·ρ(A)² ≥ 1;
+    /// the mean and the worst loop are then unbounded, and a quantile when
+    /// more loops than its tail are.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub unbounded: Vec<String>,
+}
+
+/// The figures of a random-scheduler run with no finite long-run value
+/// (see [`Row::unbounded`]), given each loop's spectral radius.
+pub fn random_unbounded(radii: &[f64], capacity: usize) -> Vec<&'static str> {
+    let n = radii.len();
+    if n == 0 || capacity >= n {
+        return Vec::new();
+    }
+    let keep = 1.0 - capacity as f64 / n as f64;
+    let count = radii.iter().filter(|&&r| keep * r * r >= 1.0).count();
+    if count == 0 {
+        return Vec::new();
+    }
+    let frac = count as f64 / n as f64;
+    let mut v = vec!["mean_cost", "cost_se", "worst"];
+    for (name, tail) in [("p99", 0.01), ("p90", 0.10), ("p50", 0.5)] {
+        if frac > tail {
+            v.push(name);
+        }
+    }
+    v
 }
 
 /// One loop type, as recorded.
@@ -360,7 +390,11 @@ pub struct MultiSummary {
 }
 
 fn num(x: f64) -> String {
-    format!("{x}")
+    if x.is_nan() {
+        "unbounded".into()
+    } else {
+        format!("{x}")
+    }
 }
 
 /// The per-type DP tables at price θ, in parallel over the types.
@@ -460,13 +494,37 @@ impl Study {
             if c == self.mid() {
                 costs.push((name, r.costs.clone()));
             }
+            let mut run = r.summary;
+            let unbounded: Vec<String> = if name == SchedulerName::Random {
+                let radii: Vec<f64> = assignment
+                    .iter()
+                    .map(|&t| types[t as usize].spectral_radius)
+                    .collect();
+                random_unbounded(&radii, c)
+                    .into_iter()
+                    .map(String::from)
+                    .collect()
+            } else {
+                Vec::new()
+            };
+            for f in &unbounded {
+                match f.as_str() {
+                    "mean_cost" => run.mean_cost = f64::NAN,
+                    "cost_se" => run.cost_se = f64::NAN,
+                    "worst" => run.max_cost = f64::NAN,
+                    "p99" => run.p99 = f64::NAN,
+                    "p90" => run.p90 = f64::NAN,
+                    _ => run.p50 = f64::NAN,
+                }
+            }
             rows.push(Row {
                 capacity_fraction: c as f64 / nl as f64,
                 price: match name {
                     SchedulerName::Price | SchedulerName::Exact => price,
                     _ => None,
                 },
-                run: r.summary,
+                run,
+                unbounded,
             });
         }
         Ok(Cell {
@@ -597,9 +655,23 @@ pub fn render(study: &Study, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummar
             }))
             .collect()
     };
+    // Runs with no finite long-run mean are left off, and said so.
+    let left_off = rows
+        .iter()
+        .filter(|r| r.unbounded.iter().any(|f| f == "mean_cost"))
+        .map(|r| r.capacity_fraction)
+        .fold(f64::NAN, f64::max);
+    let x_label = if left_off.is_nan() {
+        "channel capacity c / N (packets per step per loop)".to_string()
+    } else {
+        format!(
+            "channel capacity c / N (random: unbounded mean at c / N ≤ {}, left off)",
+            num(left_off)
+        )
+    };
     let mut p1 = Panel::new(
         format!("{}: N = {nl} loops, {} steps", spec.name, spec.steps),
-        "channel capacity c / N (packets per step per loop)",
+        x_label,
         "log10 of mean LQG cost per loop",
         series(&|r: &Row| r.run.mean_cost.log10(), &|_| true),
     );

@@ -70,11 +70,24 @@ fn quick_spec_writes_every_output_and_the_invariants_hold() {
             "utilisation",
             "drops",
         ] {
+            // Only the random scheduler's moments can be unbounded.
+            if r[k] == "unbounded" {
+                assert_eq!(r["scheduler"], "random", "{k} in {r:?}");
+                continue;
+            }
             assert!(val(r, k).is_finite(), "{k} in {r:?}");
         }
-        // Quantiles are ordered and bounded by the worst loop.
-        assert!(val(r, "p50") <= val(r, "p90") && val(r, "p90") <= val(r, "p99"));
-        assert!(val(r, "p99") <= val(r, "worst"));
+        // Quantiles are ordered and bounded by the worst loop (unbounded
+        // ones last).
+        let q = |k: &str| {
+            if r[k] == "unbounded" {
+                f64::INFINITY
+            } else {
+                val(r, k)
+            }
+        };
+        assert!(q("p50") <= q("p90") && q("p90") <= q("p99"));
+        assert!(q("p99") <= q("worst"));
         let sched = r["scheduler"];
         if sched == "price" {
             // Its rate against c/N: the_price_scheme_meets_its_rate_within_its_sampling_error.
@@ -93,7 +106,13 @@ fn quick_spec_writes_every_output_and_the_invariants_hold() {
     let cost = |sched: &str, c: usize| -> f64 {
         rows.iter()
             .find(|r| r["scheduler"] == sched && r["c"] == c.to_string())
-            .map(|r| val(r, "mean_cost"))
+            .map(|r| {
+                if r["mean_cost"] == "unbounded" {
+                    f64::INFINITY
+                } else {
+                    val(r, "mean_cost")
+                }
+            })
             .unwrap()
     };
     let (lo, hi) = (spec.capacities[0], *spec.capacities.last().unwrap());
@@ -320,4 +339,48 @@ fn the_price_scheme_meets_its_rate_within_its_sampling_error() {
             100.0 * (cal.rate - target).abs() / target
         );
     }
+}
+
+/// The random scheduler's unbounded moments: decided from ρ(A) and the
+/// capacity, (1 − c/N)·ρ² ≥ 1, reported as such in the CSV and JSON of the
+/// quick spec (and a number where every loop is mean-square stable).
+#[test]
+fn unbounded_random_moments_are_said_not_printed() {
+    use voi_experiments::multiloop::random_unbounded;
+    // N = 10, c = 1: q = 0.1, unbounded iff ρ ≥ 1/√0.9 ≈ 1.0541.
+    let radii = [0.9, 1.0, 1.05, 1.06, 1.2, 0.5, 0.5, 0.5, 0.5, 0.5];
+    assert_eq!(
+        random_unbounded(&radii, 1),
+        ["mean_cost", "cost_se", "worst", "p99", "p90"]
+    );
+    assert!(
+        random_unbounded(&radii[..3], 1).is_empty(),
+        "ρ < 1.0541 / √(1 − 1/3)"
+    );
+    assert!(
+        random_unbounded(&radii, 10).is_empty(),
+        "c = N: every loop every step"
+    );
+    let spec = parse_multi_spec(QUICK).unwrap();
+    let dir = scratch("multiloop", "unbounded");
+    let summary = run(&spec, &dir, true).unwrap();
+    let random: Vec<_> = summary
+        .rows
+        .iter()
+        .filter(|r| r.run.scheduler == "random")
+        .collect();
+    assert_eq!(random.len(), spec.capacities.len());
+    let n = spec.n_loops() as f64;
+    for r in random {
+        let c = r.run.capacity as f64;
+        let keep = 1.0 - c / n;
+        let any = summary
+            .types
+            .iter()
+            .any(|t| t.loops > 0 && keep * t.spectral_radius.powi(2) >= 1.0);
+        assert_eq!(r.unbounded.iter().any(|f| f == "mean_cost"), any, "c = {c}");
+        assert_eq!(r.run.mean_cost.is_nan(), any, "c = {c}");
+    }
+    let text = std::fs::read_to_string(dir.join("summary.json")).unwrap();
+    assert!(text.contains("\"mean_cost\": null"), "JSON says null");
 }

@@ -41,6 +41,21 @@ impl AoiTable {
     }
 }
 
+/// NaN written as null and read back from it (JSON has no NaN).
+mod nan_as_null {
+    use serde::{Deserialize, Deserializer, Serializer};
+    pub fn serialize<S: Serializer>(x: &f64, s: S) -> Result<S::Ok, S::Error> {
+        if x.is_nan() {
+            s.serialize_none()
+        } else {
+            s.serialize_f64(*x)
+        }
+    }
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+    }
+}
+
 /// The small summary of one run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunSummary {
@@ -50,13 +65,20 @@ pub struct RunSummary {
     pub loops: usize,
     pub steps: usize,
     pub capacity: usize,
-    /// Mean over loops of J_i.
+    /// Mean over loops of J_i (NaN, null in JSON: no finite long-run
+    /// value, as a study may mark it).
+    #[serde(with = "nan_as_null")]
     pub mean_cost: f64,
     /// Standard error of that mean over loops.
+    #[serde(with = "nan_as_null")]
     pub cost_se: f64,
+    #[serde(with = "nan_as_null")]
     pub p50: f64,
+    #[serde(with = "nan_as_null")]
     pub p90: f64,
+    #[serde(with = "nan_as_null")]
     pub p99: f64,
+    #[serde(with = "nan_as_null")]
     pub max_cost: f64,
     /// Index of the loop with the largest J_i (lowest index on ties).
     pub worst_loop: usize,

@@ -146,7 +146,9 @@ fn print_multiloop(summary: &multiloop::MultiSummary, quiet: bool) {
         let s = &r.run;
         // Scientific notation where a scheduler lets costs explode.
         let g = |x: f64| {
-            if x.abs() >= 1e6 {
+            if x.is_nan() {
+                "unbounded".to_string()
+            } else if x.abs() >= 1e6 {
                 format!("{x:.3e}")
             } else {
                 format!("{x:.4}")
