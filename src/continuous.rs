@@ -13,11 +13,11 @@
 //! 1978): e^{[[−A_c, W_c], [0, A_c']]·h} = [[·, F₁₂], [0, F₂₂]] and
 //! W = F₂₂'F₁₂. The exponentials are nalgebra's (Padé with scaling and
 //! squaring). Q and R weight the sampled state and input of each step, as
-//! in a `[system]` table.
+//! in a `[system]` table; `ContinuousSpec::check` (in [`crate::model`],
+//! which owns the validation of systems) samples and validates.
 
 use crate::error::{Error, Result};
 use crate::linalg::{from_rows, Matrix};
-use crate::model::{System, SystemSpec};
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
@@ -95,12 +95,6 @@ pub fn sample(a_c: &Matrix, b_c: &Matrix, w_c: &Matrix, h: f64) -> Result<Sample
     let f22 = f.view((n, n), (n, n)).into_owned();
     let wd = f22.transpose() * f12;
     let wd = (&wd + wd.transpose()) * 0.5;
-    let conv = |name: &str, x: &DMatrix<f64>| from_rows(name, &rows_of(x));
-    let out = Sampled {
-        a: conv("A", &ad)?,
-        b: conv("B", &bd)?,
-        w: conv("W", &wd)?,
-    };
     if [&ad, &bd, &wd]
         .iter()
         .any(|x| x.iter().any(|v| !v.is_finite()))
@@ -111,38 +105,12 @@ pub fn sample(a_c: &Matrix, b_c: &Matrix, w_c: &Matrix, h: f64) -> Result<Sample
             "the sampled matrices overflow: use a shorter period",
         ));
     }
-    Ok(out)
-}
-
-impl ContinuousSpec {
-    /// The sampled system's `[system]` table (unchecked).
-    pub fn sampled_spec(&self) -> Result<SystemSpec> {
-        let a = from_rows("A", &self.a)?;
-        let n = a.nrows();
-        crate::linalg::check_shape("A", &a, n, n)?;
-        let b = from_rows("B", &self.b)?;
-        crate::linalg::check_shape("B", &b, n, b.ncols())?;
-        let w = from_rows("W", &self.w)?;
-        crate::linalg::check_shape("W", &w, n, n)?;
-        crate::linalg::check_psd("W", &w)?;
-        let s = sample(&a, &b, &w, self.h)?;
-        let rows = |m: &Matrix| crate::linalg::to_rows(m);
-        Ok(SystemSpec {
-            a: rows(&s.a),
-            b: rows(&s.b),
-            w: rows(&s.w),
-            q: self.q.clone(),
-            r: self.r.clone(),
-            qf: self.qf.clone(),
-            r0: self.r0.clone(),
-            delay: self.delay,
-            horizon: self.horizon,
-        })
-    }
-    /// Samples and validates into a [`System`].
-    pub fn check(&self) -> Result<System> {
-        self.sampled_spec()?.check()
-    }
+    let conv = |name: &str, x: &DMatrix<f64>| from_rows(name, &rows_of(x));
+    Ok(Sampled {
+        a: conv("A", &ad)?,
+        b: conv("B", &bd)?,
+        w: conv("W", &wd)?,
+    })
 }
 
 #[cfg(test)]

@@ -7,6 +7,7 @@
 //! (tolerance [`MATRIX_TOL`](crate::error::MATRIX_TOL) relative to the
 //! largest entry).
 
+use crate::continuous::ContinuousSpec;
 use crate::error::{Error, Result};
 use crate::linalg::{check_pd, check_psd, check_shape, from_rows, to_rows, Matrix};
 use serde::{Deserialize, Serialize};
@@ -186,6 +187,39 @@ impl System {
     }
 }
 
+/// A continuous-time plant's `[continuous]` table becomes a system here:
+/// sampled by [`crate::continuous::sample`], then validated as a
+/// `[system]` table is.
+impl ContinuousSpec {
+    /// The sampled system's `[system]` table (unchecked).
+    pub fn sampled_spec(&self) -> Result<SystemSpec> {
+        let a = from_rows("A", &self.a)?;
+        let n = a.nrows();
+        check_shape("A", &a, n, n)?;
+        let b = from_rows("B", &self.b)?;
+        check_shape("B", &b, n, b.ncols())?;
+        let w = from_rows("W", &self.w)?;
+        check_shape("W", &w, n, n)?;
+        check_psd("W", &w)?;
+        let s = crate::continuous::sample(&a, &b, &w, self.h)?;
+        Ok(SystemSpec {
+            a: to_rows(&s.a),
+            b: to_rows(&s.b),
+            w: to_rows(&s.w),
+            q: self.q.clone(),
+            r: self.r.clone(),
+            qf: self.qf.clone(),
+            r0: self.r0.clone(),
+            delay: self.delay,
+            horizon: self.horizon,
+        })
+    }
+    /// Samples and validates into a [`System`].
+    pub fn check(&self) -> Result<System> {
+        self.sampled_spec()?.check()
+    }
+}
+
 /// The paper's Section IV example: A = diag(1.15, 1.1), B = 0.1 I,
 /// W = diag(0.001, 0.0001), Q = Qf = R = I, R0 = 0, τ = 2, T = 150.
 pub fn paper_spec() -> SystemSpec {
@@ -227,9 +261,9 @@ pub fn double_integrator_spec() -> SystemSpec {
 /// voltage disturbances of intensity 1; sampled with h = 0.05 s;
 /// Q = diag(1, 0, 0) (the angle), R = 0.1, τ = 2, T = 100
 /// (docs/presets.md).
-pub fn dc_motor_spec() -> crate::continuous::ContinuousSpec {
+pub fn dc_motor_spec() -> ContinuousSpec {
     let (j, b, k, r, l) = (0.01, 0.1, 0.01, 1.0, 0.5);
-    crate::continuous::ContinuousSpec {
+    ContinuousSpec {
         a: vec![
             vec![0.0, 1.0, 0.0],
             vec![0.0, -b / j, k / j],

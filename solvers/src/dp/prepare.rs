@@ -141,7 +141,6 @@ pub(super) fn ladder(x: f64) -> f64 {
 
 /// What [`prepare`](crate::dp::prepare) computes before it builds a grid: every rule it
 /// checks has been checked.
-#[derive(Clone)]
 pub(super) struct Plan {
     wh: Whitening,
     a_t: Matrix,
@@ -254,7 +253,7 @@ fn plan(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Pla
             }
         } else if !pd {
             if !checked {
-                let window = window_weight(&a_t, std::slice::from_ref(&mean), 0);
+                let window = window_weight(&a_t, &mean);
                 let (wv, _) = sym_eig("window weight", &window)?;
                 if wv[0] <= 1e-12 * wv[n - 1].abs().max(f64::MIN_POSITIVE) {
                     return Err(SolverError::UnseenDirection {
@@ -319,17 +318,15 @@ fn definite(m: &Matrix) -> bool {
     }
 }
 
-/// The window weight Σ_{j<n} (Ã^j)'M̃_{k+j}Ã^j of stage k (the last weight
-/// standing in past the end of a sequence), the cost the next n stages
-/// charge a state that is not sent. With (A, M) observable it
-/// is definite although M̃_k is not (MODEL.md §5b: a strip point leaves
-/// the strip within n − 1 steps).
-fn window_weight(a_t: &Matrix, m_t: &[Matrix], k: usize) -> Matrix {
+/// The n-step window Σ_{j<n} (Ã^j)'MÃ^j of a weight M: the cost the next n
+/// stages charge a state that is not sent. With (A, M) observable it is
+/// definite although M̃ is not (MODEL.md §5b: a strip point leaves the
+/// strip within n − 1 steps).
+fn window_weight(a_t: &Matrix, m: &Matrix) -> Matrix {
     let n = a_t.nrows();
     let mut w = Matrix::zeros(n, n);
     let mut a_j = Matrix::identity(n, n);
-    for j in 0..n {
-        let m = &m_t[(k + j).min(m_t.len() - 1)];
+    for _ in 0..n {
         w += a_j.transpose() * m * &a_j;
         a_j = a_t * &a_j;
     }
@@ -374,7 +371,8 @@ pub(super) fn build(problem: &TriggerProblem, plan: &Plan, opts: &SolveOptions) 
         singular,
         e_t,
         tails,
-    } = plan.clone();
+    } = plan;
+    let distinct = *distinct;
     let mut grids: Vec<Arc<StageGrid>> = Vec::with_capacity(problem.stages() + 1);
     for k in 0..problem.stages() {
         let half = &halves[if distinct == 1 { 0 } else { k }];
@@ -382,7 +380,7 @@ pub(super) fn build(problem: &TriggerProblem, plan: &Plan, opts: &SolveOptions) 
             Some(g) if &g.grid.half == half => grids.push(g.clone()),
             _ => grids.push(Arc::new(StageGrid::new(
                 Grid::new(opts.grid(), half.clone()),
-                &wh,
+                wh,
             ))),
         }
     }
@@ -397,7 +395,7 @@ pub(super) fn build(problem: &TriggerProblem, plan: &Plan, opts: &SolveOptions) 
         }
         stencil_of.push(pairs - 1);
     }
-    let e_tilde = to_row_major(&e_t);
+    let e_tilde = to_row_major(e_t);
     let xi0_cov = if problem.eta0_is_zero() {
         None
     } else {
@@ -405,8 +403,8 @@ pub(super) fn build(problem: &TriggerProblem, plan: &Plan, opts: &SolveOptions) 
     };
     Prepared {
         s_inv: to_row_major(&wh.s_inv),
-        whitening: wh,
-        a_tilde: to_row_major(&a_t),
+        whitening: wh.clone(),
+        a_tilde: to_row_major(a_t),
         m_tilde: m_t.iter().map(to_row_major).collect(),
         e_tilde,
         stages: problem.stages(),
@@ -418,7 +416,7 @@ pub(super) fn build(problem: &TriggerProblem, plan: &Plan, opts: &SolveOptions) 
         nodes: opts.grid(),
         margin: opts.margin(),
         loss: problem.loss(),
-        tails,
+        tails: tails.clone(),
         stencil_of,
         stencils: (0..pairs).map(|_| std::sync::OnceLock::new()).collect(),
     }
