@@ -1,0 +1,331 @@
+//! `voi.simulate`: the Monte Carlo of `simulate --json`, by the library
+//! calls that binary makes (`voi_solvers::build` on the problem of the
+//! simulated channel, `voi::montecarlo::run_with_channel`), returned as the
+//! dict of its JSON object.
+
+use crate::convert::to_py;
+use crate::run::{interruptible, Failure};
+use crate::system::System;
+use pyo3::exceptions::PyUserWarning;
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyString};
+use voi::montecarlo::{run_with_channel, Channel, Entry, Loss, McConfig};
+use voi_solvers::PolicyId;
+
+/// The keys a channel dict may have.
+const CHANNEL_KEYS: &[&str] = &["delay_pmf", "loss", "gilbert_elliott", "acks"];
+
+/// A delay pmf: `{delay: probability}`, a sequence of (delay, probability)
+/// pairs, or the CLI's text `D=P,D=P`.
+fn pmf(obj: &Bound<'_, PyAny>) -> PyResult<Vec<(usize, f64)>> {
+    if obj.is_instance_of::<PyString>() {
+        let text: String = obj.extract()?;
+        return text
+            .split(',')
+            .map(|item| {
+                let bad = || {
+                    Failure::input(format!(
+                        "delay_pmf {text}: `{item}` is not DELAY=PROBABILITY (e.g. 2=0.7,3=0.3)"
+                    ))
+                    .into_pyerr()
+                };
+                let (d, p) = item.trim().split_once('=').ok_or_else(bad)?;
+                Ok((
+                    d.trim().parse().map_err(|_| bad())?,
+                    p.trim().parse().map_err(|_| bad())?,
+                ))
+            })
+            .collect();
+    }
+    let pairs: Vec<Bound<'_, PyAny>> = if let Ok(d) = obj.cast::<PyDict>() {
+        d.items().into_iter().collect()
+    } else {
+        obj.try_iter()
+            .map_err(|_| {
+                Failure::input("delay_pmf: give {delay: probability, ...}, e.g. {2: 0.7, 3: 0.3}")
+                    .into_pyerr()
+            })?
+            .collect::<PyResult<_>>()?
+    };
+    pairs
+        .iter()
+        .map(|item| {
+            item.extract::<(usize, f64)>().map_err(|_| {
+                Failure::input(format!(
+                    "delay_pmf: {} is not a (delay, probability) pair with a delay ≥ 0 in steps (e.g. {{2: 0.7, 3: 0.3}})",
+                    item.repr().map(|r| r.to_string()).unwrap_or_default()
+                ))
+                .into_pyerr()
+            })
+        })
+        .collect()
+}
+
+/// The channel of a dict (keys [`CHANNEL_KEYS`]), as simulate's options
+/// build it; None is the system's constant delay without loss.
+fn channel(obj: Option<&Bound<'_, PyAny>>, tau: usize) -> PyResult<Channel> {
+    let Some(obj) = obj.filter(|o| !o.is_none()) else {
+        return Ok(Channel::constant(tau));
+    };
+    let d = obj.cast::<PyDict>().map_err(|_| {
+        Failure::input(format!(
+            "channel: give a dict with any of the keys {}",
+            CHANNEL_KEYS.join(", ")
+        ))
+        .into_pyerr()
+    })?;
+    for k in d.keys() {
+        let k: String = k.str()?.to_string();
+        if !CHANNEL_KEYS.contains(&k.as_str()) {
+            return Err(Failure::input(format!(
+                "channel: unknown key `{k}`; allowed: {}",
+                CHANNEL_KEYS.join(", ")
+            ))
+            .into_pyerr());
+        }
+    }
+    let get = |k: &str| -> PyResult<Option<Bound<'_, PyAny>>> {
+        Ok(d.get_item(k)?.filter(|v| !v.is_none()))
+    };
+    let delay = match get("delay_pmf")? {
+        Some(p) => pmf(&p)?,
+        None => vec![(tau, 1.0)],
+    };
+    let number = |name: &str, v: &Bound<'_, PyAny>| -> PyResult<f64> {
+        v.extract::<f64>()
+            .map_err(|_| Failure::input(format!("channel: {name}: expected a number")).into_pyerr())
+    };
+    let loss = match (get("loss")?, get("gilbert_elliott")?) {
+        (Some(_), Some(_)) => {
+            return Err(Failure::input(
+                "channel: give either loss or gilbert_elliott, not both",
+            )
+            .into_pyerr())
+        }
+        (Some(p), None) => Loss::Bernoulli(number("loss", &p)?),
+        (None, Some(g)) => {
+            let bad = || {
+                Failure::input(
+                    "channel: gilbert_elliott: give four numbers (p_gb, p_bg, loss_good, loss_bad) or a dict with those keys",
+                )
+                .into_pyerr()
+            };
+            let v: Vec<f64> = if let Ok(gd) = g.cast::<PyDict>() {
+                ["p_gb", "p_bg", "loss_good", "loss_bad"]
+                    .iter()
+                    .map(|k| match gd.get_item(k)? {
+                        Some(x) => number(k, &x),
+                        None => Err(bad()),
+                    })
+                    .collect::<PyResult<_>>()?
+            } else {
+                g.extract().map_err(|_| bad())?
+            };
+            let [p_gb, p_bg, loss_good, loss_bad] = v[..] else {
+                return Err(bad());
+            };
+            Loss::GilbertElliott {
+                p_gb,
+                p_bg,
+                loss_good,
+                loss_bad,
+            }
+        }
+        (None, None) => Loss::None,
+    };
+    let acks = match get("acks")? {
+        Some(a) => a.is_truthy()?,
+        None => false,
+    };
+    let ch = Channel { delay, loss, acks };
+    ch.check().map_err(|e| Failure::from(e).into_pyerr())?;
+    Ok(ch)
+}
+
+/// A count argument (≥ 1), with the CLI's message.
+fn count(name: &str, v: i64) -> Result<usize, Failure> {
+    if v < 1 {
+        return Err(Failure::input(format!("{name} = {v}: must be at least 1")));
+    }
+    Ok(v as usize)
+}
+
+/// Monte Carlo estimate of the rate, mse, LQG cost and total cost Ψ per
+/// step of one triggering policy (MODEL.md §2), with standard errors and
+/// 95 % confidence intervals: the same run and the same keys as
+/// `simulate --json` (bit-identical for the same arguments and any thread
+/// count).
+///
+/// Args:
+///     system: a voi.System (a plant).
+///     policy: optimal, voip, voip_loss_aware, aoi, age_optimal, periodic,
+///         always or never (voi.POLICIES); periodic also as "periodic:P".
+///     theta: the transmission cost θ; needed by optimal, voip,
+///         voip_loss_aware, aoi and age_optimal; default 0 for the others
+///         (where it only enters the total cost).
+///     trials: number of Monte Carlo trials (≥ 1, default 1000).
+///     seed: seed of the random streams (default 0).
+///     period, offset: of the periodic policy (send iff k ≡ offset mod
+///         period; default 1 and 0).
+///     grid: nodes per axis of the exact solve of policy optimal (default
+///         65).
+///     channel: None (the system's constant delay, no loss) or a dict with
+///         any of delay_pmf ({delay: probability}, pairs, or "2=0.7,3=0.3"),
+///         loss (i.i.d. loss probability), gilbert_elliott ((p_gb, p_bg,
+///         loss_good, loss_bad) bursts) and acks (bool: the sensor learns
+///         of each loss at once). optimal and voip_loss_aware are then
+///         built for that channel, as simulate does.
+///
+/// Returns:
+///     a dict with the keys of simulate --json: policy, theta, period,
+///     offset, trials, seed, rate, rate_se, mse, mse_se, lqg_cost,
+///     lqg_cost_se, total_cost, total_cost_se, ci95, delay, horizon,
+///     system, channel, rule_built_for, version.
+///
+/// Warns (UserWarning) when the delay exceeds the horizon. Runs without
+/// the GIL; Ctrl-C stops it within a trial.
+#[pyfunction]
+#[pyo3(signature = (system, policy, *, theta=None, trials=1000, seed=0, period=1, offset=0, grid=None, channel=None))]
+#[allow(clippy::too_many_arguments)]
+pub fn simulate<'py>(
+    py: Python<'py>,
+    system: PyRef<'py, System>,
+    policy: &str,
+    theta: Option<f64>,
+    trials: i64,
+    seed: i128,
+    period: i64,
+    offset: i64,
+    grid: Option<usize>,
+    channel: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let ncs = system.plant("simulate")?;
+    let sys = &ncs.system;
+    let trials = count("trials", trials)?;
+    let seed = u64::try_from(seed).map_err(|_| {
+        Failure::input(format!("seed = {seed}: must be an integer in [0, 2^64)"))
+    })?;
+    if let Some(t) = theta {
+        voi::policy::check_theta(t).map_err(Failure::from)?;
+    }
+    // "periodic:P[:OFFSET]" as a shorthand of period=P, offset=OFFSET.
+    let (name, period, offset) = match policy.strip_prefix("periodic:") {
+        Some(rest) => {
+            let bad = || {
+                Failure::input(format!(
+                    "policy = {policy}: give periodic:P or periodic:P:OFFSET with integers P ≥ 1 and OFFSET ≥ 0"
+                ))
+            };
+            let mut it = rest.split(':');
+            let p: i64 = it.next().and_then(|p| p.parse().ok()).ok_or_else(bad)?;
+            let o: i64 = match it.next() {
+                Some(o) => o.parse().map_err(|_| bad())?,
+                None => 0,
+            };
+            ("periodic", p, o)
+        }
+        None => (policy, period, offset),
+    };
+    if period < 0 || offset < 0 {
+        let (what, v) = if period < 0 {
+            ("period", period)
+        } else {
+            ("offset", offset)
+        };
+        return Err(Failure::input(format!("{what} = {v}: must be a non-negative integer")).into());
+    }
+    let (period, offset) = (period as usize, offset as usize);
+    if sys.delay_exceeds_horizon() {
+        let msg = format!(
+            "delay {} exceeds horizon {}: no packet arrives in time, no policy can matter",
+            sys.delay(),
+            sys.horizon()
+        );
+        let msg = std::ffi::CString::new(msg).unwrap_or_default();
+        PyErr::warn(py, &py.get_type::<PyUserWarning>(), &msg, 1)?;
+    }
+    let ch = self::channel(channel, sys.delay())?;
+    let json = interruptible(py, |cancel| {
+        let id = PolicyId::parse(name, period, offset)?;
+        if id.needs_theta() && theta.is_none() {
+            return Err(Failure::input(format!(
+                "theta = (missing): policy `{}` needs a transmission cost: pass theta=X",
+                id.name()
+            )));
+        }
+        let opts = voi_solvers::SolveParams {
+            grid: grid.unwrap_or(voi_solvers::dp::DEFAULT_GRID),
+            cancel: Some(cancel.clone()),
+            ..voi_solvers::SolveParams::default()
+        }
+        .check()?;
+        // The optimum and the loss-aware proxy are rules of the channel
+        // (simulate's rule): built on the DP's problem of the simulated
+        // channel; the others are the paper's rules on the system.
+        let for_channel = matches!(id, PolicyId::Optimal | PolicyId::VoipLossAware)
+            && ch != Channel::constant(sys.delay());
+        let (built_on, built_for) = if for_channel {
+            let (c, model) = voi::NcsProblem::on_channel(sys, &ch)?;
+            let what = match model {
+                voi::problem::DpModel::Exact => "the simulated channel (exact DP model)",
+                voi::problem::DpModel::AveragedWeight => {
+                    "the simulated channel (pmf-averaged stage weight, an approximation)"
+                }
+            };
+            (std::borrow::Cow::Owned(c), what)
+        } else {
+            (
+                std::borrow::Cow::Borrowed(ncs),
+                "the configured system (constant delay, no loss)",
+            )
+        };
+        let theta = theta.unwrap_or(0.0);
+        let rule = voi_solvers::build(&built_on.trigger, id, theta, &opts)?;
+        let cfg = McConfig {
+            trials,
+            seed,
+            trace_trial: None,
+        };
+        let res = run_with_channel(
+            ncs,
+            &[Entry {
+                policy: rule.as_policy(),
+                theta,
+            }],
+            &cfg,
+            &ch,
+            cancel,
+        )?;
+        let r = &res.reports[0];
+        let periodic = name == "periodic";
+        Ok(serde_json::json!({
+            "policy": r.policy,
+            "theta": theta,
+            "period": if periodic { Some(period) } else { None },
+            "offset": if periodic { Some(offset) } else { None },
+            "trials": r.trials,
+            "seed": seed,
+            "rate": r.rate.mean,
+            "rate_se": r.rate.se,
+            "mse": r.mse.mean,
+            "mse_se": r.mse.se,
+            "lqg_cost": r.lqg_cost.mean,
+            "lqg_cost_se": r.lqg_cost.se,
+            "total_cost": r.total_cost.mean,
+            "total_cost_se": r.total_cost.se,
+            "ci95": {
+                "rate": [r.rate.ci_low, r.rate.ci_high],
+                "mse": [r.mse.ci_low, r.mse.ci_high],
+                "lqg_cost": [r.lqg_cost.ci_low, r.lqg_cost.ci_high],
+                "total_cost": [r.total_cost.ci_low, r.total_cost.ci_high],
+            },
+            "delay": sys.delay(),
+            "horizon": sys.horizon(),
+            "system": sys.spec(),
+            "channel": ch,
+            "rule_built_for": built_for,
+            "version": voi::VERSION,
+        }))
+    })?;
+    to_py(py, &json)
+}

@@ -1,0 +1,641 @@
+//! `voi.System`: a validated plant, or an abstract triggering problem.
+//!
+//! Every constructor goes through the core's own validation
+//! (`SystemSpec::check`, `ContinuousSpec::check`, `TriggerSpec::check`, the
+//! config parser of the binaries) and builds the reduction to the
+//! triggering problem (`NcsProblem::new`) at once, so that a bad plant is
+//! refused where it is made, with the library's message.
+
+use crate::convert::matrix;
+use crate::run::{guard, Failure};
+use numpy::{PyArray3, PyArrayMethods, PyUntypedArrayMethods};
+use pyo3::exceptions::PyTypeError;
+use pyo3::prelude::*;
+use pyo3::types::{PyList, PyTuple, PyType};
+use voi::continuous::ContinuousSpec;
+use voi::model::SystemSpec;
+use voi::problem::{TriggerProblem, TriggerSpec};
+use std::borrow::Cow;
+use voi::NcsProblem;
+
+/// What a `voi.System` holds.
+#[derive(Debug, Clone)]
+#[allow(clippy::large_enum_variant)]
+pub enum Model {
+    /// A plant, with its reduction (costs are Ψ per step).
+    Plant(NcsProblem),
+    /// An abstract triggering problem (costs are V_0/K per stage).
+    Abstract(TriggerProblem),
+}
+
+impl Model {
+    /// The library's view of what is solved and how totals are reported.
+    pub fn target(&self) -> voi_solvers::Target<'_> {
+        match self {
+            Model::Plant(n) => voi_solvers::Target::Plant(n),
+            Model::Abstract(t) => voi_solvers::Target::Abstract(t),
+        }
+    }
+    /// The triggering problem.
+    pub fn trigger(&self) -> &TriggerProblem {
+        self.target().trigger()
+    }
+    /// The same problem on a channel that loses each packet with
+    /// probability `p`, with acknowledgements (as `dp_solve --loss`).
+    pub fn with_loss(&self, p: f64) -> Result<Cow<'_, Model>, Failure> {
+        voi::problem::check_loss(p)?;
+        if p == 0.0 {
+            return Ok(Cow::Borrowed(self));
+        }
+        Ok(Cow::Owned(match self {
+            Model::Plant(n) => {
+                let mut n = n.clone();
+                n.trigger = n.trigger.with_loss(p)?;
+                Model::Plant(n)
+            }
+            Model::Abstract(t) => Model::Abstract(t.with_loss(p)?),
+        }))
+    }
+    /// The refusal of `dp_solve` for a plant whose delay exceeds its
+    /// horizon.
+    pub fn check_solvable(&self) -> Result<(), Failure> {
+        if let Model::Plant(n) = self {
+            let s = &n.system;
+            if s.delay_exceeds_horizon() {
+                return Err(Failure::input(format!(
+                    "delay {} exceeds horizon {}: no packet arrives within the horizon, so no policy can matter",
+                    s.delay(),
+                    s.horizon()
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A networked control system: the plant x_{k+1} = A x_k + B u_k + w_k,
+/// w_k ~ N(0, W), x_0 ~ N(0, R0), its LQG weights Q, R, Qf, a constant
+/// network delay τ (steps) and a horizon T (steps k = 0..T) — or an
+/// abstract triggering problem (A, W, M, K stages) from a `[trigger]`
+/// config.
+///
+/// System(A, B, W, Q, R, *, delay, horizon, Qf=None, R0=None)
+///
+/// Args:
+///     A: plant matrix, n×n (a 2-D array, a list of rows, or a number for
+///         n = 1).
+///     B: input matrix, n×m.
+///     W: process-noise covariance, n×n, symmetric positive semidefinite.
+///     Q: state weight, n×n, symmetric positive semidefinite.
+///     R: input weight, m×m, symmetric positive definite.
+///     delay: the network delay τ in steps (an integer ≥ 0).
+///     horizon: the horizon T in steps (an integer ≥ 1; steps k = 0..T).
+///     Qf: terminal state weight, n×n PSD (default Q).
+///     R0: covariance of x_0, n×n PSD (default 0).
+///
+/// Raises ValueError with the library's message when any rule is broken
+/// (shapes, finite entries, symmetry, semidefiniteness, delay, horizon,
+/// overflow of the Riccati recursion or of A^τ).
+///
+/// Other constructors: System.preset(name), System.from_toml(path),
+/// System.from_toml_str(text), System.continuous(...),
+/// System.from_statespace(sys, ...), System.abstract(...).
+#[pyclass(module = "voi", name = "System", frozen)]
+pub struct System {
+    pub model: Model,
+    /// Sampling period, when known (continuous-time or StateSpace origin).
+    dt: Option<f64>,
+    /// Where the system came from, for the repr.
+    source: String,
+}
+
+/// A matrix argument as rows: a list of rows (ragged and empty rows are
+/// left to the core's checks, which name them), a number (1×1) or
+/// anything numpy reads as a 2-D real array.
+fn rows(field: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<Vec<f64>>> {
+    let not_matrix = |what: String| {
+        Failure::input(format!(
+            "{field}: expected a matrix (a 2-D array or a list of rows), got {what}"
+        ))
+        .into_pyerr()
+    };
+    let entry = |x: &Bound<'_, PyAny>, i: usize, j: usize| -> PyResult<f64> {
+        x.extract::<f64>().map_err(|_| {
+            Failure::input(format!(
+                "{field}[{i}][{j}] = {}: not a real number",
+                x.repr().map(|r| r.to_string()).unwrap_or_default()
+            ))
+            .into_pyerr()
+        })
+    };
+    if obj.is_instance_of::<PyList>() || obj.is_instance_of::<PyTuple>() {
+        let mut out = Vec::new();
+        for (i, row) in obj.try_iter()?.enumerate() {
+            let row = row?;
+            if row.extract::<f64>().is_ok() {
+                return Err(not_matrix("a flat sequence of numbers (give a list of rows)".into()));
+            }
+            let items = row
+                .try_iter()
+                .map_err(|_| not_matrix(format!("row {i} that is not a sequence")))?;
+            let mut r = Vec::new();
+            for (j, x) in items.enumerate() {
+                r.push(entry(&x?, i, j)?);
+            }
+            out.push(r);
+        }
+        return Ok(out);
+    }
+    if let Ok(x) = obj.extract::<f64>() {
+        return Ok(vec![vec![x]]);
+    }
+    let np = obj.py().import("numpy")?;
+    if np.call_method1("iscomplexobj", (obj,))?.extract::<bool>()? {
+        return Err(not_matrix("a complex array".into()));
+    }
+    let arr = np
+        .call_method1("asarray", (obj, np.getattr("float64")?))
+        .map_err(|e| not_matrix(format!("an object numpy cannot read as real numbers ({e})")))?;
+    let arr = arr
+        .cast_into::<numpy::PyArrayDyn<f64>>()
+        .map_err(|_| not_matrix("an object numpy cannot read as real numbers".into()))?;
+    let ro = arr.readonly();
+    let a = ro.as_array();
+    match a.ndim() {
+        0 => Ok(vec![vec![a[[]]]]),
+        2 => Ok(a
+            .outer_iter()
+            .map(|r| r.iter().copied().collect())
+            .collect()),
+        d => Err(not_matrix(format!(
+            "a {d}-D array of shape {:?}",
+            arr.shape()
+        ))),
+    }
+}
+
+fn opt_rows(field: &str, obj: Option<&Bound<'_, PyAny>>) -> PyResult<Option<Vec<Vec<f64>>>> {
+    match obj {
+        Some(o) if !o.is_none() => Ok(Some(rows(field, o)?)),
+        _ => Ok(None),
+    }
+}
+
+impl System {
+    fn of_plant(system: &voi::System, dt: Option<f64>, source: String) -> PyResult<System> {
+        let ncs = guard(|| Ok(NcsProblem::new(system)?))?;
+        Ok(System {
+            model: Model::Plant(ncs),
+            dt,
+            source,
+        })
+    }
+    fn of_config(config: voi::config::Config, source: String) -> PyResult<System> {
+        match config {
+            voi::config::Config::System(s) => System::of_plant(&s, None, source),
+            voi::config::Config::Trigger(t) => Ok(System {
+                model: Model::Abstract(t),
+                dt: None,
+                source,
+            }),
+        }
+    }
+    /// The plant, or the error of a method that needs one.
+    pub fn plant(&self, what: &str) -> PyResult<&NcsProblem> {
+        match &self.model {
+            Model::Plant(n) => Ok(n),
+            Model::Abstract(_) => Err(Failure::input(format!(
+                "{what} needs a plant ([system] or [continuous]), not an abstract [trigger] problem"
+            ))
+            .into_pyerr()),
+        }
+    }
+    fn plant_matrix<'py>(
+        &self,
+        py: Python<'py>,
+        f: impl Fn(&SystemSpec) -> Vec<Vec<f64>>,
+    ) -> PyResult<Option<Bound<'py, PyAny>>> {
+        match &self.model {
+            Model::Plant(n) => Ok(Some(matrix(py, &f(&n.system.spec()))?)),
+            Model::Abstract(_) => Ok(None),
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn plant_spec(
+    a: &Bound<'_, PyAny>,
+    b: &Bound<'_, PyAny>,
+    w: &Bound<'_, PyAny>,
+    q: &Bound<'_, PyAny>,
+    r: &Bound<'_, PyAny>,
+    delay: i64,
+    horizon: i64,
+    qf: Option<&Bound<'_, PyAny>>,
+    r0: Option<&Bound<'_, PyAny>>,
+) -> PyResult<SystemSpec> {
+    Ok(SystemSpec {
+        a: rows("A", a)?,
+        b: rows("B", b)?,
+        w: rows("W", w)?,
+        q: rows("Q", q)?,
+        r: rows("R", r)?,
+        qf: opt_rows("Qf", qf)?,
+        r0: opt_rows("R0", r0)?,
+        delay,
+        horizon,
+    })
+}
+
+#[pymethods]
+impl System {
+    #[new]
+    #[pyo3(signature = (A, B, W, Q, R, *, delay, horizon, Qf=None, R0=None))]
+    #[allow(non_snake_case, clippy::too_many_arguments)]
+    fn new(
+        A: &Bound<'_, PyAny>,
+        B: &Bound<'_, PyAny>,
+        W: &Bound<'_, PyAny>,
+        Q: &Bound<'_, PyAny>,
+        R: &Bound<'_, PyAny>,
+        delay: i64,
+        horizon: i64,
+        Qf: Option<&Bound<'_, PyAny>>,
+        R0: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<System> {
+        let spec = plant_spec(A, B, W, Q, R, delay, horizon, Qf, R0)?;
+        let s = guard(|| Ok(spec.check()?))?;
+        System::of_plant(&s, None, "arrays".into())
+    }
+
+    /// A built-in preset by name: "paper" (the paper's Section IV example),
+    /// "double_integrator" or "dc_motor" (docs/presets.md); voi.PRESETS
+    /// lists them. The same presets as the binaries' --preset.
+    #[classmethod]
+    fn preset(_cls: &Bound<'_, PyType>, name: &str) -> PyResult<System> {
+        let s = guard(|| Ok(voi::preset(name)?))?;
+        // The sampling period of the preset sampled from continuous time.
+        let dt = (name == "dc_motor").then(|| voi::model::dc_motor_spec().h);
+        System::of_plant(&s, dt, format!("preset {name}"))
+    }
+
+    /// A TOML config file, read by the binaries' parser (--config): a
+    /// [system] table (a plant), a [continuous] table (a continuous-time
+    /// plant, sampled by the exact zero-order hold) or a [trigger] table (an
+    /// abstract triggering problem). Unknown keys, wrong types and syntax
+    /// errors raise ValueError with the line and column.
+    #[classmethod]
+    fn from_toml(_cls: &Bound<'_, PyType>, path: std::path::PathBuf) -> PyResult<System> {
+        let c = guard(|| Ok(voi::config::load_config(&path)?))?;
+        System::of_config(c, format!("config {}", path.display()))
+    }
+
+    /// As from_toml, from the text of a config.
+    #[classmethod]
+    fn from_toml_str(_cls: &Bound<'_, PyType>, text: &str) -> PyResult<System> {
+        let c = guard(|| Ok(voi::config::parse_config(text)?))?;
+        System::of_config(c, "config text".into())
+    }
+
+    /// A continuous-time plant dx = (A x + B u) dt + dβ, E dβdβ' = W dt,
+    /// sampled with period h by the exact zero-order hold and Van Loan's
+    /// noise covariance (the [continuous] table of a config).
+    ///
+    /// Args:
+    ///     A, B: the continuous-time A_c (n×n) and B_c (n×m).
+    ///     W: noise intensity W_c (n×n, PSD).
+    ///     Q, R, Qf, R0: weights of each sampled step, as for System().
+    ///     h: the sampling period in seconds (> 0).
+    ///     delay, horizon: τ and T in sampling periods.
+    #[classmethod]
+    #[pyo3(signature = (A, B, W, Q, R, *, h, delay, horizon, Qf=None, R0=None))]
+    #[allow(non_snake_case, clippy::too_many_arguments)]
+    fn continuous(
+        _cls: &Bound<'_, PyType>,
+        A: &Bound<'_, PyAny>,
+        B: &Bound<'_, PyAny>,
+        W: &Bound<'_, PyAny>,
+        Q: &Bound<'_, PyAny>,
+        R: &Bound<'_, PyAny>,
+        h: f64,
+        delay: i64,
+        horizon: i64,
+        Qf: Option<&Bound<'_, PyAny>>,
+        R0: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<System> {
+        let spec = ContinuousSpec {
+            a: rows("A", A)?,
+            b: rows("B", B)?,
+            w: rows("W", W)?,
+            q: rows("Q", Q)?,
+            r: rows("R", R)?,
+            qf: opt_rows("Qf", Qf)?,
+            r0: opt_rows("R0", R0)?,
+            h,
+            delay,
+            horizon,
+        };
+        let s = guard(|| Ok(spec.check()?))?;
+        System::of_plant(&s, Some(h), format!("continuous, h = {h}"))
+    }
+
+    /// A python-control StateSpace: its A and B (C and D are not used: the
+    /// sensor sees the state) with the noise and weights given here.
+    ///
+    /// A discrete-time sys (dt > 0 or dt=True) is taken as it is. A
+    /// continuous-time one (dt = 0) is sampled with period h by the exact
+    /// zero-order hold, as System.continuous does (W is then the noise
+    /// intensity); without h it is refused. A TransferFunction is converted
+    /// by control.ss first. python-control is imported only here.
+    ///
+    /// Args:
+    ///     sys: a control.StateSpace (or anything with A, B and dt).
+    ///     W, Q, R, Qf, R0, delay, horizon: as for System().
+    ///     h: sampling period for a continuous-time sys.
+    #[classmethod]
+    #[pyo3(signature = (sys, W, Q, R, *, delay, horizon, Qf=None, R0=None, h=None))]
+    #[allow(non_snake_case, clippy::too_many_arguments)]
+    fn from_statespace(
+        cls: &Bound<'_, PyType>,
+        sys: &Bound<'_, PyAny>,
+        W: &Bound<'_, PyAny>,
+        Q: &Bound<'_, PyAny>,
+        R: &Bound<'_, PyAny>,
+        delay: i64,
+        horizon: i64,
+        Qf: Option<&Bound<'_, PyAny>>,
+        R0: Option<&Bound<'_, PyAny>>,
+        h: Option<f64>,
+    ) -> PyResult<System> {
+        let py = cls.py();
+        let mut sys = sys.clone();
+        if !(sys.hasattr("A")? && sys.hasattr("B")?) {
+            let control = py.import("control").map_err(|_| {
+                PyTypeError::new_err(
+                    "sys: expected a python-control StateSpace (an object with A, B and dt)",
+                )
+            })?;
+            if sys.is_instance(&control.getattr("TransferFunction")?)? {
+                sys = control.call_method1("ss", (sys,))?;
+            } else {
+                return Err(PyTypeError::new_err(format!(
+                    "sys: expected a python-control StateSpace, got {}",
+                    sys.get_type().name()?
+                )));
+            }
+        }
+        let (a, b) = (sys.getattr("A")?, sys.getattr("B")?);
+        let dt = sys.getattr("dt")?;
+        // dt: True = discrete with an unspecified period, a positive
+        // number = discrete with that period, 0 = continuous, None =
+        // unspecified.
+        let discrete_dt: Option<Option<f64>> = if dt.is_none() {
+            return Err(Failure::input(
+                "sys.dt = None: the time base is unspecified; give a discrete-time StateSpace (dt > 0) or a continuous one (dt = 0) with h",
+            )
+            .into_pyerr());
+        } else if dt.is_instance_of::<pyo3::types::PyBool>() {
+            if dt.extract::<bool>()? {
+                Some(None)
+            } else {
+                None
+            }
+        } else {
+            let d: f64 = dt.extract()?;
+            if d > 0.0 {
+                Some(Some(d))
+            } else if d == 0.0 {
+                None
+            } else {
+                return Err(
+                    Failure::input(format!("sys.dt = {d}: must be 0, positive or True"))
+                        .into_pyerr(),
+                );
+            }
+        };
+        match discrete_dt {
+            Some(period) => {
+                if h.is_some() {
+                    return Err(Failure::input(
+                        "h: only for a continuous-time sys (this one is discrete: its dt is the period)",
+                    )
+                    .into_pyerr());
+                }
+                let spec = plant_spec(&a, &b, W, Q, R, delay, horizon, Qf, R0)?;
+                let s = guard(|| Ok(spec.check()?))?;
+                System::of_plant(&s, period, "python-control StateSpace".into())
+            }
+            None => match h {
+                Some(h) => System::continuous(cls, &a, &b, W, Q, R, h, delay, horizon, Qf, R0),
+                None => Err(Failure::input(
+                    "sys is a continuous-time StateSpace (dt = 0): give h= to sample it by the exact zero-order hold, or pass control.c2d(sys, h)",
+                )
+                .into_pyerr()),
+            },
+        }
+    }
+
+    /// An abstract triggering problem (the [trigger] table of a config,
+    /// MODEL.md §5): error dynamics A, noise W, a constant stage weight M,
+    /// K stages and the covariance of η_0 (default 0). Costs are then per
+    /// stage (V_0/K) and simulate() is not available.
+    #[classmethod]
+    #[pyo3(name = "abstract", signature = (A, W, M, *, stages, eta0_cov=None))]
+    #[allow(non_snake_case)]
+    fn abstract_problem(
+        _cls: &Bound<'_, PyType>,
+        A: &Bound<'_, PyAny>,
+        W: &Bound<'_, PyAny>,
+        M: &Bound<'_, PyAny>,
+        stages: i64,
+        eta0_cov: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<System> {
+        let spec = TriggerSpec {
+            a: rows("A", A)?,
+            w: rows("W", W)?,
+            m: rows("M", M)?,
+            stages,
+            eta0_cov: opt_rows("eta0_cov", eta0_cov)?,
+        };
+        let t = guard(|| Ok(spec.check()?))?;
+        Ok(System {
+            model: Model::Abstract(t),
+            dt: None,
+            source: "abstract".into(),
+        })
+    }
+
+    /// The plant as a discrete-time python-control StateSpace (A, B, C = I,
+    /// D = 0, dt = the sampling period when known, else True).
+    fn to_statespace<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let n = self.plant("to_statespace")?;
+        let control = py.import("control")?;
+        let np = py.import("numpy")?;
+        let spec = n.system.spec();
+        let (a, b) = (matrix(py, &spec.a)?, matrix(py, &spec.b)?);
+        let c = np.call_method1("eye", (n.system.n(),))?;
+        let d = np.call_method1("zeros", ((n.system.n(), n.system.m()),))?;
+        let kwargs = pyo3::types::PyDict::new(py);
+        match self.dt {
+            Some(h) => kwargs.set_item("dt", h)?,
+            None => kwargs.set_item("dt", true)?,
+        }
+        control.call_method("ss", (a, b, c, d), Some(&kwargs))
+    }
+
+    /// The config as TOML text (a [system] or [trigger] table), as the
+    /// binaries read it: System.from_toml_str(s.to_toml()) is the same
+    /// system, bit for bit.
+    fn to_toml(&self) -> PyResult<String> {
+        #[derive(serde::Serialize)]
+        struct File {
+            #[serde(skip_serializing_if = "Option::is_none")]
+            system: Option<SystemSpec>,
+            #[serde(skip_serializing_if = "Option::is_none")]
+            trigger: Option<TriggerSpec>,
+        }
+        let file = match &self.model {
+            Model::Plant(n) => File {
+                system: Some(n.system.spec()),
+                trigger: None,
+            },
+            Model::Abstract(t) => File {
+                system: None,
+                trigger: Some(t.spec().ok_or_else(|| {
+                    Failure::Internal("a problem with stage-dependent weights has no [trigger] table".into())
+                        .into_pyerr()
+                })?),
+            },
+        };
+        toml::to_string(&file)
+            .map_err(|e| Failure::Internal(format!("TOML: {e}")).into_pyerr())
+    }
+
+    /// The stage weights M_k = (A^τ)'Γ_{k+τ}A^τ of the triggering problem
+    /// (MODEL.md §4), k = 0..K−1, as a K×n×n array.
+    fn stage_weights<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
+        let t = self.model.trigger();
+        let n = t.n();
+        let k = t.stages();
+        let mut v = Vec::with_capacity(k * n * n);
+        for s in 0..k {
+            let m = t.m(s);
+            for i in 0..n {
+                for j in 0..n {
+                    v.push(m[(i, j)]);
+                }
+            }
+        }
+        let arr = numpy::ndarray::Array3::from_shape_vec((k, n, n), v)
+            .map_err(|e| Failure::Internal(e.to_string()).into_pyerr())?;
+        Ok(numpy::IntoPyArray::into_pyarray(arr, py))
+    }
+
+    /// "plant" or "abstract".
+    #[getter]
+    fn kind(&self) -> &'static str {
+        match self.model {
+            Model::Plant(_) => "plant",
+            Model::Abstract(_) => "abstract",
+        }
+    }
+    /// Plant matrix A (for an abstract problem: its error dynamics A).
+    #[getter(A)]
+    fn a<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        match &self.model {
+            Model::Plant(n) => matrix(py, &n.system.spec().a),
+            Model::Abstract(t) => matrix(py, &voi::linalg::to_rows(t.a())),
+        }
+    }
+    /// Input matrix B (None for an abstract problem).
+    #[getter(B)]
+    fn b<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
+        self.plant_matrix(py, |s| s.b.clone())
+    }
+    /// Process-noise covariance W.
+    #[getter(W)]
+    fn w<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        match &self.model {
+            Model::Plant(n) => matrix(py, &n.system.spec().w),
+            Model::Abstract(t) => matrix(py, &voi::linalg::to_rows(t.w())),
+        }
+    }
+    /// State weight Q (None for an abstract problem).
+    #[getter(Q)]
+    fn q<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
+        self.plant_matrix(py, |s| s.q.clone())
+    }
+    /// Input weight R (None for an abstract problem).
+    #[getter(R)]
+    fn r<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
+        self.plant_matrix(py, |s| s.r.clone())
+    }
+    /// Terminal weight Qf (None for an abstract problem).
+    #[getter(Qf)]
+    fn qf<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
+        self.plant_matrix(py, |s| s.qf.clone().unwrap_or_default())
+    }
+    /// Covariance R0 of x_0 (None for an abstract problem).
+    #[getter(R0)]
+    fn r0<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
+        self.plant_matrix(py, |s| s.r0.clone().unwrap_or_default())
+    }
+    /// Network delay τ in steps (None for an abstract problem).
+    #[getter]
+    fn delay(&self) -> Option<usize> {
+        match &self.model {
+            Model::Plant(n) => Some(n.system.delay()),
+            Model::Abstract(_) => None,
+        }
+    }
+    /// Horizon T in steps (None for an abstract problem).
+    #[getter]
+    fn horizon(&self) -> Option<usize> {
+        match &self.model {
+            Model::Plant(n) => Some(n.system.horizon()),
+            Model::Abstract(_) => None,
+        }
+    }
+    /// State dimension n.
+    #[getter]
+    fn n(&self) -> usize {
+        self.model.trigger().n()
+    }
+    /// Input dimension m (None for an abstract problem).
+    #[getter]
+    fn m(&self) -> Option<usize> {
+        match &self.model {
+            Model::Plant(n) => Some(n.system.m()),
+            Model::Abstract(_) => None,
+        }
+    }
+    /// Number of decision stages K (T − τ + 1 for a plant).
+    #[getter]
+    fn stages(&self) -> usize {
+        self.model.trigger().stages()
+    }
+    /// Sampling period in seconds, when known (continuous-time plants,
+    /// StateSpace with a numeric dt, the sampled presets), else None.
+    #[getter]
+    fn dt(&self) -> Option<f64> {
+        self.dt
+    }
+    fn __repr__(&self) -> String {
+        match &self.model {
+            Model::Plant(n) => format!(
+                "voi.System(n={}, m={}, delay={}, horizon={}, from {})",
+                n.system.n(),
+                n.system.m(),
+                n.system.delay(),
+                n.system.horizon(),
+                self.source
+            ),
+            Model::Abstract(t) => format!(
+                "voi.System(abstract, n={}, stages={}, from {})",
+                t.n(),
+                t.stages(),
+                self.source
+            ),
+        }
+    }
+}
