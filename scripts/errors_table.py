@@ -38,7 +38,7 @@ ROWS = [
     ("singular stage weights, box not converged (warning, runs)", "dp_solve --preset double_integrator --grid 33 --margin 1 --theta 0.15 --quiet --out OUT", "tests/singular.rs (the box report); experiments/tests/errors_doc.rs"),
     ("delay larger than the horizon (simulator: warning, runs)", f"simulate --config {BAD}/delay_gt_horizon.toml --policy always --trials 10", "tests/validation.rs: delay_and_horizon_rules (the flag)"),
     ("(A, B) not stabilisable where a DARE is needed", f"dp_solve --stationary --config {BAD}/unstabilisable.toml --out OUT", "tests/lqg.rs: unstabilisable_pair_is_refused"),
-    ("a direction no stage weight sees: (A, M) unobservable (finite horizon, same plant)", f"dp_solve --config {BAD}/unstabilisable.toml --out OUT", "tests/oracles.rs: bad_inputs_are_refused"),
+    ("every stage weight zero (nothing to decide)", f"dp_solve --config {BAD}/zero_weights.toml --out OUT", "tests/oracles.rs: bad_inputs_are_refused; tests/singular.rs: all_zero_weights_are_refused_with_the_reason"),
     ("Riccati iterates overflow", f"dp_solve --config {BAD}/overflow.toml --out OUT", "tests/lqg.rs: riccati_overflow_is_reported"),
     ("A^τ overflows", f"simulate --config {BAD}/a_tau_overflow.toml --policy always", "—"),
     ("zero trials", "simulate --policy always --trials 0", "tests/monte_carlo.rs: zero_trials_is_an_error; cli.rs: simulate_bad_inputs"),

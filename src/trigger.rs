@@ -138,6 +138,33 @@ impl TriggerProblem {
             ..self.clone()
         })
     }
+    /// The problem of the coordinates z₁ = P₁η when η = L₁z₁ + L₂z₂ and
+    /// span(L₂) is a subspace that A maps into itself and no stage weight
+    /// sees (M_k L₂ = 0): MODEL.md §5b's exact reduction. z₁ then evolves
+    /// on its own, z₁' = (P₁AL₁)z₁ + P₁w, and every stage cost depends on
+    /// z₁ alone (L₁'M_kL₁), so the cost and the sends of any policy that
+    /// reads z₁ are those of this smaller problem. The mse weight becomes
+    /// L₁'EL₁: the part of the mse that z₁ carries (the solver adds z₂'s).
+    /// `p1` is r×n, `l1` n×r with P₁L₁ = I; the caller guarantees the
+    /// invariance (this is not checked here).
+    pub fn restricted(&self, p1: &Matrix, l1: &Matrix) -> TriggerProblem {
+        let sym = crate::linalg::symmetrize;
+        let weights = match &self.weights {
+            StageWeights::Constant(m) => StageWeights::Constant(sym(&(l1.transpose() * m * l1))),
+            StageWeights::Sequence(v) => {
+                StageWeights::Sequence(v.iter().map(|m| sym(&(l1.transpose() * m * l1))).collect())
+            }
+        };
+        TriggerProblem {
+            a: p1 * &self.a * l1,
+            w: sym(&(p1 * &self.w * p1.transpose())),
+            weights,
+            stages: self.stages,
+            eta0_cov: sym(&(p1 * &self.eta0_cov * p1.transpose())),
+            mse_weight: sym(&(l1.transpose() * &self.mse_weight * l1)),
+            loss: self.loss,
+        }
+    }
     /// A copy with one constant stage weight, for a stationary solve.
     pub fn with_constant_weight(&self, m: Matrix) -> TriggerProblem {
         TriggerProblem {

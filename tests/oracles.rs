@@ -268,18 +268,18 @@ fn bad_inputs_are_refused() {
         dp::solve(&four, 1.0, &opts(9)),
         Err(SolverError::DimensionTooLarge { dim: 4, max: 3 })
     ));
-    let singular = TriggerSpec {
+    let zero = TriggerSpec {
         a: vec![vec![1.0, 0.0], vec![0.0, 1.0]],
         w: vec![vec![1.0, 0.0], vec![0.0, 1.0]],
-        m: vec![vec![1.0, 0.0], vec![0.0, 0.0]],
+        m: vec![vec![0.0, 0.0], vec![0.0, 0.0]],
         stages: 3,
         eta0_cov: None,
     }
     .check()
     .unwrap();
     assert!(matches!(
-        dp::solve(&singular, 1.0, &opts(9)),
-        Err(SolverError::UnseenDirection { .. })
+        dp::solve(&zero, 1.0, &opts(9)),
+        Err(SolverError::NothingSeen)
     ));
 }
 

@@ -156,19 +156,181 @@ fn an_almost_singular_weight_tends_to_the_singular_result() {
     assert!(d[1] <= d[0] && d[2] <= d[1], "not decreasing: {d:?}");
 }
 
-/// A weight that leaves a direction unseen by every stage is refused with
-/// the reason (the reduction of MODEL.md §5b is not implemented).
+/// A plant with a mode that neither the input nor the cost reaches
+/// (x₂ is driven by x₁, costs nothing and never feeds back): (A, M_k) is
+/// unobservable, and MODEL.md §5b's exact reduction solves it on a 1-D
+/// grid. The mse still charges x₂ (E = (A^τ)'A^τ sees it), which the
+/// reduction's forward pass adds; DP and Monte Carlo agree on Ψ, rate and
+/// mse of every compared policy.
+fn uncontrolled_mode() -> voi::System {
+    voi::config::parse_system(
+        r#"
+[system]
+A = [[1.05, 0.0], [0.3, 0.8]]
+B = [[1.0], [0.0]]
+W = [[0.01, 0.004], [0.004, 0.02]]
+Q = [[1.0, 0.0], [0.0, 0.0]]
+R = [[1.0]]
+delay = 2
+horizon = 60
+"#,
+    )
+    .unwrap()
+}
+
 #[test]
-fn an_unseen_direction_is_refused() {
+fn an_unseen_direction_is_reduced_and_matches_monte_carlo() {
+    let sys = uncontrolled_mode();
+    let ncs = NcsProblem::new(&sys).unwrap();
+    let opts = SolveOptions::on_grid(257).unwrap();
+    let five = common::FIVE;
+    for theta in [0.02, 0.08] {
+        let cmp = compare(&Target::Plant(&ncs), theta, &five, &opts).unwrap();
+        let sol = cmp.solution.as_ref().unwrap();
+        assert_eq!(sol.prep.dim(), 1, "the grid has the seen dimension only");
+        assert_eq!(sol.prep.state_dim(), 2);
+        assert!(sol.prep.unseen.is_some());
+        let mc = run(
+            &ncs,
+            &entries(&cmp),
+            &McConfig {
+                trials: 6000,
+                seed: 5,
+                trace_trial: None,
+            },
+        )
+        .unwrap();
+        assert_dp_matches_mc(
+            &cmp,
+            &mc.reports,
+            &format!("uncontrolled mode, θ = {theta}"),
+        );
+    }
+}
+
+/// Fewer dimensions, same answer: a 2-D problem whose second coordinate
+/// no weight sees (A lower triangular, M = diag(1, 0), correlated noise)
+/// has the cost and sends of the 1-D problem of its first coordinate, for
+/// the optimum and for VoIP; its mse adds E Σ (1−δ_k)η₂², which a direct
+/// simulation of the 2-D error under the same decisions estimates.
+#[test]
+fn the_reduction_gives_the_lower_dimensional_answer() {
+    let two = TriggerSpec {
+        a: vec![vec![1.1, 0.0], vec![0.5, 0.9]],
+        w: vec![vec![1.0, 0.3], vec![0.3, 2.0]],
+        m: vec![vec![1.0, 0.0], vec![0.0, 0.0]],
+        stages: 30,
+        eta0_cov: None,
+    }
+    .check()
+    .unwrap();
+    let one = TriggerSpec {
+        a: vec![vec![1.1]],
+        w: vec![vec![1.0]],
+        m: vec![vec![1.0]],
+        stages: 30,
+        eta0_cov: None,
+    }
+    .check()
+    .unwrap();
+    let opts = SolveOptions::on_grid(513).unwrap();
+    let theta = 3.0;
+    let pols = [PolicyId::Optimal, PolicyId::Voip];
+    let c2 = compare(&Target::Abstract(&two), theta, &pols, &opts).unwrap();
+    let c1 = compare(&Target::Abstract(&one), theta, &pols, &opts).unwrap();
+    assert_eq!(c2.solution.as_ref().unwrap().prep.dim(), 1);
+    for p in pols {
+        let (a, b) = (c2.get(p).unwrap().evaluation, c1.get(p).unwrap().evaluation);
+        for (what, x, y) in [("cost", a.cost, b.cost), ("sends", a.sends, b.sends)] {
+            assert!(
+                (x - y).abs() <= 1e-9 * y.abs().max(1.0),
+                "{}: {what} {x} (2-D, reduced) vs {y} (1-D)",
+                p.name()
+            );
+        }
+        // The mse's second coordinate by simulation of the 2-D error
+        // under the policy's own decisions (η₀ = 0).
+        let policy = c2.get(p).unwrap().rule.as_policy();
+        let (mean, se) = simulate_mse(&two, policy, 100_000, 3);
+        let dp = a.mse_part;
+        eprintln!(
+            "{}: DP mse {dp:.4}, simulated {mean:.4} ± {se:.4}",
+            p.name()
+        );
+        assert!(
+            (dp - mean).abs() <= 3.0 * se,
+            "{}: DP mse {dp} vs simulated {mean} ± {se}",
+            p.name()
+        );
+        assert!(dp > b.mse_part, "the unseen coordinate adds to the mse");
+    }
+}
+
+/// E Σ_k (1−δ_k)|η_k|² of a 2-D trigger problem (η₀ = 0) under `policy`:
+/// (mean, standard error) over `trials` runs.
+fn simulate_mse(
+    tp: &voi::problem::TriggerProblem,
+    policy: &dyn voi::policy::Policy,
+    trials: usize,
+    seed: u64,
+) -> (f64, f64) {
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, StandardNormal};
+    let a = tp.a();
+    let w = tp.w();
+    // Cholesky of the 2×2 noise covariance.
+    let l11 = w[(0, 0)].sqrt();
+    let l21 = w[(1, 0)] / l11;
+    let l22 = (w[(1, 1)] - l21 * l21).sqrt();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let normal = |rng: &mut rand::rngs::StdRng| -> f64 { StandardNormal.sample(rng) };
+    let (mut sum, mut sq) = (0.0, 0.0);
+    for _ in 0..trials {
+        let mut eta = [0.0f64; 2];
+        let mut total = 0.0;
+        for k in 0..tp.stages() {
+            let send = policy.decide(&voi::policy::SensorView {
+                k,
+                eta: &eta,
+                since_send: None,
+            });
+            if !send {
+                total += eta[0] * eta[0] + eta[1] * eta[1];
+            }
+            let next = if send {
+                [0.0, 0.0]
+            } else {
+                [
+                    a[(0, 0)] * eta[0] + a[(0, 1)] * eta[1],
+                    a[(1, 0)] * eta[0] + a[(1, 1)] * eta[1],
+                ]
+            };
+            let (z1, z2) = (normal(&mut rng), normal(&mut rng));
+            eta = [next[0] + l11 * z1, next[1] + l21 * z1 + l22 * z2];
+        }
+        sum += total;
+        sq += total * total;
+    }
+    let n = trials as f64;
+    let mean = sum / n;
+    (mean, ((sq / n - mean * mean) / (n - 1.0)).sqrt())
+}
+
+/// Every stage weight zero: nothing to solve, said so.
+#[test]
+fn all_zero_weights_are_refused_with_the_reason() {
     let tp = TriggerSpec {
         a: vec![vec![1.1, 0.0], vec![0.0, 0.9]],
         w: vec![vec![1.0, 0.0], vec![0.0, 1.0]],
-        m: vec![vec![1.0, 0.0], vec![0.0, 0.0]],
+        m: vec![vec![0.0, 0.0], vec![0.0, 0.0]],
         stages: 10,
         eta0_cov: None,
     }
     .check()
     .unwrap();
     let e = dp::solve(&tp, 1.0, &SolveOptions::on_grid(17).unwrap()).unwrap_err();
-    assert!(e.to_string().contains("unobservable"), "{e}");
+    assert!(
+        e.to_string().contains("every stage weight M_k is zero"),
+        "{e}"
+    );
 }

@@ -12,10 +12,13 @@ pub enum SolverError {
     /// The grid solver handles n ≤ `max` (`grid::MAX_DIM`).
     #[error("state dimension {dim} is above {max}: the grid solver stores nodes^n values per stage, which is out of reach beyond n = {max} (use the proxy or a Monte Carlo study instead)")]
     DimensionTooLarge { dim: usize, max: usize },
-    /// Some direction of the error is seen by no stage weight within n
-    /// steps ((A, M) unobservable): the grid cannot be sized along it.
-    #[error("no stage weight sees some direction of the error ((A, M) is unobservable; smallest eigenvalue of the n-step window of the average weight {min_eigenvalue:e}, first singular weight M_{stage}): the value is constant along it while the error may grow without bound there, and the exact reduction to fewer dimensions (MODEL.md §5b) is not implemented")]
+    /// A direction seen by no stage weight survived the exact reduction
+    /// (numerically borderline observability).
+    #[error("no stage weight sees some direction of the error (smallest eigenvalue of the n-step window of the average weight {min_eigenvalue:e}, first singular weight M_{stage}) although the exact reduction of MODEL.md §5b kept it: (A, M) is nearly unobservable; scale the problem or drop the nearly unseen state")]
     UnseenDirection { stage: usize, min_eigenvalue: f64 },
+    /// Every stage weight is zero.
+    #[error("every stage weight M_k is zero: no stage charges the error, so the optimum never sends and every policy costs θ per send; there is nothing to solve")]
+    NothingSeen,
     /// Too few nodes.
     #[error("grid = {grid}: needs at least {min} nodes per axis")]
     GridTooSmall { grid: usize, min: usize },

@@ -68,7 +68,8 @@ impl StationaryTables {
     pub fn send_value(&self, eta: &[f64]) -> f64 {
         let d = self.prep.dim();
         let (mut xi, mut y) = ([0.0; MAX_DIM], [0.0; MAX_DIM]);
-        voi::linalg::mat_vec(&self.prep.s_inv, &eta[..d], &mut xi[..d]);
+        let n = self.prep.state_dim();
+        voi::linalg::mat_vec(&self.prep.s_inv, &eta[..n], &mut xi[..d]);
         voi::linalg::mat_vec(&self.prep.a_tilde, &xi[..d], &mut y[..d]);
         let grid = &self.prep.grid(0).grid;
         quad_form(self.prep.m(0), &xi[..d]) + self.g_at(&y[..d]) - self.g[grid.centre()]
@@ -180,7 +181,7 @@ pub fn solve_stationary_tables(
     }
     // Threshold in 1-D: first send node on the positive axis, refined by
     // bisection on the off-grid VoI.
-    let threshold = if grid.dim == 1 {
+    let threshold = if grid.dim == 1 && prep.state_dim() == 1 {
         let a = prep.a_tilde[0];
         let voi = |x: f64| {
             let gy = grid.interp(&g, &[a * x]).unwrap_or(g_far);

@@ -323,7 +323,7 @@ fn write_tables(dir: &Path, sol: &dp::Solution) -> Result<(), CliError> {
             .map_err(|e| npy_err(&path, e))?;
     }
     let s = &p.whitening.s;
-    let w = Array2::from_shape_fn((n, n), |(i, j)| s[(i, j)]);
+    let w = Array2::from_shape_fn((s.nrows(), n), |(i, j)| s[(i, j)]);
     npz.add_array("whitening", &w)
         .map_err(|e| npy_err(&path, e))?;
     npz.finish().map_err(|e| npy_err(&path, e))?;
@@ -669,10 +669,16 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
     };
     // The largest θ too: a θ > 0 also checks that every M_k is definite.
     let top = thetas.iter().cloned().fold(thetas[0], f64::max);
+    // The grids' dimension: n, less the directions no stage sees.
+    let mut grid_dim = target.trigger().n();
     for theta in [thetas[0], top] {
         if args.stationary {
             stationary::check(&stationary_problem(&target)?.0, theta, &opts)?;
-        } else if dp::check(target.trigger(), theta, &opts)?.singular && theta > 0.0 {
+            continue;
+        }
+        let checked = dp::check(target.trigger(), theta, &opts)?;
+        grid_dim = checked.reduced_to.unwrap_or(grid_dim);
+        if checked.singular && theta > 0.0 {
             // The box-convergence solve of singular weights, too.
             dp::check(target.trigger(), theta, &opts.with_larger_box(LARGER_BOX)?)?;
         }
@@ -680,9 +686,9 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
     let table_bytes = if args.stationary {
         0
     } else {
-        (stages as u64) * (args.grid as u64).pow(target.trigger().n() as u32) * 17
+        (stages as u64) * (args.grid as u64).pow(grid_dim as u32) * 17
     };
-    let needed = dp::memory_needed(target.trigger().n(), args.grid, stages) + table_bytes;
+    let needed = dp::memory_needed(grid_dim, args.grid, stages) + table_bytes;
     if needed > args.max_memory {
         return Err(voi_solvers::SolverError::MemoryLimit {
             needed,
@@ -808,6 +814,17 @@ fn run_sweep(
     let mut s = header;
     s["mode"] = json!("finite-horizon");
     s["max_period"] = json!(args.max_period);
+    if let Some(r) = dp::check(target.trigger(), thetas[0], opts)?.reduced_to {
+        let n = target.trigger().n();
+        s["reduction"] = json!({
+            "state_dim": n,
+            "grid_dim": r,
+            "what": "MODEL.md section 5b: the error has directions that no stage weight sees ((A, M_k) unobservable); the value is constant along them, so the grid holds only the seen coordinates (cost and rate exact on the smaller grid; the mse of the unseen ones by a forward pass; whitening in axes.npz is then n x grid_dim)",
+        });
+        if !args.quiet {
+            println!("(reduced: {} of the error's {n} dimensions are seen by some stage weight; the grids have {r}, MODEL.md §5b)", r);
+        }
+    }
     s["results"] = json!(rows.into_iter().map(|r| r.summary).collect::<Vec<_>>());
     Ok(s)
 }

@@ -29,6 +29,22 @@ pub const PROBE_STAGES: usize = 200;
 /// M̃_k is definite (MODEL.md §7), and from the reach of the error under
 /// the optimal policy when it is singular (one extra solve; MODEL.md §5b).
 pub fn prepare(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Prepared> {
+    match super::reduce::reduce(problem)? {
+        None => prepare_observable(problem, theta, opts),
+        Some(red) => {
+            let mut prep = prepare_observable(&red.problem, theta, opts)?;
+            red.lift(&mut prep)?;
+            Ok(prep)
+        }
+    }
+}
+
+/// [`prepare`] of a problem whose every direction some stage sees.
+fn prepare_observable(
+    problem: &TriggerProblem,
+    theta: f64,
+    opts: &SolveOptions,
+) -> Result<Prepared> {
     let (mut prep, mut plan) = prepare_plan(problem, theta, opts)?;
     if theta <= 0.0 || !plan.singular.iter().any(|&s| s) {
         return Ok(prep);

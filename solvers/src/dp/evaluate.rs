@@ -30,6 +30,8 @@ pub(super) fn policy_crossing(
     idx: usize,
 ) -> f64 {
     let d = sg.grid.dim;
+    // η's dimension: S is n×d (n > d when some directions no stage sees).
+    let n = s.len() / d;
     let x0 = sg.point(idx);
     let h = sg.grid.h[d - 1];
     let mut xi = [0.0; MAX_DIM];
@@ -37,10 +39,10 @@ pub(super) fn policy_crossing(
     let mut score = |t: f64| {
         xi[..d].copy_from_slice(x0);
         xi[d - 1] += t * h;
-        mat_vec(s, &xi[..d], &mut eta[..d]);
+        mat_vec(s, &xi[..d], &mut eta[..n]);
         policy.value(&SensorView {
             k,
-            eta: &eta[..d],
+            eta: &eta[..n],
             since_send: None,
         })
     };
@@ -136,10 +138,63 @@ impl Decisions<'_> {
     }
 }
 
+/// T_σ from stage K − 1 down to 0, and, when some directions are seen by
+/// no stage, the mse they carry by the forward pass of
+/// [`super::reduce::unseen_mse`] under the same node decisions.
 fn policy_evaluation(
     prep: &Prepared,
     theta: f64,
     decisions: Decisions,
+    opts: &SolveOptions,
+) -> Result<Evaluation> {
+    let mut ev = backward_evaluation(prep, theta, &decisions, opts)?;
+    if let Some(u) = &prep.unseen {
+        let s = to_row_major(&prep.whitening.s);
+        let mut eta = vec![0.0; prep.state_dim()];
+        let keep = 1.0 - prep.loss;
+        let policy = decisions.policy();
+        ev.mse_part += super::reduce::unseen_mse(
+            prep,
+            u,
+            |k, w| match &decisions {
+                Decisions::Greedy(sol, _) => {
+                    let c1 = prep.grid(k + 1).grid.centre();
+                    sol.decide(k, sol.theta / keep + sol.g[k + 1][c1], w);
+                }
+                Decisions::Policy(policy) => {
+                    node_decisions(prep, &s, *policy, k, &mut eta, &mut w.send)
+                }
+            },
+            |k, i| policy_crossing(prep.grid(k), &s, policy, k, i),
+        )?;
+    }
+    Ok(ev)
+}
+
+/// The decisions of `policy` at the nodes of stage k.
+fn node_decisions(
+    prep: &Prepared,
+    s: &[f64],
+    policy: &dyn Policy,
+    k: usize,
+    eta: &mut [f64],
+    send: &mut [bool],
+) {
+    let sg = prep.grid(k);
+    for (idx, sd) in send.iter_mut().enumerate() {
+        mat_vec(s, sg.point(idx), eta);
+        *sd = policy.decide(&SensorView {
+            k,
+            eta,
+            since_send: None,
+        });
+    }
+}
+
+fn backward_evaluation(
+    prep: &Prepared,
+    theta: f64,
+    decisions: &Decisions,
     opts: &SolveOptions,
 ) -> Result<Evaluation> {
     let policy = decisions.policy();
@@ -154,7 +209,7 @@ fn policy_evaluation(
     let mut w = Work::new(total, loss > 0.0);
     // The (zero) quadratic weight of the send count under loss.
     let zero = vec![0.0; d * d];
-    let mut eta = vec![0.0; d];
+    let mut eta = vec![0.0; prep.state_dim()];
     let mut at0 = [0.0f64; 3];
     for k in (0..prep.stages).rev() {
         opts.check_cancel()?;
@@ -178,14 +233,7 @@ fn policy_evaluation(
                 differences(&step, qc, next, vmax, f64::NEG_INFINITY, &mut w);
             }
             Decisions::Policy(policy) => {
-                for (idx, sd) in w.send.iter_mut().enumerate() {
-                    mat_vec(&s, sg.point(idx), &mut eta);
-                    *sd = policy.decide(&SensorView {
-                        k,
-                        eta: &eta,
-                        since_send: None,
-                    });
-                }
+                node_decisions(prep, &s, *policy, k, &mut eta, &mut w.send)
             }
         }
         if !step.singular {
@@ -253,7 +301,7 @@ pub(super) fn initial_gaussian(
 ) -> Result<Evaluation> {
     let s = to_row_major(&prep.whitening.s);
     let c = prep.grid(1).grid.centre();
-    let d = prep.dim();
+    let d = prep.state_dim();
     let sv = [theta + g1[0][c], 1.0 + g1[1][c], g1[2][c]];
     let loss = prep.loss;
     let tr1 = [prep.tail_trace(0, 1), 0.0, prep.tail_trace(1, 1)];

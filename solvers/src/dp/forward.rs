@@ -14,7 +14,7 @@
 use super::prepare::Prepared;
 use crate::bellman::{differences, Next, Work};
 use crate::error::Result;
-use crate::grid::Support;
+use crate::grid::{Grid, Stencil, Support};
 use crate::pool::Buffer;
 
 /// Where the error's mass goes under a policy: per stage and in total.
@@ -54,17 +54,9 @@ pub(super) fn forward_mass(
     match &prep.xi0_cov {
         None => p[prep.grid(0).grid.centre()] = 1.0,
         Some(cov) => {
-            // Nodal masses of N(0, cov): density × cell volume.
-            let inv = voi::linalg::spd_inverse("cov(ξ_0)", cov)?;
-            let det: f64 = voi::linalg::sym_eig("cov(ξ_0)", cov)?.0.iter().product();
-            let sg = prep.grid(0);
-            let vol: f64 = sg.grid.h.iter().product();
-            let norm = vol / ((2.0 * std::f64::consts::PI).powi(n as i32) * det).sqrt();
-            let inv = voi::linalg::to_row_major(&inv);
-            for (i, x) in p.iter_mut().enumerate() {
-                *x = norm * (-0.5 * voi::linalg::quad_form(&inv, sg.point(i))).exp();
-            }
-            left += (1.0 - p.iter().sum::<f64>()).max(0.0);
+            let (mass, outside) = gaussian_masses(prep, cov)?;
+            p = mass;
+            left += outside;
         }
     }
     let mut per_stage = Vec::with_capacity(prep.stages.saturating_sub(1));
@@ -89,22 +81,8 @@ pub(super) fn forward_mass(
             if stay == 0.0 {
                 continue;
             }
-            match st.cell(to, i) {
-                None => lost += stay,
-                Some(c) => {
-                    for corner in 0..(1usize << n) {
-                        let (mut idx, mut wt) = (c.base, stay);
-                        for a in 0..n {
-                            if corner >> a & 1 == 1 {
-                                idx += to.stride[a];
-                                wt *= c.t[a];
-                            } else {
-                                wt *= 1.0 - c.t[a];
-                            }
-                        }
-                        q[idx] += wt;
-                    }
-                }
+            if !scatter(&st, to, n, i, &[stay], std::slice::from_mut(&mut q)) {
+                lost += stay;
             }
         }
         q[to.centre()] += sent;
@@ -143,6 +121,60 @@ pub(super) fn forward_mass(
         total: left,
         value_bound,
     })
+}
+
+/// Nodal masses of N(0, cov) on the grid of stage 0 (density × cell
+/// volume) and the mass outside it.
+pub(super) fn gaussian_masses(prep: &Prepared, cov: &voi::linalg::Matrix) -> Result<(Buffer, f64)> {
+    let n = prep.dim();
+    let mut p = Buffer::zeros(prep.grids[0].grid.total);
+    let inv = voi::linalg::spd_inverse("cov(ξ_0)", cov)?;
+    let det: f64 = voi::linalg::sym_eig("cov(ξ_0)", cov)?.0.iter().product();
+    let sg = prep.grid(0);
+    let vol: f64 = sg.grid.h.iter().product();
+    let norm = vol / ((2.0 * std::f64::consts::PI).powi(n as i32) * det).sqrt();
+    let inv = voi::linalg::to_row_major(&inv);
+    for (i, x) in p.iter_mut().enumerate() {
+        *x = norm * (-0.5 * voi::linalg::quad_form(&inv, sg.point(i))).exp();
+    }
+    let outside = (1.0 - p.iter().sum::<f64>()).max(0.0);
+    Ok((p, outside))
+}
+
+/// Moves `vals[c]` of node i (grid k) to the corners of Ãξ_i on the next
+/// grid `to`, into `out[c]`, by the transpose of the multilinear
+/// interpolation; false (nothing moved) when Ãξ_i leaves that box.
+pub(super) fn scatter(
+    st: &Stencil,
+    to: &Grid,
+    n: usize,
+    i: usize,
+    vals: &[f64],
+    out: &mut [Buffer],
+) -> bool {
+    let Some(c) = st.cell(to, i) else {
+        return false;
+    };
+    for corner in 0..(1usize << n) {
+        let mut idx = c.base;
+        for a in 0..n {
+            if corner >> a & 1 == 1 {
+                idx += to.stride[a];
+            }
+        }
+        for (v, o) in vals.iter().zip(out.iter_mut()) {
+            let mut wt = *v;
+            for a in 0..n {
+                if corner >> a & 1 == 1 {
+                    wt *= c.t[a];
+                } else {
+                    wt *= 1.0 - c.t[a];
+                }
+            }
+            o[idx] += wt;
+        }
+    }
+    true
 }
 
 impl super::solve::Solution {
@@ -192,16 +224,21 @@ impl super::solve::Solution {
             p,
             &vmax,
             p.margin,
-            |k, w| {
-                let st = p.stencil(k);
-                let step = p.step(k, &st);
-                let next = Next {
-                    g: &self.g[k + 1],
-                    far: self.g_far[k + 1],
-                };
-                differences(&step, p.quad(0, k), next, vmax[k], f64::NEG_INFINITY, w);
-            },
+            |k, w| self.decide(k, vmax[k], w),
             observe,
         )
+    }
+
+    /// The optimal decisions of stage k at the nodes (in `w.send`), as
+    /// the solve made them; `vmax` is the value of sending there.
+    pub(super) fn decide(&self, k: usize, vmax: f64, w: &mut Work) {
+        let p = &self.prep;
+        let st = p.stencil(k);
+        let step = p.step(k, &st);
+        let next = Next {
+            g: &self.g[k + 1],
+            far: self.g_far[k + 1],
+        };
+        differences(&step, p.quad(0, k), next, vmax, f64::NEG_INFINITY, w);
     }
 }

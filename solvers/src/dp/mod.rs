@@ -21,6 +21,7 @@ mod evaluate;
 mod forward;
 mod options;
 mod prepare;
+mod reduce;
 mod solve;
 
 pub use crate::evaluation::Evaluation;
@@ -32,6 +33,7 @@ pub use options::{
     memory_needed, SolveOptions, SolveParams, DEFAULT_GRID, DEFAULT_MAX_MEMORY, MIN_GRID,
 };
 pub use prepare::{check, expect_gaussian, Checked, Prepared, Tails};
+pub use reduce::{Unseen, UNSEEN_TOL};
 pub use solve::{solve_prepared, ExactVoi, Solution, StageTables, Tables};
 
 #[cfg(test)]

@@ -52,6 +52,11 @@ pub struct Prepared {
     /// `stencils`; consecutive stages with the same pair of grids share.
     pub(super) stencil_of: Vec<usize>,
     pub(super) stencils: Vec<std::sync::OnceLock<Arc<Stencil>>>,
+    /// When some directions are seen by no stage weight ((A, M)
+    /// unobservable), the grids are those of the seen coordinates
+    /// (MODEL.md §5b's exact reduction, `whitening` maps the grid's ξ to
+    /// the full η) and this holds what the mse of the unseen ones needs.
+    pub unseen: Option<Arc<super::reduce::Unseen>>,
 }
 
 /// Under acknowledged loss p > 0 a send fails with probability p, so far
@@ -125,8 +130,13 @@ impl Prepared {
     pub fn grid(&self, k: usize) -> &StageGrid {
         &self.grids[k]
     }
-    /// State dimension.
+    /// Dimension of the grids (the state dimension, less the directions
+    /// no stage sees).
     pub fn dim(&self) -> usize {
+        self.whitening.s.ncols()
+    }
+    /// Dimension n of the state η.
+    pub fn state_dim(&self) -> usize {
         self.whitening.s.nrows()
     }
 }
@@ -159,9 +169,15 @@ pub(super) struct Plan {
 /// without building a grid: for a caller that must refuse bad input before
 /// it writes anything.
 pub fn check(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Checked> {
-    let p = plan(problem, theta, opts)?;
+    let reduction = super::reduce::reduce(problem)?;
+    let p = plan(
+        reduction.as_ref().map_or(problem, |r| &r.problem),
+        theta,
+        opts,
+    )?;
     Ok(Checked {
         singular: p.singular.iter().any(|&s| s),
+        reduced_to: reduction.map(|r| r.problem.n()),
     })
 }
 
@@ -171,6 +187,9 @@ pub struct Checked {
     /// Some stage weight is singular (its box is sized by where the error
     /// goes, docs/singular.md).
     pub singular: bool,
+    /// Some directions are seen by no stage weight: the grids have this
+    /// many dimensions instead of n (MODEL.md §5b's exact reduction).
+    pub reduced_to: Option<usize>,
 }
 
 fn plan(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Plan> {
@@ -322,7 +341,7 @@ fn definite(m: &Matrix) -> bool {
 /// stages charge a state that is not sent. With (A, M) observable it is
 /// definite although M̃ is not (MODEL.md §5b: a strip point leaves the
 /// strip within n − 1 steps).
-fn window_weight(a_t: &Matrix, m: &Matrix) -> Matrix {
+pub(super) fn window_weight(a_t: &Matrix, m: &Matrix) -> Matrix {
     let n = a_t.nrows();
     let mut w = Matrix::zeros(n, n);
     let mut a_j = Matrix::identity(n, n);
@@ -419,6 +438,7 @@ pub(super) fn build(problem: &TriggerProblem, plan: &Plan, opts: &SolveOptions) 
         tails: tails.clone(),
         stencil_of,
         stencils: (0..pairs).map(|_| std::sync::OnceLock::new()).collect(),
+        unseen: None,
     }
 }
 

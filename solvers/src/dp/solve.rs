@@ -216,7 +216,11 @@ impl Solution {
     fn whiten(&self, eta: &[f64]) -> [f64; MAX_DIM] {
         let d = self.prep.dim();
         let mut xi = [0.0; MAX_DIM];
-        mat_vec(&self.prep.s_inv, &eta[..d], &mut xi[..d]);
+        mat_vec(
+            &self.prep.s_inv,
+            &eta[..self.prep.state_dim()],
+            &mut xi[..d],
+        );
         xi
     }
     fn voi_whitened(&self, k: usize, xi: &[f64]) -> f64 {
