@@ -97,10 +97,10 @@ fn channel(obj: Option<&Bound<'_, PyAny>>, tau: usize) -> PyResult<Channel> {
     };
     let loss = match (get("loss")?, get("gilbert_elliott")?) {
         (Some(_), Some(_)) => {
-            return Err(Failure::input(
-                "channel: give either loss or gilbert_elliott, not both",
+            return Err(
+                Failure::input("channel: give either loss or gilbert_elliott, not both")
+                    .into_pyerr(),
             )
-            .into_pyerr())
         }
         (Some(p), None) => Loss::Bernoulli(number("loss", &p)?),
         (None, Some(g)) => {
@@ -186,7 +186,6 @@ fn count(name: &str, v: i64) -> Result<usize, Failure> {
 /// the GIL; Ctrl-C stops it within a trial.
 #[pyfunction]
 #[pyo3(signature = (system, policy, *, theta=None, trials=1000, seed=0, period=1, offset=0, grid=None, channel=None))]
-#[allow(clippy::too_many_arguments)]
 pub fn simulate<'py>(
     py: Python<'py>,
     system: PyRef<'py, System>,
@@ -202,9 +201,8 @@ pub fn simulate<'py>(
     let ncs = system.plant("simulate")?;
     let sys = &ncs.system;
     let trials = count("trials", trials)?;
-    let seed = u64::try_from(seed).map_err(|_| {
-        Failure::input(format!("seed = {seed}: must be an integer in [0, 2^64)"))
-    })?;
+    let seed = u64::try_from(seed)
+        .map_err(|_| Failure::input(format!("seed = {seed}: must be an integer in [0, 2^64)")))?;
     if let Some(t) = theta {
         voi::policy::check_theta(t).map_err(Failure::from)?;
     }

@@ -15,6 +15,10 @@ use std::sync::Arc;
 use voi_solvers::dp::{self, SolveOptions, SolveParams, DEFAULT_GRID, DEFAULT_MAX_MEMORY};
 use voi_solvers::PolicyId;
 
+// The defaults of the signatures below are written out so that help()
+// shows them; they are the library's.
+const _: () = assert!(DEFAULT_GRID == 65 && DEFAULT_MAX_MEMORY == 4294967296);
+
 /// Checked solver settings with the call's cancel flag.
 fn options(
     grid: usize,
@@ -277,11 +281,10 @@ impl Solution {
             .into_pyerr());
         }
         if eta.len() != n {
-            return Err(Failure::input(format!(
-                "eta: expected {n} entries, got {}",
-                eta.len()
-            ))
-            .into_pyerr());
+            return Err(
+                Failure::input(format!("eta: expected {n} entries, got {}", eta.len()))
+                    .into_pyerr(),
+            );
         }
         Ok(guard(|| Ok(self.solution.voi(k, &eta)))?)
     }
@@ -343,7 +346,7 @@ impl Solution {
 ///
 /// The solve runs without the GIL.
 #[pyfunction]
-#[pyo3(signature = (system, theta, *, grid=DEFAULT_GRID, margin=4.0, loss=0.0, max_memory=DEFAULT_MAX_MEMORY, tables=true))]
+#[pyo3(signature = (system, theta, *, grid=65, margin=4.0, loss=0.0, max_memory=4294967296, tables=true))]
 pub fn solve(
     py: Python<'_>,
     system: PyRef<'_, System>,
@@ -415,9 +418,8 @@ fn strings(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<String>> {
     if obj.is_instance_of::<PyString>() {
         return Ok(vec![obj.extract()?]);
     }
-    let bad = || {
-        Failure::input(format!("{name}: expected a name or a sequence of names")).into_pyerr()
-    };
+    let bad =
+        || Failure::input(format!("{name}: expected a name or a sequence of names")).into_pyerr();
     let mut out = Vec::new();
     for x in obj.try_iter().map_err(|_| bad())? {
         out.push(x?.extract::<String>().map_err(|_| bad())?);
@@ -456,8 +458,7 @@ struct Record {
 ///
 /// The θ run in parallel, without the GIL; Ctrl-C stops them.
 #[pyfunction]
-#[pyo3(signature = (system, thetas, *, policies=None, grid=DEFAULT_GRID, margin=4.0, loss=0.0, max_memory=DEFAULT_MAX_MEMORY))]
-#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (system, thetas, *, policies=None, grid=65, margin=4.0, loss=0.0, max_memory=4294967296))]
 pub fn compare<'py>(
     py: Python<'py>,
     system: PyRef<'py, System>,
@@ -480,7 +481,10 @@ pub fn compare<'py>(
         }
         let model = model.with_loss(loss)?;
         let ids: Vec<PolicyId> = match &names {
-            Some(n) => n.iter().map(|s| parse_policy(s)).collect::<Result<_, _>>()?,
+            Some(n) => n
+                .iter()
+                .map(|s| parse_policy(s))
+                .collect::<Result<_, _>>()?,
             None => {
                 let mut v = PolicyId::STATE_AND_AGE.to_vec();
                 if model.trigger().loss() > 0.0 {
@@ -497,9 +501,12 @@ pub fn compare<'py>(
             voi::policy::check_theta(t)?;
         }
         let opts = options(grid, margin, max_memory, cancel)?;
-        let grid_policy = ids
-            .iter()
-            .any(|id| matches!(id, PolicyId::Optimal | PolicyId::Voip | PolicyId::VoipLossAware));
+        let grid_policy = ids.iter().any(|id| {
+            matches!(
+                id,
+                PolicyId::Optimal | PolicyId::Voip | PolicyId::VoipLossAware
+            )
+        });
         if grid_policy {
             let top = thetas.iter().cloned().fold(thetas[0], f64::max);
             for theta in [thetas[0], top] {
@@ -609,7 +616,7 @@ pub fn best_period<'py>(
 /// (checks, voi_solvers::compare with the optimum, the tables gathered),
 /// on this thread, without Python objects. Not part of the API.
 #[pyfunction]
-#[pyo3(signature = (system, theta, *, grid=DEFAULT_GRID, reps=10, tables=true))]
+#[pyo3(signature = (system, theta, *, grid=65, reps=10, tables=true))]
 pub fn _bench_library_solve(
     py: Python<'_>,
     system: PyRef<'_, System>,

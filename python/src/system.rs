@@ -12,10 +12,10 @@ use numpy::{PyArray3, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use pyo3::types::{PyList, PyTuple, PyType};
+use std::borrow::Cow;
 use voi::continuous::ContinuousSpec;
 use voi::model::SystemSpec;
 use voi::problem::{TriggerProblem, TriggerSpec};
-use std::borrow::Cow;
 use voi::NcsProblem;
 
 /// What a `voi.System` holds.
@@ -133,7 +133,9 @@ fn rows(field: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<Vec<f64>>> {
         for (i, row) in obj.try_iter()?.enumerate() {
             let row = row?;
             if row.extract::<f64>().is_ok() {
-                return Err(not_matrix("a flat sequence of numbers (give a list of rows)".into()));
+                return Err(not_matrix(
+                    "a flat sequence of numbers (give a list of rows)".into(),
+                ));
             }
             let items = row
                 .try_iter()
@@ -222,7 +224,6 @@ impl System {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
 fn plant_spec(
     a: &Bound<'_, PyAny>,
     b: &Bound<'_, PyAny>,
@@ -251,7 +252,7 @@ fn plant_spec(
 impl System {
     #[new]
     #[pyo3(signature = (A, B, W, Q, R, *, delay, horizon, Qf=None, R0=None))]
-    #[allow(non_snake_case, clippy::too_many_arguments)]
+    #[allow(non_snake_case)]
     fn new(
         A: &Bound<'_, PyAny>,
         B: &Bound<'_, PyAny>,
@@ -309,7 +310,7 @@ impl System {
     ///     delay, horizon: τ and T in sampling periods.
     #[classmethod]
     #[pyo3(signature = (A, B, W, Q, R, *, h, delay, horizon, Qf=None, R0=None))]
-    #[allow(non_snake_case, clippy::too_many_arguments)]
+    #[allow(non_snake_case)]
     fn continuous(
         _cls: &Bound<'_, PyType>,
         A: &Bound<'_, PyAny>,
@@ -354,7 +355,7 @@ impl System {
     ///     h: sampling period for a continuous-time sys.
     #[classmethod]
     #[pyo3(signature = (sys, W, Q, R, *, delay, horizon, Qf=None, R0=None, h=None))]
-    #[allow(non_snake_case, clippy::too_many_arguments)]
+    #[allow(non_snake_case)]
     fn from_statespace(
         cls: &Bound<'_, PyType>,
         sys: &Bound<'_, PyAny>,
@@ -502,13 +503,14 @@ impl System {
             Model::Abstract(t) => File {
                 system: None,
                 trigger: Some(t.spec().ok_or_else(|| {
-                    Failure::Internal("a problem with stage-dependent weights has no [trigger] table".into())
-                        .into_pyerr()
+                    Failure::Internal(
+                        "a problem with stage-dependent weights has no [trigger] table".into(),
+                    )
+                    .into_pyerr()
                 })?),
             },
         };
-        toml::to_string(&file)
-            .map_err(|e| Failure::Internal(format!("TOML: {e}")).into_pyerr())
+        toml::to_string(&file).map_err(|e| Failure::Internal(format!("TOML: {e}")).into_pyerr())
     }
 
     /// The stage weights M_k = (A^τ)'Γ_{k+τ}A^τ of the triggering problem

@@ -1,0 +1,198 @@
+"""The API against closed forms computed here in numpy from MODEL.md (§3,
+§4), the GIL, Ctrl-C and the shapes of the results."""
+
+import os
+import signal
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import voi
+
+
+def reduction(A, B, W, Q, R, Qf, R0, tau, T):
+    """MODEL.md §3–4 in numpy: the stage weights M_k, the constant C, the
+    policy-independent mse part and Σ_j."""
+    n = A.shape[0]
+    P = [None] * (T + 2)
+    P[T + 1] = Qf
+    G = [None] * (T + 1)
+    for k in range(T, -1, -1):
+        Lam = R + B.T @ P[k + 1] @ B
+        L = -np.linalg.solve(Lam, B.T @ P[k + 1] @ A)
+        P[k] = Q + A.T @ P[k + 1] @ A + A.T @ P[k + 1] @ B @ L
+        G[k] = L.T @ Lam @ L
+    Sig = [np.zeros((n, n))]
+    for _ in range(max(tau, T + 1)):
+        Sig.append(A @ Sig[-1] @ A.T + W)
+    At = np.linalg.matrix_power(A, tau)
+    K = T - tau + 1
+    M = [At.T @ G[k + tau] @ At for k in range(K)]
+    C = np.trace(P[0] @ R0) + sum(np.trace(P[k + 1] @ W) for k in range(T + 1))
+    mse0 = 0.0
+    Ak = np.eye(n)
+    for k in range(min(tau, T + 1)):
+        cov = Ak @ R0 @ Ak.T + Sig[k]
+        C += np.trace(G[k] @ cov)
+        mse0 += np.trace(cov)
+        Ak = A @ Ak
+    C += sum(np.trace(G[k + tau] @ Sig[tau]) for k in range(K))
+    mse0 += K * np.trace(Sig[tau])
+    return M, C, mse0, Sig, At
+
+
+PLANT = dict(
+    A=np.array([[1.05, 0.2], [0.0, 0.95]]),
+    B=np.array([[0.0], [0.1]]),
+    W=np.array([[0.002, 0.0005], [0.0005, 0.001]]),
+    Q=np.diag([1.0, 0.5]),
+    R=np.array([[0.2]]),
+    Qf=np.diag([2.0, 1.0]),
+    R0=np.diag([0.01, 0.02]),
+)
+TAU, T = 3, 60
+
+
+@pytest.fixture(scope="module")
+def plant():
+    p = PLANT
+    return voi.System(p["A"], p["B"], p["W"], p["Q"], p["R"], delay=TAU, horizon=T, Qf=p["Qf"], R0=p["R0"])
+
+
+def test_stage_weights_are_the_closed_form(plant):
+    M, *_ = reduction(*PLANT.values(), TAU, T)
+    got = plant.stage_weights()
+    assert got.shape == (T - TAU + 1, 2, 2)
+    assert np.allclose(got, np.array(M), rtol=1e-10, atol=1e-13)
+
+
+def test_always_and_never_are_the_closed_forms(plant):
+    """Always: (T+1)Ψ = C + θK; never: C + Σ_k tr(M_k Cov(η_k)) with
+    η_k ~ N(0, A^k R0 A^k' + Σ_k) (MODEL.md §4)."""
+    p = PLANT
+    M, C, mse0, Sig, At = reduction(*p.values(), TAU, T)
+    K, steps, theta = T - TAU + 1, T + 1, 0.25
+    recs = {r["policy"]: r for r in voi.compare(plant, theta, policies=["always", "never"])}
+    a = recs["always"]
+    assert a["rate"] == pytest.approx(K / steps, rel=1e-14)
+    assert a["total_cost"] == pytest.approx((C + theta * K) / steps, rel=1e-10)
+    assert a["lqg_cost"] == pytest.approx(C / steps, rel=1e-10)
+    assert a["mse"] == pytest.approx(mse0 / steps, rel=1e-10)
+    assert a["gap"] is None
+    cov = [np.linalg.matrix_power(p["A"], k) @ p["R0"] @ np.linalg.matrix_power(p["A"], k).T + Sig[k] for k in range(K)]
+    never_cost = C + sum(np.trace(M[k] @ cov[k]) for k in range(K))
+    never_mse = mse0 + sum(np.trace(At.T @ At @ cov[k]) for k in range(K))
+    nv = recs["never"]
+    assert nv["rate"] == 0.0
+    assert nv["total_cost"] == pytest.approx(never_cost / steps, rel=1e-10)
+    assert nv["mse"] == pytest.approx(never_mse / steps, rel=1e-10)
+
+
+def test_optimum_is_below_every_policy_and_solution_shapes(plant):
+    recs = voi.compare(plant, [0.05, 0.2], grid=33, policies=["optimal", "voip", "aoi", "age_optimal", "always", "never", "periodic:3:1"])
+    for theta in (0.05, 0.2):
+        rows = [r for r in recs if r["theta"] == theta]
+        opt = rows[0]
+        assert opt["policy"] == "optimal" and opt["gap"] == 0.0
+        for r in rows[1:]:
+            assert r["total_cost"] >= opt["total_cost"] * (1 - 1e-3), r
+    per = recs[-1]
+    assert (per["policy"], per["period"], per["offset"]) == ("periodic", 3, 1)
+    sol = voi.solve(plant, 0.2, grid=33)
+    K = T - TAU + 1
+    assert sol.V.shape == sol.rho.shape == sol.decision.shape == (K, 33, 33)
+    assert sol.V.dtype == np.float64 and sol.decision.dtype == np.uint8
+    assert [a.shape for a in sol.axes] == [(K, 33), (K, 33)] and sol.whitening.shape == (2, 2)
+    # The whitening S: η = S ξ with S S' = W.
+    S = sol.whitening
+    assert np.allclose(S @ S.T, PLANT["W"], rtol=1e-12, atol=1e-15)
+    # V ≤ θ + G_{k+1}(0): at nodes that send, V is the same bound, the max.
+    for k in (0, K // 2):
+        v, d = sol.V[k], sol.decision[k]
+        assert d.any() and not d.all()
+        assert np.allclose(v[d == 1], v.max())
+    # The exact VoI is negative at η = 0 (never send a zero error, θ > 0)
+    # and its sign is the decision at a node.
+    assert sol.voi(0, [0.0, 0.0]) < 0
+    c = 16
+    assert sol.decision[0][c, c] == 0
+    d = sol.to_dict()
+    assert d["optimal_cost"] == sol.optimal_cost and d["V"] is sol.V
+    assert voi.solve(plant, 0.2, grid=33, tables=False).V is None
+
+
+def test_system_accessors(plant):
+    assert plant.kind == "plant" and (plant.n, plant.m, plant.delay, plant.horizon) == (2, 1, TAU, T)
+    assert plant.stages == T - TAU + 1
+    for k in ("A", "B", "W", "Q", "R", "Qf", "R0"):
+        assert np.array_equal(getattr(plant, k), PLANT[k]), k
+    again = voi.System.from_toml_str(plant.to_toml())
+    for k in ("A", "B", "W", "Q", "R", "Qf", "R0"):
+        assert np.array_equal(getattr(again, k), PLANT[k]), k
+    scalar = voi.System(1.1, 1.0, 0.1, 1.0, 1.0, delay=1, horizon=10)
+    assert scalar.A.shape == (1, 1) and scalar.n == 1
+    ab = voi.System.abstract(np.eye(2), np.eye(2), np.eye(2), stages=5)
+    assert ab.kind == "abstract" and ab.B is None and ab.delay is None and ab.stages == 5
+    assert "paper" in voi.PRESETS and "optimal" in voi.POLICIES
+    for name in voi.PRESETS:
+        assert voi.System.preset(name).n >= 2
+    assert voi.System.preset("dc_motor").dt == 0.05
+
+
+def long_system(horizon=6000):
+    """A solve of a few seconds whose stages each take about a millisecond
+    (a marginally stable paper plant over a long horizon)."""
+    p = voi.System.preset("paper")
+    return voi.System(np.diag([1.0, 0.98]), p.B, p.W, p.Q, p.R, delay=2, horizon=horizon)
+
+
+def test_solve_releases_the_gil():
+    system = long_system(1500)
+    done = threading.Event()
+    t = threading.Thread(target=lambda: (voi.solve(system, 0.3, tables=False), done.set()))
+    t.start()
+    ticks, start = 0, time.perf_counter()
+    while not done.is_set():
+        ticks += 1
+        time.sleep(0.001)
+    elapsed = time.perf_counter() - start
+    t.join()
+    # The main thread ran on during the solve, ticking about once a
+    # millisecond (with the GIL held it would get no tick until the end).
+    assert elapsed > 0.05 and ticks > 0.25 * elapsed / 0.001, (ticks, elapsed)
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda s: voi.solve(s, 0.3, tables=False),
+        lambda s: voi.compare(s, [0.2, 0.3], policies=["optimal", "voip"]),
+        lambda s: voi.simulate(voi.System.preset("paper"), "voip", theta=0.3, trials=3_000_000),
+    ],
+    ids=["solve", "compare", "simulate"],
+)
+def test_ctrl_c_stops_a_long_call_within_a_second(call):
+    system = long_system()
+    fired = {}
+
+    def fire():
+        fired["at"] = time.perf_counter()
+        os.kill(os.getpid(), signal.SIGINT)
+
+    timer = threading.Timer(0.5, fire)
+    start = time.perf_counter()
+    timer.start()
+    with pytest.raises(KeyboardInterrupt):
+        call(system)
+        # Not reached when interrupted; if the call ended before the timer,
+        # wait for the signal here so it cannot land elsewhere.
+        timer.join()
+        time.sleep(0.2)
+    end = time.perf_counter()
+    timer.join()
+    assert "at" in fired
+    assert end - fired["at"] < 1.0, f"returned {end - fired['at']:.3f} s after SIGINT"
+    # It was the call that was interrupted, well before it would have ended.
+    assert fired["at"] - start < 1.0
