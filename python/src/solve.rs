@@ -77,7 +77,9 @@ fn tables_of(sol: &dp::Solution) -> TablesOut {
         })
         .collect();
     let s = &p.whitening.s;
-    let whitening = Array2::from_shape_fn((n, n), |(i, j)| s[(i, j)]);
+    // n × grid dimension: fewer columns when the problem is reduced to the
+    // directions some stage weight sees (MODEL.md §5b).
+    let whitening = Array2::from_shape_fn((s.nrows(), n), |(i, j)| s[(i, j)]);
     TablesOut {
         shape,
         v,
@@ -114,13 +116,14 @@ fn solve_core(
     model.check_solvable()?;
     voi::policy::check_theta(theta)?;
     let tp = model.trigger();
-    dp::check(tp, theta, opts)?;
+    // The grids' dimension: n, less the directions no stage sees.
+    let grid_dim = dp::check(tp, theta, opts)?.reduced_to.unwrap_or(tp.n());
     let table_bytes = if tables {
-        (tp.stages() as u64) * (opts.grid() as u64).pow(tp.n() as u32) * 17
+        (tp.stages() as u64) * (opts.grid() as u64).pow(grid_dim as u32) * 17
     } else {
         0
     };
-    let needed = dp::memory_needed(tp.n(), opts.grid(), tp.stages()) + table_bytes;
+    let needed = dp::memory_needed(grid_dim, opts.grid(), tp.stages()) + table_bytes;
     if needed > opts.max_memory() {
         return Err(voi_solvers::SolverError::MemoryLimit {
             needed,
@@ -166,13 +169,16 @@ fn solve_core(
 ///     expected_cost: E V_0 of the triggering problem (before the
 ///         constant and the normalisation).
 ///     grid, margin, loss, stages: the settings and K.
+///     grid_dim: the grids' dimension d: n, or fewer when some directions
+///         of the error are seen by no stage weight (MODEL.md §5b's exact
+///         reduction; dp_solve's summary.json "reduction").
 ///     units: what the costs are.
-///     V: V_k at the nodes, float64, shape K × grid^n (V.npy).
+///     V: V_k at the nodes, float64, shape K × grid^d (V.npy).
 ///     rho: ρ_k = G_{k+1}(Aη) − G_{k+1}(0), same shape (rho.npy).
 ///     decision: 1 = send (VoI_k > 0), uint8, same shape (decision.npy).
 ///     axes: tuple of n arrays K × grid, axes[i][k] the nodes of stage k
 ///         along axis i in whitened coordinates (axes.npz's axis_i).
-///     whitening: S (n × n), η = S ξ (axes.npz's whitening).
+///     whitening: S (n × d), η = S ξ (axes.npz's whitening).
 ///     V, rho, decision, axes and whitening are None with tables=False.
 #[pyclass(module = "voi", name = "Solution", frozen)]
 pub struct Solution {
@@ -196,6 +202,8 @@ pub struct Solution {
     loss: f64,
     #[pyo3(get)]
     stages: usize,
+    #[pyo3(get)]
+    grid_dim: usize,
     #[pyo3(get)]
     units: &'static str,
     #[pyo3(get, name = "V")]
@@ -254,6 +262,7 @@ impl Solution {
             margin: out.margin,
             loss: out.loss,
             stages: out.solution.stages(),
+            grid_dim: out.solution.prep.dim(),
             units,
             v,
             rho,
@@ -272,7 +281,7 @@ impl Solution {
     /// too (exact quadratic, interpolated G); the optimal policy sends iff
     /// it is positive.
     fn voi(&self, k: usize, eta: Vec<f64>) -> PyResult<f64> {
-        let n = self.solution.prep.dim();
+        let n = self.solution.prep.state_dim();
         if k >= self.stages {
             return Err(Failure::input(format!(
                 "k = {k}: must be a stage below K = {}",
@@ -302,6 +311,7 @@ impl Solution {
         d.set_item("margin", self.margin)?;
         d.set_item("loss", self.loss)?;
         d.set_item("stages", self.stages)?;
+        d.set_item("grid_dim", self.grid_dim)?;
         d.set_item("units", self.units)?;
         d.set_item("V", self.v.clone_ref(py))?;
         d.set_item("rho", self.rho.clone_ref(py))?;

@@ -9,6 +9,8 @@ import pytest
 
 import voi
 
+from conftest import ROOT
+
 THETAS = [0.0, 0.12, 0.3]
 GRID = 33
 
@@ -188,3 +190,32 @@ def test_simulate_equals_simulate_json(cli, paper, policy, extra, py):
     got = voi.simulate(paper, policy, trials=trials, seed=seed, **py)
     assert got == expected
     assert list(sorted(got)) == list(sorted(expected))
+
+
+def test_reduced_problem_equals_dp_solve(cli, tmp_path):
+    """A plant with a direction no stage weight sees (MODEL.md §5b): the grids
+    have fewer dimensions than the state; tables and whitening as dp_solve
+    writes them."""
+    path = ROOT / "experiments" / "tests" / "bad_inputs" / "unstabilisable.toml"
+    out = tmp_path / "out"
+    cli("dp_solve", "--config", path, "--grid", GRID, "--theta", 0.3, "--quiet", "--out", out)
+    summary = json.loads((out / "summary.json").read_text())
+    if "reduction" not in summary:
+        pytest.skip("this dp_solve does not reduce the problem")
+    row = summary["results"][0]
+    system = voi.System.from_toml(path)
+    sol = voi.solve(system, 0.3, grid=GRID)
+    assert sol.grid_dim == summary["reduction"]["grid_dim"] < system.n
+    assert sol.optimal_cost == row["optimal_cost"]
+    assert sol.optimal_rate == row["optimal_rate"]
+    assert sol.optimal_mse == row["optimal_mse"]
+    tdir = theta_dir(out, 0.3)
+    for name, arr in (("V", sol.V), ("rho", sol.rho), ("decision", sol.decision)):
+        assert same(arr, np.load(tdir / f"{name}.npy")), name
+    axes = np.load(tdir / "axes.npz")
+    assert same(sol.whitening, axes["whitening"]) and sol.whitening.shape == (system.n, sol.grid_dim)
+    for i, a in enumerate(sol.axes):
+        assert same(a, axes[f"axis_{i}"])
+    recs = {r["policy"]: r for r in voi.compare(system, 0.3, grid=GRID)}
+    assert recs["voip"]["total_cost"] == row["voip_cost"]
+    assert recs["aoi"]["gap"] == row["gap_aoi"]

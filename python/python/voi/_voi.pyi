@@ -140,6 +140,7 @@ class Solution:
     margin: float
     loss: float
     stages: int
+    grid_dim: int
     units: str
     V: Optional[npt.NDArray[np.float64]]
     rho: Optional[npt.NDArray[np.float64]]
