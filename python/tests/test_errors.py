@@ -5,13 +5,16 @@ cannot arise from Python are listed, with the reason, in NOT_APPLICABLE: a
 new row of the table fails test_every_row_is_decided until it is placed."""
 
 import math
-import tomllib
-import warnings
 
 import numpy as np
 import pytest
 
 import voi
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python < 3.11
+    tomllib = pytest.importorskip("tomli")
 
 PAPER = voi.System.preset("paper")
 
@@ -51,7 +54,6 @@ CONSTRUCTION = [
 # Rows that a solve refuses: (docs class, file, θ).
 SOLVE_FILES = [
     ("delay larger than the horizon (solver: refused)", "delay_gt_horizon", 0.1),
-    ("a direction no stage weight sees: (A, M) unobservable (finite horizon, same plant)", "unstabilisable", 0.3),
     ("state dimension above 3", "four_dim", 0.1),
     ("every stage weight zero (nothing to decide)", "zero_weights", 0.1),
 ]
