@@ -18,8 +18,13 @@
 //!
 //! The price θ_c of each capacity is calibrated by bisection on its own
 //! seed (the run's seed with a salt) so that the mean send-attempt rate is
-//! c/N; the price scheme and the exact-VoI scheduler (whose per-type
-//! average-cost DP is solved at θ_c) use it.
+//! c/N; the price scheme and the exact-VoI scheduler `exact` (whose
+//! per-type average-cost DP is solved at θ_c) use it.
+//!
+//! Every capacity also gets the Lagrangian lower bound of MODEL.md §9
+//! ([`voi_solvers::lagrange`]): per-type stationary DPs at a price λ,
+//! maximised over λ; every scheduler's mean cost is reported against it,
+//! and `exact_lagrange` is the exact-VoI index priced at the bound's λ*.
 
 use crate::plot::{write_figure, Legend, Mark, Panel, Series};
 use crate::{write_atomic, CliError};
@@ -33,7 +38,12 @@ use voi::multiloop::{
     Scheduler,
 };
 use voi_solvers::dp::SolveParams;
+use voi_solvers::lagrange::{lagrangian_bound, LagrangeBound, LoopClass};
 use voi_solvers::stationary::{solve_stationary_tables, StationaryTables};
+
+/// How far (relative) the price scheme's attempt rate may be from c/N
+/// before the study warns.
+pub const PRICE_RATE_TOLERANCE: f64 = 0.01;
 
 /// Salt of the calibration runs' seed.
 const CALIBRATION_SALT: u64 = 0x7072_6963_6521;
@@ -44,6 +54,7 @@ const CALIBRATION_SALT: u64 = 0x7072_6963_6521;
 pub enum SchedulerName {
     Voip,
     Exact,
+    ExactLagrange,
     Aoi,
     RoundRobin,
     Random,
@@ -51,9 +62,10 @@ pub enum SchedulerName {
 }
 
 impl SchedulerName {
-    pub const ALL: [SchedulerName; 6] = [
+    pub const ALL: [SchedulerName; 7] = [
         SchedulerName::Voip,
         SchedulerName::Exact,
+        SchedulerName::ExactLagrange,
         SchedulerName::Aoi,
         SchedulerName::RoundRobin,
         SchedulerName::Random,
@@ -63,6 +75,7 @@ impl SchedulerName {
         match self {
             SchedulerName::Voip => "voip",
             SchedulerName::Exact => "exact",
+            SchedulerName::ExactLagrange => "exact_lagrange",
             SchedulerName::Aoi => "aoi",
             SchedulerName::RoundRobin => "round_robin",
             SchedulerName::Random => "random",
@@ -72,7 +85,8 @@ impl SchedulerName {
     fn label(self) -> &'static str {
         match self {
             SchedulerName::Voip => "top-c VoIP",
-            SchedulerName::Exact => "top-c exact VoI",
+            SchedulerName::Exact => "top-c exact VoI at θ_c (myopic price)",
+            SchedulerName::ExactLagrange => "top-c exact VoI at λ* (bound's price)",
             SchedulerName::Aoi => "top-c AoI",
             SchedulerName::RoundRobin => "round robin",
             SchedulerName::Random => "random",
@@ -82,6 +96,7 @@ impl SchedulerName {
     fn color(self) -> usize {
         match self {
             SchedulerName::Exact => 0,
+            SchedulerName::ExactLagrange => 5,
             SchedulerName::Voip => 1,
             SchedulerName::Aoi => 2,
             SchedulerName::RoundRobin => 3,
@@ -132,6 +147,12 @@ pub struct MultiSpec {
     /// DP box margin in noise standard deviations.
     #[serde(default = "default_margin")]
     pub margin: f64,
+    /// Grid of the Lagrangian bound's stationary DPs and of the
+    /// `exact_lagrange` index (odd; default 129 for 1-D and 2-D loops,
+    /// `grid` for 3-D ones: at 2-D, grid 33 misses g(λ) by up to 25 % at
+    /// the prices of small capacities, 65 by 0.3 %, 129 by 0.02 %).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bound_grid: Option<usize>,
     /// Steps of each price-calibration run (default: `steps`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub calibration_steps: Option<usize>,
@@ -256,6 +277,17 @@ impl MultiSpec {
                 ),
             ));
         }
+        if let Some(g) = self.bound_grid {
+            if g < voi_solvers::dp::MIN_GRID || g.is_multiple_of(2) {
+                return Err(bad(
+                    "bound_grid",
+                    format!(
+                        "{g}; must be odd and at least {}",
+                        voi_solvers::dp::MIN_GRID
+                    ),
+                ));
+            }
+        }
         if !(self.margin.is_finite() && self.margin > 0.0) {
             return Err(bad("margin", format!("{}; must be > 0", self.margin)));
         }
@@ -329,8 +361,18 @@ pub struct Row {
     pub capacity_fraction: f64,
     #[serde(flatten)]
     pub run: RunSummary,
-    /// θ_c used by the price scheme and the exact DP (None otherwise).
+    /// θ_c used by the price scheme and `exact`, λ* for `exact_lagrange`
+    /// (None otherwise).
     pub price: Option<f64>,
+    /// The Lagrangian lower bound of its capacity (MODEL.md §9).
+    pub bound: f64,
+    /// Mean cost minus the Lagrangian lower bound of its capacity (NaN,
+    /// null in JSON, when the mean is unbounded).
+    #[serde(with = "voi::multiloop::nan_as_null")]
+    pub above_bound: f64,
+    /// The same in % of the bound.
+    #[serde(with = "voi::multiloop::nan_as_null")]
+    pub above_bound_pct: f64,
     /// The figures that have no finite long-run value (null in JSON,
     /// "unbounded" in the CSV): the random scheduler sends to each loop with
     /// probability q = c/N at every step, independently of its state, so a
@@ -384,7 +426,15 @@ pub struct MultiSummary {
     pub loops: usize,
     pub types: Vec<TypeRecord>,
     pub calibrations: Vec<(usize, PriceCalibration)>,
+    /// Per capacity c, the Lagrangian lower bound (MODEL.md §9).
+    #[serde(default)]
+    pub bounds: Vec<(usize, LagrangeBound)>,
     pub rows: Vec<Row>,
+    /// Targets missed: a price-scheme run whose attempt rate is more than
+    /// [`PRICE_RATE_TOLERANCE`] from c/N (a capacity c ≥ N has no price
+    /// that meets it: every loop attempts every step).
+    #[serde(default)]
+    pub warnings: Vec<String>,
     /// Files written, relative to the output folder.
     pub files: Vec<String>,
 }
@@ -401,10 +451,11 @@ fn num(x: f64) -> String {
 fn exact_tables(
     types: &[LoopType],
     theta: f64,
+    grid: usize,
     spec: &MultiSpec,
 ) -> Result<Vec<StationaryTables>, CliError> {
     let opts = SolveParams {
-        grid: spec.grid,
+        grid,
         margin: spec.margin,
         ..SolveParams::default()
     }
@@ -427,6 +478,9 @@ fn exact_tables(
 pub struct Cell {
     pub capacity: usize,
     pub calibration: Option<PriceCalibration>,
+    /// The Lagrangian lower bound of MODEL.md §9 at this capacity.
+    #[serde(default)]
+    pub bound: Option<LagrangeBound>,
     pub rows: Vec<Row>,
     pub costs: Option<Vec<(SchedulerName, Vec<f64>)>>,
 }
@@ -444,6 +498,39 @@ impl Study {
     }
     fn mid(&self) -> usize {
         self.spec.capacities[self.spec.capacities.len() / 2]
+    }
+    /// The grid of the bound's DPs and of the `exact_lagrange` index.
+    pub fn bound_grid(&self) -> usize {
+        let dim = self.pop.types.iter().map(|t| t.n).max().unwrap_or(1);
+        self.spec
+            .bound_grid
+            .unwrap_or(if dim <= 2 { 129 } else { self.spec.grid })
+    }
+    /// The Lagrangian lower bound (MODEL.md §9) at capacity c.
+    pub fn bound(&self, c: usize) -> Result<LagrangeBound, CliError> {
+        let (types, assignment) = (&self.pop.types, &self.pop.assignment);
+        let nl = assignment.len() as f64;
+        let mut counts = vec![0usize; types.len()];
+        for &t in assignment {
+            counts[t as usize] += 1;
+        }
+        let classes: Vec<LoopClass> = types
+            .iter()
+            .zip(&counts)
+            .filter(|(_, &k)| k > 0)
+            .map(|(t, &k)| LoopClass {
+                problem: t.trigger_problem(),
+                constant: t.constant,
+                share: k as f64 / nl,
+            })
+            .collect();
+        let opts = SolveParams {
+            grid: self.bound_grid(),
+            margin: self.spec.margin,
+            ..SolveParams::default()
+        }
+        .check()?;
+        Ok(lagrangian_bound(&classes, c as f64 / nl, &opts)?)
     }
     /// The cell of capacity number j.
     pub fn cell(&self, j: usize) -> Result<Cell, CliError> {
@@ -472,6 +559,7 @@ impl Study {
             None
         };
         let price = calibration.map(|cal| cal.theta);
+        let bound = self.bound(c)?;
         let mut rows = Vec::new();
         let mut costs = Vec::new();
         for &name in &spec.schedulers {
@@ -483,8 +571,13 @@ impl Study {
                 SchedulerName::Price => Scheduler::Price {
                     theta: price.unwrap_or(0.0),
                 },
-                SchedulerName::Exact => {
-                    let tables = exact_tables(types, price.unwrap_or(0.0), spec)?;
+                SchedulerName::Exact | SchedulerName::ExactLagrange => {
+                    let (theta, grid) = if name == SchedulerName::Exact {
+                        (price.unwrap_or(0.0), spec.grid)
+                    } else {
+                        (bound.lambda, self.bound_grid())
+                    };
+                    let tables = exact_tables(types, theta, grid, spec)?;
                     Scheduler::TopExactVoi(Arc::new(move |t, eta: &[f64]| {
                         tables[t].send_value(eta)
                     }))
@@ -495,6 +588,7 @@ impl Study {
                 costs.push((name, r.costs.clone()));
             }
             let mut run = r.summary;
+            run.scheduler = name.as_str().to_string();
             let unbounded: Vec<String> = if name == SchedulerName::Random {
                 let radii: Vec<f64> = assignment
                     .iter()
@@ -517,12 +611,17 @@ impl Study {
                     _ => run.p50 = f64::NAN,
                 }
             }
+            let above = run.mean_cost - bound.value;
             rows.push(Row {
                 capacity_fraction: c as f64 / nl as f64,
                 price: match name {
                     SchedulerName::Price | SchedulerName::Exact => price,
+                    SchedulerName::ExactLagrange => Some(bound.lambda),
                     _ => None,
                 },
+                bound: bound.value,
+                above_bound: above,
+                above_bound_pct: 100.0 * above / bound.value,
                 run,
                 unbounded,
             });
@@ -530,6 +629,7 @@ impl Study {
         Ok(Cell {
             capacity: c,
             calibration,
+            bound: Some(bound),
             rows,
             costs: (c == self.mid()).then_some(costs),
         })
@@ -569,10 +669,14 @@ pub fn render(study: &Study, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummar
     let mid = study.mid();
     let mut rows = Vec::new();
     let mut calibrations = Vec::new();
+    let mut bounds = Vec::new();
     let mut dists: Vec<(SchedulerName, Vec<f64>)> = Vec::new();
     for cell in cells {
         if let Some(cal) = cell.calibration {
             calibrations.push((cell.capacity, cal));
+        }
+        if let Some(b) = cell.bound {
+            bounds.push((cell.capacity, b));
         }
         rows.extend(cell.rows);
         if let Some(c) = cell.costs {
@@ -601,6 +705,9 @@ pub fn render(study: &Study, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummar
         "utilisation",
         "drops",
         "theta",
+        "bound",
+        "above_bound",
+        "above_bound_pct",
     ]);
     for r in &rows {
         let s = &r.run;
@@ -619,6 +726,9 @@ pub fn render(study: &Study, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummar
             num(s.utilisation),
             s.drops.to_string(),
             r.price.map(num).unwrap_or_default(),
+            num(r.bound),
+            num(r.above_bound),
+            num(r.above_bound_pct),
         ]);
     }
     write("multiloop.csv", csv.text().as_bytes())?;
@@ -669,11 +779,24 @@ pub fn render(study: &Study, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummar
             num(left_off)
         )
     };
+    let bound_series = |f: &dyn Fn(&LagrangeBound) -> f64| {
+        Series::new(
+            "Lagrangian lower bound (MODEL.md §9)",
+            Mark::Dashed,
+            6,
+            bounds
+                .iter()
+                .map(|(_, b)| (b.capacity_fraction, f(b)))
+                .collect(),
+        )
+    };
+    let mut s1 = series(&|r: &Row| r.run.mean_cost.log10(), &|_| true);
+    s1.push(bound_series(&|b| b.value.log10()));
     let mut p1 = Panel::new(
         format!("{}: N = {nl} loops, {} steps", spec.name, spec.steps),
         x_label,
         "log10 of mean LQG cost per loop",
-        series(&|r: &Row| r.run.mean_cost.log10(), &|_| true),
+        s1,
     );
     p1.legend = Legend::UpperRight;
     p1.headroom = 0.15;
@@ -687,26 +810,23 @@ pub fn render(study: &Study, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummar
     p2.headroom = 0.15;
     let state_aware =
         |s: SchedulerName| !matches!(s, SchedulerName::RoundRobin | SchedulerName::Random);
-    // The state-aware schedulers relative to a reference (the exact VoI
-    // index when it ran, else the first scheduler), at equal c.
-    let reference = if spec.schedulers.contains(&SchedulerName::Exact) {
-        SchedulerName::Exact
-    } else {
-        spec.schedulers[0]
+    // The state-aware schedulers relative to the lower bound, at equal c.
+    let bound_of = |c: usize| {
+        bounds
+            .iter()
+            .find(|(bc, _)| *bc == c)
+            .map_or(f64::NAN, |(_, b)| b.value)
     };
-    let ref_cost = |c: usize| {
-        rows.iter()
-            .find(|r| r.run.capacity == c && r.run.scheduler == reference.as_str())
-            .map_or(f64::NAN, |r| r.run.mean_cost)
-    };
+    let mut s_lin = series(
+        &|r: &Row| r.run.mean_cost / bound_of(r.run.capacity),
+        &state_aware,
+    );
+    s_lin.push(bound_series(&|_| 1.0));
     let mut p_lin = Panel::new(
-        format!("State-aware schedulers relative to {}", reference.label()),
+        "State-aware schedulers relative to the lower bound",
         "channel capacity c / N (packets per step per loop)",
-        format!("mean cost / that of {}", reference.label()),
-        series(
-            &|r: &Row| r.run.mean_cost / ref_cost(r.run.capacity),
-            &state_aware,
-        ),
+        "mean cost / Lagrangian lower bound",
+        s_lin,
     );
     p_lin.legend = Legend::UpperRight;
     p_lin.headroom = 0.3;
@@ -757,6 +877,30 @@ pub fn render(study: &Study, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummar
     for &t in assignment {
         counts[t as usize] += 1;
     }
+    let warnings: Vec<String> = rows
+        .iter()
+        .filter(|r| r.run.scheduler == SchedulerName::Price.as_str())
+        .filter_map(|r| {
+            let q = r.capacity_fraction;
+            let miss = (r.run.attempt_rate - q) / q;
+            (miss.abs() > PRICE_RATE_TOLERANCE).then(|| {
+                if q >= 1.0 {
+                    format!(
+                        "price scheme at c = {}: c ≥ N, no price meets c/N = {q} (every loop attempts every step)",
+                        r.run.capacity
+                    )
+                } else {
+                    format!(
+                        "price scheme at c = {}: attempt rate {} misses c/N = {q} by {:.2} % (more than {} %): raise calibration_steps or calibration_loops",
+                        r.run.capacity,
+                        r.run.attempt_rate,
+                        100.0 * miss,
+                        100.0 * PRICE_RATE_TOLERANCE
+                    )
+                }
+            })
+        })
+        .collect();
     let mut summary = MultiSummary {
         name: spec.name.clone(),
         version: voi::VERSION.to_string(),
@@ -775,6 +919,8 @@ pub fn render(study: &Study, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummar
             })
             .collect(),
         calibrations,
+        bounds,
+        warnings,
         rows,
         files,
     };

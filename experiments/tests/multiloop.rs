@@ -160,7 +160,7 @@ fn quick_spec_writes_every_output_and_the_invariants_hold() {
 fn shipped_spec_parses() {
     let s = parse_multi_spec(MULTILOOP_SPEC).unwrap();
     assert_eq!(s.n_loops(), 2000);
-    assert_eq!(s.schedulers.len(), 6);
+    assert_eq!(s.schedulers, SchedulerName::ALL.to_vec());
     assert!(s.population().unwrap().types.len() == 8);
 }
 
@@ -383,4 +383,104 @@ fn unbounded_random_moments_are_said_not_printed() {
     }
     let text = std::fs::read_to_string(dir.join("summary.json")).unwrap();
     assert!(text.contains("\"mean_cost\": null"), "JSON says null");
+}
+
+/// MODEL.md §9 on the shipped spec: at every capacity the Lagrangian
+/// lower bound is not above any scheduler's simulated mean cost (beyond
+/// three standard errors), it is a maximum over the price (the relaxed
+/// send rate there is c/N, and the bound falls at ±10 % of λ*), and the
+/// exact-VoI index priced at λ* is within 0.5 % of it at c/N ≥ 1/10.
+#[test]
+fn the_lagrangian_bound_holds_and_the_lambda_priced_index_reaches_it() {
+    let spec = parse_multi_spec(MULTILOOP_SPEC).unwrap();
+    let dir = scratch("multiloop", "bound");
+    let summary = run(&spec, &dir, true).unwrap();
+    assert_eq!(summary.bounds.len(), spec.capacities.len());
+    for r in &summary.rows {
+        let s = &r.run;
+        if s.mean_cost.is_nan() {
+            assert!(r.above_bound.is_nan(), "{} c {}", s.scheduler, s.capacity);
+            continue;
+        }
+        assert!(
+            r.bound <= s.mean_cost + 3.0 * s.cost_se,
+            "c = {}, {}: bound {} above the mean cost {} ± {}",
+            s.capacity,
+            s.scheduler,
+            r.bound,
+            s.mean_cost,
+            s.cost_se
+        );
+        if s.scheduler == "exact_lagrange" && r.capacity_fraction >= 0.1 {
+            assert!(
+                r.above_bound_pct.abs() <= 0.5,
+                "c = {}: the λ*-priced index is {} % from the bound",
+                s.capacity,
+                r.above_bound_pct
+            );
+        }
+    }
+    // Issue 15 item 5: the price scheme meets its target within 1 %.
+    for r in summary.rows.iter().filter(|r| r.run.scheduler == "price") {
+        let q = r.capacity_fraction;
+        assert!(
+            (r.run.attempt_rate - q).abs() <= 0.01 * q,
+            "c = {}: price scheme's rate {} vs c/N = {q}",
+            r.run.capacity,
+            r.run.attempt_rate
+        );
+    }
+    assert!(summary.warnings.is_empty(), "{:?}", summary.warnings);
+    let study = Study::new(spec.clone()).unwrap();
+    let pop = &study.pop;
+    let nl = pop.assignment.len() as f64;
+    let mut counts = vec![0usize; pop.types.len()];
+    for &t in &pop.assignment {
+        counts[t as usize] += 1;
+    }
+    let opts = voi_solvers::SolveParams {
+        grid: study.bound_grid(),
+        margin: spec.margin,
+        ..Default::default()
+    }
+    .check()
+    .unwrap();
+    // LB(λ) recomputed here from its definition.
+    let lb = |lambda: f64, q: f64| -> f64 {
+        let mut f = 0.0;
+        for (t, &k) in pop.types.iter().zip(&counts) {
+            let g = voi_solvers::stationary::solve_stationary(
+                &t.trigger_problem(),
+                lambda,
+                &opts,
+                1e-7,
+                200_000,
+            )
+            .unwrap()
+            .lower;
+            f += k as f64 / nl * (t.constant + g);
+        }
+        f - lambda * q
+    };
+    for (c, b) in &summary.bounds {
+        let q = *c as f64 / nl;
+        assert!(
+            (b.relaxed_rate - q).abs() <= 0.02 * q,
+            "c = {c}: relaxed rate {} at λ* = {}, c/N = {q}",
+            b.relaxed_rate,
+            b.lambda
+        );
+        let at = lb(b.lambda, q);
+        assert!(
+            (at - b.value).abs() <= 1e-9 * at.abs(),
+            "c = {c}: {at} vs {}",
+            b.value
+        );
+        for f in [0.9, 1.1] {
+            assert!(
+                lb(f * b.lambda, q) <= b.value,
+                "c = {c}: LB({f}·λ*) above LB(λ*)"
+            );
+        }
+    }
 }

@@ -58,6 +58,7 @@ pub mod dp;
 pub mod error;
 pub mod evaluation;
 pub mod grid;
+pub mod lagrange;
 pub mod pool;
 pub mod stationary;
 

@@ -42,7 +42,7 @@ impl AoiTable {
 }
 
 /// NaN written as null and read back from it (JSON has no NaN).
-mod nan_as_null {
+pub mod nan_as_null {
     use serde::{Deserialize, Deserializer, Serializer};
     pub fn serialize<S: Serializer>(x: &f64, s: S) -> Result<S::Ok, S::Error> {
         if x.is_nan() {

@@ -139,8 +139,8 @@ fn print_multiloop(summary: &multiloop::MultiSummary, quiet: bool) {
         return;
     }
     eprintln!(
-        "{:>6} {:>12} {:>10} {:>10} {:>10} {:>8} {:>8}",
-        "c", "scheduler", "mean cost", "p99", "worst", "rate", "util"
+        "{:>6} {:>14} {:>10} {:>10} {:>10} {:>10} {:>8} {:>8} {:>8}",
+        "c", "scheduler", "mean cost", "bound", "above %", "p99", "worst", "rate", "util"
     );
     for r in &summary.rows {
         let s = &r.run;
@@ -154,16 +154,31 @@ fn print_multiloop(summary: &multiloop::MultiSummary, quiet: bool) {
                 format!("{x:.4}")
             }
         };
+        let pct = if r.above_bound_pct.is_nan() {
+            "unbounded".to_string()
+        } else if r.above_bound_pct.abs() >= 1e4 {
+            format!("{:.2e}", r.above_bound_pct)
+        } else {
+            format!("{:.2}", r.above_bound_pct)
+        };
         eprintln!(
-            "{:>6} {:>12} {:>10} {:>10} {:>10} {:>8.4} {:>8.4}",
+            "{:>6} {:>14} {:>10} {:>10} {:>10} {:>10} {:>10} {:>8.4} {:>8.4}",
             s.capacity,
             s.scheduler,
             g(s.mean_cost),
+            g(r.bound),
+            pct,
             g(s.p99),
             g(s.max_cost),
             s.attempt_rate,
             s.utilisation
         );
+    }
+    eprintln!(
+        "(mean cost per loop and step; bound = the Lagrangian lower bound of MODEL.md §9 at price λ* (summary.json: bounds); exact = exact-VoI index at the myopic price θ_c, exact_lagrange = at λ*; price = decentralised price scheme at θ_c, rate = its attempt rate, util = deliveries / capacity)"
+    );
+    for w in &summary.warnings {
+        eprintln!("warning: {w}");
     }
 }
 
