@@ -196,6 +196,17 @@ pub struct Population {
     pub assignment: Vec<u32>,
 }
 
+impl Population {
+    /// The number of loops of each type.
+    pub fn counts(&self) -> Vec<usize> {
+        let mut counts = vec![0usize; self.types.len()];
+        for &t in &self.assignment {
+            counts[t as usize] += 1;
+        }
+        counts
+    }
+}
+
 impl MultiSpec {
     /// Number of loops N.
     pub fn n_loops(&self) -> usize {
@@ -510,10 +521,7 @@ impl Study {
     pub fn bound(&self, c: usize) -> Result<LagrangeBound, CliError> {
         let (types, assignment) = (&self.pop.types, &self.pop.assignment);
         let nl = assignment.len() as f64;
-        let mut counts = vec![0usize; types.len()];
-        for &t in assignment {
-            counts[t as usize] += 1;
-        }
+        let counts = self.pop.counts();
         let classes: Vec<LoopClass> = types
             .iter()
             .zip(&counts)
@@ -873,10 +881,7 @@ pub fn render(study: &Study, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummar
     write_figure(&dir.join("cost_distribution"), &[p3], 900, 480)?;
     files.push("cost_distribution.png".into());
     files.push("cost_distribution.svg".into());
-    let mut counts = vec![0usize; types.len()];
-    for &t in assignment {
-        counts[t as usize] += 1;
-    }
+    let counts = study.pop.counts();
     let warnings: Vec<String> = rows
         .iter()
         .filter(|r| r.run.scheduler == SchedulerName::Price.as_str())

@@ -434,10 +434,7 @@ fn the_lagrangian_bound_holds_and_the_lambda_priced_index_reaches_it() {
     let study = Study::new(spec.clone()).unwrap();
     let pop = &study.pop;
     let nl = pop.assignment.len() as f64;
-    let mut counts = vec![0usize; pop.types.len()];
-    for &t in &pop.assignment {
-        counts[t as usize] += 1;
-    }
+    let counts = pop.counts();
     let opts = voi_solvers::SolveParams {
         grid: study.bound_grid(),
         margin: spec.margin,

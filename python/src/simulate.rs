@@ -9,7 +9,7 @@ use crate::system::System;
 use pyo3::exceptions::PyUserWarning;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
-use voi::montecarlo::{run_with_channel, Channel, Entry, Loss, McConfig};
+use voi::montecarlo::{Channel, Loss, McConfig};
 use voi_solvers::PolicyId;
 
 /// The keys a channel dict may have.
@@ -257,73 +257,15 @@ pub fn simulate<'py>(
             ..voi_solvers::SolveParams::default()
         }
         .check()?;
-        // The optimum and the loss-aware proxy are rules of the channel
-        // (simulate's rule): built on the DP's problem of the simulated
-        // channel; the others are the paper's rules on the system.
-        let for_channel = matches!(id, PolicyId::Optimal | PolicyId::VoipLossAware)
-            && ch != Channel::constant(sys.delay());
-        let (built_on, built_for) = if for_channel {
-            let (c, model) = voi::NcsProblem::on_channel(sys, &ch)?;
-            let what = match model {
-                voi::problem::DpModel::Exact => "the simulated channel (exact DP model)",
-                voi::problem::DpModel::AveragedWeight => {
-                    "the simulated channel (pmf-averaged stage weight, an approximation)"
-                }
-            };
-            (std::borrow::Cow::Owned(c), what)
-        } else {
-            (
-                std::borrow::Cow::Borrowed(ncs),
-                "the configured system (constant delay, no loss)",
-            )
-        };
         let theta = theta.unwrap_or(0.0);
-        let rule = voi_solvers::build(&built_on.trigger, id, theta, &opts)?;
         let cfg = McConfig {
             trials,
             seed,
             trace_trial: None,
         };
-        let res = run_with_channel(
-            ncs,
-            &[Entry {
-                policy: rule.as_policy(),
-                theta,
-            }],
-            &cfg,
-            &ch,
-            cancel,
-        )?;
-        let r = &res.reports[0];
-        let periodic = name == "periodic";
-        Ok(serde_json::json!({
-            "policy": r.policy,
-            "theta": theta,
-            "period": if periodic { Some(period) } else { None },
-            "offset": if periodic { Some(offset) } else { None },
-            "trials": r.trials,
-            "seed": seed,
-            "rate": r.rate.mean,
-            "rate_se": r.rate.se,
-            "mse": r.mse.mean,
-            "mse_se": r.mse.se,
-            "lqg_cost": r.lqg_cost.mean,
-            "lqg_cost_se": r.lqg_cost.se,
-            "total_cost": r.total_cost.mean,
-            "total_cost_se": r.total_cost.se,
-            "ci95": {
-                "rate": [r.rate.ci_low, r.rate.ci_high],
-                "mse": [r.mse.ci_low, r.mse.ci_high],
-                "lqg_cost": [r.lqg_cost.ci_low, r.lqg_cost.ci_high],
-                "total_cost": [r.total_cost.ci_low, r.total_cost.ci_high],
-            },
-            "delay": sys.delay(),
-            "horizon": sys.horizon(),
-            "system": sys.spec(),
-            "channel": ch,
-            "rule_built_for": built_for,
-            "version": voi::VERSION,
-        }))
+        let sim = voi_solvers::simulate::simulate_policy(ncs, id, theta, &ch, &cfg, &opts, cancel)?;
+        let periodic = (name == "periodic").then_some((period, offset));
+        Ok(sim.record(sys, &ch, seed, periodic))
     })?;
     to_py(py, &json)
 }

@@ -36,60 +36,6 @@ fn options(
     .check()?)
 }
 
-/// The value tables of a solution as `dp_solve`'s `write_tables` lays
-/// them out: V, ρ (float64) and decisions (uint8) of shape K × grid^n, the
-/// axes (K × grid each) and the whitening S.
-struct TablesOut {
-    shape: Vec<usize>,
-    v: Vec<f64>,
-    rho: Vec<f64>,
-    decision: Vec<u8>,
-    axes: Vec<Array2<f64>>,
-    whitening: Array2<f64>,
-}
-
-fn tables_of(sol: &dp::Solution) -> TablesOut {
-    let k_stages = sol.stages();
-    let p = &sol.prep;
-    let n = p.dim();
-    let nodes = p.nodes;
-    let mut shape = vec![k_stages];
-    shape.extend(std::iter::repeat_n(nodes, n));
-    let per = nodes.pow(n as u32);
-    let mut v = Vec::with_capacity(k_stages * per);
-    let mut rho = Vec::with_capacity(k_stages * per);
-    let mut decision = Vec::with_capacity(k_stages * per);
-    for k in 0..k_stages {
-        let t = sol.stage_tables(k);
-        v.extend_from_slice(&t.v);
-        rho.extend_from_slice(&t.rho);
-        decision.extend_from_slice(&t.decision);
-    }
-    let axes = (0..n)
-        .map(|axis| {
-            let mut a = Array2::<f64>::zeros((k_stages, nodes));
-            for k in 0..k_stages {
-                for (j, x) in p.grid(k).grid.axis(axis).into_iter().enumerate() {
-                    a[(k, j)] = x;
-                }
-            }
-            a
-        })
-        .collect();
-    let s = &p.whitening.s;
-    // n × grid dimension: fewer columns when the problem is reduced to the
-    // directions some stage weight sees (MODEL.md §5b).
-    let whitening = Array2::from_shape_fn((s.nrows(), n), |(i, j)| s[(i, j)]);
-    TablesOut {
-        shape,
-        v,
-        rho,
-        decision,
-        axes,
-        whitening,
-    }
-}
-
 /// What one solve computes.
 struct SolveOut {
     theta: f64,
@@ -100,7 +46,7 @@ struct SolveOut {
     margin: f64,
     loss: f64,
     solution: dp::Solution,
-    tables: Option<TablesOut>,
+    tables: Option<dp::StackedTables>,
 }
 
 /// `dp_solve`'s checks (the delay, θ, every rule of a solve, the memory of
@@ -141,7 +87,7 @@ fn solve_core(
         .solution
         .ok_or_else(|| Failure::Internal("the optimum was not solved".into()))?;
     let optimal_cost = t.cost_of(solution.expected_cost);
-    let tables = tables.then(|| tables_of(&solution));
+    let tables = tables.then(|| solution.stacked_tables());
     Ok(SolveOut {
         theta,
         optimal_cost,
@@ -236,17 +182,25 @@ impl Solution {
                 let v = ArrayD::from_shape_vec(shape.clone(), t.v).map_err(internal)?;
                 let rho = ArrayD::from_shape_vec(shape.clone(), t.rho).map_err(internal)?;
                 let dec = ArrayD::from_shape_vec(shape, t.decision).map_err(internal)?;
+                let k_stages = t.shape[0];
+                let nodes = t.shape.get(1).copied().unwrap_or(0);
                 let axes: Vec<Bound<'_, PyAny>> = t
                     .axes
                     .into_iter()
-                    .map(|a| a.into_pyarray(py).into_any())
-                    .collect();
+                    .map(|a| {
+                        Array2::from_shape_vec((k_stages, nodes), a)
+                            .map(|a| a.into_pyarray(py).into_any())
+                    })
+                    .collect::<Result<_, _>>()
+                    .map_err(internal)?;
+                let whitening =
+                    Array2::from_shape_vec(t.whitening_shape, t.whitening).map_err(internal)?;
                 (
                     v.into_pyarray(py).into_any().unbind(),
                     rho.into_pyarray(py).into_any().unbind(),
                     dec.into_pyarray(py).into_any().unbind(),
                     PyTuple::new(py, axes)?.into_any().unbind(),
-                    t.whitening.into_pyarray(py).into_any().unbind(),
+                    whitening.into_pyarray(py).into_any().unbind(),
                 )
             }
             None => (none(), none(), none(), none(), none()),

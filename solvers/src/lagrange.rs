@@ -89,24 +89,19 @@ pub fn lagrangian_bound(
     let mut c = 2.0 * b;
     let mut fc = f(c)?;
     let mut doublings = 0;
-    while lb(fc, c) > lb(fb, b) {
+    while lb(fc, c) > lb(fb, b) && doublings < 60 {
         (a, fa) = (b, fb);
         (b, fb) = (c, fc);
         c *= 2.0;
         fc = f(c)?;
         doublings += 1;
-        if doublings > 60 {
-            break;
-        }
     }
     if lb(fa, a) >= lb(fb, b) {
-        // The maximum lies in [a, b] (here a = 0 only: LB falls from the start).
+        // LB falls from λ = 0 on: the maximum lies in [0, b].
         c = b;
-        fc = fb;
-        b = 0.5 * (a + c);
+        b = 0.5 * c;
         fb = f(b)?;
     }
-    let _ = (fa, fc);
     // Golden section on [a, c] around b.
     let phi = 0.5 * (5f64.sqrt() - 1.0);
     let (mut lo, mut hi) = (a, c);

@@ -60,6 +60,7 @@ pub mod evaluation;
 pub mod grid;
 pub mod lagrange;
 pub mod pool;
+pub mod simulate;
 pub mod stationary;
 
 pub use compare::{

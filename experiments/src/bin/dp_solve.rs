@@ -281,26 +281,13 @@ fn npy_err(path: &Path, e: impl std::fmt::Display) -> CliError {
 }
 
 fn write_tables(dir: &Path, sol: &dp::Solution) -> Result<(), CliError> {
-    let k_stages = sol.stages();
-    let p = &sol.prep;
-    let n = p.dim();
-    let nodes = p.nodes;
-    let mut shape = vec![k_stages];
-    shape.extend(std::iter::repeat_n(nodes, n));
-    let per = nodes.pow(n as u32);
-    let mut v = Vec::with_capacity(k_stages * per);
-    let mut rho = Vec::with_capacity(k_stages * per);
-    let mut dec = Vec::with_capacity(k_stages * per);
-    for k in 0..k_stages {
-        let t = sol.stage_tables(k);
-        v.extend_from_slice(&t.v);
-        rho.extend_from_slice(&t.rho);
-        dec.extend_from_slice(&t.decision);
-    }
-    let shape = IxDyn(&shape);
-    let v = Array::from_shape_vec(shape.clone(), v).map_err(CliError::internal)?;
-    let rho = Array::from_shape_vec(shape.clone(), rho).map_err(CliError::internal)?;
-    let dec = Array::from_shape_vec(shape, dec).map_err(CliError::internal)?;
+    let t = sol.stacked_tables();
+    let k_stages = t.shape[0];
+    let nodes = sol.prep.nodes;
+    let shape = IxDyn(&t.shape);
+    let v = Array::from_shape_vec(shape.clone(), t.v).map_err(CliError::internal)?;
+    let rho = Array::from_shape_vec(shape.clone(), t.rho).map_err(CliError::internal)?;
+    let dec = Array::from_shape_vec(shape, t.decision).map_err(CliError::internal)?;
     for (name, arr) in [("V.npy", &v), ("rho.npy", &rho)] {
         let path = dir.join(name);
         ndarray_npy::write_npy(&path, arr).map_err(|e| npy_err(&path, e))?;
@@ -312,18 +299,12 @@ fn write_tables(dir: &Path, sol: &dp::Solution) -> Result<(), CliError> {
     let path = dir.join("axes.npz");
     let file = std::fs::File::create(&path).map_err(|e| npy_err(&path, e))?;
     let mut npz = ndarray_npy::NpzWriter::new(file);
-    for axis in 0..n {
-        let mut a = Array2::<f64>::zeros((k_stages, nodes));
-        for k in 0..k_stages {
-            for (j, x) in p.grid(k).grid.axis(axis).into_iter().enumerate() {
-                a[(k, j)] = x;
-            }
-        }
+    for (axis, a) in t.axes.into_iter().enumerate() {
+        let a = Array2::from_shape_vec((k_stages, nodes), a).map_err(CliError::internal)?;
         npz.add_array(format!("axis_{axis}"), &a)
             .map_err(|e| npy_err(&path, e))?;
     }
-    let s = &p.whitening.s;
-    let w = Array2::from_shape_fn((s.nrows(), n), |(i, j)| s[(i, j)]);
+    let w = Array2::from_shape_vec(t.whitening_shape, t.whitening).map_err(CliError::internal)?;
     npz.add_array("whitening", &w)
         .map_err(|e| npy_err(&path, e))?;
     npz.finish().map_err(|e| npy_err(&path, e))?;
@@ -671,13 +652,15 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
     let top = thetas.iter().cloned().fold(thetas[0], f64::max);
     // The grids' dimension: n, less the directions no stage sees.
     let mut grid_dim = target.trigger().n();
+    let mut reduced_to = None;
     for theta in [thetas[0], top] {
         if args.stationary {
             stationary::check(&stationary_problem(&target)?.0, theta, &opts)?;
             continue;
         }
         let checked = dp::check(target.trigger(), theta, &opts)?;
-        grid_dim = checked.reduced_to.unwrap_or(grid_dim);
+        reduced_to = checked.reduced_to;
+        grid_dim = reduced_to.unwrap_or(grid_dim);
         if checked.singular && theta > 0.0 {
             // The box-convergence solve of singular weights, too.
             dp::check(target.trigger(), theta, &opts.with_larger_box(LARGER_BOX)?)?;
@@ -698,7 +681,7 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
         .into());
     }
     let dir = OutputDir::begin(&args.out, "--out")?;
-    let result = run_sweep(&args, &target, &thetas, &opts, dir.path());
+    let result = run_sweep(&args, &target, &thetas, &opts, reduced_to, dir.path());
     let mut summary = result?;
     if let Some((i, n)) = shard {
         summary["shard"] = json!({ "index": i, "count": n, "thetas": all_thetas });
@@ -715,6 +698,7 @@ fn run_sweep(
     target: &Target,
     thetas: &[f64],
     opts: &SolveOptions,
+    reduced_to: Option<usize>,
     tmp: &Path,
 ) -> Result<serde_json::Value, CliError> {
     let bar = voi_experiments::progress_bar(
@@ -814,7 +798,7 @@ fn run_sweep(
     let mut s = header;
     s["mode"] = json!("finite-horizon");
     s["max_period"] = json!(args.max_period);
-    if let Some(r) = dp::check(target.trigger(), thetas[0], opts)?.reduced_to {
+    if let Some(r) = reduced_to {
         let n = target.trigger().n();
         s["reduction"] = json!({
             "state_dim": n,

@@ -3,7 +3,7 @@
 use clap::Parser;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use voi::montecarlo::{run_with_channel, Channel, Entry, Loss, McConfig};
+use voi::montecarlo::{Channel, Loss, McConfig};
 use voi_experiments::{load_config, parse_args, run_main, CliError};
 use voi_solvers::PolicyId;
 
@@ -170,72 +170,25 @@ fn simulate(args: Args) -> Result<(), CliError> {
         Some(g) => voi_solvers::SolveOptions::on_grid(g)?,
         None => voi_solvers::SolveOptions::default(),
     };
-    // The optimum and the loss-aware proxy are rules of the channel: built
-    // on the DP's problem of the simulated channel (exact for acknowledged
-    // loss, the pmf-averaged weight for a random delay). The others are
-    // the paper's rules on the configured system.
-    let for_channel = matches!(id, PolicyId::Optimal | PolicyId::VoipLossAware)
-        && ch != Channel::constant(system.delay());
-    let (built_on, built_for) = if for_channel {
-        let (c, model) = voi::NcsProblem::on_channel(&system, &ch)?;
-        let what = match model {
-            voi::problem::DpModel::Exact => "the simulated channel (exact DP model)",
-            voi::problem::DpModel::AveragedWeight => {
-                "the simulated channel (pmf-averaged stage weight, an approximation)"
-            }
-        };
-        (c, what)
-    } else {
-        (
-            ncs.clone(),
-            "the configured system (constant delay, no loss)",
-        )
-    };
-    let rule = voi_solvers::build(&built_on.trigger, id, args.theta.unwrap_or(0.0), &opts)?;
-    let policy = rule.as_policy();
     let theta = args.theta.unwrap_or(0.0);
     let cfg = McConfig {
         trials: args.trials,
         seed: args.seed,
         trace_trial: None,
     };
-    let res = run_with_channel(
+    let sim = voi_solvers::simulate::simulate_policy(
         &ncs,
-        &[Entry { policy, theta }],
-        &cfg,
+        id,
+        theta,
         &ch,
+        &cfg,
+        &opts,
         &voi_experiments::interrupt_flag(),
     )?;
-    let r = &res.reports[0];
+    let r = &sim.report;
     if args.json {
-        let v = serde_json::json!({
-            "policy": r.policy,
-            "theta": theta,
-            "period": if args.policy == "periodic" { Some(args.period) } else { None },
-            "offset": if args.policy == "periodic" { Some(args.offset) } else { None },
-            "trials": r.trials,
-            "seed": args.seed,
-            "rate": r.rate.mean,
-            "rate_se": r.rate.se,
-            "mse": r.mse.mean,
-            "mse_se": r.mse.se,
-            "lqg_cost": r.lqg_cost.mean,
-            "lqg_cost_se": r.lqg_cost.se,
-            "total_cost": r.total_cost.mean,
-            "total_cost_se": r.total_cost.se,
-            "ci95": {
-                "rate": [r.rate.ci_low, r.rate.ci_high],
-                "mse": [r.mse.ci_low, r.mse.ci_high],
-                "lqg_cost": [r.lqg_cost.ci_low, r.lqg_cost.ci_high],
-                "total_cost": [r.total_cost.ci_low, r.total_cost.ci_high],
-            },
-            "delay": system.delay(),
-            "horizon": system.horizon(),
-            "system": system.spec(),
-            "channel": ch,
-            "rule_built_for": built_for,
-            "version": voi::VERSION,
-        });
+        let periodic = (args.policy == "periodic").then_some((args.period, args.offset));
+        let v = sim.record(&system, &ch, args.seed, periodic);
         println!("{}", serde_json::to_string(&v).map_err(CliError::internal)?);
     } else {
         println!(

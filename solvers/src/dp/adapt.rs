@@ -11,7 +11,7 @@
 //! margin.
 
 use super::options::SolveOptions;
-use super::prepare::{build, ladder, prepare_plan, Prepared};
+use super::prepare::{build, ladder, plan, prepare_plan, Prepared};
 use super::solve::{solve_prepared, Solution};
 use crate::error::Result;
 use std::sync::Arc;
@@ -90,4 +90,32 @@ fn prepare_observable(
 pub fn solve(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Solution> {
     let prep = Arc::new(prepare(problem, theta, opts)?);
     solve_prepared(prep, theta, opts)
+}
+
+/// Every rule [`prepare`](crate::dp::prepare) checks (θ, loss, dimension, stages, memory, the
+/// noise's whitening, definite stage weights for θ > 0, the loss tails),
+/// without building a grid: for a caller that must refuse bad input before
+/// it writes anything.
+pub fn check(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Checked> {
+    let reduction = super::reduce::reduce(problem)?;
+    let p = plan(
+        reduction.as_ref().map_or(problem, |r| &r.problem),
+        theta,
+        opts,
+    )?;
+    Ok(Checked {
+        singular: p.singular.iter().any(|&s| s),
+        reduced_to: reduction.map(|r| r.problem.n()),
+    })
+}
+
+/// What [`check`] found besides the rules passing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Checked {
+    /// Some stage weight is singular (its box is sized by where the error
+    /// goes, docs/singular.md).
+    pub singular: bool,
+    /// Some directions are seen by no stage weight: the grids have this
+    /// many dimensions instead of n (MODEL.md §5b's exact reduction).
+    pub reduced_to: Option<usize>,
 }

@@ -23,18 +23,21 @@ mod options;
 mod prepare;
 mod reduce;
 mod solve;
+mod unseen;
 
 pub use crate::evaluation::Evaluation;
 pub use crate::grid::StageGrid;
+pub use adapt::{check, Checked};
 pub use adapt::{prepare, solve, REACH_TAIL};
 pub use evaluate::evaluate_prepared;
 pub use forward::BoxMass;
 pub use options::{
     memory_needed, SolveOptions, SolveParams, DEFAULT_GRID, DEFAULT_MAX_MEMORY, MIN_GRID,
 };
-pub use prepare::{check, expect_gaussian, Checked, Prepared, Tails};
-pub use reduce::{Unseen, UNSEEN_TOL};
-pub use solve::{solve_prepared, ExactVoi, Solution, StageTables, Tables};
+pub use prepare::{expect_gaussian, Prepared, Tails};
+pub use reduce::UNSEEN_TOL;
+pub use solve::{solve_prepared, ExactVoi, Solution, StackedTables, StageTables, Tables};
+pub use unseen::Unseen;
 
 #[cfg(test)]
 mod tests {

@@ -56,7 +56,7 @@ pub struct Prepared {
     /// unobservable), the grids are those of the seen coordinates
     /// (MODEL.md §5b's exact reduction, `whitening` maps the grid's ξ to
     /// the full η) and this holds what the mse of the unseen ones needs.
-    pub unseen: Option<Arc<super::reduce::Unseen>>,
+    pub unseen: Option<Arc<super::unseen::Unseen>>,
 }
 
 /// Under acknowledged loss p > 0 a send fails with probability p, so far
@@ -164,35 +164,7 @@ pub(super) struct Plan {
     tails: Option<Tails>,
 }
 
-/// Every rule [`prepare`](crate::dp::prepare) checks (θ, loss, dimension, stages, memory, the
-/// noise's whitening, definite stage weights for θ > 0, the loss tails),
-/// without building a grid: for a caller that must refuse bad input before
-/// it writes anything.
-pub fn check(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Checked> {
-    let reduction = super::reduce::reduce(problem)?;
-    let p = plan(
-        reduction.as_ref().map_or(problem, |r| &r.problem),
-        theta,
-        opts,
-    )?;
-    Ok(Checked {
-        singular: p.singular.iter().any(|&s| s),
-        reduced_to: reduction.map(|r| r.problem.n()),
-    })
-}
-
-/// What [`check`] found besides the rules passing.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Checked {
-    /// Some stage weight is singular (its box is sized by where the error
-    /// goes, docs/singular.md).
-    pub singular: bool,
-    /// Some directions are seen by no stage weight: the grids have this
-    /// many dimensions instead of n (MODEL.md §5b's exact reduction).
-    pub reduced_to: Option<usize>,
-}
-
-fn plan(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Plan> {
+pub(super) fn plan(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Plan> {
     voi::policy::check_theta(theta)?;
     voi::problem::check_loss(problem.loss())?;
     let n = problem.n();

@@ -26,6 +26,7 @@
 
 use super::forward::{gaussian_masses, scatter};
 use super::prepare::Prepared;
+use super::unseen::Unseen;
 use crate::bellman::Work;
 use crate::error::{Result, SolverError};
 use crate::grid::{Support, Whitening};
@@ -47,30 +48,6 @@ pub(super) struct Reduction {
     l1: Matrix,
     p2: Matrix,
     l2: Matrix,
-}
-
-/// The dynamics and weights of the unseen coordinates z₂ in the grid's
-/// whitened coordinates ξ of z₁ (row-major): what the forward pass of
-/// [`unseen_mse`] needs.
-#[derive(Debug, Clone)]
-pub struct Unseen {
-    /// The full state dimension n.
-    pub n: usize,
-    /// dim N.
-    pub n2: usize,
-    a22: Vec<f64>,
-    /// A₂₁S − GÃ (n2×r).
-    d: Vec<f64>,
-    /// G (n2×r).
-    g: Vec<f64>,
-    /// Q_v (n2×n2).
-    qv: Vec<f64>,
-    /// S'L₁'EL₂ (r×n2).
-    e12: Vec<f64>,
-    /// L₂'EL₂ (n2×n2).
-    e22: Vec<f64>,
-    /// η_0 Gaussian: E[z₂ | ξ_0] = B₀ξ_0 (n2×r) and the residual covariance.
-    init: Option<(Vec<f64>, Vec<f64>)>,
 }
 
 fn average_weight(problem: &TriggerProblem) -> Matrix {
@@ -237,7 +214,7 @@ pub(super) fn unseen_mse(
     let mut mse = 0.0;
     let (mut y1, mut y2, mut vals) = (vec![0.0; n2], vec![0.0; n2 * n2], vec![0.0; ch]);
     let (mut dx, mut ah) = (vec![0.0; n2], vec![0.0; n2]);
-    let mut ex = vec![0.0; n2];
+    let (mut ex, mut qh) = (vec![0.0; n2], vec![0.0; n2]);
     let mut t = vec![0.0; total];
     let mut frac = vec![0.0; total];
     for k in 0..prep.stages {
@@ -318,7 +295,9 @@ pub(super) fn unseen_mse(
             let f = q[0][j];
             let x = sg1.point(j);
             mat_vec_rm(&u.g, x, &mut ex);
-            let qh: Vec<f64> = (0..n2).map(|a| q[1 + a][j]).collect();
+            for (a, h) in qh.iter_mut().enumerate() {
+                *h = q[1 + a][j];
+            }
             for a in 0..n2 {
                 q[1 + a][j] += ex[a] * f;
             }

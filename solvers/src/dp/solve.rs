@@ -154,7 +154,60 @@ pub struct StageTables {
     pub decision: Vec<u8>,
 }
 
+/// Every stage's tables stacked in stage order, as dp_solve writes them
+/// (V.npy, rho.npy, decision.npy of shape K × nodes^d, d the grid
+/// dimension), the nodes of each grid axis per stage (axes.npz's axis_i,
+/// K × nodes, row-major) and the whitening S (η = Sξ, n × d, row-major).
+pub struct StackedTables {
+    pub shape: Vec<usize>,
+    pub v: Vec<f64>,
+    pub rho: Vec<f64>,
+    pub decision: Vec<u8>,
+    pub axes: Vec<Vec<f64>>,
+    /// (n, d).
+    pub whitening_shape: (usize, usize),
+    pub whitening: Vec<f64>,
+}
+
 impl Solution {
+    /// The tables of every stage, stacked ([`StackedTables`]).
+    pub fn stacked_tables(&self) -> StackedTables {
+        let k_stages = self.stages();
+        let p = &self.prep;
+        let d = p.dim();
+        let nodes = p.nodes;
+        let mut shape = vec![k_stages];
+        shape.extend(std::iter::repeat_n(nodes, d));
+        let per = nodes.pow(d as u32);
+        let mut v = Vec::with_capacity(k_stages * per);
+        let mut rho = Vec::with_capacity(k_stages * per);
+        let mut decision = Vec::with_capacity(k_stages * per);
+        for k in 0..k_stages {
+            let t = self.stage_tables(k);
+            v.extend_from_slice(&t.v);
+            rho.extend_from_slice(&t.rho);
+            decision.extend_from_slice(&t.decision);
+        }
+        let axes = (0..d)
+            .map(|axis| {
+                let mut a = Vec::with_capacity(k_stages * nodes);
+                for k in 0..k_stages {
+                    a.extend(p.grid(k).grid.axis(axis));
+                }
+                a
+            })
+            .collect();
+        let s = &p.whitening.s;
+        StackedTables {
+            shape,
+            v,
+            rho,
+            decision,
+            axes,
+            whitening_shape: (s.nrows(), s.ncols()),
+            whitening: voi::linalg::to_row_major(s),
+        }
+    }
     /// Number of stages K.
     pub fn stages(&self) -> usize {
         self.prep.stages
