@@ -233,6 +233,9 @@ struct Plant {
     l: Vec<Vec<f64>>,
     gamma: Vec<Vec<f64>>,
     p: Vec<Vec<f64>>,
+    /// Stage weights of a triggering model to charge along the run (row-major,
+    /// k < stages; empty: none): Σ (1 − δ̄_k)η_k'M_kη_k, δ̄ = delivered.
+    model: Vec<Vec<f64>>,
 }
 
 impl Plant {
@@ -254,6 +257,7 @@ impl Plant {
             l: ncs.lqg.l.iter().map(to_row_major).collect(),
             gamma: ncs.lqg.gamma.iter().map(to_row_major).collect(),
             p: ncs.lqg.p.iter().map(to_row_major).collect(),
+            model: Vec::new(),
         })
     }
 }
@@ -314,8 +318,10 @@ impl Work {
     }
 }
 
-/// Per-trial sums of one policy: [sends, Σ‖e‖², lqg, decomposition].
-type TrialSums = [f64; 4];
+/// Per-trial sums of one policy: [sends, Σ‖e‖², lqg, decomposition, the
+/// model's stage cost Σ (1 − δ̄)η'M_kη (0 without a model), the noise part
+/// of the decomposition].
+type TrialSums = [f64; 6];
 
 /// Simulates one trial of one policy; dispatches to a copy of the loop
 /// compiled for fixed (n, m) when both are dimensions of [`crate::fixed`], so every short vector
@@ -348,7 +354,7 @@ fn simulate_dims<const N: usize, const M: usize>(
     ws.xcheck.iter_mut().for_each(|v| *v = 0.0);
     let mut last_send: Option<usize> = None;
     let mut freshest: Option<usize> = None;
-    let (mut sends, mut se2, mut lqg) = (0.0, 0.0, 0.0);
+    let (mut sends, mut se2, mut lqg, mut model) = (0.0, 0.0, 0.0, 0.0);
     let mut decomp = ws.noise_part;
     for k in 0..=t {
         let (xs, rest) = ws.x.split_at_mut((k + 1) * n);
@@ -374,6 +380,9 @@ fn simulate_dims<const N: usize, const M: usize>(
         // The channel: a delivered packet is due at k + its delay (the
         // freshest generation time due at a step is what counts).
         let lost = delta && ws.chan.lost[k];
+        if k < p.model.len() && (!delta || lost) {
+            model += quad_form(&p.model[k], &ws.eta[..n]);
+        }
         // The schedule state the policies see: time since the sensor last
         // restarted its prediction (its last send, or with
         // acknowledgements its last delivered send).
@@ -440,7 +449,7 @@ fn simulate_dims<const N: usize, const M: usize>(
     if let Some(tr) = trace {
         tr.x.push(xt1.to_vec());
     }
-    [sends, se2, lqg, decomp]
+    [sends, se2, lqg, decomp, model, ws.noise_part]
 }
 
 /// Runs every entry on the same `trials` draws.
@@ -475,6 +484,44 @@ pub fn run_with_channel(
     channel: &Channel,
     cancel: &AtomicBool,
 ) -> Result<McResult> {
+    Ok(run_inner(ncs, entries, cfg, channel, cancel, None)?.0)
+}
+
+/// [`run_with_channel`], and per entry the paired estimate of how far the
+/// true total cost per step lies from what the triggering `model` (a DP's
+/// problem, e.g. the pmf-averaged one of a random delay) charges along the
+/// same trajectories: E[Ψ_true − Ψ_model], from per-trial differences of
+/// (decomposition + θ·sends)/steps and
+/// model.metrics(θ, θ·sends + Σ(1 − δ̄)η'M̄_kη, sends, 0).total_cost. The η
+/// dynamics and the decisions are the same in both, so the difference
+/// has far less variance than either cost: the model's prediction error
+/// (up to the DP's grid error), measured against the same noise.
+pub fn run_paired_with_model(
+    ncs: &NcsProblem,
+    entries: &[Entry],
+    cfg: &McConfig,
+    channel: &Channel,
+    cancel: &AtomicBool,
+    model: &NcsProblem,
+) -> Result<(McResult, Vec<Estimate>)> {
+    if model.system.horizon != ncs.system.horizon || model.trigger.n() != ncs.system.n() {
+        return Err(Error::param(
+            "model",
+            model.system.horizon,
+            "must have the simulated system's horizon and state dimension",
+        ));
+    }
+    run_inner(ncs, entries, cfg, channel, cancel, Some(model))
+}
+
+fn run_inner(
+    ncs: &NcsProblem,
+    entries: &[Entry],
+    cfg: &McConfig,
+    channel: &Channel,
+    cancel: &AtomicBool,
+    model: Option<&NcsProblem>,
+) -> Result<(McResult, Vec<Estimate>)> {
     channel.check()?;
     if cfg.trials == 0 {
         return Err(Error::param("trials", 0, "must be at least 1"));
@@ -496,6 +543,10 @@ pub fn run_with_channel(
     }
     let mut plant = Plant::new(ncs)?;
     plant.acks = channel.acks;
+    if let Some(m) = model {
+        let stages = m.trigger.stages().min(plant.stages);
+        plant.model = (0..stages).map(|k| to_row_major(m.trigger.m(k))).collect();
+    }
     let per_trial: Vec<Vec<TrialSums>> = (0..cfg.trials)
         .into_par_iter()
         .map_init(
@@ -516,6 +567,15 @@ pub fn run_with_channel(
     let steps = ncs.steps();
     let mut reports = Vec::with_capacity(entries.len());
     let mut totals = Vec::with_capacity(entries.len());
+    let mut gaps = Vec::new();
+    let noise_mean = {
+        let (sy, p) = (&ncs.system, &ncs.lqg.p);
+        crate::linalg::trace_prod(&p[0], &sy.r0)
+            + p[1..]
+                .iter()
+                .map(|pj| crate::linalg::trace_prod(pj, &sy.w))
+                .sum::<f64>()
+    };
     for (j, e) in entries.iter().enumerate() {
         let col = |f: &dyn Fn(&TrialSums) -> f64| -> Vec<f64> {
             per_trial.iter().map(|r| f(&r[j])).collect()
@@ -538,6 +598,17 @@ pub fn run_with_channel(
             decomposition_gap: Estimate::of(&gap),
         });
         totals.push(total);
+        if let Some(m) = model {
+            let th = e.theta;
+            // The noise part x_0'P_0x_0 + Σ w'P_jw of the decomposition,
+            // replaced by its mean (a control variate: same mean, less
+            // variance).
+            let d = col(&|s| {
+                (s[3] - s[5] + noise_mean + th * s[0]) / steps
+                    - m.metrics(th, th * s[0] + s[4], s[0], 0.0).total_cost
+            });
+            gaps.push(Estimate::of(&d));
+        }
     }
     let mut traces = Vec::new();
     if let Some(tt) = cfg.trace_trial {
@@ -553,11 +624,14 @@ pub fn run_with_channel(
             traces.push(tr);
         }
     }
-    Ok(McResult {
-        reports,
-        traces,
-        totals,
-    })
+    Ok((
+        McResult {
+            reports,
+            traces,
+            totals,
+        },
+        gaps,
+    ))
 }
 
 /// Plant-steps simulated by a run: trials × policies × (T+1).

@@ -177,8 +177,13 @@ impl Policy for Voip {
     fn kind(&self) -> PolicyKind {
         PolicyKind::StateFeedback
     }
+    /// Past the stages of the problem it was built on (a channel whose
+    /// shortest delay leaves more stages than the configured delay, e.g.
+    /// the paper's rule under a random delay) the rule keeps its last
+    /// weight.
     fn value(&self, v: &SensorView) -> f64 {
-        self.delivery * quad_form(&self.m[v.k], v.eta) - self.theta
+        let m = &self.m[v.k.min(self.m.len() - 1)];
+        self.delivery * quad_form(m, v.eta) - self.theta
     }
 }
 

@@ -353,3 +353,67 @@ fn the_dp_problem_of_a_channel() {
         assert!(e.contains(why) && e.contains("simulate it instead"), "{e}");
     }
 }
+
+/// The paired model gap of `run_paired_with_model` is an unbiased estimate
+/// of E[Ψ_true − Ψ_model]: for the exact model of the channel (the
+/// paper's constant delay; acknowledged loss with the lossy problem) it is
+/// zero, whatever the policy, within three of its standard errors; and
+/// its standard error is far below that of the total cost itself (the
+/// point of pairing). Under a spread delay pmf the averaged model's gap is
+/// resolved: nonzero by many standard errors for the optimum-like rule.
+#[test]
+fn the_paired_model_gap_is_zero_for_an_exact_model() {
+    let sys = voi::preset("paper").unwrap();
+    let ncs = NcsProblem::new(&sys).unwrap();
+    let c = McConfig {
+        trials: 4000,
+        seed: 9,
+        trace_trial: None,
+    };
+    let stop = AtomicBool::new(false);
+    for ch in [
+        Channel::constant(sys.delay()),
+        Channel {
+            delay: vec![(sys.delay(), 1.0)],
+            loss: Loss::Bernoulli(0.3),
+            acks: true,
+        },
+    ] {
+        let (model, _) = NcsProblem::on_channel(&sys, &ch).unwrap();
+        let voip = Voip::new(&model.trigger, 0.3).unwrap();
+        let entries = [
+            Entry {
+                policy: &voip,
+                theta: 0.3,
+            },
+            Entry {
+                policy: &Always,
+                theta: 0.3,
+            },
+        ];
+        let (res, gaps) =
+            voi::montecarlo::run_paired_with_model(&ncs, &entries, &c, &ch, &stop, &model).unwrap();
+        assert_eq!(gaps.len(), 2);
+        for (rep, g) in res.reports.iter().zip(&gaps) {
+            eprintln!(
+                "{:?} {}: gap {:.2e} ± {:.1e}, total se {:.1e}",
+                ch.loss, rep.policy, g.mean, g.se, rep.total_cost.se
+            );
+            assert!(
+                g.mean.abs() <= 3.0 * g.se,
+                "{}: gap {} ± {}",
+                rep.policy,
+                g.mean,
+                g.se
+            );
+            assert!(
+                g.se < 0.5 * rep.total_cost.se,
+                "{}: pairing does not pay",
+                rep.policy
+            );
+        }
+        // The plain run is the same run.
+        let plain = with(&ncs, &entries, &c, &ch);
+        assert_eq!(json(&plain), json(&res));
+    }
+}

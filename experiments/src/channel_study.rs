@@ -2,7 +2,9 @@
 //! with acknowledgements the exact DP's predictions of every policy beside a
 //! Monte Carlo run on that channel, against the loss probability; on
 //! channels with random delay the averaged-weight approximation of the DP
-//! beside Monte Carlo (docs/channel.md).
+//! beside Monte Carlo (docs/channel.md). Every row also has the model's
+//! error paired against the same noise
+//! ([`voi::montecarlo::run_paired_with_model`]).
 //!
 //! ```toml
 //! [channel_study]
@@ -10,6 +12,7 @@
 //! preset = "paper"            # or an inline [system] table
 //! seed = 11
 //! trials = 1000
+//! delay_trials = 400000      # the random-delay cells (default: trials)
 //! grid = 65
 //! theta = 0.3
 //! period = 3
@@ -27,7 +30,8 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
 use voi::model::SystemSpec;
-use voi::montecarlo::{run_with_channel, Channel, Entry, Loss, McConfig};
+use voi::montecarlo::{run_paired_with_model, Channel, Entry, Loss, McConfig};
+use voi::policy::Policy;
 use voi::{NcsProblem, System};
 use voi_solvers::{compare, dp, PolicyId, SolveOptions, SolveParams, Target};
 
@@ -42,6 +46,11 @@ pub struct ChannelStudy {
     pub preset: Option<String>,
     pub seed: u64,
     pub trials: usize,
+    /// Trials of the random-delay cells (default `trials`): their model
+    /// errors are small, and the paired estimate needs more trials to
+    /// resolve them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub delay_trials: Option<usize>,
     #[serde(default = "default_grid")]
     pub grid: usize,
     pub theta: f64,
@@ -94,6 +103,9 @@ pub fn parse(text: &str) -> Result<Study, CliError> {
     }
     if s.trials < 2 {
         return Err(bad("trials", format!("{} (need at least 2)", s.trials)));
+    }
+    if let Some(t) = s.delay_trials.filter(|&t| t < 2) {
+        return Err(bad("delay_trials", format!("{t} (need at least 2)")));
     }
     voi::policy::check_theta(s.theta)?;
     if s.period == 0 {
@@ -170,6 +182,22 @@ pub struct Row {
     /// mean). r = the period for `periodic`, 1 for the others (they retry
     /// at once while the error is large).
     pub mc_reliable: bool,
+    /// E[Ψ_model − Ψ_true] of the DP's problem for this channel, paired
+    /// against the same noise ([`voi::montecarlo::run_paired_with_model`]):
+    /// the model's prediction error, up to the DP's grid error, with a far
+    /// smaller standard error than |DP − MC|'s.
+    #[serde(default)]
+    pub model_error: Option<ModelError>,
+}
+
+/// A paired estimate of the model's error, absolute and in % of the Monte
+/// Carlo total cost.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub struct ModelError {
+    pub mean: f64,
+    pub se: f64,
+    pub pct: f64,
+    pub pct_se: f64,
 }
 
 fn pmf_text(pmf: &[(usize, f64)]) -> String {
@@ -232,25 +260,77 @@ impl Study {
         }
         ids.push(PolicyId::periodic(s.period));
         let cmp = compare(&Target::Plant(&ncs), theta, &ids, &opts)?;
-        let entries: Vec<Entry> = cmp
+        // Under a random delay the proxy the DP's problem defines uses the
+        // pmf-averaged weight (`voip_avg_delay`); the paper's rule uses the
+        // configured delay's weights: built on the configured system,
+        // valued on the averaged problem.
+        let paper_voip = if kind == "delay" {
+            let configured = NcsProblem::new(&self.system)?;
+            let rule = voi::policy::Voip::new(&configured.trigger, theta)?;
+            // Its no-send sets are those of the configured weights, which
+            // the averaged problem's boxes need not hold (near the end of
+            // the horizon the configured weight is the smaller): widen the
+            // boxes until every boundary node sends.
+            let mut scale = 1.0;
+            let ev = loop {
+                let o = if scale == 1.0 {
+                    opts.clone()
+                } else {
+                    opts.with_larger_box(scale)?
+                };
+                match voi_solvers::compare::evaluate(&ncs.trigger, theta, &rule, &o) {
+                    Err(voi_solvers::SolverError::BoxTooSmall { .. }) if scale < 64.0 => {
+                        scale *= 2.0
+                    }
+                    r => break r?,
+                }
+            };
+            Some((rule, Target::Plant(&ncs).metrics(theta, &ev)))
+        } else {
+            None
+        };
+        let mut named: Vec<(&str, &dyn Policy, voi::Metrics, usize)> = cmp
             .results
             .iter()
-            .map(|c| Entry {
-                policy: c.rule.as_policy(),
-                theta,
+            .map(|c| {
+                // Under a random delay the proxy is built on the DP's
+                // problem, whose weight is the pmf-averaged one: that rule
+                // has its own name.
+                let name = match (kind, c.policy) {
+                    ("delay", PolicyId::Voip) => "voip_avg_delay",
+                    _ => c.policy.name(),
+                };
+                let retry = match c.policy {
+                    PolicyId::Periodic { period, .. } => period,
+                    _ => 1,
+                };
+                (name, c.rule.as_policy(), c.metrics, retry)
             })
             .collect();
+        if let Some((rule, m)) = &paper_voip {
+            named.insert(1, ("voip", rule as &dyn Policy, *m, 1));
+        }
+        let entries: Vec<Entry> = named
+            .iter()
+            .map(|&(_, policy, _, _)| Entry { policy, theta })
+            .collect();
         let flag = crate::interrupt_flag();
-        let mc = run_with_channel(
+        let trials = if kind == "delay" {
+            s.delay_trials.unwrap_or(s.trials)
+        } else {
+            s.trials
+        };
+        let (mc, gaps) = run_paired_with_model(
             &ncs,
             &entries,
             &McConfig {
-                trials: s.trials,
+                trials,
                 seed: s.seed,
                 trace_trial: None,
             },
             &channel,
             &flag,
+            &ncs,
         )?;
         let rho = self
             .system
@@ -262,20 +342,9 @@ impl Study {
             .fold(0.0, f64::max);
         let loss = if kind == "loss" { parameter } else { 0.0 };
         let mut rows = Vec::new();
-        for (c, rep) in cmp.results.iter().zip(&mc.reports) {
-            // Under a random delay the proxy is built on the DP's problem,
-            // whose weight is the pmf-averaged one: that rule has its own
-            // name (the paper's rule uses the configured delay's weights).
-            let name = match (kind, c.policy) {
-                ("delay", PolicyId::Voip) => "voip_avg_delay",
-                _ => c.policy.name(),
-            };
-            let retry = match c.policy {
-                PolicyId::Periodic { period, .. } => period,
-                _ => 1,
-            };
-            let m = c.metrics;
+        for ((&(name, _, m, retry), rep), gap) in named.iter().zip(&mc.reports).zip(&gaps) {
             let mcp = McPoint::from(rep);
+            let mean = mcp.total_cost.mean;
             rows.push(Row {
                 kind: kind.into(),
                 parameter,
@@ -292,6 +361,12 @@ impl Study {
                     .then(|| (m.total_cost - mcp.total_cost.mean).abs() / mcp.total_cost.se),
                 mc: mcp,
                 mc_reliable: loss * rho.powi(4 * retry as i32) < 1.0,
+                model_error: Some(ModelError {
+                    mean: -gap.mean,
+                    se: gap.se,
+                    pct: -100.0 * gap.mean / mean,
+                    pct_se: 100.0 * gap.se / mean,
+                }),
             });
         }
         Ok(rows)
@@ -385,6 +460,9 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
         "mc_mse",
         "mc_mse_se",
         "z_total",
+        "model_error",
+        "model_error_se",
+        "model_error_pct",
     ]);
     for r in &rows {
         csv.push(vec![
@@ -402,6 +480,11 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
             r.mc.mse.mean.to_string(),
             r.mc.mse.se.to_string(),
             r.z_total.map(|z| z.to_string()).unwrap_or_default(),
+            r.model_error
+                .map(|e| e.mean.to_string())
+                .unwrap_or_default(),
+            r.model_error.map(|e| e.se.to_string()).unwrap_or_default(),
+            r.model_error.map(|e| e.pct.to_string()).unwrap_or_default(),
         ]);
     }
     write("channel_study.csv", csv.text().as_bytes(), &mut files)?;
@@ -501,35 +584,35 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
             if pts.is_empty() {
                 continue;
             }
+            // The paired estimate where the run has it (its se is far
+            // smaller), else DP − MC with the Monte Carlo's se.
+            let est = |r: &Row| match r.model_error {
+                Some(e) => (e.pct, e.pct_se),
+                None => (
+                    100.0 * (r.dp.total_cost - r.mc.total_cost.mean) / r.mc.total_cost.mean,
+                    100.0 * r.mc.total_cost.se / r.mc.total_cost.mean,
+                ),
+            };
             let mut ser = Series::new(
                 pol,
                 Mark::Points,
                 color,
-                pts.iter()
-                    .map(|r| {
-                        (
-                            r.parameter,
-                            100.0 * (r.dp.total_cost - r.mc.total_cost.mean) / r.mc.total_cost.mean,
-                        )
-                    })
-                    .collect(),
+                pts.iter().map(|r| (r.parameter, est(r).0)).collect(),
             );
             ser.y_err = Some(
                 pts.iter()
                     .map(|r| {
-                        let c =
-                            100.0 * (r.dp.total_cost - r.mc.total_cost.mean) / r.mc.total_cost.mean;
-                        let e = 300.0 * r.mc.total_cost.se / r.mc.total_cost.mean;
-                        (c - e, c + e)
+                        let (c, e) = est(r);
+                        (c - 3.0 * e, c + 3.0 * e)
                     })
                     .collect(),
             );
             err.push(ser);
         }
         let mut p = Panel::new(
-            "Random delay: error of the averaged-weight DP prediction (± 3 se of the Monte Carlo)",
+            "Random delay: error of the averaged-weight model, paired against the same noise (± 3 se)",
             "mean delay of the pmf (steps)",
-            "(DP − MC) / MC of Ψ, %",
+            "E[Ψ_model − Ψ_true] / Ψ, %",
             err,
         );
         p.y_from_zero = true;
@@ -539,19 +622,20 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
         files.push("random_delay.svg".into());
     }
     let mut report = format!(
-        "# {}\n\n{}\n\nθ = {}, {} trials, seed {}, grid {}. Generated by `reproduce`, version {}.\n\n",
+        "# {}\n\n{}\n\nθ = {}, {} trials ({} in the delay cells), seed {}, grid {}. Generated by `reproduce`, version {}.\n\n",
         s.name,
         s.description,
         s.theta,
         s.trials,
+        s.delay_trials.unwrap_or(s.trials),
         s.seed,
         s.grid,
         voi::VERSION
     );
-    report.push_str("| channel | policy | DP Ψ | MC Ψ ± se | \\|DP−MC\\|/se | DP rate | MC rate |\n|---|---|---|---|---|---|---|\n");
+    report.push_str("| channel | policy | DP Ψ | MC Ψ ± se | \\|DP−MC\\|/se | model error (paired) | DP rate | MC rate |\n|---|---|---|---|---|---|---|---|\n");
     for r in &rows {
         report.push_str(&format!(
-            "| {} | {} | {:.6} | {:.6} ± {:.1e} | {}{} | {:.4} | {:.4} |\n",
+            "| {} | {} | {:.6} | {:.6} ± {:.1e} | {}{} | {} | {:.4} | {:.4} |\n",
             r.channel,
             r.policy,
             r.dp.total_cost,
@@ -559,11 +643,15 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
             r.mc.total_cost.se,
             r.z_total.map_or("—".into(), |z| format!("{z:.2}")),
             if r.mc_reliable { "" } else { " (heavy tail)" },
+            r.model_error.map_or("—".into(), |e| format!(
+                "{:+.3} % ± {:.3} %",
+                e.pct, e.pct_se
+            )),
             r.dp.rate,
             r.mc.rate.mean
         ));
     }
-    report.push_str("\nLoss rows: the DP is exact (docs/channel.md). Delay rows: the DP uses the pmf-averaged stage weight, an approximation; the deviation is its error.\n\n## Checks\n\n");
+    report.push_str("\nLoss rows: the DP is exact (docs/channel.md). Delay rows: the DP uses the pmf-averaged stage weight, an approximation; the deviation is its error. Model error (paired): E[Ψ_model − Ψ_true] in % of the Monte Carlo Ψ, from per-trial differences of the true cost and the model's cost along the same trajectory (the model's prediction error up to the DP's grid error); `voip` is the paper's rule (configured delay's weights), `voip_avg_delay` the rule with the pmf-averaged weight.\n\n## Checks\n\n");
     for c in &checks {
         report.push_str(&format!(
             "- {} {}: {}\n",

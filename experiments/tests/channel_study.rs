@@ -46,8 +46,8 @@ fn channel_study_outputs_and_lossy_dp_matches_monte_carlo() {
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     let rows = s["rows"].as_array().unwrap();
-    // 2 loss cells × 6 policies + 1 pmf × 3 policies.
-    assert_eq!(rows.len(), 15);
+    // 2 loss cells × 6 policies + 1 pmf × 4 policies.
+    assert_eq!(rows.len(), 16);
     let names = |kind: &str| -> Vec<String> {
         let mut v: Vec<String> = rows
             .iter()
@@ -70,13 +70,46 @@ fn channel_study_outputs_and_lossy_dp_matches_monte_carlo() {
             "voip_loss_aware"
         ]
     );
-    assert_eq!(names("delay"), ["optimal", "periodic", "voip_avg_delay"]);
+    assert_eq!(
+        names("delay"),
+        ["optimal", "periodic", "voip", "voip_avg_delay"]
+    );
     for r in rows
         .iter()
         .filter(|r| r["kind"] == "loss" && r["mc_reliable"] == true)
     {
         let z = r["z_total"].as_f64().unwrap();
         assert!(z <= 3.0, "{}: DP vs MC {z} se", r["channel"]);
+        // The lossy DP's problem is exact: the paired model error has
+        // mean zero, and pairing makes it sharper than DP − MC.
+        let e = &r["model_error"];
+        let (m, se) = (e["mean"].as_f64().unwrap(), e["se"].as_f64().unwrap());
+        assert!(
+            m.abs() <= 3.0 * se,
+            "{} {}: exact model off by {m} ± {se}",
+            r["channel"],
+            r["policy"]
+        );
+        assert!(
+            se <= r["mc"]["total_cost"]["se"].as_f64().unwrap(),
+            "{}",
+            r["policy"]
+        );
+    }
+    // Under a random delay the paired error agrees with DP − MC (the DP
+    // is the model's expectation up to its grid error) within their
+    // combined noise.
+    for r in rows.iter().filter(|r| r["kind"] == "delay") {
+        let e = r["model_error"]["mean"].as_f64().unwrap();
+        let dp = r["dp"]["total_cost"].as_f64().unwrap();
+        let mc = &r["mc"]["total_cost"];
+        let diff = dp - mc["mean"].as_f64().unwrap();
+        let se = mc["se"].as_f64().unwrap();
+        assert!(
+            (diff - e).abs() <= 4.0 * se + 2e-3 * dp,
+            "{}: DP − MC {diff} vs paired {e}",
+            r["policy"]
+        );
     }
     // Loss 0 is the paper's channel: its rows equal the lossless DP
     // (dp_solve on the same grid gives the same optimal cost).
