@@ -48,7 +48,7 @@ ROWS = [
     ("even grid", "dp_solve --grid 64 --out OUT", "tests/oracles.rs: bad_inputs_are_refused"),
     ("grid too large for the memory limit", "dp_solve --grid 100001 --out OUT", "cli.rs: dp_solve_bad_inputs_leave_no_output"),
     ("memory limit below the tables", "dp_solve --max-memory 1000 --out OUT", "tests/oracles.rs: bad_inputs_are_refused"),
-    ("state dimension above 3", f"dp_solve --config {BAD}/four_dim.toml --out OUT", "tests/oracles.rs: bad_inputs_are_refused"),
+    ("state dimension above 4", f"dp_solve --config {BAD}/five_dim.toml --out OUT", "tests/oracles.rs: bad_inputs_are_refused"),
     ("output path is a file", f"dp_solve --out {BAD}/shape.toml", "—"),
     ("output path not writable", "dp_solve --out /proc/voi/results", "—"),
     ("unknown key in TOML", f"dp_solve --config {BAD}/unknown_key.toml --out OUT", "tests/validation.rs: unknown_keys_list_the_allowed_ones"),

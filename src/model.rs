@@ -13,7 +13,13 @@ use crate::linalg::{check_pd, check_psd, check_shape, from_rows, to_rows, Matrix
 use serde::{Deserialize, Serialize};
 
 /// Names of the built-in presets.
-pub const PRESETS: &[&str] = &["paper", "double_integrator", "dc_motor"];
+pub const PRESETS: &[&str] = &[
+    "paper",
+    "double_integrator",
+    "dc_motor",
+    "batch_reactor",
+    "cart_pole",
+];
 
 /// The `[system]` table of a config, as written (unchecked).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -289,12 +295,93 @@ pub fn dc_motor_spec() -> ContinuousSpec {
     }
 }
 
+/// The linearised batch reactor of Walsh, Ye and Bushnell (2002), the
+/// benchmark of networked control (two inputs, four states, open-loop
+/// unstable: eigenvalues 1.99, 0.06, −5.06, −8.67), sampled with
+/// h = 0.05 s (a tenth of the unstable time constant 1/1.99 s); unit noise
+/// intensity on every state, Q = I, R = I, τ = 2, T = 100
+/// (docs/presets.md).
+pub fn batch_reactor_spec() -> ContinuousSpec {
+    let eye = |n: usize| -> Vec<Vec<f64>> {
+        (0..n)
+            .map(|i| (0..n).map(|j| if i == j { 1.0 } else { 0.0 }).collect())
+            .collect()
+    };
+    ContinuousSpec {
+        a: vec![
+            vec![1.38, -0.2077, 6.715, -5.676],
+            vec![-0.5814, -4.29, 0.0, 0.675],
+            vec![1.067, 4.273, -6.654, 5.893],
+            vec![0.048, 4.273, 1.343, -2.104],
+        ],
+        b: vec![
+            vec![0.0, 0.0],
+            vec![5.679, 0.0],
+            vec![1.136, -3.146],
+            vec![1.136, 0.0],
+        ],
+        w: eye(4),
+        q: eye(4),
+        r: eye(2),
+        qf: None,
+        r0: None,
+        h: 0.05,
+        delay: 2,
+        horizon: 100,
+    }
+}
+
+/// The cart-pole (inverted pendulum on a cart) linearised about upright,
+/// states (x, ẋ, φ, φ̇), input the force on the cart, with the parameters
+/// of Barto, Sutton and Anderson (1983): cart 1.0 kg, pole 0.1 kg, pole
+/// half-length 0.5 m (a uniform rod), g = 9.8 m/s²; force and torque
+/// disturbances of intensity 0.01 on the two velocities; sampled with
+/// h = 0.02 s (their simulation step); Q = diag(1, 0, 10, 0), R = 0.1,
+/// τ = 2, T = 100 (docs/presets.md).
+pub fn cart_pole_spec() -> ContinuousSpec {
+    let (mc, mp, l, g) = (1.0, 0.1, 0.5, 9.8);
+    let mt = mc + mp;
+    // φ̈ = (g φ − F/mt) / (l (4/3 − mp/mt)), ẍ = (F − mp l φ̈)/mt.
+    let den = l * (4.0 / 3.0 - mp / mt);
+    let (a_pp, b_p) = (g / den, -1.0 / (mt * den));
+    let (a_xp, b_x) = (-mp * l * a_pp / mt, (1.0 - mp * l * b_p) / mt);
+    ContinuousSpec {
+        a: vec![
+            vec![0.0, 1.0, 0.0, 0.0],
+            vec![0.0, 0.0, a_xp, 0.0],
+            vec![0.0, 0.0, 0.0, 1.0],
+            vec![0.0, 0.0, a_pp, 0.0],
+        ],
+        b: vec![vec![0.0], vec![b_x], vec![0.0], vec![b_p]],
+        w: vec![
+            vec![0.0, 0.0, 0.0, 0.0],
+            vec![0.0, 0.01, 0.0, 0.0],
+            vec![0.0, 0.0, 0.0, 0.0],
+            vec![0.0, 0.0, 0.0, 0.01],
+        ],
+        q: vec![
+            vec![1.0, 0.0, 0.0, 0.0],
+            vec![0.0, 0.0, 0.0, 0.0],
+            vec![0.0, 0.0, 10.0, 0.0],
+            vec![0.0, 0.0, 0.0, 0.0],
+        ],
+        r: vec![vec![0.1]],
+        qf: None,
+        r0: None,
+        h: 0.02,
+        delay: 2,
+        horizon: 100,
+    }
+}
+
 /// A built-in preset by name.
 pub fn preset(name: &str) -> Result<System> {
     match name {
         "paper" => paper_spec().check(),
         "double_integrator" => double_integrator_spec().check(),
         "dc_motor" => dc_motor_spec().check(),
+        "batch_reactor" => batch_reactor_spec().check(),
+        "cart_pole" => cart_pole_spec().check(),
         _ => Err(Error::UnknownPreset {
             name: name.into(),
             allowed: PRESETS.join(", "),
@@ -325,6 +412,40 @@ mod tests {
             }
         }
         assert_eq!((s.n(), s.m()), (2, 1));
+    }
+
+    /// The batch reactor's continuous A has the eigenvalues the
+    /// literature quotes (1.99, 0.064, −5.057, −8.67), and the cart-pole's
+    /// the double zero and ±√(g/(l(4/3 − m_p/m_t))) of its linearisation.
+    #[test]
+    fn four_state_presets_have_their_published_poles() {
+        let eig = |a: &[Vec<f64>]| -> Vec<f64> {
+            let m = from_rows("A", a).unwrap();
+            let mut v: Vec<f64> = m
+                .eigenvalues()
+                .unwrap()
+                .iter()
+                .map(|z| {
+                    assert!(z.im.abs() < 1e-9, "real poles");
+                    z.re
+                })
+                .collect();
+            v.sort_by(f64::total_cmp);
+            v
+        };
+        let br = eig(&batch_reactor_spec().a);
+        for (x, want) in br.iter().zip([-8.67, -5.057, 0.064, 1.99]) {
+            assert!((x - want).abs() < 0.01, "{br:?}");
+        }
+        let cp = eig(&cart_pole_spec().a);
+        let pole = (9.8f64 / (0.5 * (4.0 / 3.0 - 0.1 / 1.1))).sqrt();
+        for (x, want) in cp.iter().zip([-pole, 0.0, 0.0, pole]) {
+            assert!((x - want).abs() < 1e-6, "{cp:?}");
+        }
+        for name in ["batch_reactor", "cart_pole"] {
+            let s = preset(name).unwrap();
+            assert_eq!(s.n(), 4, "{name}");
+        }
     }
 
     #[test]

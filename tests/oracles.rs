@@ -240,33 +240,23 @@ fn bad_inputs_are_refused() {
         dp::solve(&planar(100), 1.0, &big),
         Err(SolverError::MemoryLimit { .. })
     ));
-    let four = TriggerSpec {
-        a: vec![
-            vec![1.0, 0.0, 0.0, 0.0],
-            vec![0.0, 1.0, 0.0, 0.0],
-            vec![0.0, 0.0, 1.0, 0.0],
-            vec![0.0, 0.0, 0.0, 1.0],
-        ],
-        w: vec![
-            vec![1.0, 0.0, 0.0, 0.0],
-            vec![0.0, 1.0, 0.0, 0.0],
-            vec![0.0, 0.0, 1.0, 0.0],
-            vec![0.0, 0.0, 0.0, 1.0],
-        ],
-        m: vec![
-            vec![1.0, 0.0, 0.0, 0.0],
-            vec![0.0, 1.0, 0.0, 0.0],
-            vec![0.0, 0.0, 1.0, 0.0],
-            vec![0.0, 0.0, 0.0, 1.0],
-        ],
+    let eye = |n: usize| -> Vec<Vec<f64>> {
+        (0..n)
+            .map(|i| (0..n).map(|j| f64::from(u8::from(i == j))).collect())
+            .collect()
+    };
+    let five = TriggerSpec {
+        a: eye(5),
+        w: eye(5),
+        m: eye(5),
         stages: 3,
         eta0_cov: None,
     }
     .check()
     .unwrap();
     assert!(matches!(
-        dp::solve(&four, 1.0, &opts(9)),
-        Err(SolverError::DimensionTooLarge { dim: 4, max: 3 })
+        dp::solve(&five, 1.0, &opts(9)),
+        Err(SolverError::DimensionTooLarge { dim: 5, max: 4 })
     ));
     let zero = TriggerSpec {
         a: vec![vec![1.0, 0.0], vec![0.0, 1.0]],

@@ -54,7 +54,7 @@ CONSTRUCTION = [
 # Rows that a solve refuses: (docs class, file, θ).
 SOLVE_FILES = [
     ("delay larger than the horizon (solver: refused)", "delay_gt_horizon", 0.1),
-    ("state dimension above 3", "four_dim", 0.1),
+    ("state dimension above 4", "five_dim", 0.1),
     ("every stage weight zero (nothing to decide)", "zero_weights", 0.1),
 ]
 

@@ -7,7 +7,7 @@
 /// arrays of this length (no allocation per query); a larger dimension
 /// needs only this constant raised and the memory for nodes^n values per
 /// stage.
-pub const MAX_DIM: usize = 3;
+pub const MAX_DIM: usize = 4;
 
 /// A regular box grid with an odd number of nodes per axis and a node at 0.
 #[derive(Debug, Clone)]
