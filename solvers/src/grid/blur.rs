@@ -404,8 +404,14 @@ pub(super) fn fft_axis(
         i1 = i1.min(mirrored_from(inner) - 1);
     }
     let width = (i1 + 1).saturating_sub(i0);
-    COLUMNS.with(|cell| {
-        let mut cols = cell.borrow_mut();
+    // The thread's column buffer is taken out for the block loop and put
+    // back after it: the loop runs on rayon, and a worker that waits for
+    // its chunks may meanwhile run another blur (a job stolen from a
+    // concurrent solve) that needs a buffer of its own. Holding the
+    // RefCell's borrow across the loop made that a "RefCell already
+    // borrowed" panic.
+    let mut cols = COLUMNS.with(|cell| std::mem::take(&mut *cell.borrow_mut()));
+    {
         cols.resize(width * nodes, 0.0);
         for o in 0..outer {
             let src = &u[o * line..(o + 1) * line];
@@ -444,7 +450,8 @@ pub(super) fn fft_axis(
                 }
             }
         }
-    });
+    }
+    COLUMNS.with(|cell| *cell.borrow_mut() = cols);
     if even && !fold {
         // Several blocks (a middle axis in 3-D): all computed, the second
         // half overwritten by the mirror of the first, to stay exactly even.
