@@ -258,6 +258,7 @@ pub fn par_map_ordered<T: Sync, R: Send>(
     out.into_iter().collect()
 }
 
+pub mod benchmarks;
 pub mod channel_study;
 pub mod multiloop;
 pub mod plot;

@@ -9,7 +9,8 @@ use voi_experiments::shard::{
 };
 use voi_experiments::spec::{parse_spec, PAPER_SPEC};
 use voi_experiments::{
-    channel_study, multiloop, parse_args, reproduce, run_main, scale_study, CliError, OutputDir,
+    benchmarks, channel_study, multiloop, parse_args, reproduce, run_main, scale_study, CliError,
+    OutputDir,
 };
 
 /// Reproduces the paper's Figs. 3–5 with the exact optimum added, the total
@@ -25,7 +26,8 @@ use voi_experiments::{
 /// instead (lossy and random-delay channels, docs/channel.md); one with a
 /// [multiloop] table the many-loops-one-channel experiment
 /// (docs/multiloop.md); one with a [scale_study] table the simulator's
-/// throughput and memory against the number of loops. These sweeps
+/// throughput and memory against the number of loops; one with a
+/// [benchmarks] table the benchmark-plant study (docs/benchmarks.md). These sweeps
 /// split over machines: `--shard I/N` runs part I of N into --out, and
 /// `--merge DIR…` combines all N parts into the single run's output
 /// (docs/cluster.md).
@@ -64,6 +66,7 @@ fn kind_of(text: &str) -> &'static str {
         Ok(t) if t.contains_key("channel_study") => "channel_study",
         Ok(t) if t.contains_key("multiloop") => "multiloop",
         Ok(t) if t.contains_key("scale_study") => "scale_study",
+        Ok(t) if t.contains_key("benchmarks") => "benchmarks",
         _ => "paper",
     }
 }
@@ -86,7 +89,7 @@ fn reproduce_main(args: Args) -> Result<(), CliError> {
     }
     if shard.is_some() {
         return Err(CliError::input(
-            "--shard: the paper-figure experiment runs as one job (its Monte Carlo shares draws across θ and its figures need every θ); shard [channel_study], [multiloop] or [scale_study] specs, or split a θ sweep with dp_solve --shard",
+            "--shard: the paper-figure experiment runs as one job (its Monte Carlo shares draws across θ and its figures need every θ); shard [channel_study], [multiloop], [scale_study] or [benchmarks] specs, or split a θ sweep with dp_solve --shard",
         ));
     }
     let spec = parse_spec(&text)?;
@@ -113,6 +116,32 @@ fn print_checks(checks: &[reproduce::Check], quiet: bool) {
             c.detail
         );
     }
+}
+
+/// The benchmark verdicts on stderr.
+fn print_verdicts(summary: &benchmarks::Summary, quiet: bool) {
+    if quiet {
+        return;
+    }
+    for v in &summary.verdicts {
+        eprintln!(
+            "{:>18}: VoIP max gap over the optimum at θ {:+.3} % (θ = {}), at equal rate {}; {}",
+            v.plant,
+            100.0 * v.voip_max_gap,
+            v.voip_max_gap_theta,
+            v.voip_max_equal_rate_gap
+                .map_or("—".into(), |g| format!("{:+.3} %", 100.0 * g)),
+            if v.near_optimal {
+                "near-optimal"
+            } else {
+                "not near-optimal"
+            }
+        );
+    }
+    eprintln!(
+        "(VoIP = the paper's proxy, send iff η'M_kη > θ; gap = (Ψ − Ψ_opt)/Ψ_opt of the DP on each plant's lossless constant-delay channel; near-optimal = max gap below {} %)",
+        100.0 * summary.near_optimal
+    );
 }
 
 /// The scale table on stderr.
@@ -213,6 +242,17 @@ fn sweep(args: &Args, text: &str, source: Source) -> Result<(), CliError> {
             sweep_cells(args, "channel_study", text, &study, source, |rows, dir| {
                 let s = channel_study::render(&study, text, rows, dir)?;
                 Ok(Box::new(move || print_checks(&s.checks, quiet)))
+            })
+        }
+        "benchmarks" => {
+            let study = benchmarks::parse(text)?;
+            study.precheck()?;
+            sweep_cells(args, "benchmarks", text, &study, source, |rows, dir| {
+                let s = benchmarks::render(&study, text, rows, dir)?;
+                Ok(Box::new(move || {
+                    print_checks(&s.checks, quiet);
+                    print_verdicts(&s, quiet)
+                }))
             })
         }
         "scale_study" => {

@@ -1,0 +1,923 @@
+//! The benchmark-plant study (`[benchmarks]` specs, issue 14 item 4): on
+//! each benchmark plant the exact optimum against the paper's VoI proxy
+//! (VoIP), the AoI-based rule, the best period and the age-optimal
+//! schedule, on the lossless constant-delay channel of the plant's preset;
+//! gaps against θ and at equal send rates, and Monte Carlo checks of the
+//! DP's predictions (docs/benchmarks.md).
+//!
+//! ```toml
+//! [benchmarks]
+//! name = "benchmarks"
+//! seed = 14
+//! trials = 2000        # Monte Carlo trials of each DP-vs-MC check
+//! max_period = 20      # periods tried for "periodic, best period"
+//! near_optimal = 0.01  # a max gap below this counts as near-optimal
+//!
+//! [[benchmarks.plant]]
+//! preset = "paper"
+//! grid = 65
+//! thetas = [0.01, 0.03, 0.1, 0.3]
+//! mc_thetas = [0.3]    # where the DP is checked by Monte Carlo
+//! ```
+//!
+//! The work is one cell per (plant, θ), which is what `reproduce --shard`
+//! splits; the equal-rate comparison, the figures and the REPORT are
+//! computed from the rows alone, so a merge of shards is the single run.
+
+use crate::reproduce::{Check, DpPoint, McPoint};
+use crate::shard::Cells;
+use crate::CliError;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use voi::montecarlo::{Entry, McConfig};
+use voi::{NcsProblem, System};
+use voi_solvers::{best_period, compare, dp, PolicyId, SolveOptions, SolveParams, Target};
+
+/// One plant of the study.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantSpec {
+    /// A `voi::preset` name.
+    pub preset: String,
+    /// DP grid nodes per axis (odd).
+    pub grid: usize,
+    /// Prices θ of the sweep.
+    pub thetas: Vec<f64>,
+    /// The θ (among `thetas`) at which the optimum and VoIP are simulated.
+    #[serde(default)]
+    pub mc_thetas: Vec<f64>,
+}
+
+/// The `[benchmarks]` table.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BenchSpec {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    pub seed: u64,
+    /// Monte Carlo trials of each DP-vs-MC check.
+    pub trials: usize,
+    #[serde(default = "default_max_period")]
+    pub max_period: usize,
+    /// The proxy is called near-optimal on a plant when its largest gap
+    /// over the θ sweep is below this (relative).
+    #[serde(default = "default_near")]
+    pub near_optimal: f64,
+    pub plant: Vec<PlantSpec>,
+}
+
+fn default_max_period() -> usize {
+    20
+}
+fn default_near() -> f64 {
+    0.01
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct File {
+    benchmarks: BenchSpec,
+}
+
+/// A checked study.
+#[derive(Debug, Clone)]
+pub struct Study {
+    pub spec: BenchSpec,
+    pub systems: Vec<System>,
+    /// (plant index, θ index) of each cell.
+    cells: Vec<(usize, usize)>,
+}
+
+fn bad(field: &str, why: impl std::fmt::Display) -> CliError {
+    CliError::input(format!("spec: benchmarks.{field}: {why}"))
+}
+
+/// Parses and checks a `[benchmarks]` spec.
+pub fn parse(text: &str) -> Result<Study, CliError> {
+    let file: File = crate::parse_toml(text)?;
+    let s = file.benchmarks;
+    if s.name.trim().is_empty() {
+        return Err(bad("name", "must not be empty"));
+    }
+    if s.trials < 2 {
+        return Err(bad("trials", format!("{} (need at least 2)", s.trials)));
+    }
+    if s.max_period == 0 {
+        return Err(bad("max_period", "must be at least 1"));
+    }
+    if !(s.near_optimal > 0.0 && s.near_optimal.is_finite()) {
+        return Err(bad(
+            "near_optimal",
+            format!("{}; must be > 0", s.near_optimal),
+        ));
+    }
+    if s.plant.is_empty() {
+        return Err(bad("plant", "give at least one [[benchmarks.plant]]"));
+    }
+    let mut systems = Vec::new();
+    let mut cells = Vec::new();
+    for (i, p) in s.plant.iter().enumerate() {
+        let f = |x: &str| format!("plant[{i}].{x}");
+        if s.plant[..i].iter().any(|q| q.preset == p.preset) {
+            return Err(bad(&f("preset"), format!("`{}` given twice", p.preset)));
+        }
+        let sys = voi::preset(&p.preset)?;
+        if sys.delay_exceeds_horizon() {
+            return Err(bad(&f("preset"), "the delay exceeds the horizon"));
+        }
+        SolveParams {
+            grid: p.grid,
+            ..SolveParams::default()
+        }
+        .check()
+        .map_err(|e| bad(&f("grid"), e))?;
+        if p.thetas.is_empty() {
+            return Err(bad(&f("thetas"), "give at least one θ"));
+        }
+        for &t in &p.thetas {
+            voi::policy::check_theta(t).map_err(|e| bad(&f("thetas"), e))?;
+        }
+        if p.thetas.windows(2).any(|w| w[0] >= w[1]) {
+            return Err(bad(&f("thetas"), "must be increasing"));
+        }
+        if let Some(t) = p.mc_thetas.iter().find(|t| !p.thetas.contains(t)) {
+            return Err(bad(&f("mc_thetas"), format!("{t} is not one of thetas")));
+        }
+        systems.push(sys);
+        cells.extend((0..p.thetas.len()).map(|j| (i, j)));
+    }
+    Ok(Study {
+        spec: s,
+        systems,
+        cells,
+    })
+}
+
+/// Monte Carlo of a policy beside its DP prediction: (DP − MC)/se of each
+/// figure.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct McCheck {
+    pub mc: McPoint,
+    pub z_total: Option<f64>,
+    pub z_rate: Option<f64>,
+    pub z_mse: Option<f64>,
+}
+
+/// One policy on one plant: at a θ (`kind` = "theta"), or one period of
+/// the periodic curve (`kind` = "period", θ-free: its rate and lqg cost).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Row {
+    pub plant: String,
+    pub grid: usize,
+    pub kind: String,
+    /// The price θ (0 for "period" rows).
+    pub theta: f64,
+    /// optimal, voip, aoi, age_optimal, periodic_best (theta rows);
+    /// periodic (period rows).
+    pub policy: String,
+    /// The period of periodic_best and periodic rows (0 otherwise).
+    pub period: usize,
+    /// The DP's exact valuation of the policy on the grid.
+    pub dp: DpPoint,
+    /// (Ψ − Ψ_opt)/Ψ_opt at this θ, Ψ_opt the optimum's valuation on the
+    /// same grid (theta rows).
+    pub gap: Option<f64>,
+    /// |Ψ*_grid − Ψ*_coarse| of the optimum's solve value against a grid
+    /// of half the resolution (dp_solve's discretisation_error).
+    pub discretisation_error: f64,
+    /// discretisation_error + |Ψ_opt(evaluation) − Ψ*(solve)|: how far
+    /// below another policy the optimum's reported cost can be by grid
+    /// error alone.
+    pub tolerance: f64,
+    #[serde(default)]
+    pub mc: Option<McCheck>,
+}
+
+fn z(dp: f64, e: &voi::montecarlo::Estimate) -> Option<f64> {
+    (e.se > 0.0 && e.se.is_finite()).then(|| (dp - e.mean) / e.se)
+}
+
+impl Study {
+    fn opts(&self, i: usize) -> Result<SolveOptions, CliError> {
+        Ok(SolveParams {
+            grid: self.spec.plant[i].grid,
+            cancel: Some(crate::interrupt_flag()),
+            ..SolveParams::default()
+        }
+        .check()?)
+    }
+
+    /// Checks what can fail before long work (grids, boxes).
+    pub fn precheck(&self) -> Result<(), CliError> {
+        for (i, p) in self.spec.plant.iter().enumerate() {
+            let ncs = NcsProblem::new(&self.systems[i])?;
+            dp::prepare(&ncs.trigger, p.thetas[0], &self.opts(i)?)?;
+        }
+        Ok(())
+    }
+
+    fn cell(&self, c: usize) -> Result<Vec<Row>, CliError> {
+        let (i, j) = self.cells[c];
+        let p = &self.spec.plant[i];
+        let theta = p.thetas[j];
+        let opts = self.opts(i)?;
+        let ncs = NcsProblem::new(&self.systems[i])?;
+        let target = Target::Plant(&ncs);
+        let ids = [
+            PolicyId::Optimal,
+            PolicyId::Voip,
+            PolicyId::Aoi,
+            PolicyId::AgeOptimal,
+        ];
+        let cmp = compare(&target, theta, &ids, &opts)?;
+        let solve_cost = cmp
+            .optimal_cost(&target)
+            .ok_or_else(|| CliError::internal("the optimum was not solved"))?;
+        let (best_p, best_m) = best_period(&target, theta, self.spec.max_period)?
+            .ok_or_else(|| CliError::internal("no period evaluated"))?;
+        // Discretisation error as dp_solve estimates it: the optimum's
+        // value against a grid of half the resolution.
+        let coarse = {
+            let c = (p.grid - 1) / 2 + 1;
+            let c = if c % 2 == 0 { c + 1 } else { c };
+            opts.with_grid(c.max(dp::MIN_GRID))?
+        };
+        let coarse_cost = target.cost_of(dp::solve(&ncs.trigger, theta, &coarse)?.expected_cost);
+        let disc = (solve_cost - coarse_cost).abs();
+        let opt = cmp
+            .metrics(PolicyId::Optimal)
+            .ok_or_else(|| CliError::internal("optimal not compared"))?;
+        let tolerance = disc + (opt.total_cost - solve_cost).abs();
+        // Monte Carlo of the optimum and VoIP on the plant's own channel.
+        let mc: Option<Vec<McPoint>> = if p.mc_thetas.contains(&theta) {
+            let entries: Vec<Entry> = [PolicyId::Optimal, PolicyId::Voip]
+                .iter()
+                .map(|&id| -> Result<Entry, CliError> {
+                    Ok(Entry {
+                        policy: cmp
+                            .get(id)
+                            .ok_or_else(|| CliError::internal("not compared"))?
+                            .rule
+                            .as_policy(),
+                        theta,
+                    })
+                })
+                .collect::<Result<_, _>>()?;
+            let res = voi::montecarlo::run_cancellable(
+                &ncs,
+                &entries,
+                &McConfig {
+                    trials: self.spec.trials,
+                    seed: self.spec.seed,
+                    trace_trial: None,
+                },
+                &crate::interrupt_flag(),
+            )?;
+            Some(res.reports.iter().map(McPoint::from).collect())
+        } else {
+            None
+        };
+        let mut rows = Vec::new();
+        let row = |policy: &str, period: usize, m: voi::Metrics, mc: Option<McPoint>| Row {
+            plant: p.preset.clone(),
+            grid: p.grid,
+            kind: "theta".into(),
+            theta,
+            policy: policy.into(),
+            period,
+            dp: DpPoint::from(m),
+            gap: Some((m.total_cost - opt.total_cost) / opt.total_cost),
+            discretisation_error: disc,
+            tolerance,
+            mc: mc.map(|mc| McCheck {
+                z_total: z(m.total_cost, &mc.total_cost),
+                z_rate: z(m.rate, &mc.rate),
+                z_mse: z(m.mse, &mc.mse),
+                mc,
+            }),
+        };
+        for (k, &id) in ids.iter().enumerate() {
+            let m = cmp
+                .metrics(id)
+                .ok_or_else(|| CliError::internal("not compared"))?;
+            let mcp = mc.as_ref().and_then(|v| v.get(k).copied());
+            rows.push(row(id.name(), 0, m, mcp));
+        }
+        rows.push(row("periodic_best", best_p, best_m, None));
+        // The periodic curve (θ-free) once per plant, with its first θ.
+        if j == 0 {
+            for per in 1..=self.spec.max_period {
+                let id = PolicyId::periodic(per);
+                let m = compare(&target, 0.0, &[id], &opts)?
+                    .metrics(id)
+                    .ok_or_else(|| CliError::internal("not compared"))?;
+                rows.push(Row {
+                    plant: p.preset.clone(),
+                    grid: p.grid,
+                    kind: "period".into(),
+                    theta: 0.0,
+                    policy: "periodic".into(),
+                    period: per,
+                    dp: DpPoint::from(m),
+                    gap: None,
+                    discretisation_error: 0.0,
+                    tolerance: 0.0,
+                    mc: None,
+                });
+            }
+        }
+        Ok(rows)
+    }
+}
+
+impl Cells for Study {
+    type Row = Row;
+    fn count(&self) -> usize {
+        self.cells.len()
+    }
+    fn run(&self, j: usize) -> Result<Vec<Row>, CliError> {
+        self.cell(j)
+    }
+}
+
+/// One policy at one plant's target rate: the equal-rate comparison.
+#[derive(Debug, Clone, Serialize)]
+pub struct EqualRateRow {
+    pub plant: String,
+    /// The optimum's DP send rate at `theta` (the target rate).
+    pub rate: f64,
+    /// The θ of the optimum whose rate this is.
+    pub theta: f64,
+    pub policy: String,
+    /// The policy's lqg cost J = Ψ − θ·rate per step at that rate: the
+    /// linear interpolation between its two sweep points (θ or period)
+    /// whose rates bracket it, which is the exact cost of the mixture of
+    /// those two policies (one drawn per run) with that rate.
+    pub lqg_cost: f64,
+    /// The optimum's lqg cost at its own rate.
+    pub optimal_lqg_cost: f64,
+    /// (J − J_opt)/J_opt.
+    pub gap: f64,
+    /// The optimum's tolerance at θ over J_opt: by Lagrangian duality no
+    /// policy with the optimum's rate has J below J_opt − tolerance.
+    pub tolerance_rel: f64,
+}
+
+/// The shown θ policies: name, palette slot, label.
+const THETA_POLICIES: [(&str, usize, &str); 4] = [
+    ("voip", 1, "VoIP (paper's proxy)"),
+    ("aoi", 2, "AoI-based"),
+    ("periodic_best", 3, "periodic, best period"),
+    ("age_optimal", 4, "age-optimal"),
+];
+
+/// Linear interpolation of y at x on points sorted by x; None outside.
+fn interp(pts: &[(f64, f64)], x: f64) -> Option<f64> {
+    pts.windows(2)
+        .find(|w| (w[0].0 - x) * (w[1].0 - x) <= 0.0)
+        .map(|w| {
+            if w[1].0 == w[0].0 {
+                w[0].1.min(w[1].1)
+            } else {
+                let t = (x - w[0].0) / (w[1].0 - w[0].0);
+                w[0].1 + t * (w[1].1 - w[0].1)
+            }
+        })
+        .or_else(|| pts.iter().find(|p| p.0 == x).map(|p| p.1))
+}
+
+/// The equal-rate rows of the study's theta and period rows.
+pub fn equal_rate(rows: &[Row], plants: &[String]) -> Vec<EqualRateRow> {
+    let mut out = Vec::new();
+    for plant in plants {
+        let of = |pol: &str, kind: &str| -> Vec<&Row> {
+            rows.iter()
+                .filter(|r| &r.plant == plant && r.policy == pol && r.kind == kind)
+                .collect()
+        };
+        let curve = |rs: Vec<&Row>| {
+            let mut v: Vec<(f64, f64)> = rs.iter().map(|r| (r.dp.rate, r.dp.lqg_cost)).collect();
+            v.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+            v
+        };
+        let curves = [
+            ("voip", curve(of("voip", "theta"))),
+            ("aoi", curve(of("aoi", "theta"))),
+            ("periodic", curve(of("periodic", "period"))),
+            ("age_optimal", curve(of("age_optimal", "theta"))),
+        ];
+        for o in of("optimal", "theta") {
+            for (pol, c) in &curves {
+                if let Some(j) = interp(c, o.dp.rate) {
+                    out.push(EqualRateRow {
+                        plant: plant.clone(),
+                        rate: o.dp.rate,
+                        theta: o.theta,
+                        policy: pol.to_string(),
+                        lqg_cost: j,
+                        optimal_lqg_cost: o.dp.lqg_cost,
+                        gap: (j - o.dp.lqg_cost) / o.dp.lqg_cost,
+                        tolerance_rel: o.tolerance / o.dp.lqg_cost,
+                    });
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Per plant: what the REPORT's verdict is computed from.
+#[derive(Debug, Clone, Serialize)]
+pub struct Verdict {
+    pub plant: String,
+    /// Largest VoIP gap over the θ sweep, and its θ.
+    pub voip_max_gap: f64,
+    pub voip_max_gap_theta: f64,
+    /// Largest VoIP gap at equal rate (None when no rate matched).
+    pub voip_max_equal_rate_gap: Option<f64>,
+    /// voip_max_gap < near_optimal.
+    pub near_optimal: bool,
+    /// Largest |z| of the plant's DP-vs-MC checks.
+    pub max_abs_z: Option<f64>,
+}
+
+/// What `reproduce` writes as summary.json for a benchmark study.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub experiment: String,
+    pub kind: &'static str,
+    pub version: String,
+    pub seed: u64,
+    pub trials: usize,
+    pub max_period: usize,
+    pub near_optimal: f64,
+    pub channel: String,
+    pub rows: Vec<Row>,
+    pub equal_rate: Vec<EqualRateRow>,
+    pub verdicts: Vec<Verdict>,
+    pub checks: Vec<Check>,
+    pub files: Vec<String>,
+}
+
+fn pct(x: f64) -> String {
+    format!("{:+.3} %", 100.0 * x)
+}
+
+fn zs(z: Option<f64>) -> String {
+    z.map_or("—".into(), |z| format!("{z:+.2}"))
+}
+
+/// Writes the figures, CSVs, REPORT.md and summary.json of the rows (cell
+/// order) into `dir`; a single run and a merge of shards both end here.
+pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<Summary, CliError> {
+    use crate::plot::{write_figure, Legend, Mark, Panel, Series};
+    let s = &study.spec;
+    let plants: Vec<String> = s.plant.iter().map(|p| p.preset.clone()).collect();
+    let channel = |i: usize| {
+        format!(
+            "lossless, constant delay τ = {} steps, horizon {}",
+            study.systems[i].delay(),
+            study.systems[i].horizon()
+        )
+    };
+    let mut files = Vec::new();
+    let write = |name: &str, bytes: &[u8], files: &mut Vec<String>| {
+        crate::write_atomic(&dir.join(name), bytes)?;
+        files.push(name.to_string());
+        Ok::<(), CliError>(())
+    };
+    write("spec.toml", text.as_bytes(), &mut files)?;
+    // Every row.
+    let mut csv = crate::table::Csv::new(&[
+        "plant",
+        "grid",
+        "kind",
+        "theta",
+        "policy",
+        "period",
+        "dp_total_cost",
+        "dp_lqg_cost",
+        "dp_rate",
+        "dp_mse",
+        "gap",
+        "discretisation_error",
+        "tolerance",
+        "mc_total_cost",
+        "mc_total_cost_se",
+        "mc_rate",
+        "mc_rate_se",
+        "mc_mse",
+        "mc_mse_se",
+        "z_total",
+        "z_rate",
+        "z_mse",
+    ]);
+    let o = |x: Option<f64>| x.map(|v| v.to_string()).unwrap_or_default();
+    for r in &rows {
+        let m = r.mc.as_ref();
+        csv.push(vec![
+            r.plant.clone(),
+            r.grid.to_string(),
+            r.kind.clone(),
+            r.theta.to_string(),
+            r.policy.clone(),
+            r.period.to_string(),
+            r.dp.total_cost.to_string(),
+            r.dp.lqg_cost.to_string(),
+            r.dp.rate.to_string(),
+            r.dp.mse.to_string(),
+            o(r.gap),
+            r.discretisation_error.to_string(),
+            r.tolerance.to_string(),
+            o(m.map(|m| m.mc.total_cost.mean)),
+            o(m.map(|m| m.mc.total_cost.se)),
+            o(m.map(|m| m.mc.rate.mean)),
+            o(m.map(|m| m.mc.rate.se)),
+            o(m.map(|m| m.mc.mse.mean)),
+            o(m.map(|m| m.mc.mse.se)),
+            o(m.and_then(|m| m.z_total)),
+            o(m.and_then(|m| m.z_rate)),
+            o(m.and_then(|m| m.z_mse)),
+        ]);
+    }
+    write("benchmarks.csv", csv.text().as_bytes(), &mut files)?;
+    let eq = equal_rate(&rows, &plants);
+    let mut csv = crate::table::Csv::new(&[
+        "plant",
+        "rate",
+        "theta",
+        "policy",
+        "lqg_cost",
+        "optimal_lqg_cost",
+        "gap",
+        "tolerance_rel",
+    ]);
+    for r in &eq {
+        csv.push(vec![
+            r.plant.clone(),
+            r.rate.to_string(),
+            r.theta.to_string(),
+            r.policy.clone(),
+            r.lqg_cost.to_string(),
+            r.optimal_lqg_cost.to_string(),
+            r.gap.to_string(),
+            r.tolerance_rel.to_string(),
+        ]);
+    }
+    write("equal_rate.csv", csv.text().as_bytes(), &mut files)?;
+    // The figure: one panel per plant, gap in % against θ; and its CSV.
+    let theta_rows = |plant: &str, pol: &str| -> Vec<&Row> {
+        rows.iter()
+            .filter(|r| r.plant == plant && r.kind == "theta" && r.policy == pol)
+            .collect()
+    };
+    let mut fig_csv = crate::table::Csv::new(&["plant", "theta", "policy", "gap_pct"]);
+    let mut panels = Vec::new();
+    for (i, plant) in plants.iter().enumerate() {
+        let mut series = Vec::new();
+        for (pol, color, label) in THETA_POLICIES {
+            let pts: Vec<(f64, f64)> = theta_rows(plant, pol)
+                .iter()
+                .filter_map(|r| r.gap.map(|g| (r.theta, 100.0 * g)))
+                .collect();
+            for &(t, g) in &pts {
+                fig_csv.push(vec![
+                    plant.clone(),
+                    t.to_string(),
+                    pol.into(),
+                    g.to_string(),
+                ]);
+            }
+            series.push(Series::new(label, Mark::Line, color, pts.clone()));
+            series.push(Series::new("", Mark::Points, color, pts));
+        }
+        // The optimum's grid tolerance, as a band edge below zero.
+        let tol: Vec<(f64, f64)> = theta_rows(plant, "optimal")
+            .iter()
+            .map(|r| (r.theta, -100.0 * r.tolerance / r.dp.total_cost))
+            .collect();
+        series.push(Series::new("− grid tolerance", Mark::Dashed, 0, tol));
+        let mut panel = Panel::new(
+            format!(
+                "{plant} (grid {}; {}): gap (Ψ − Ψ_opt)/Ψ_opt",
+                s.plant[i].grid,
+                channel(i)
+            ),
+            "price θ per transmission",
+            "gap over the optimum, %",
+            series,
+        );
+        panel.y_from_zero = true;
+        panel.headroom = 0.35;
+        panel.legend = Legend::UpperLeft;
+        panels.push(panel);
+    }
+    write_figure(&dir.join("benchmarks_gap"), &panels, 900, 340)?;
+    files.push("benchmarks_gap.png".into());
+    files.push("benchmarks_gap.svg".into());
+    write("benchmarks_gap.csv", fig_csv.text().as_bytes(), &mut files)?;
+
+    // Verdicts and checks.
+    let mut verdicts = Vec::new();
+    for plant in &plants {
+        let v = theta_rows(plant, "voip");
+        let (g, t) = v.iter().filter_map(|r| r.gap.map(|g| (g, r.theta))).fold(
+            (f64::NEG_INFINITY, 0.0),
+            |a, b| if b.0 > a.0 { b } else { a },
+        );
+        let eqg = eq
+            .iter()
+            .filter(|r| &r.plant == plant && r.policy == "voip")
+            .map(|r| r.gap)
+            .reduce(f64::max);
+        let zmax = rows
+            .iter()
+            .filter(|r| &r.plant == plant)
+            .filter_map(|r| r.mc.as_ref())
+            .flat_map(|m| [m.z_total, m.z_rate, m.z_mse])
+            .flatten()
+            .map(f64::abs)
+            .reduce(f64::max);
+        verdicts.push(Verdict {
+            plant: plant.clone(),
+            voip_max_gap: g,
+            voip_max_gap_theta: t,
+            voip_max_equal_rate_gap: eqg,
+            near_optimal: g < s.near_optimal,
+            max_abs_z: zmax,
+        });
+    }
+    let mut checks = Vec::new();
+    let below: Vec<String> = rows
+        .iter()
+        .filter(|r| r.kind == "theta")
+        .filter(|r| {
+            r.gap
+                .is_some_and(|g| g * rows_opt_cost(&rows, r) < -r.tolerance)
+        })
+        .map(|r| format!("{} {} θ = {}", r.plant, r.policy, r.theta))
+        .collect();
+    checks.push(Check {
+        what: "the optimum's DP total cost is at most every other policy's + the grid tolerance, at every θ".into(),
+        passed: below.is_empty(),
+        detail: if below.is_empty() {
+            format!(
+                "{} policy-θ pairs",
+                rows.iter().filter(|r| r.kind == "theta").count()
+            )
+        } else {
+            format!("below the optimum by more than the tolerance: {}", below.join(", "))
+        },
+    });
+    let eq_below: Vec<String> = eq
+        .iter()
+        .filter(|r| r.gap < -r.tolerance_rel)
+        .map(|r| format!("{} {} rate {:.4}", r.plant, r.policy, r.rate))
+        .collect();
+    checks.push(Check {
+        what: "at equal rate no policy's lqg cost is below the optimum's by more than the grid tolerance".into(),
+        passed: eq_below.is_empty(),
+        detail: if eq_below.is_empty() {
+            format!("{} policy-rate pairs", eq.len())
+        } else {
+            eq_below.join(", ")
+        },
+    });
+    let flagged: Vec<String> = rows
+        .iter()
+        .filter_map(|r| r.mc.as_ref().map(|m| (r, m)))
+        .flat_map(|(r, m)| {
+            [("Ψ", m.z_total), ("rate", m.z_rate), ("mse", m.z_mse)]
+                .into_iter()
+                .filter(|(_, z)| z.is_some_and(|z| z.abs() > 3.0))
+                .map(move |(w, z)| {
+                    format!(
+                        "{} {} θ = {} {w}: {:+.2} se",
+                        r.plant,
+                        r.policy,
+                        r.theta,
+                        z.unwrap_or(0.0)
+                    )
+                })
+        })
+        .collect();
+    let n_mc = rows.iter().filter(|r| r.mc.is_some()).count();
+    checks.push(Check {
+        what: "the DP's predicted Ψ, rate and mse agree with Monte Carlo of the same policy (|DP − MC| ≤ 3 se)".into(),
+        passed: flagged.is_empty(),
+        detail: if flagged.is_empty() {
+            format!(
+                "{n_mc} policy-θ pairs, 3 figures each, largest |z| {:.2}",
+                verdicts
+                    .iter()
+                    .filter_map(|v| v.max_abs_z)
+                    .fold(0.0, f64::max)
+            )
+        } else {
+            format!("beyond 3 se: {}", flagged.join("; "))
+        },
+    });
+
+    // REPORT.md.
+    let mut r = format!(
+        "# {}\n\n{}\n\nGenerated by `reproduce`, version {}. Seed {}, {} Monte Carlo trials per checked policy and θ, periodic = the best period p ≤ {}.\n\n",
+        s.name,
+        s.description,
+        voi::VERSION,
+        s.seed,
+        s.trials,
+        s.max_period
+    );
+    r.push_str(
+        "Definitions. Channel: each plant's preset channel, lossless with a constant delay τ (given per plant). Ψ = total cost per step (MODEL.md §2) at price θ per transmission; J = Ψ − θ·rate (lqg cost per step); rate = transmissions per step; mse = mean squared estimation error per step. Policies: `optimal` = the exact optimum of the grid DP (its evaluation on the grid); `voip` = the paper's VoI proxy, send iff η'M_kη > θ (ρ_k := 0); `aoi` = send iff tr(M_k C_k) > θ; `age_optimal` = the best schedule-only policy (DP over the age); `periodic_best` = the period p ≤ max_period of least Ψ at that θ. All DP figures are exact valuations on the plant's grid. Gap at θ = (Ψ − Ψ_opt)/Ψ_opt. Gap at equal rate = (J − J_opt)/J_opt at the optimum's DP rate, J of the other policy interpolated linearly between its two sweep points (θ or period) whose DP rates bracket that rate (the exact cost of a mixture of the two). Tolerance = discretisation error (|Ψ*| of the solve against a grid of half the resolution) + |Ψ_opt(evaluation) − Ψ*(solve)|.\n\n",
+    );
+    r.push_str("## Verdict\n\n");
+    let near: Vec<String> = verdicts
+        .iter()
+        .filter(|v| v.near_optimal)
+        .map(|v| {
+            format!(
+                "{} (max gap {}{})",
+                v.plant,
+                pct(v.voip_max_gap),
+                unverified(v)
+            )
+        })
+        .collect();
+    let far: Vec<String> = verdicts
+        .iter()
+        .filter(|v| !v.near_optimal)
+        .map(|v| {
+            format!(
+                "{} (max gap {} at θ = {}{})",
+                v.plant,
+                pct(v.voip_max_gap),
+                v.voip_max_gap_theta,
+                unverified(v)
+            )
+        })
+        .collect();
+    r.push_str(&format!(
+        "VoIP (the paper's proxy) is near-optimal — largest gap at θ over each plant's θ sweep below {} — on: {}. It is not on: {}.\n\n",
+        pct(s.near_optimal),
+        if near.is_empty() { "none".into() } else { near.join(", ") },
+        if far.is_empty() { "none".into() } else { far.join(", ") },
+    ));
+    r.push_str("| plant | channel | grid | VoIP max gap at θ (θ) | VoIP max gap at equal rate | largest \\|DP − MC\\|/se |\n|---|---|---|---|---|---|\n");
+    for (i, v) in verdicts.iter().enumerate() {
+        r.push_str(&format!(
+            "| {} | {} | {} | {} ({}) | {} | {} |\n",
+            v.plant,
+            channel(i),
+            s.plant[i].grid,
+            pct(v.voip_max_gap),
+            v.voip_max_gap_theta,
+            v.voip_max_equal_rate_gap.map_or("—".into(), pct),
+            v.max_abs_z.map_or("—".into(), |z| format!("{z:.2}"))
+        ));
+    }
+    for (i, plant) in plants.iter().enumerate() {
+        r.push_str(&format!(
+            "\n## {plant}\n\nChannel: {}. Grid {} nodes per axis.\n\n### Gap against θ (DP)\n\n| θ | Ψ_opt | rate_opt | tolerance | VoIP gap | AoI gap | periodic (best p) gap | age-optimal gap |\n|---|---|---|---|---|---|---|---|\n",
+            channel(i),
+            s.plant[i].grid
+        ));
+        for t in &s.plant[i].thetas {
+            let get = |pol: &str| {
+                rows.iter().find(|r| {
+                    &r.plant == plant && r.kind == "theta" && r.policy == pol && r.theta == *t
+                })
+            };
+            let (Some(opt), Some(v), Some(a), Some(pb), Some(ag)) = (
+                get("optimal"),
+                get("voip"),
+                get("aoi"),
+                get("periodic_best"),
+                get("age_optimal"),
+            ) else {
+                continue;
+            };
+            let g = |r: &Row| r.gap.map_or("—".into(), pct);
+            r.push_str(&format!(
+                "| {t} | {:.6} | {:.4} | {:.2e} | {} | {} | {} (p = {}) | {} |\n",
+                opt.dp.total_cost,
+                opt.dp.rate,
+                opt.tolerance,
+                g(v),
+                g(a),
+                g(pb),
+                pb.period,
+                g(ag)
+            ));
+        }
+        r.push_str("\n### Gap at equal rate (DP lqg cost J at the optimum's rate)\n\n| rate (optimum's at θ) | J_opt | VoIP | AoI | periodic | age-optimal |\n|---|---|---|---|---|---|\n");
+        for o in rows
+            .iter()
+            .filter(|r| &r.plant == plant && r.kind == "theta" && r.policy == "optimal")
+        {
+            let cell = |pol: &str| {
+                eq.iter()
+                    .find(|e| &e.plant == plant && e.theta == o.theta && e.policy == pol)
+                    .map_or("outside its rates".into(), |e| pct(e.gap))
+            };
+            r.push_str(&format!(
+                "| {:.4} (θ = {}) | {:.6} | {} | {} | {} | {} |\n",
+                o.dp.rate,
+                o.theta,
+                o.dp.lqg_cost,
+                cell("voip"),
+                cell("aoi"),
+                cell("periodic"),
+                cell("age_optimal")
+            ));
+        }
+        let mc: Vec<&Row> = rows
+            .iter()
+            .filter(|r| &r.plant == plant && r.mc.is_some())
+            .collect();
+        if !mc.is_empty() {
+            r.push_str(&format!("\n### DP against Monte Carlo ({} trials, same policy, same channel)\n\n| θ | policy | DP Ψ | MC Ψ ± se | z Ψ | DP rate | MC rate ± se | z rate | DP mse | MC mse ± se | z mse |\n|---|---|---|---|---|---|---|---|---|---|---|\n", s.trials));
+            for row in mc {
+                let m = row.mc.as_ref().expect("filtered");
+                let flag = |z: Option<f64>| {
+                    let t = zs(z);
+                    if z.is_some_and(|z| z.abs() > 3.0) {
+                        format!("**{t}** (> 3)")
+                    } else {
+                        t
+                    }
+                };
+                r.push_str(&format!(
+                    "| {} | {} | {:.6} | {:.6} ± {:.1e} | {} | {:.4} | {:.4} ± {:.1e} | {} | {:.6} | {:.6} ± {:.1e} | {} |\n",
+                    row.theta,
+                    row.policy,
+                    row.dp.total_cost,
+                    m.mc.total_cost.mean,
+                    m.mc.total_cost.se,
+                    flag(m.z_total),
+                    row.dp.rate,
+                    m.mc.rate.mean,
+                    m.mc.rate.se,
+                    flag(m.z_rate),
+                    row.dp.mse,
+                    m.mc.mse.mean,
+                    m.mc.mse.se,
+                    flag(m.z_mse)
+                ));
+            }
+            r.push_str(
+                "\nz = (DP − MC)/se, se the Monte Carlo standard error; |z| > 3 is flagged.\n",
+            );
+        }
+    }
+    r.push_str("\n## Checks\n\n");
+    for c in &checks {
+        r.push_str(&format!(
+            "- {} {}: {}\n",
+            if c.passed { "ok" } else { "FAIL" },
+            c.what,
+            c.detail
+        ));
+    }
+    r.push_str("\nFigure `benchmarks_gap.{png,svg}` (numbers in `benchmarks_gap.csv`): one panel per plant, each policy's gap at θ in %, with the optimum's grid tolerance below zero dashed.\n");
+    write("REPORT.md", r.as_bytes(), &mut files)?;
+    files.push("summary.json".into());
+    let summary = Summary {
+        experiment: s.name.clone(),
+        kind: "benchmarks",
+        version: voi::VERSION.to_string(),
+        seed: s.seed,
+        trials: s.trials,
+        max_period: s.max_period,
+        near_optimal: s.near_optimal,
+        channel: "each plant's preset: lossless, constant delay".into(),
+        rows,
+        equal_rate: eq,
+        verdicts,
+        checks,
+        files,
+    };
+    crate::write_json(&dir.join("summary.json"), &summary)?;
+    Ok(summary)
+}
+
+/// A verdict's caveat when the plant's DP is not confirmed by its Monte
+/// Carlo checks.
+fn unverified(v: &Verdict) -> String {
+    match v.max_abs_z {
+        Some(z) if z > 3.0 => format!(
+            "; unverified: the DP's predictions miss Monte Carlo by up to {z:.1} se on this grid"
+        ),
+        _ => String::new(),
+    }
+}
+
+/// The optimum's valuation at a theta row's plant and θ.
+fn rows_opt_cost(rows: &[Row], r: &Row) -> f64 {
+    rows.iter()
+        .find(|o| {
+            o.plant == r.plant && o.kind == "theta" && o.policy == "optimal" && o.theta == r.theta
+        })
+        .map_or(f64::NAN, |o| o.dp.total_cost)
+}

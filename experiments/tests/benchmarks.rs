@@ -1,0 +1,284 @@
+//! `reproduce` on a `[benchmarks]` spec (the quick one): the outputs exist
+//! and decode, the CSVs hold the summary's numbers, the invariants that
+//! follow from optimality hold within the DP's own grid tolerance, the
+//! DP's predictions agree with Monte Carlo, and a run split into two
+//! shards merges into the single run.
+
+mod common;
+use common::{assert_drawn, ok, reproduce, scratch};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+
+const QUICK: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/specs/benchmarks_quick.toml");
+
+fn run_spec(out: &Path, shard: Option<&str>) {
+    let mut a: Vec<&std::ffi::OsStr> = vec![
+        "--spec".as_ref(),
+        QUICK.as_ref(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ];
+    if let Some(s) = shard {
+        a.push("--shard".as_ref());
+        a.push(s.as_ref());
+    }
+    ok(&reproduce(&a));
+}
+
+fn summary(dir: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
+}
+
+/// The rows of a CSV as (header → cell) maps.
+fn csv(path: &Path) -> Vec<std::collections::HashMap<String, String>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<String> = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .map(str::to_string)
+        .collect();
+    lines
+        .map(|l| {
+            let cells: Vec<&str> = l.split(',').collect();
+            assert_eq!(cells.len(), head.len(), "{l}");
+            head.iter()
+                .cloned()
+                .zip(cells.iter().map(|c| c.to_string()))
+                .collect()
+        })
+        .collect()
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-12 * a.abs().max(b.abs()).max(1e-300)
+}
+
+#[test]
+fn benchmarks_quick_outputs_and_invariants() {
+    let d = scratch("benchmarks", "single");
+    let out = d.join("out");
+    run_spec(&out, None);
+    for file in [
+        "summary.json",
+        "benchmarks.csv",
+        "equal_rate.csv",
+        "benchmarks_gap.csv",
+        "benchmarks_gap.png",
+        "benchmarks_gap.svg",
+        "REPORT.md",
+        "spec.toml",
+        "COMPLETE",
+    ] {
+        assert!(out.join(file).is_file(), "missing {file}");
+    }
+    assert_drawn(&out.join("benchmarks_gap.png"), 800, 1000);
+    let s = summary(&out);
+    let rows = s["rows"].as_array().unwrap();
+    let spec: toml::Table = toml::from_str(&std::fs::read_to_string(QUICK).unwrap()).unwrap();
+    let plants = spec["benchmarks"]["plant"].as_array().unwrap();
+    let max_period = spec["benchmarks"]["max_period"].as_integer().unwrap() as usize;
+    // Every plant, every θ, five policies; the periodic curve once a plant.
+    let thetas: usize = plants
+        .iter()
+        .map(|p| p["thetas"].as_array().unwrap().len())
+        .sum();
+    assert_eq!(rows.len(), 5 * thetas + plants.len() * max_period);
+
+    let theta_rows: Vec<&Value> = rows.iter().filter(|r| r["kind"] == "theta").collect();
+    let opt = |r: &Value| -> &Value {
+        theta_rows
+            .iter()
+            .find(|o| {
+                o["plant"] == r["plant"] && o["theta"] == r["theta"] && o["policy"] == "optimal"
+            })
+            .unwrap()
+    };
+    for r in &theta_rows {
+        let o = opt(r);
+        let (po, pr) = (f(&o["dp"]["total_cost"]), f(&r["dp"]["total_cost"]));
+        let tol = f(&o["tolerance"]);
+        assert!(tol >= 0.0 && tol.is_finite());
+        // The optimum of the grid is at most any policy's valuation on it,
+        // up to the grid's own error estimate.
+        assert!(
+            po <= pr + tol,
+            "{} {} θ = {}: optimum {po} above {pr} + {tol}",
+            r["plant"],
+            r["policy"],
+            r["theta"]
+        );
+        // The gap is its definition, and not below −tolerance.
+        let g = f(&r["gap"]);
+        assert!(close(g, (pr - po) / po), "gap {g}");
+        assert!(g >= -tol / po, "{} {} gap {g}", r["plant"], r["policy"]);
+        // Ψ = J + θ·rate.
+        let th = f(&r["theta"]);
+        let dp = &r["dp"];
+        assert!(
+            (f(&dp["total_cost"]) - f(&dp["lqg_cost"]) - th * f(&dp["rate"])).abs()
+                <= 1e-9 * f(&dp["total_cost"]).abs()
+        );
+        // DP against Monte Carlo of the same policy: within 4 se.
+        if let Some(m) = r["mc"].as_object() {
+            for (fig, z) in [
+                ("total_cost", "z_total"),
+                ("rate", "z_rate"),
+                ("mse", "z_mse"),
+            ] {
+                let mc = &m["mc"][fig];
+                let diff = f(&dp[fig]) - f(&mc["mean"]);
+                let se = f(&mc["se"]);
+                assert!(
+                    diff.abs() <= 4.0 * se,
+                    "{} {} θ = {} {fig}: DP − MC = {diff}, se {se}",
+                    r["plant"],
+                    r["policy"],
+                    r["theta"]
+                );
+                assert!(close(f(&m[z]), diff / se));
+            }
+        }
+    }
+    // Every plant's optimum and VoIP are checked by Monte Carlo at its
+    // mc_thetas.
+    for p in plants {
+        let name = p["preset"].as_str().unwrap();
+        for t in p["mc_thetas"].as_array().unwrap() {
+            let t = t.as_float().unwrap();
+            for pol in ["optimal", "voip"] {
+                assert!(
+                    theta_rows.iter().any(|r| r["plant"] == name
+                        && f(&r["theta"]) == t
+                        && r["policy"] == pol
+                        && r["mc"].is_object()),
+                    "{name} {pol} θ = {t} has no Monte Carlo"
+                );
+            }
+        }
+    }
+    // At equal rate (Lagrangian duality: the θ-optimum has the least lqg
+    // cost among policies of its rate) every gap ≥ −tolerance.
+    let eq = s["equal_rate"].as_array().unwrap();
+    assert!(!eq.is_empty());
+    for e in eq {
+        let g = f(&e["gap"]);
+        assert!(
+            g >= -f(&e["tolerance_rel"]),
+            "{} {} at rate {}: {g}",
+            e["plant"],
+            e["policy"],
+            e["rate"]
+        );
+        assert!(close(
+            g,
+            (f(&e["lqg_cost"]) - f(&e["optimal_lqg_cost"])) / f(&e["optimal_lqg_cost"])
+        ));
+    }
+    // The CSVs hold the summary's numbers, row by row.
+    let c = csv(&out.join("benchmarks.csv"));
+    assert_eq!(c.len(), rows.len());
+    for (r, c) in rows.iter().zip(&c) {
+        assert_eq!(c["plant"], r["plant"].as_str().unwrap());
+        assert_eq!(c["policy"], r["policy"].as_str().unwrap());
+        for (col, v) in [
+            ("theta", &r["theta"]),
+            ("dp_total_cost", &r["dp"]["total_cost"]),
+            ("dp_rate", &r["dp"]["rate"]),
+            ("dp_mse", &r["dp"]["mse"]),
+            ("tolerance", &r["tolerance"]),
+        ] {
+            assert!(close(c[col].parse().unwrap(), f(v)), "{col}");
+        }
+        if r["kind"] == "theta" {
+            assert!(close(c["gap"].parse().unwrap(), f(&r["gap"])));
+        }
+    }
+    let c = csv(&out.join("equal_rate.csv"));
+    assert_eq!(c.len(), eq.len());
+    for (e, c) in eq.iter().zip(&c) {
+        assert!(close(c["gap"].parse().unwrap(), f(&e["gap"])));
+        assert!(close(c["rate"].parse().unwrap(), f(&e["rate"])));
+    }
+    // The figure's CSV: the gaps in %, one per (plant, θ, shown policy).
+    let g = csv(&out.join("benchmarks_gap.csv"));
+    assert_eq!(g.len(), 4 * thetas);
+    for c in &g {
+        let r = theta_rows
+            .iter()
+            .find(|r| {
+                r["plant"] == c["plant"].as_str()
+                    && r["policy"] == c["policy"].as_str()
+                    && close(f(&r["theta"]), c["theta"].parse().unwrap())
+            })
+            .unwrap();
+        assert!(close(c["gap_pct"].parse().unwrap(), 100.0 * f(&r["gap"])));
+    }
+    // The verdicts follow from the rows: max VoIP gap against the
+    // threshold.
+    let near = f(&s["near_optimal"]);
+    for v in s["verdicts"].as_array().unwrap() {
+        let max = theta_rows
+            .iter()
+            .filter(|r| r["plant"] == v["plant"] && r["policy"] == "voip")
+            .map(|r| f(&r["gap"]))
+            .fold(f64::NEG_INFINITY, f64::max);
+        assert!(close(max, f(&v["voip_max_gap"])));
+        assert_eq!(v["near_optimal"].as_bool().unwrap(), max < near);
+    }
+    // The REPORT names the proxy, the channel and every plant, and its
+    // checks pass.
+    let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
+    assert!(report.contains("η'M_kη > θ") && report.contains("lossless, constant delay"));
+    for p in plants {
+        assert!(report.contains(&format!("## {}", p["preset"].as_str().unwrap())));
+    }
+    for c in s["checks"].as_array().unwrap() {
+        assert!(
+            c["passed"].as_bool().unwrap(),
+            "{}: {}",
+            c["what"],
+            c["detail"]
+        );
+    }
+}
+
+#[test]
+fn benchmarks_shards_merge_into_the_single_run() {
+    let d = scratch("benchmarks", "shards");
+    let single = d.join("single");
+    run_spec(&single, None);
+    let parts: Vec<PathBuf> = (1..=2).map(|i| d.join(format!("part{i}"))).collect();
+    for (i, p) in parts.iter().enumerate() {
+        run_spec(p, Some(&format!("{}/2", i + 1)));
+        assert!(p.join("shard.json").is_file());
+    }
+    let merged = d.join("merged");
+    let a: Vec<&std::ffi::OsStr> = vec![
+        "--out".as_ref(),
+        merged.as_os_str(),
+        "--merge".as_ref(),
+        parts[1].as_os_str(),
+        parts[0].as_os_str(),
+    ];
+    ok(&reproduce(&a));
+    // The same numbers: summary, CSVs and REPORT byte for byte.
+    for f in [
+        "summary.json",
+        "benchmarks.csv",
+        "equal_rate.csv",
+        "benchmarks_gap.csv",
+        "REPORT.md",
+    ] {
+        assert_eq!(
+            std::fs::read(single.join(f)).unwrap(),
+            std::fs::read(merged.join(f)).unwrap(),
+            "{f} differs"
+        );
+    }
+}
