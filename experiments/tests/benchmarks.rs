@@ -232,13 +232,17 @@ fn benchmarks_quick_outputs_and_invariants() {
         assert_eq!(v["near_optimal"].as_bool().unwrap(), max < near);
     }
     // The REPORT names the proxy, the channel and every plant, and its
-    // checks pass.
+    // checks are what the rows say.
     let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
     assert!(report.contains("η'M_kη > θ") && report.contains("lossless, constant delay"));
     for p in plants {
         assert!(report.contains(&format!("## {}", p["preset"].as_str().unwrap())));
     }
-    for c in s["checks"].as_array().unwrap() {
+    // The optimality checks pass; the Monte Carlo check (|z| ≤ 3 for
+    // every figure, a flag rather than a bound: the test's bound is 4 se
+    // above) fails exactly when some |z| exceeds 3.
+    let checks = s["checks"].as_array().unwrap();
+    for c in &checks[..2] {
         assert!(
             c["passed"].as_bool().unwrap(),
             "{}: {}",
@@ -246,6 +250,12 @@ fn benchmarks_quick_outputs_and_invariants() {
             c["detail"]
         );
     }
+    let worst = theta_rows
+        .iter()
+        .filter_map(|r| r["mc"].as_object())
+        .flat_map(|m| ["z_total", "z_rate", "z_mse"].map(|z| f(&m[z]).abs()))
+        .fold(0.0, f64::max);
+    assert_eq!(checks[2]["passed"].as_bool().unwrap(), worst <= 3.0);
 }
 
 #[test]
