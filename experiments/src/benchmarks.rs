@@ -240,7 +240,7 @@ impl Study {
         // value against a grid of half the resolution.
         let coarse = {
             let c = (p.grid - 1) / 2 + 1;
-            let c = if c % 2 == 0 { c + 1 } else { c };
+            let c = if c.is_multiple_of(2) { c + 1 } else { c };
             opts.with_grid(c.max(dp::MIN_GRID))?
         };
         let coarse_cost = target.cost_of(dp::solve(&ncs.trigger, theta, &coarse)?.expected_cost);
