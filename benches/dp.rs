@@ -29,6 +29,7 @@ fn stage(c: &mut Criterion) {
     };
     let paper = problem(&voi::preset("paper").unwrap());
     let three = problem(&voi::config::parse_system(THREE).unwrap());
+    let reactor = problem(&voi::preset("batch_reactor").unwrap());
     let mut g = c.benchmark_group("dp/stage");
     g.sample_size(10);
     for (name, tp, grid) in [
@@ -36,6 +37,7 @@ fn stage(c: &mut Criterion) {
         ("paper_2d", &paper, 257),
         ("paper_2d", &paper, 513),
         ("3d", &three, 65),
+        ("batch_reactor_4d", &reactor, 33),
     ] {
         let dim = tp.a().nrows();
         let opts = SolveOptions::on_grid(grid).unwrap();

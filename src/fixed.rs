@@ -18,7 +18,7 @@
 //! 10⁶ plant-steps/s (README, "Performance").
 
 /// The largest dimension with a fixed-size fast path.
-pub const FIXED_MAX: usize = 3;
+pub const FIXED_MAX: usize = 4;
 
 /// `fixed_dim!(n, D => fast, _ => generic)`: `fast` with `const D: usize =
 /// n` when n is in 1..=[`FIXED_MAX`], `generic` otherwise.
@@ -47,6 +47,10 @@ macro_rules! fixed_dim {
                 const $D: usize = 3;
                 $fast
             }
+            4 => {
+                const $D: usize = 4;
+                $fast
+            }
             _ => $generic,
         }
     };
@@ -63,12 +67,19 @@ macro_rules! fixed_dims {
             (1, 1) => $crate::fixed_dims!(@arm 1, 1, $R, $C, $fast),
             (1, 2) => $crate::fixed_dims!(@arm 1, 2, $R, $C, $fast),
             (1, 3) => $crate::fixed_dims!(@arm 1, 3, $R, $C, $fast),
+            (1, 4) => $crate::fixed_dims!(@arm 1, 4, $R, $C, $fast),
             (2, 1) => $crate::fixed_dims!(@arm 2, 1, $R, $C, $fast),
             (2, 2) => $crate::fixed_dims!(@arm 2, 2, $R, $C, $fast),
             (2, 3) => $crate::fixed_dims!(@arm 2, 3, $R, $C, $fast),
+            (2, 4) => $crate::fixed_dims!(@arm 2, 4, $R, $C, $fast),
             (3, 1) => $crate::fixed_dims!(@arm 3, 1, $R, $C, $fast),
             (3, 2) => $crate::fixed_dims!(@arm 3, 2, $R, $C, $fast),
             (3, 3) => $crate::fixed_dims!(@arm 3, 3, $R, $C, $fast),
+            (3, 4) => $crate::fixed_dims!(@arm 3, 4, $R, $C, $fast),
+            (4, 1) => $crate::fixed_dims!(@arm 4, 1, $R, $C, $fast),
+            (4, 2) => $crate::fixed_dims!(@arm 4, 2, $R, $C, $fast),
+            (4, 3) => $crate::fixed_dims!(@arm 4, 3, $R, $C, $fast),
+            (4, 4) => $crate::fixed_dims!(@arm 4, 4, $R, $C, $fast),
             _ => $generic,
         }
     };

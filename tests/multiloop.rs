@@ -465,13 +465,14 @@ fn bad_inputs_are_refused_with_a_reason() {
     .unwrap_err()
     .to_string();
     assert!(e.contains("capacity"), "{e}");
-    // Four states is beyond the fixed-size kernels.
+    // One state more than the fixed-size kernels.
+    let n = voi::multiloop::MAX_DIM + 1;
     let sys = SystemSpec {
-        a: eye(4, 0.5),
-        b: eye(4, 1.0),
-        w: eye(4, 1.0),
-        q: eye(4, 1.0),
-        r: eye(4, 1.0),
+        a: eye(n, 0.5),
+        b: eye(n, 1.0),
+        w: eye(n, 1.0),
+        q: eye(n, 1.0),
+        r: eye(n, 1.0),
         qf: None,
         r0: None,
         delay: 0,
@@ -480,7 +481,10 @@ fn bad_inputs_are_refused_with_a_reason() {
     .check()
     .unwrap();
     let e = LoopType::from_system(&sys).unwrap_err().to_string();
-    assert!(e.contains("n = 1, 2 or 3"), "{e}");
+    assert!(
+        e.contains(&format!("n = 1 to {}", voi::multiloop::MAX_DIM)),
+        "{e}"
+    );
     let mut f = FamilySpec::new(3, 1, 2);
     f.angle = [0.0, 1.0];
     f.single_input = true;

@@ -90,7 +90,11 @@ impl FamilySpec {
             return Err(Error::param("family.types", self.types, "too many types"));
         }
         if !(1..=MAX_DIM).contains(&self.dim) {
-            return Err(Error::param("family.dim", self.dim, "must be 1, 2 or 3"));
+            return Err(Error::param(
+                "family.dim",
+                self.dim,
+                &format!("must be 1 to {MAX_DIM}"),
+            ));
         }
         let range = |name: &str, r: [f64; 2], lo_min: f64| -> Result<()> {
             if !(r[0].is_finite() && r[1].is_finite() && r[0] <= r[1] && r[0] >= lo_min) {

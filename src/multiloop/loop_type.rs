@@ -41,7 +41,7 @@ impl LoopType {
             return Err(Error::param(
                 "state dimension",
                 n,
-                "the multi-loop simulator supports n = 1, 2 or 3",
+                &format!("the multi-loop simulator supports n = 1 to {MAX_DIM}"),
             ));
         }
         let tau = sys.delay;

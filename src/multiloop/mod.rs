@@ -21,7 +21,7 @@
 //!
 //! Storage is struct-of-arrays; loops of one [`LoopType`] share its
 //! matrices, a loop stores only its type index, η, its random stream and
-//! its accumulators ([`bytes_per_loop`]). The state dimension n ≤ 3 is
+//! its accumulators ([`bytes_per_loop`]). The state dimension n ≤ [`MAX_DIM`] is
 //! common to all loops of a run and dispatched to fixed-size code.
 //!
 //! Determinism: loop i draws its noise from its own stream seeded from

@@ -237,6 +237,7 @@ pub(super) enum StateDim {
     D1(State<1>),
     D2(State<2>),
     D3(State<3>),
+    D4(State<4>),
 }
 
 // One variant per dimension of `crate::fixed` (the simulation has no
@@ -250,7 +251,7 @@ macro_rules! impl_from_state {
         })*
     };
 }
-impl_from_state!(1 => D1, 2 => D2, 3 => D3);
+impl_from_state!(1 => D1, 2 => D2, 3 => D3, 4 => D4);
 
 macro_rules! with_state {
     ($s:expr, $st:ident => $body:expr) => {
@@ -258,6 +259,7 @@ macro_rules! with_state {
             StateDim::D1($st) => $body,
             StateDim::D2($st) => $body,
             StateDim::D3($st) => $body,
+            StateDim::D4($st) => $body,
         }
     };
 }
@@ -278,7 +280,11 @@ pub(super) fn check_inputs(types: &[LoopType], assignment: &[u32]) -> Result<usi
         ));
     }
     if n == 0 || n > MAX_DIM {
-        return Err(Error::param("state dimension", n, "must be 1, 2 or 3"));
+        return Err(Error::param(
+            "state dimension",
+            n,
+            &format!("must be 1 to {MAX_DIM}"),
+        ));
     }
     if assignment.is_empty() {
         return Err(Error::param("loops", 0, "give at least one loop"));

@@ -195,13 +195,28 @@ impl super::solve::Solution {
             let g = &p.grid(k).grid;
             let nn = g.nodes;
             let c = nn / 2;
-            for (a, r) in radius.iter_mut().enumerate() {
-                // The marginal mass by distance from the centre along axis a.
-                let mut by = vec![0.0; c + 1];
-                for (i, &x) in m.iter().enumerate() {
-                    let j = (i / g.stride[a]) % nn;
-                    by[j.abs_diff(c)] += x;
+            // The marginal mass by distance from the centre along each
+            // axis, every bin summed in node order (one pass over the
+            // nodes, the node's indices kept by an odometer).
+            let mut by = vec![vec![0.0; c + 1]; n];
+            let mut j = [0usize; crate::grid::MAX_DIM];
+            for line in m.chunks(nn) {
+                for (jl, &x) in line.iter().enumerate() {
+                    for a in 0..n - 1 {
+                        by[a][j[a].abs_diff(c)] += x;
+                    }
+                    by[n - 1][jl.abs_diff(c)] += x;
                 }
+                for a in (0..n - 1).rev() {
+                    j[a] += 1;
+                    if j[a] < nn {
+                        break;
+                    }
+                    j[a] = 0;
+                }
+            }
+            for (a, r) in radius.iter_mut().enumerate() {
+                let by = &by[a];
                 let mut beyond = 0.0;
                 let mut j = c;
                 while j > 0 && beyond + by[j] <= tail {

@@ -237,6 +237,63 @@ impl Blur {
         support: &Support,
         even: bool,
     ) {
+        if let Support::Box(b) = support {
+            if self.try_boxed(grid, u, scratch, b, even) {
+                return;
+            }
+        }
+        self.apply_lines(grid, u, scratch, support, even)
+    }
+    /// [`Blur::apply_on`] on the boxed arrays when every pass is a direct
+    /// sum and the box suits the fold; false (nothing done) otherwise.
+    fn try_boxed(
+        &self,
+        grid: &Grid,
+        u: &mut [f64],
+        scratch: &mut [f64],
+        b: &[(usize, usize)],
+        even: bool,
+    ) -> bool {
+        let mut order: Vec<usize> = (0..grid.dim).filter(|&a| self.axes[a].is_some()).collect();
+        // Stable: equal extents keep the axis order (as in `apply_lines`).
+        order.sort_by_key(|&a| std::cmp::Reverse(b[a].1 - b[a].0));
+        let kernels: Option<Vec<(usize, &[f64])>> = order
+            .iter()
+            .map(|&a| match &self.axes[a] {
+                Some(AxisBlur::Direct(k)) => Some((a, k.as_slice())),
+                _ => None,
+            })
+            .collect();
+        match kernels {
+            // In 1-D and 2-D the line passes follow the box exactly already
+            // and the boxed arrays' extra copy does not pay.
+            Some(kernels)
+                if (grid.dim >= 3 || cfg!(test))
+                    && !kernels.is_empty()
+                    && (!even || Boxed::centred(grid, b)) =>
+            {
+                Boxed {
+                    grid,
+                    kernels,
+                    even,
+                }
+                .apply(u, scratch, b);
+                true
+            }
+            _ => false,
+        }
+    }
+    /// [`Blur::apply_on`] pass by pass over the whole grid, transforming the
+    /// lines that meet the support (the FFT passes, and the reference the
+    /// boxed arrays are tested against).
+    pub(super) fn apply_lines(
+        &self,
+        grid: &Grid,
+        u: &mut [f64],
+        scratch: &mut [f64],
+        support: &Support,
+        even: bool,
+    ) {
         let mut bounds: Vec<(usize, usize)> = match support {
             Support::Empty => {
                 u.iter_mut().for_each(|x| *x = 0.0);
@@ -313,17 +370,26 @@ pub fn no_send_support(grid: &Grid, send: &[bool]) -> Support {
 /// The lines of one blur pass to transform: with the array seen as
 /// [outer][nodes][inner], those with outer index in `outer` and inner
 /// index in `inner` (flat ranges covering the support; the others are
-/// zero).
+/// zero, as used by the FFT path), and the support box itself, which the
+/// direct sums follow exactly (in 3-D and 4-D the flat ranges cover far
+/// more than the box).
 pub(super) struct Lines {
     outer: (usize, usize),
     inner: (usize, usize),
+    /// The support box (inclusive node ranges per axis).
+    bounds: [(usize, usize); MAX_DIM],
+    dim: usize,
+    axis: usize,
+    nodes: usize,
 }
 
 impl Lines {
     pub(super) fn of(grid: &Grid, axis: usize, b: &[(usize, usize)]) -> Lines {
         let line = grid.nodes * grid.stride[axis];
         let (mut o, mut i) = ((0, 0), (0, 0));
+        let mut bounds = [(0, 0); MAX_DIM];
         for (a, &(lo, hi)) in b.iter().enumerate() {
+            bounds[a] = (lo, hi);
             if a < axis {
                 let s = grid.stride[a] / line;
                 o = (o.0 + lo * s, o.1 + hi * s);
@@ -332,18 +398,89 @@ impl Lines {
                 i = (i.0 + lo * s, i.1 + hi * s);
             }
         }
-        Lines { outer: o, inner: i }
+        Lines {
+            outer: o,
+            inner: i,
+            bounds,
+            dim: grid.dim,
+            axis,
+            nodes: grid.nodes,
+        }
     }
 
+    /// Every line of a pass along the axis of stride `inner`, in a grid of
+    /// `total` nodes.
     #[cfg(test)]
     pub(super) fn full(total: usize, nodes: usize, inner: usize) -> Lines {
+        let (mut dim, mut t) = (0, 1);
+        while t < total {
+            t *= nodes;
+            dim += 1;
+        }
+        let (mut axis, mut s) = (dim - 1, 1);
+        while s < inner {
+            s *= nodes;
+            axis -= 1;
+        }
         Lines {
             outer: (0, total / (nodes * inner) - 1),
             inner: (0, inner - 1),
+            bounds: [(0, nodes - 1); MAX_DIM],
+            dim,
+            axis,
+            nodes,
         }
     }
     pub(super) fn has_outer(&self, o: usize) -> bool {
         (self.outer.0..=self.outer.1).contains(&o)
+    }
+    /// Whether outer index `o` (the axes before the pass axis) lies in the
+    /// box.
+    pub(super) fn outer_in_box(&self, mut o: usize) -> bool {
+        for a in (0..self.axis).rev() {
+            let j = o % self.nodes;
+            o /= self.nodes;
+            if !(self.bounds[a].0..=self.bounds[a].1).contains(&j) {
+                return false;
+            }
+        }
+        true
+    }
+    /// The runs [start, end) of inner indices (the axes after the pass
+    /// axis) inside the box, in increasing order: one per index tuple of
+    /// the axes strictly between the pass axis and the last, each a range
+    /// along the last axis. Only for a pass along another axis than the
+    /// last.
+    pub(super) fn inner_runs(&self, mut f: impl FnMut(usize, usize)) {
+        let n = self.dim;
+        debug_assert!(self.axis + 1 < n);
+        let (lo, hi) = self.bounds[n - 1];
+        let mid = self.axis + 1..n - 1;
+        let mut j = [0usize; MAX_DIM];
+        for a in mid.clone() {
+            j[a] = self.bounds[a].0;
+        }
+        loop {
+            let mut off = 0;
+            for a in mid.clone() {
+                off = off * self.nodes + j[a];
+            }
+            let start = off * self.nodes;
+            f(start + lo, start + hi + 1);
+            // The odometer over the middle axes, the last of them fastest.
+            let mut a = n - 1;
+            loop {
+                if a == self.axis + 1 {
+                    return;
+                }
+                a -= 1;
+                if j[a] < self.bounds[a].1 {
+                    j[a] += 1;
+                    break;
+                }
+                j[a] = self.bounds[a].0;
+            }
+        }
     }
 }
 
@@ -543,7 +680,7 @@ pub(super) fn blur_axis_body(
         // reads its full tap window without bounds logic.
         let blocks = nodes.div_ceil(LANES);
         let one_line = |o: usize, dst: &mut [f64], pad: &mut Vec<f64>| {
-            if !lines.has_outer(o) {
+            if !lines.outer_in_box(o) {
                 dst.iter_mut().for_each(|x| *x = 0.0);
                 return;
             }
@@ -573,46 +710,294 @@ pub(super) fn blur_axis_body(
             }
         }
     } else {
-        // Output row r = (outer o, index j), summed over the source rows.
-        let (first, last) = lines.inner;
+        // Output row r = (outer o, index j), summed over the source rows,
+        // at the runs of the row inside the support box (zero between).
         for_chunks(out, inner, |r, row| {
             let (o, j) = (r / nodes, r % nodes);
-            if !lines.has_outer(o) {
+            if !lines.outer_in_box(o) {
                 row.iter_mut().for_each(|x| *x = 0.0);
                 return;
             }
-            row[..first].iter_mut().for_each(|x| *x = 0.0);
-            row[last + 1..].iter_mut().for_each(|x| *x = 0.0);
             let src = &input[o * line..(o + 1) * line];
             // Taps l − j + reach for the source rows l in [lo, hi].
             let lo = j.saturating_sub(reach);
             let hi = (j + reach).min(nodes - 1);
-            let end = last + 1;
-            let mut i0 = first;
-            while i0 + LANES <= end {
-                let mut acc = [0.0; LANES];
-                for l in lo..=hi {
-                    let w = k[l + reach - j];
-                    let seg = &src[l * inner + i0..l * inner + i0 + LANES];
-                    for q in 0..LANES {
-                        acc[q] += w * seg[q];
+            let mut done = 0;
+            lines.inner_runs(|first, end| {
+                row[done..first].iter_mut().for_each(|x| *x = 0.0);
+                done = end;
+                let mut i0 = first;
+                while i0 + LANES <= end {
+                    let mut acc = [0.0; LANES];
+                    for l in lo..=hi {
+                        let w = k[l + reach - j];
+                        let seg = &src[l * inner + i0..l * inner + i0 + LANES];
+                        for q in 0..LANES {
+                            acc[q] += w * seg[q];
+                        }
                     }
+                    row[i0..i0 + LANES].copy_from_slice(&acc);
+                    i0 += LANES;
                 }
-                row[i0..i0 + LANES].copy_from_slice(&acc);
-                i0 += LANES;
-            }
-            if i0 < end {
-                let rest = end - i0;
-                let mut acc = [0.0; LANES];
-                for l in lo..=hi {
-                    let w = k[l + reach - j];
-                    let seg = &src[l * inner + i0..l * inner + end];
-                    for q in 0..rest {
-                        acc[q] += w * seg[q];
+                if i0 < end {
+                    let rest = end - i0;
+                    let mut acc = [0.0; LANES];
+                    for l in lo..=hi {
+                        let w = k[l + reach - j];
+                        let seg = &src[l * inner + i0..l * inner + end];
+                        for q in 0..rest {
+                            acc[q] += w * seg[q];
+                        }
                     }
+                    row[i0..end].copy_from_slice(&acc[..rest]);
                 }
-                row[i0..end].copy_from_slice(&acc[..rest]);
-            }
+            });
+            row[done..].iter_mut().for_each(|x| *x = 0.0);
         });
+    }
+}
+
+/// The blur of a table that is zero outside a box, computed on dense
+/// arrays over the box as it grows pass by pass (each pass widens its axis
+/// to the whole grid), so that only the last pass touches every node. The
+/// sums are those of [`blur_axis`] without its zero terms, and an even
+/// table is folded by the same rule (the value at flat index i is the one
+/// computed at min(i, total − 1 − i), which a centred box preserves), so
+/// the result has the same bits.
+pub(super) struct Boxed<'a> {
+    pub(super) grid: &'a Grid,
+    pub(super) kernels: Vec<(usize, &'a [f64])>,
+    pub(super) even: bool,
+}
+
+/// Extents of a box.
+fn extents(b: &[(usize, usize)]) -> [usize; MAX_DIM] {
+    let mut e = [1; MAX_DIM];
+    for (a, &(lo, hi)) in b.iter().enumerate() {
+        e[a] = hi + 1 - lo;
+    }
+    e
+}
+
+/// Calls `f(grid_start, dense_start, len)` for every run of the box along
+/// the last axis, in increasing order.
+fn box_runs(grid: &Grid, b: &[(usize, usize)], mut f: impl FnMut(usize, usize, usize)) {
+    let n = grid.dim;
+    let (lo, hi) = b[n - 1];
+    let len = hi + 1 - lo;
+    let mut j = [0usize; MAX_DIM];
+    for a in 0..n - 1 {
+        j[a] = b[a].0;
+    }
+    let mut dense = 0;
+    loop {
+        let start: usize = (0..n - 1).map(|a| j[a] * grid.stride[a]).sum::<usize>() + lo;
+        f(start, dense, len);
+        dense += len;
+        let mut a = n - 1;
+        loop {
+            if a == 0 {
+                return;
+            }
+            a -= 1;
+            if j[a] < b[a].1 {
+                j[a] += 1;
+                break;
+            }
+            j[a] = b[a].0;
+        }
+    }
+}
+
+impl Boxed<'_> {
+    /// Whether the box is centred (needed to fold an even table on it).
+    pub(super) fn centred(grid: &Grid, b: &[(usize, usize)]) -> bool {
+        b.iter().all(|&(lo, hi)| lo + hi == grid.nodes - 1)
+    }
+    /// Blurs `u` (zero outside `b`) in place; `scratch` as long as `u`.
+    pub(super) fn apply(&self, u: &mut [f64], scratch: &mut [f64], b: &[(usize, usize)]) {
+        let grid = self.grid;
+        let n = grid.dim;
+        let mut bounds = b.to_vec();
+        let mut last = bounds.clone();
+        for &(axis, _) in &self.kernels {
+            last[axis] = (0, grid.nodes - 1);
+        }
+        let full = last.iter().all(|&(lo, hi)| lo == 0 && hi == grid.nodes - 1);
+        // The last pass writes into `u` when its box is the whole grid,
+        // else into `scratch` (scattered into `u` after). Passes alternate
+        // between the two, so the first reads from `u` compacted in place
+        // or from a copy in `scratch`.
+        let passes = self.kernels.len();
+        let last_into_u = full;
+        // Pass p writes into u iff (passes − p) is odd ⇔ starting buffer.
+        let start_in_u = passes.is_multiple_of(2) == last_into_u;
+        {
+            let sz: usize = extents(&bounds)[..n].iter().product();
+            if start_in_u {
+                box_runs(grid, &bounds, |g, d, len| u.copy_within(g..g + len, d));
+            } else {
+                box_runs(grid, &bounds, |g, d, len| {
+                    scratch[d..d + len].copy_from_slice(&u[g..g + len])
+                });
+            }
+            debug_assert!(sz <= u.len());
+        }
+        let mut in_u = start_in_u;
+        for &(axis, k) in &self.kernels {
+            let shape = extents(&bounds);
+            let lo = bounds[axis].0;
+            let (src, dst): (&[f64], &mut [f64]) = if in_u {
+                (&*u, &mut *scratch)
+            } else {
+                (&*scratch, &mut *u)
+            };
+            self.pass(src, dst, &shape[..n], axis, lo, k);
+            bounds[axis] = (0, grid.nodes - 1);
+            in_u = !in_u;
+        }
+        if !full {
+            // The result is dense over `bounds` in scratch.
+            debug_assert!(!in_u);
+            u.iter_mut().for_each(|x| *x = 0.0);
+            box_runs(grid, &bounds, |g, d, len| {
+                u[g..g + len].copy_from_slice(&scratch[d..d + len])
+            });
+        } else {
+            debug_assert!(in_u);
+        }
+    }
+
+    fn pass(
+        &self,
+        src: &[f64],
+        dst: &mut [f64],
+        shape: &[usize],
+        axis: usize,
+        lo: usize,
+        k: &[f64],
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx") {
+                // SAFETY: the CPU supports AVX (checked just above).
+                unsafe { self.pass_avx(src, dst, shape, axis, lo, k) };
+                return;
+            }
+        }
+        self.pass_body(src, dst, shape, axis, lo, k)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    unsafe fn pass_avx(
+        &self,
+        src: &[f64],
+        dst: &mut [f64],
+        shape: &[usize],
+        axis: usize,
+        lo: usize,
+        k: &[f64],
+    ) {
+        self.pass_body(src, dst, shape, axis, lo, k)
+    }
+
+    /// One pass along `axis` from the dense box array `src` (extents
+    /// `shape`, starting at node `lo` on the axis) into `dst`, dense over
+    /// the same box widened to the whole axis.
+    #[inline(always)]
+    fn pass_body(
+        &self,
+        src: &[f64],
+        dst: &mut [f64],
+        shape: &[usize],
+        axis: usize,
+        lo: usize,
+        k: &[f64],
+    ) {
+        let nodes = self.grid.nodes;
+        let reach = k.len() / 2;
+        let n_in = shape[axis];
+        let outer: usize = shape[..axis].iter().product();
+        let inner: usize = shape[axis + 1..].iter().product();
+        let total = outer * nodes * inner;
+        let out = &mut dst[..total];
+        let stop = if self.even { total / 2 + 1 } else { total };
+        if inner == 1 {
+            let lines = stop.div_ceil(nodes);
+            let blocks = nodes.div_ceil(LANES);
+            let one_line = |o: usize, line: &mut [f64], pad: &mut Vec<f64>| {
+                pad.clear();
+                pad.resize(blocks * LANES + 2 * reach, 0.0);
+                pad[reach + lo..reach + lo + n_in].copy_from_slice(&src[o * n_in..(o + 1) * n_in]);
+                for bl in 0..blocks {
+                    let j0 = bl * LANES;
+                    let mut acc = [0.0; LANES];
+                    for (t, &w) in k.iter().enumerate() {
+                        let seg = &pad[j0 + t..j0 + t + LANES];
+                        for q in 0..LANES {
+                            acc[q] += w * seg[q];
+                        }
+                    }
+                    let len = LANES.min(nodes - j0);
+                    line[j0..j0 + len].copy_from_slice(&acc[..len]);
+                }
+            };
+            let part = &mut out[..lines * nodes];
+            if part.len() >= PAR_MIN_NODES {
+                part.par_chunks_mut(nodes)
+                    .enumerate()
+                    .for_each_init(Vec::new, |pad, (o, line)| one_line(o, line, pad));
+            } else {
+                let mut pad = Vec::new();
+                for (o, line) in part.chunks_mut(nodes).enumerate() {
+                    one_line(o, line, &mut pad);
+                }
+            }
+        } else {
+            let rows = stop.div_ceil(inner);
+            // Several rows a chunk when the rows are short.
+            let per = (PAR_CHUNK / inner).max(1);
+            for_chunks(&mut out[..rows * inner], per * inner, |c, chunk| {
+                for (q, row) in chunk.chunks_mut(inner).enumerate() {
+                    let r = c * per + q;
+                    let (o, j) = (r / nodes, r % nodes);
+                    let block = &src[o * n_in * inner..(o + 1) * n_in * inner];
+                    // Source rows l (grid index) within the box and the taps.
+                    let l0 = j.saturating_sub(reach).max(lo);
+                    let l1 = (j + reach).min(nodes - 1).min(lo + n_in - 1);
+                    let mut i0 = 0;
+                    while i0 + LANES <= inner {
+                        let mut acc = [0.0; LANES];
+                        for l in l0..=l1 {
+                            let w = k[l + reach - j];
+                            let s = (l - lo) * inner + i0;
+                            let seg = &block[s..s + LANES];
+                            for q in 0..LANES {
+                                acc[q] += w * seg[q];
+                            }
+                        }
+                        row[i0..i0 + LANES].copy_from_slice(&acc);
+                        i0 += LANES;
+                    }
+                    if i0 < inner {
+                        let rest = inner - i0;
+                        let mut acc = [0.0; LANES];
+                        for l in l0..=l1 {
+                            let w = k[l + reach - j];
+                            let s = (l - lo) * inner + i0;
+                            let seg = &block[s..s + rest];
+                            for q in 0..rest {
+                                acc[q] += w * seg[q];
+                            }
+                        }
+                        row[i0..inner].copy_from_slice(&acc[..rest]);
+                    }
+                }
+            });
+        }
+        if self.even {
+            mirror_tail(out, stop);
+        }
     }
 }

@@ -180,6 +180,74 @@ mod tests {
         }
     }
 
+    /// The boxed blur (dense arrays over the growing support box) gives
+    /// the bits of the pass-by-pass blur over the whole grid, for even and
+    /// general tables, centred and off-centre boxes, and a noiseless axis,
+    /// in 1- to 4-D.
+    #[test]
+    fn boxed_blur_has_the_bits_of_the_line_blur() {
+        for (dim, nodes, half) in [(1, 41, 8.0), (2, 33, 5.0), (3, 17, 6.0), (4, 13, 4.0)] {
+            let g = Grid::new(nodes, vec![half; dim]);
+            for noiseless in [None, Some(0)] {
+                let mut w = Mat::<f64>::identity(dim, dim);
+                if let Some(a) = noiseless.filter(|_| dim > 1) {
+                    w[(a, a)] = 0.0;
+                }
+                let wh = Whitening::new(&w).unwrap();
+                let blur = Blur::new(&g, &wh);
+                // Every noisy axis a direct sum (the boxed path's case).
+                let direct: usize = (0..dim)
+                    .filter(|&a| wh.noisy[a])
+                    .map(|a| kernel(g.h[a], a + 1 == dim).len())
+                    .sum();
+                assert_eq!(blur.taps(), direct, "dim {dim}");
+                let c = nodes / 2;
+                for (even, shift) in [(true, 0), (false, 0), (false, 1)] {
+                    let radius: Vec<usize> = (0..dim).map(|a| 1 + (a * 3 + 2) % (c - 1)).collect();
+                    let b: Vec<(usize, usize)> = (0..dim)
+                        .map(|a| (c - radius[a] + shift, c + radius[a]))
+                        .collect();
+                    let inside = |i: usize| {
+                        (0..dim).all(|a| {
+                            let j = (i / g.stride[a]) % nodes;
+                            (b[a].0..=b[a].1).contains(&j)
+                        })
+                    };
+                    let raw: Vec<f64> = (0..g.total)
+                        .map(|i| {
+                            if inside(i) {
+                                ((i * 7919) % 1009) as f64 / 1009.0 - 0.2
+                            } else {
+                                0.0
+                            }
+                        })
+                        .collect();
+                    let u0: Vec<f64> = if even {
+                        (0..g.total)
+                            .map(|i| raw[i] + raw[g.total - 1 - i])
+                            .collect()
+                    } else {
+                        raw
+                    };
+                    let support = Support::Box(b.clone());
+                    let mut scratch = vec![0.0; g.total];
+                    let mut lines = u0.clone();
+                    blur.apply_lines(&g, &mut lines, &mut scratch, &support, even);
+                    let mut boxed = u0.clone();
+                    let mut scratch = vec![1.0; g.total];
+                    blur.apply_on(&g, &mut boxed, &mut scratch, &support, even);
+                    let bad = (0..g.total).find(|&i| lines[i].to_bits() != boxed[i].to_bits());
+                    assert!(
+                        bad.is_none(),
+                        "dim {dim} even {even} shift {shift} noiseless {noiseless:?}: {:?}",
+                        bad.map(|i| (i, lines[i], boxed[i]))
+                    );
+                    assert!(boxed.iter().any(|&x| x != 0.0));
+                }
+            }
+        }
+    }
+
     /// The support of a send table covers every node that does not send
     /// and its neighbours along the last axis.
     #[test]
