@@ -229,16 +229,25 @@ pub(crate) fn differences(step: &Step, m: &[f64], next: Next, vmax: f64, floor: 
 /// The decision half of T_σ for its three functionals (cost, sends, mse):
 /// D_f = (stage part of f) + G_{f,k+1}(Ãξ) − σ_f at every node, with the
 /// stage parts ξ'q_cξ, 0 and ξ'q_eξ. The decisions are the policy's.
+///
+/// With `need`, only the nodes it marks are computed (the others are set
+/// to 0): the lumped projection reads D at the nodes that do not send and
+/// within two nodes of one along the last axis ([`needed_nodes`]).
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn policy_differences(
     step: &Step,
     [qc, qe]: [&[f64]; 2],
     next: [&[f64]; 3],
     far: [f64; 3],
     sv: [f64; 3],
+    need: Option<&[bool]>,
     [d0, d1, d2]: [&mut [f64]; 3],
 ) {
     let (sg, to, st) = (step.sg, step.to, step.st);
     fill_nodes_many([d0, d1, d2], |idx| {
+        if need.is_some_and(|n| !n[idx]) {
+            return [0.0; 3];
+        }
         let xi = sg.point(idx);
         let [a0, a1, a2] = st.apply_many(to, idx, next, far);
         [
@@ -286,6 +295,26 @@ pub(crate) fn expectation(
 /// within ±2 (max − min), so at most a quarter of the range per axis below
 /// the smallest value. The bound is the `floor` of the next [`bellman`].
 pub(crate) fn add_and_floor(g: &mut [f64], offset: f64, far: f64, dim: usize) -> f64 {
+    add_and_floor_by(g, offset, far, dim)
+}
+
+/// The floor [`add_and_floor`] returned for a table `g` it made, with the
+/// same far value: min and max do not depend on their order, so the bits
+/// are the same.
+pub(crate) fn floor_of(g: &[f64], far: f64, dim: usize) -> f64 {
+    let run = |c: &[f64]| c.iter().fold((far, far), |(a, b), &x| (a.min(x), b.max(x)));
+    let (lo, hi) = if g.len() >= PAR_MIN_NODES {
+        use rayon::prelude::*;
+        g.par_chunks(4096)
+            .map(run)
+            .reduce(|| (far, far), |(a, b), (c, d)| (a.min(c), b.max(d)))
+    } else {
+        run(g)
+    };
+    lo - 0.25 * dim as f64 * (hi - lo)
+}
+
+fn add_and_floor_by(g: &mut [f64], offset: f64, far: f64, dim: usize) -> f64 {
     let run = |c: &mut [f64]| {
         c.iter_mut().fold((far, far), |(a, b), x| {
             *x += offset;
@@ -314,4 +343,22 @@ pub(crate) fn check_boundary(sg: &StageGrid, send: &[bool], k: usize) -> Result<
         }
     }
     Ok(())
+}
+
+/// The nodes where the expectation step reads D (no loss): those within
+/// two nodes, along the last axis, of a node that does not send (the
+/// lumped projection reads D at both nodes of a cell with a no-send node
+/// and the second differences around them), and the centre node.
+pub(crate) fn needed_nodes(grid: &Grid, send: &[bool], need: &mut [bool]) {
+    let nn = grid.nodes;
+    for (line, out) in send.chunks(nn).zip(need.chunks_mut(nn)) {
+        out.iter_mut().for_each(|x| *x = false);
+        for (j, &s) in line.iter().enumerate() {
+            if !s {
+                let (lo, hi) = (j.saturating_sub(2), (j + 2).min(nn - 1));
+                out[lo..=hi].iter_mut().for_each(|x| *x = true);
+            }
+        }
+    }
+    need[grid.centre()] = true;
 }

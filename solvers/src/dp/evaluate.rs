@@ -7,7 +7,8 @@ use super::options::*;
 use super::prepare::*;
 use super::solve::*;
 use crate::bellman::{
-    check_boundary, differences, expectation, policy_differences, Lossy, Next, Work,
+    check_boundary, differences, expectation, floor_of, needed_nodes, policy_differences, Lossy,
+    Next, Work,
 };
 use crate::error::Result;
 use crate::evaluation::Evaluation;
@@ -211,6 +212,7 @@ fn backward_evaluation(
     let zero = vec![0.0; d * d];
     let mut eta = vec![0.0; prep.state_dim()];
     let mut at0 = [0.0f64; 3];
+    let mut need_buf = vec![false; total];
     for k in (0..prep.stages).rev() {
         opts.check_cancel()?;
         if k == 0 {
@@ -230,7 +232,14 @@ fn backward_evaluation(
                     far: sol.g_far[k + 1],
                 };
                 let vmax = sol.theta / keep + next.g[c1];
-                differences(&step, qc, next, vmax, f64::NEG_INFINITY, &mut w);
+                // The solve's floor on G_{k+1} (without loss): the same
+                // decisions with fewer interpolations.
+                let floor = if loss == 0.0 {
+                    floor_of(next.g, next.far, step.to.dim)
+                } else {
+                    f64::NEG_INFINITY
+                };
+                differences(&step, qc, next, vmax, floor, &mut w);
             }
             Decisions::Policy(policy) => {
                 node_decisions(prep, &s, *policy, k, &mut eta, &mut w.send)
@@ -246,7 +255,13 @@ fn backward_evaluation(
         {
             let [g0, g1, g2] = &g;
             let [d0, d1, d2] = &mut dv;
-            policy_differences(&step, [qc, qe], [g0, g1, g2], far, sv, [d0, d1, d2]);
+            let need = if loss == 0.0 && k > 0 {
+                needed_nodes(&sg.grid, &w.send, &mut need_buf);
+                Some(&need_buf[..])
+            } else {
+                None
+            };
+            policy_differences(&step, [qc, qe], [g0, g1, g2], far, sv, need, [d0, d1, d2]);
         }
         if k == 0 {
             let c = sg.grid.centre();

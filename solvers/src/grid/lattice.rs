@@ -164,6 +164,56 @@ impl Grid {
         }
         out
     }
+    /// [`Grid::interp_cell`] on several tables at once, unrolled for the
+    /// dimension: the same arithmetic in the same order (the edge rule of
+    /// [`Grid::second_diff`] included), so the same bits.
+    #[inline(always)]
+    pub(super) fn interp_cell_fixed<const N: usize, const F: usize>(
+        &self,
+        v: [&[f64]; F],
+        cell: &Cell,
+    ) -> [f64; F] {
+        let mut lin = [0.0; F];
+        let mut curv = [[0.0; MAX_DIM]; F];
+        let mut stride = [0usize; MAX_DIM];
+        stride[..N].copy_from_slice(&self.stride[..N]);
+        let top = self.nodes - 1;
+        for c in 0..(1usize << N) {
+            let mut w = 1.0;
+            let mut idx = cell.base;
+            let mut js = [0usize; MAX_DIM];
+            for i in 0..N {
+                let bit = (c >> (N - 1 - i)) & 1;
+                let ti = cell.t[i];
+                w *= if bit == 1 { ti } else { 1.0 - ti };
+                idx += bit * stride[i];
+                js[i] = cell.b[i] as usize + bit;
+            }
+            for f in 0..F {
+                let v = v[f];
+                lin[f] += w * v[idx];
+                for i in 0..N {
+                    let s = stride[i];
+                    let c = if js[i] == 0 {
+                        idx + s
+                    } else if js[i] == top {
+                        idx - s
+                    } else {
+                        idx
+                    };
+                    curv[f][i] += w * (v[c - s] - 2.0 * v[c] + v[c + s]);
+                }
+            }
+        }
+        let mut out = lin;
+        for f in 0..F {
+            for i in 0..N {
+                let ti = cell.t[i];
+                out[f] -= 0.5 * ti * (1.0 - ti) * curv[f][i];
+            }
+        }
+        out
+    }
     /// [`Grid::interp_cell`] for a cell whose corners all have both
     /// neighbours on every axis (no edge rule needed), unrolled for the
     /// dimension: the same arithmetic in the same order, so the same bits.

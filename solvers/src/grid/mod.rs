@@ -284,7 +284,7 @@ mod tests {
     /// inside, at the edge of and outside the box.
     #[test]
     fn stencil_interpolation_matches_general_interpolation() {
-        for dim in 1..=3usize {
+        for dim in 1..=MAX_DIM {
             let from = Grid::new(9, vec![2.0; dim]);
             let to = Grid::new(11, vec![2.2; dim]);
             let v: Vec<f64> = (0..to.total).map(|i| ((i * 31) % 17) as f64).collect();

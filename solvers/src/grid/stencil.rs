@@ -72,7 +72,10 @@ impl Stencil {
         far: [f64; F],
     ) -> [f64; F] {
         match self.cell(to, idx) {
-            Some(c) => g.map(|g| to.interp_cell(g, &c)),
+            Some(c) => voi::fixed_dim!(
+                self.dim, D => to.interp_cell_fixed::<D, F>(g, &c),
+                _ => g.map(|g| to.interp_cell(g, &c)),
+            ),
             None => far,
         }
     }
