@@ -11,6 +11,11 @@ pub const MIN_GRID: usize = 9;
 /// Default nodes per axis.
 pub const DEFAULT_GRID: usize = 65;
 
+/// Default nodes per axis of a four-dimensional grid (21⁴ ≈ 1.9 · 10⁵
+/// nodes a stage against 65⁴ ≈ 1.8 · 10⁷): what `dp_solve` uses when no
+/// grid is given and the grid has four dimensions.
+pub const DEFAULT_GRID_4D: usize = 21;
+
 /// Default memory limit for the value tables (4 GiB).
 pub const DEFAULT_MAX_MEMORY: u64 = 4 << 30;
 
@@ -31,6 +36,31 @@ pub struct SolveParams {
     pub box_scale: f64,
     /// Set to stop a long solve early (checked once per stage).
     pub cancel: Option<Arc<AtomicBool>>,
+    /// Called once per stage of every backward pass of the optimum
+    /// ([`crate::dp::solve_prepared`]) with (stages done, stages total).
+    pub progress: Option<Progress>,
+}
+
+/// A per-stage progress callback: (stages done, stages total), called
+/// after each stage of a backward pass, from the thread of the solve.
+#[derive(Clone)]
+pub struct Progress(pub Arc<dyn Fn(usize, usize) + Send + Sync>);
+
+impl Progress {
+    /// The callback `f` as a [`Progress`].
+    pub fn new(f: impl Fn(usize, usize) + Send + Sync + 'static) -> Progress {
+        Progress(Arc::new(f))
+    }
+    /// Reports `done` of `total` stages.
+    pub fn report(&self, done: usize, total: usize) {
+        (self.0)(done, total)
+    }
+}
+
+impl std::fmt::Debug for Progress {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Progress(..)")
+    }
 }
 
 impl Default for SolveParams {
@@ -41,6 +71,7 @@ impl Default for SolveParams {
             max_memory: DEFAULT_MAX_MEMORY,
             box_scale: 1.0,
             cancel: None,
+            progress: None,
         }
     }
 }
@@ -117,6 +148,20 @@ impl SolveOptions {
     pub fn cancel(&self) -> Option<&Arc<AtomicBool>> {
         self.p.cancel.as_ref()
     }
+    /// The progress callback, if any.
+    pub fn progress(&self) -> Option<&Progress> {
+        self.p.progress.as_ref()
+    }
+    /// The same settings with the progress callback `progress` (`None`:
+    /// without one).
+    pub fn with_progress(&self, progress: Option<Progress>) -> SolveOptions {
+        SolveOptions {
+            p: SolveParams {
+                progress,
+                ..self.params()
+            },
+        }
+    }
     /// The settings as parameters, to change and check again.
     pub fn params(&self) -> SolveParams {
         self.p.clone()
@@ -141,12 +186,14 @@ impl SolveOptions {
     }
 }
 
-/// Bytes the tables of one solve need: G_k for k = 0..=K plus the stencil
-/// and working arrays.
+/// Bytes the tables of one solve need: G_k for k = 0..=K (8 bytes a node
+/// each), the interpolation stencil (a u32 base cell and n f64 local
+/// coordinates, 4 + 8n bytes a node: [`crate::grid::Stencil`]) and the
+/// working arrays (8(4 + n) bytes a node; docs/memory.md).
 pub fn memory_needed(n: usize, grid: usize, stages: usize) -> u64 {
     let total = (grid as u64).pow(n as u32);
     let tables = (stages as u64 + 1) * total * 8;
-    let stencil = total * (4 + 8 * (1u64 << n));
+    let stencil = total * (4 + 8 * n as u64);
     let work = total * 8 * (4 + n as u64);
     tables + stencil + work
 }

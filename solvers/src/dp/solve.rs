@@ -115,6 +115,9 @@ pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> R
         };
         g_floor = add_and_floor(gk, offset, offset, step.sg.grid.dim);
         g_far[k] = offset;
+        if let Some(p) = opts.progress() {
+            p.report(k_stages - k, k_stages);
+        }
     }
     let expected_cost = match &prep.xi0_cov {
         None => v0_centre,
