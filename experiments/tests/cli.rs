@@ -177,7 +177,16 @@ fn dp_solve_bad_inputs_leave_no_output() {
         vec!["--grid".into(), "3".into()],
         vec!["--theta".into(), "nan".into()],
         vec!["--theta".into(), "inf".into()],
-        vec!["--config".into(), four.display().to_string()],
+        // A 4-D grid of 65 nodes a side (the 4-D default is 21) is beyond
+        // a 1 GB limit.
+        vec![
+            "--config".into(),
+            four.display().to_string(),
+            "--grid".into(),
+            "65".into(),
+            "--max-memory".into(),
+            "1000000000".into(),
+        ],
         vec!["--config".into(), bad.display().to_string()],
         vec![
             "--grid".into(),
@@ -696,5 +705,269 @@ fn simulate_and_dp_solve_agree_for_every_named_policy_on_a_lossy_channel() {
                 "{policy} {what}: DP {dp_v} vs simulate {mc} ± {mc_se}"
             );
         }
+    }
+}
+
+/// The .npy tables of one θ folder that exist.
+fn npy_files(dir: &std::path::Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".npy"))
+        .collect();
+    v.sort();
+    v
+}
+
+fn read_json(path: &std::path::Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+}
+
+#[test]
+fn dp_solve_tables_option_chooses_the_tables_and_their_dtype() {
+    use ndarray::ArrayD;
+    use ndarray_npy::read_npy;
+    let dir = scratch("cli", "tables");
+    let run = |name: &str, extra: &[&str]| {
+        let out_dir = dir.join(name);
+        let out = bin("dp_solve")
+            .args([
+                "--grid",
+                "17",
+                "--theta",
+                "0.1",
+                "--max-period",
+                "3",
+                "--quiet",
+            ])
+            .args(extra)
+            .arg("--out")
+            .arg(&out_dir)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{extra:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        (out_dir.join("theta_0.1"), out.stdout)
+    };
+    let (all, all_stdout) = run("all", &[]);
+    let (explicit, _) = run("explicit", &["--tables", "all"]);
+    let (dec, dec_stdout) = run("decisions", &["--tables", "decisions"]);
+    let (none, _) = run("none", &["--tables", "none"]);
+    let (f32_dir, _) = run("f32", &["--float32"]);
+    assert_eq!(npy_files(&all), ["V.npy", "decision.npy", "rho.npy"]);
+    assert_eq!(npy_files(&dec), ["decision.npy"]);
+    assert!(npy_files(&none).is_empty());
+    assert_eq!(npy_files(&f32_dir), ["V.npy", "decision.npy", "rho.npy"]);
+    for d in [&all, &dec, &none, &f32_dir] {
+        assert!(d.join("axes.npz").is_file() && d.join("meta.json").is_file());
+    }
+    // `--tables all` is the default, file for file and byte for byte.
+    for f in ["V.npy", "rho.npy", "decision.npy", "axes.npz", "meta.json"] {
+        assert_eq!(
+            std::fs::read(all.join(f)).unwrap(),
+            std::fs::read(explicit.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    // The tables written are those of the default run, the rest alike.
+    assert_eq!(
+        std::fs::read(all.join("decision.npy")).unwrap(),
+        std::fs::read(dec.join("decision.npy")).unwrap()
+    );
+    assert_eq!(
+        std::fs::read(all.join("decision.npy")).unwrap(),
+        std::fs::read(f32_dir.join("decision.npy")).unwrap()
+    );
+    assert_eq!(
+        std::fs::read(all.join("axes.npz")).unwrap(),
+        std::fs::read(none.join("axes.npz")).unwrap()
+    );
+    assert_eq!(all_stdout, dec_stdout);
+    // float32: each value of the float64 table rounded to f32.
+    for f in ["V.npy", "rho.npy"] {
+        let a: ArrayD<f64> = read_npy(all.join(f)).unwrap();
+        let b: ArrayD<f32> = read_npy(f32_dir.join(f)).unwrap();
+        assert_eq!(a.shape(), b.shape(), "{f}");
+        assert!(
+            a.iter()
+                .zip(b.iter())
+                .all(|(&x, &y)| (x as f32).to_bits() == y.to_bits()),
+            "{f}"
+        );
+    }
+    // meta.json says what was written only when it is not the default.
+    let meta = |d: &std::path::Path| read_json(&d.join("meta.json"));
+    assert!(meta(&all).get("tables").is_none());
+    assert_eq!(
+        meta(&dec)["tables"]["written"],
+        serde_json::json!(["decision"])
+    );
+    assert_eq!(meta(&none)["tables"]["written"], serde_json::json!([]));
+    assert_eq!(
+        meta(&f32_dir)["tables"]["dtype"],
+        serde_json::json!({"V": "float32", "rho": "float32", "decision": "uint8"})
+    );
+    let mut m = meta(&dec);
+    m.as_object_mut().unwrap().remove("tables");
+    m.as_object_mut().unwrap().remove("arrays");
+    let mut a = meta(&all);
+    a.as_object_mut().unwrap().remove("arrays");
+    assert_eq!(m, a);
+    // The results are the same.
+    let results = |d: &std::path::Path| {
+        read_json(&d.parent().unwrap().join("summary.json"))["results"].clone()
+    };
+    assert_eq!(results(&all), results(&none));
+    assert_eq!(results(&all), results(&f32_dir));
+}
+
+#[test]
+fn dp_solve_four_dimensional_tables() {
+    use ndarray::ArrayD;
+    use ndarray_npy::read_npy;
+    let dir = scratch("cli", "four");
+    let out_dir = dir.join("out");
+    let out = bin("dp_solve")
+        .args([
+            "--preset",
+            "batch_reactor",
+            "--theta",
+            "0.5",
+            "--grid",
+            "9",
+            "--max-period",
+            "2",
+            "--tables",
+            "decisions",
+            "--quiet",
+            "--out",
+        ])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let t = out_dir.join("theta_0.5");
+    assert_eq!(npy_files(&t), ["decision.npy"]);
+    let meta = read_json(&t.join("meta.json"));
+    let k = meta["stages"].as_u64().unwrap() as usize;
+    assert_eq!(meta["grid"], 9);
+    let d: ArrayD<u8> = read_npy(t.join("decision.npy")).unwrap();
+    assert_eq!(d.shape(), [k, 9, 9, 9, 9]);
+    assert!(d.iter().all(|&x| x <= 1) && d.iter().any(|&x| x == 1));
+}
+
+/// Without --grid a four-dimensional grid has DEFAULT_GRID_4D nodes a side
+/// (the summary and meta.json say so); a 2-D one keeps DEFAULT_GRID.
+#[test]
+fn dp_solve_default_grid_follows_the_grid_dimension() {
+    let dir = scratch("cli", "defgrid");
+    // A short abstract 4-D problem (a 4-D plant at the default grid takes
+    // about a minute).
+    let four = dir.join("four.toml");
+    std::fs::write(
+        &four,
+        "[trigger]\nA = [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]\nW = [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]\nM = [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]\nstages = 3\n",
+    )
+    .unwrap();
+    let out_dir = dir.join("out");
+    let out = bin("dp_solve")
+        .args([
+            "--theta",
+            "0.5",
+            "--max-period",
+            "1",
+            "--tables",
+            "none",
+            "--quiet",
+        ])
+        .arg("--config")
+        .arg(&four)
+        .arg("--out")
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary = read_json(&out_dir.join("summary.json"));
+    assert_eq!(summary["grid"], voi_solvers::dp::DEFAULT_GRID_4D);
+    assert_eq!(
+        read_json(&out_dir.join("theta_0.5/meta.json"))["grid"],
+        voi_solvers::dp::DEFAULT_GRID_4D
+    );
+    let paper = dir.join("paper");
+    let out = bin("dp_solve")
+        .args([
+            "--theta",
+            "0.1",
+            "--max-period",
+            "1",
+            "--tables",
+            "none",
+            "--quiet",
+            "--out",
+        ])
+        .arg(&paper)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    assert_eq!(
+        read_json(&paper.join("summary.json"))["grid"],
+        voi_solvers::dp::DEFAULT_GRID
+    );
+}
+
+#[test]
+fn dp_solve_bad_table_options_leave_no_output() {
+    let dir = scratch("cli", "badtables");
+    let out_dir = dir.join("out");
+    let cases: &[(&[&str], &str)] = &[
+        (
+            &["--tables", "some"],
+            "invalid value 'some' for '--tables <WHICH>'",
+        ),
+        (&["--tables"], "a value is required for '--tables <WHICH>'"),
+        (
+            &["--tables", "all", "--tables", "none"],
+            "cannot be used multiple times",
+        ),
+        (&["--float32=yes"], "unexpected value 'yes' for '--float32'"),
+        (
+            &["--float32", "--tables", "decisions"],
+            "--float32 with --tables decisions",
+        ),
+        (
+            &["--float32", "--tables", "none"],
+            "--float32 with --tables none",
+        ),
+        (
+            &["--stationary", "--tables", "all"],
+            "--tables with --stationary",
+        ),
+        (
+            &["--stationary", "--float32"],
+            "--float32 with --stationary",
+        ),
+    ];
+    for (args, msg) in cases {
+        let out = bin("dp_solve")
+            .args(*args)
+            .args(["--grid", "17", "--out"])
+            .arg(&out_dir)
+            .output()
+            .unwrap();
+        assert_bad_input(&out);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(msg), "{args:?}: {err}");
+        assert!(!out_dir.exists(), "{args:?} left output");
     }
 }

@@ -2,11 +2,15 @@
 //! the exact values of the proxy, AoI-based and age-optimal policies, and
 //! the value tables as `.npy`.
 
-use clap::Parser;
-use ndarray::{Array, Array2, IxDyn};
+use clap::{Parser, ValueEnum};
+use ndarray::{Array2, IxDyn};
+use ndarray_npy::WritableElement;
 use serde_json::json;
+use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
 use voi::config::Config;
 use voi::problem::TriggerProblem;
 use voi::NcsProblem;
@@ -15,7 +19,9 @@ use voi_experiments::{
     load_config, par_map_ordered, parse_args, run_main, write_atomic, write_json, CliError,
     OutputDir,
 };
-use voi_solvers::dp::{self, SolveOptions, SolveParams, DEFAULT_GRID, DEFAULT_MAX_MEMORY};
+use voi_solvers::dp::{
+    self, SolveOptions, SolveParams, DEFAULT_GRID, DEFAULT_GRID_4D, DEFAULT_MAX_MEMORY, MIN_GRID,
+};
 use voi_solvers::{best_period, compare, stationary, PolicyId};
 
 /// Exact Value-of-Information triggering by backward induction (MODEL.md §5).
@@ -25,7 +31,8 @@ use voi_solvers::{best_period, compare, stationary, PolicyId};
 /// AoI-based, age-optimal and best periodic costs (the best period up to
 /// --max-period, with that period) and the rates, and writes the value
 /// tables to `--out`: summary.json (also the periods named by --period)
-/// and, per θ, theta_<θ>/{V,rho,decision}.npy, axes.npz and meta.json.
+/// and, per θ, theta_<θ>/{V,rho,decision}.npy (--tables chooses which),
+/// axes.npz and meta.json.
 #[derive(Parser, Debug)]
 #[command(name = "dp_solve", version)]
 struct Args {
@@ -53,9 +60,12 @@ struct Args {
         allow_hyphen_values = true
     )]
     max_period: usize,
-    /// Grid nodes per axis (odd).
-    #[arg(long, default_value_t = DEFAULT_GRID, allow_hyphen_values = true)]
-    grid: usize,
+    #[arg(
+        long,
+        allow_hyphen_values = true,
+        help = format!("Grid nodes per axis (odd, at least {MIN_GRID}). Default: {DEFAULT_GRID} when the grids have at most three dimensions, {DEFAULT_GRID_4D} when they have four (the state dimension less the directions no stage weight sees, MODEL.md §5b)")
+    )]
+    grid: Option<usize>,
     /// Box margin beyond the no-send ellipsoid, in noise standard deviations.
     #[arg(long, default_value_t = 4.0, allow_hyphen_values = true)]
     margin: f64,
@@ -77,6 +87,15 @@ struct Args {
     /// Output folder.
     #[arg(long, default_value = "results/dp_solve")]
     out: PathBuf,
+    /// Which value tables to write per θ (default all): all = V.npy,
+    /// rho.npy and decision.npy; decisions = decision.npy only; none = no
+    /// .npy table. axes.npz and meta.json are always written.
+    #[arg(long, value_enum, value_name = "WHICH")]
+    tables: Option<TableSet>,
+    /// Write V.npy and rho.npy as float32 (each value rounded to the
+    /// nearest f32) instead of float64.
+    #[arg(long)]
+    float32: bool,
     /// Refuse value tables larger than this many bytes.
     #[arg(long, default_value_t = DEFAULT_MAX_MEMORY, allow_hyphen_values = true)]
     max_memory: u64,
@@ -99,6 +118,68 @@ struct Args {
     #[arg(long, value_name = "DIR", num_args = 1..)]
     merge: Vec<PathBuf>,
 }
+
+/// The value tables `--tables` writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum TableSet {
+    /// No .npy table.
+    None,
+    /// decision.npy only.
+    Decisions,
+    /// V.npy, rho.npy and decision.npy.
+    All,
+}
+
+/// What of the tables is written: which, and V and ρ in float32.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct TableChoice {
+    set: TableSet,
+    float32: bool,
+}
+
+impl TableChoice {
+    fn is_default(&self) -> bool {
+        self.set == TableSet::All && !self.float32
+    }
+    /// The arrays written, in the order of meta.json.
+    fn written(&self) -> &'static [&'static str] {
+        match self.set {
+            TableSet::None => &[],
+            TableSet::Decisions => &["decision"],
+            TableSet::All => &["V", "rho", "decision"],
+        }
+    }
+    fn dtype(&self, name: &str) -> &'static str {
+        match name {
+            "decision" => "uint8",
+            _ if self.float32 => "float32",
+            _ => "float64",
+        }
+    }
+    /// Bytes a grid node costs while the tables are written: one stage's
+    /// V, ρ (f64) and decision (u8) from `Solution::stage_tables`, and a
+    /// stage of V or ρ converted to f32; nothing without tables.
+    fn bytes_per_node(&self) -> u64 {
+        match self.set {
+            TableSet::None => 0,
+            _ => 17 + if self.float32 { 4 } else { 0 },
+        }
+    }
+    /// meta.json's and summary.json's record of a choice other than the
+    /// default (the default's files stay as they were).
+    fn json(&self) -> serde_json::Value {
+        let dtypes: serde_json::Map<String, serde_json::Value> = self
+            .written()
+            .iter()
+            .map(|&n| (n.to_string(), json!(self.dtype(n))))
+            .collect();
+        json!({ "written": self.written(), "dtype": dtypes })
+    }
+}
+
+/// Per-stage progress is shown for solves whose grid has at least this
+/// many nodes.
+const STAGE_PROGRESS_NODES: u64 = 100_000;
 
 /// Writes summary.json (the one writer, so a single run and a merge of
 /// shards format it alike) and completes the folder.
@@ -280,31 +361,107 @@ fn npy_err(path: &Path, e: impl std::fmt::Display) -> CliError {
     CliError::internal(format!("{}: {e}", path.display()))
 }
 
-fn write_tables(dir: &Path, sol: &dp::Solution) -> Result<(), CliError> {
-    let t = sol.stacked_tables();
-    let k_stages = t.shape[0];
-    let nodes = sol.prep.nodes;
-    let shape = IxDyn(&t.shape);
-    let v = Array::from_shape_vec(shape.clone(), t.v).map_err(CliError::internal)?;
-    let rho = Array::from_shape_vec(shape.clone(), t.rho).map_err(CliError::internal)?;
-    let dec = Array::from_shape_vec(shape, t.decision).map_err(CliError::internal)?;
-    for (name, arr) in [("V.npy", &v), ("rho.npy", &rho)] {
-        let path = dir.join(name);
-        ndarray_npy::write_npy(&path, arr).map_err(|e| npy_err(&path, e))?;
+/// A .npy file of the full shape whose data is appended stage by stage:
+/// the header of `write_zeroed_npy` (ndarray-npy's own, as `write_npy`
+/// writes it), then each stage's block in order, so the bytes are those of
+/// `write_npy` on the stacked array.
+struct NpyStream {
+    path: PathBuf,
+    out: std::io::BufWriter<std::fs::File>,
+}
+
+impl NpyStream {
+    fn create<A: WritableElement>(path: PathBuf, shape: &[usize]) -> Result<NpyStream, CliError> {
+        let file = std::fs::File::create(&path).map_err(|e| npy_err(&path, e))?;
+        ndarray_npy::write_zeroed_npy::<A, _>(&file, IxDyn(shape))
+            .map_err(|e| npy_err(&path, e))?;
+        // The file's offset is the end of the header.
+        Ok(NpyStream {
+            path,
+            out: std::io::BufWriter::with_capacity(1 << 20, file),
+        })
     }
-    let path = dir.join("decision.npy");
-    ndarray_npy::write_npy(&path, &dec).map_err(|e| npy_err(&path, e))?;
+    fn append<A: WritableElement>(&mut self, block: &[A]) -> Result<(), CliError> {
+        A::write_slice(block, &mut self.out).map_err(|e| npy_err(&self.path, e))
+    }
+    fn finish(mut self) -> Result<(), CliError> {
+        self.out.flush().map_err(|e| npy_err(&self.path, e))
+    }
+}
+
+/// V and ρ as `--float32` asks: float64 as computed, or each value
+/// rounded to the nearest f32.
+fn append_float(s: &mut NpyStream, block: &[f64], float32: bool) -> Result<(), CliError> {
+    if float32 {
+        let b: Vec<f32> = block.iter().map(|&x| x as f32).collect();
+        s.append(&b)
+    } else {
+        s.append(block)
+    }
+}
+
+/// The tables of `choice` (V.npy, rho.npy, decision.npy of shape
+/// K × nodes^d), written stage by stage from [`dp::Solution::stage_tables`]
+/// so that only one stage's tables are in memory, then axes.npz.
+fn write_tables(dir: &Path, sol: &dp::Solution, choice: TableChoice) -> Result<(), CliError> {
+    let k_stages = sol.stages();
+    let p = &sol.prep;
+    let (d, nodes) = (p.dim(), p.nodes);
+    let mut shape = vec![k_stages];
+    shape.extend(std::iter::repeat_n(nodes, d));
+    let written = choice.written();
+    let float = |name: &str| -> Result<Option<NpyStream>, CliError> {
+        if !written.contains(&name) {
+            return Ok(None);
+        }
+        let path = dir.join(format!("{name}.npy"));
+        if choice.float32 {
+            NpyStream::create::<f32>(path, &shape).map(Some)
+        } else {
+            NpyStream::create::<f64>(path, &shape).map(Some)
+        }
+    };
+    let mut v = float("V")?;
+    let mut rho = float("rho")?;
+    let mut dec = if written.contains(&"decision") {
+        Some(NpyStream::create::<u8>(dir.join("decision.npy"), &shape)?)
+    } else {
+        None
+    };
+    if !written.is_empty() {
+        for k in 0..k_stages {
+            let t = sol.stage_tables(k);
+            if let Some(s) = v.as_mut() {
+                append_float(s, &t.v, choice.float32)?;
+            }
+            if let Some(s) = rho.as_mut() {
+                append_float(s, &t.rho, choice.float32)?;
+            }
+            if let Some(s) = dec.as_mut() {
+                s.append(&t.decision)?;
+            }
+        }
+    }
+    for s in [v, rho, dec].into_iter().flatten() {
+        s.finish()?;
+    }
     // Axes per stage (whitened coordinates) and the whitening matrix S,
     // η = S ξ.
     let path = dir.join("axes.npz");
     let file = std::fs::File::create(&path).map_err(|e| npy_err(&path, e))?;
     let mut npz = ndarray_npy::NpzWriter::new(file);
-    for (axis, a) in t.axes.into_iter().enumerate() {
+    for axis in 0..d {
+        let mut a = Vec::with_capacity(k_stages * nodes);
+        for k in 0..k_stages {
+            a.extend(p.grid(k).grid.axis(axis));
+        }
         let a = Array2::from_shape_vec((k_stages, nodes), a).map_err(CliError::internal)?;
         npz.add_array(format!("axis_{axis}"), &a)
             .map_err(|e| npy_err(&path, e))?;
     }
-    let w = Array2::from_shape_vec(t.whitening_shape, t.whitening).map_err(CliError::internal)?;
+    let s = &p.whitening.s;
+    let w = Array2::from_shape_vec((s.nrows(), s.ncols()), voi::linalg::to_row_major(s))
+        .map_err(CliError::internal)?;
     npz.add_array("whitening", &w)
         .map_err(|e| npy_err(&path, e))?;
     npz.finish().map_err(|e| npy_err(&path, e))?;
@@ -394,15 +551,58 @@ fn box_check(
     ))
 }
 
+/// The settings of one θ's solves besides the options.
+struct Sweep<'a> {
+    periods: &'a [usize],
+    max_period: usize,
+    box_tolerance: Option<f64>,
+    tables: TableChoice,
+}
+
+/// A progress callback that shows "θ: stage k of K, elapsed, remaining"
+/// as the message of `bar` (hidden with --quiet or without a terminal).
+/// The clock of the estimate restarts with every backward pass (a singular
+/// problem's box search solves more than once).
+fn stage_progress(bar: &indicatif::ProgressBar, theta: f64) -> dp::Progress {
+    let bar = bar.clone();
+    let start = Instant::now();
+    let pass = Mutex::new((start, start, 0usize));
+    dp::Progress::new(move |done, total| {
+        let now = Instant::now();
+        let Ok(mut p) = pass.lock() else { return };
+        let (pass_start, last, last_done) = *p;
+        let pass_start = if done <= last_done { last } else { pass_start };
+        *p = (pass_start, now, done);
+        let per = now.duration_since(pass_start).as_secs_f64() / done.max(1) as f64;
+        let left = Duration::from_secs_f64(per * total.saturating_sub(done) as f64);
+        bar.set_message(format!(
+            "θ={theta} stage {done} of {total}, {} elapsed, ~{} left",
+            short_duration(now.duration_since(start)),
+            short_duration(left)
+        ));
+    })
+}
+
+/// "42s", "3m05s", "2h07m".
+fn short_duration(d: Duration) -> String {
+    let s = d.as_secs();
+    match s {
+        0..60 => format!("{s}s"),
+        60..3600 => format!("{}m{:02}s", s / 60, s % 60),
+        _ => format!("{}h{:02}m", s / 3600, s % 3600 / 60),
+    }
+}
+
 fn solve_theta(
     target: &Target,
     theta: f64,
-    periods: &[usize],
-    max_period: usize,
-    box_tolerance: Option<f64>,
+    sweep: &Sweep,
     opts: &SolveOptions,
+    progress: Option<dp::Progress>,
     dir: &Path,
 ) -> Result<Row, CliError> {
+    let (periods, max_period, box_tolerance) =
+        (sweep.periods, sweep.max_period, sweep.box_tolerance);
     let tp = target.trigger();
     let t = target.target();
     let mut ids = PolicyId::STATE_AND_AGE.to_vec();
@@ -411,7 +611,9 @@ fn solve_theta(
         ids.push(PolicyId::VoipLossAware);
     }
     ids.extend(periods.iter().map(|&p| PolicyId::periodic(p)));
-    let cmp = compare(&t, theta, &ids, opts)?;
+    // The progress callback only on the optimum's solve (not on the
+    // coarse-grid and box-convergence solves).
+    let cmp = compare(&t, theta, &ids, &opts.with_progress(progress))?;
     let sol = cmp
         .solution
         .as_ref()
@@ -447,8 +649,8 @@ fn solve_theta(
         box_check(target, theta, sol, optimal_cost, disc, opts, box_tolerance)?;
     let tdir = dir.join(theta_dir_name(theta));
     std::fs::create_dir_all(&tdir).map_err(|e| npy_err(&tdir, e))?;
-    write_tables(&tdir, sol)?;
-    let meta = json!({
+    write_tables(&tdir, sol, sweep.tables)?;
+    let mut meta = json!({
         "theta": theta,
         "config": target.config_json(),
         "grid": opts.grid(),
@@ -464,6 +666,27 @@ fn solve_theta(
             "decision": "1 = send (VoI_k > 0), uint8",
         },
     });
+    if !sweep.tables.is_default() {
+        let describe = |name: &str| match name {
+            "V" => format!(
+                "V_k at the nodes, shape K x grid^n, {}",
+                sweep.tables.dtype(name)
+            ),
+            "rho" => format!(
+                "rho_k = G_{{k+1}}(A eta) - G_{{k+1}}(0), {}",
+                sweep.tables.dtype(name)
+            ),
+            _ => "1 = send (VoI_k > 0), uint8".to_string(),
+        };
+        let arrays: serde_json::Map<String, serde_json::Value> = sweep
+            .tables
+            .written()
+            .iter()
+            .map(|&n| (n.to_string(), json!(describe(n))))
+            .collect();
+        meta["arrays"] = json!(arrays);
+        meta["tables"] = sweep.tables.json();
+    }
     write_json(&tdir.join("meta.json"), &meta)?;
     let mut summary = json!({
         "theta": theta,
@@ -634,14 +857,59 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
             voi::policy::Periodic::new(p, 0)?;
         }
     }
-    let opts = SolveParams {
-        grid: args.grid,
+    let tables = TableChoice {
+        set: args.tables.unwrap_or(TableSet::All),
+        float32: args.float32,
+    };
+    if args.stationary && (args.tables.is_some() || args.float32) {
+        return Err(CliError::input(format!(
+            "{} with --stationary: the average-cost solver writes no value tables",
+            if args.tables.is_some() {
+                "--tables"
+            } else {
+                "--float32"
+            }
+        )));
+    }
+    if args.float32 && tables.set != TableSet::All {
+        return Err(CliError::input(format!(
+            "--float32 with --tables {}: only V.npy and rho.npy have a float type, and neither is written; give --tables all or leave out --float32",
+            match tables.set {
+                TableSet::None => "none",
+                _ => "decisions",
+            }
+        )));
+    }
+    let params = SolveParams {
+        grid: args.grid.unwrap_or(DEFAULT_GRID),
         margin: args.margin,
         max_memory: args.max_memory,
         cancel: Some(voi_experiments::interrupt_flag()),
         ..SolveParams::default()
-    }
-    .check()?;
+    };
+    let grid = match args.grid {
+        Some(g) => g,
+        None => {
+            // The default grid follows the grids' dimension (after the
+            // exact reduction), which needs no grid to find: checked on
+            // the smallest one without a memory limit.
+            let probe = SolveParams {
+                grid: MIN_GRID,
+                max_memory: u64::MAX,
+                ..params.clone()
+            }
+            .check()?;
+            let dim = if args.stationary {
+                target.trigger().n()
+            } else {
+                dp::check(target.trigger(), thetas[0], &probe)?
+                    .reduced_to
+                    .unwrap_or(target.trigger().n())
+            };
+            default_grid(dim)
+        }
+    };
+    let opts = SolveParams { grid, ..params }.check()?;
     // Validate dimension and memory before anything is written.
     let stages = if args.stationary {
         1
@@ -666,12 +934,13 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
             dp::check(target.trigger(), theta, &opts.with_larger_box(LARGER_BOX)?)?;
         }
     }
+    // The tables are written stage by stage: one stage's worth.
     let table_bytes = if args.stationary {
         0
     } else {
-        (stages as u64) * (args.grid as u64).pow(grid_dim as u32) * 17
+        (grid as u64).pow(grid_dim as u32) * tables.bytes_per_node()
     };
-    let needed = dp::memory_needed(grid_dim, args.grid, stages) + table_bytes;
+    let needed = dp::memory_needed(grid_dim, grid, stages) + table_bytes;
     if needed > args.max_memory {
         return Err(voi_solvers::SolverError::MemoryLimit {
             needed,
@@ -681,7 +950,15 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
         .into());
     }
     let dir = OutputDir::begin(&args.out, "--out")?;
-    let result = run_sweep(&args, &target, &thetas, &opts, reduced_to, dir.path());
+    let result = run_sweep(
+        &args,
+        &target,
+        &thetas,
+        &opts,
+        (grid_dim, reduced_to),
+        tables,
+        dir.path(),
+    );
     let mut summary = result?;
     if let Some((i, n)) = shard {
         summary["shard"] = json!({ "index": i, "count": n, "thetas": all_thetas });
@@ -693,12 +970,22 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
     Ok(())
 }
 
+/// The default nodes per axis of a grid of `dim` dimensions.
+fn default_grid(dim: usize) -> usize {
+    if dim >= 4 {
+        DEFAULT_GRID_4D
+    } else {
+        DEFAULT_GRID
+    }
+}
+
 fn run_sweep(
     args: &Args,
     target: &Target,
     thetas: &[f64],
     opts: &SolveOptions,
-    reduced_to: Option<usize>,
+    (grid_dim, reduced_to): (usize, Option<usize>),
+    tables: TableChoice,
     tmp: &Path,
 ) -> Result<serde_json::Value, CliError> {
     let bar = voi_experiments::progress_bar(
@@ -740,16 +1027,23 @@ fn run_sweep(
         s["results"] = json!(results);
         return Ok(s);
     }
+    let sweep = Sweep {
+        periods: &args.period,
+        max_period: args.max_period,
+        box_tolerance: args.box_tolerance,
+        tables,
+    };
+    // Per-stage progress on large grids, in the θ bar's message.
+    let stage_bars = !args.quiet
+        && std::io::stderr().is_terminal()
+        && (opts.grid() as u64).saturating_pow(grid_dim as u32) >= STAGE_PROGRESS_NODES;
     let rows = par_map_ordered(thetas, &bar, |&t| {
-        solve_theta(
-            target,
-            t,
-            &args.period,
-            args.max_period,
-            args.box_tolerance,
-            opts,
-            tmp,
-        )
+        let progress = stage_bars.then(|| stage_progress(&bar, t));
+        let row = solve_theta(target, t, &sweep, opts, progress, tmp);
+        if stage_bars {
+            bar.set_message("");
+        }
+        row
     })?;
     if !args.quiet {
         println!(
@@ -796,6 +1090,9 @@ fn run_sweep(
         }
     }
     let mut s = header;
+    if !tables.is_default() {
+        s["tables"] = tables.json();
+    }
     s["mode"] = json!("finite-horizon");
     s["max_period"] = json!(args.max_period);
     if let Some(r) = reduced_to {
