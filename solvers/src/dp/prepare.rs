@@ -415,6 +415,43 @@ pub(super) fn build(problem: &TriggerProblem, plan: &Plan, opts: &SolveOptions) 
 }
 
 impl Prepared {
+    /// The same problem on every box `scale` times as wide, with the nodes
+    /// per axis of [`SolveOptions::with_larger_box`] (about the same
+    /// spacing): the box-convergence check of a solve on these grids,
+    /// without sizing the boxes again (`opts` is the larger options; the
+    /// memory limit is checked).
+    pub fn with_larger_box(&self, scale: f64, opts: &SolveOptions) -> Result<Prepared> {
+        let d = self.dim();
+        let needed = memory_needed(d, opts.grid(), self.stages);
+        if needed > opts.max_memory() {
+            return Err(SolverError::MemoryLimit {
+                needed,
+                needed_gib: needed as f64 / (1u64 << 30) as f64,
+                limit: opts.max_memory(),
+            });
+        }
+        let mut grids: Vec<Arc<StageGrid>> = Vec::with_capacity(self.grids.len());
+        for (k, g) in self.grids.iter().enumerate() {
+            if k > 0 && Arc::ptr_eq(g, &self.grids[k - 1]) {
+                let last = grids[k - 1].clone();
+                grids.push(last);
+                continue;
+            }
+            let half: Vec<f64> = g.grid.half.iter().map(|h| h * scale).collect();
+            grids.push(Arc::new(StageGrid::new(
+                Grid::new(opts.grid(), half),
+                &self.whitening,
+            )));
+        }
+        Ok(Prepared {
+            grids,
+            nodes: opts.grid(),
+            stencils: (0..self.stencils.len())
+                .map(|_| std::sync::OnceLock::new())
+                .collect(),
+            ..self.clone()
+        })
+    }
     /// The stencil from the grid of stage k to that of k+1 (built once).
     pub fn stencil(&self, k: usize) -> Arc<Stencil> {
         self.stencils[self.stencil_of[k]]

@@ -239,9 +239,13 @@ impl Solution {
             p.quad(0, k),
             self.theta / (1.0 - loss),
         );
+        // G_{k+1}(Ãξ) at the nodes through the stage's stencil: the cells
+        // and local coordinates `interp_far` would locate, computed once.
+        let st = p.stencil(k);
+        let to = &p.grid(k + 1).grid;
         for idx in 0..total {
             let xi = sg.point(idx);
-            let gi = interp_far(p, k + 1, g1, far, xi);
+            let gi = st.apply(to, idx, g1, far);
             if loss == 0.0 {
                 let cont = quad_form(m, xi) + gi;
                 t.rho[idx] = gi - g1_0;
