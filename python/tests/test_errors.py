@@ -99,6 +99,9 @@ CALLS = [
 NOT_APPLICABLE = {
     "singular stage weights, box worse than --box-tolerance": "voi.solve makes no box-convergence report (dp_solve only)",
     "--box-tolerance not positive": "dp_solve option",
+    "unknown --tables value": "dp_solve option",
+    "--float32 with no float table written": "dp_solve option",
+    "value-table options with the stationary solver": "dp_solve option",
     "singular stage weights, box not converged (warning, runs)": "voi.solve makes no box-convergence report (dp_solve only)",
     "(A, B) not stabilisable where a DARE is needed": "no stationary solver in the Python API",
     "DP loss with the stationary solver": "no stationary solver in the Python API",
