@@ -511,7 +511,7 @@ fn box_check(
     // The solve's own boxes widened (not sized again): the same problem
     // on boxes `scale` times as wide at about the same spacing.
     let wide = std::sync::Arc::new(sol.prep.with_larger_box(scale, &bigger)?);
-    let big_cost = t.cost_of(dp::solve_prepared(wide, theta, &bigger)?.expected_cost);
+    let big_cost = t.cost_of(dp::solve_cost(wide, theta, &bigger)?);
     let change = (big_cost - optimal_cost).abs();
     let tolerance = (2.0 * disc).max(1e-3 * optimal_cost.abs());
     let converged = change <= tolerance;

@@ -37,7 +37,10 @@ pub use options::{
 };
 pub use prepare::{expect_gaussian, Prepared, Tails};
 pub use reduce::UNSEEN_TOL;
-pub use solve::{solve_prepared, ExactVoi, Solution, StackedTables, StageTables, Tables};
+pub use solve::{
+    memory_needed_cost, solve_cost, solve_prepared, ExactVoi, Solution, StackedTables, StageTables,
+    Tables,
+};
 pub use unseen::Unseen;
 
 #[cfg(test)]
@@ -47,6 +50,32 @@ mod tests {
     use super::solve::*;
     use crate::bellman::{add_and_floor, differences, Next, Work};
     use std::sync::Arc;
+
+    /// The cost-only solve (two stages' tables) gives the bits of the full
+    /// solve's E V_0: lossless and under loss, 2-D and a singular 4-D
+    /// plant.
+    #[test]
+    fn cost_only_solve_has_the_bits_of_the_full_solve() {
+        let paper = voi::NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
+        let reactor = voi::NcsProblem::new(&voi::preset("batch_reactor").unwrap()).unwrap();
+        let cases = [
+            (paper.trigger.clone(), 17, 0.3),
+            (paper.trigger.with_loss(0.2).unwrap(), 17, 0.3),
+            (reactor.trigger.with_stages(6).unwrap(), 9, 0.5),
+        ];
+        for (tp, grid, theta) in cases {
+            let opts = SolveOptions::on_grid(grid).unwrap();
+            let prep = Arc::new(prepare(&tp, theta, &opts).unwrap());
+            let full = solve_prepared(prep.clone(), theta, &opts).unwrap();
+            let cost = solve_cost(prep, theta, &opts).unwrap();
+            assert_eq!(
+                cost.to_bits(),
+                full.expected_cost.to_bits(),
+                "n = {}",
+                tp.n()
+            );
+        }
+    }
 
     /// Skipping the interpolation at nodes that surely send changes
     /// neither a decision nor anything the projection reads: the lumped

@@ -35,6 +35,9 @@ pub struct Solution {
 pub struct Tables {
     data: Buffer,
     nodes: usize,
+    /// Only G_k and G_{k+1} are kept (two slots, k mod 2): a solve that
+    /// needs only its value ([`solve_cost`]).
+    rolling: bool,
 }
 
 impl Tables {
@@ -42,6 +45,21 @@ impl Tables {
         Tables {
             data: Buffer::zeros(count * nodes),
             nodes,
+            rolling: false,
+        }
+    }
+    fn rolling(nodes: usize) -> Tables {
+        Tables {
+            data: Buffer::zeros(2 * nodes),
+            nodes,
+            rolling: true,
+        }
+    }
+    fn slot(&self, k: usize) -> usize {
+        if self.rolling {
+            k % 2
+        } else {
+            k
         }
     }
     /// Number of tables (K + 1).
@@ -54,23 +72,57 @@ impl Tables {
     }
     /// G_k (to write) and G_{k+1} (to read).
     fn pair_mut(&mut self, k: usize) -> (&mut [f64], &[f64]) {
-        let (lo, hi) = self.data.split_at_mut((k + 1) * self.nodes);
-        (&mut lo[k * self.nodes..], &hi[..self.nodes])
+        let n = self.nodes;
+        if self.rolling {
+            let (a, b) = self.data.split_at_mut(n);
+            return if k % 2 == 0 {
+                (a, &b[..n])
+            } else {
+                (b, &a[..n])
+            };
+        }
+        let (lo, hi) = self.data.split_at_mut((k + 1) * n);
+        (&mut lo[k * n..], &hi[..n])
     }
 }
 
 impl std::ops::Index<usize> for Tables {
     type Output = [f64];
     fn index(&self, k: usize) -> &[f64] {
+        let k = self.slot(k);
         &self.data[k * self.nodes..(k + 1) * self.nodes]
     }
 }
 
 /// [`solve`](crate::dp::solve) on prepared grids.
 pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> Result<Solution> {
+    let total = prep.grids[0].grid.total;
+    let g = Tables::zeros(prep.stages + 1, total);
+    backward(prep, theta, opts, g)
+}
+
+/// The optimal expected cost E V_0 of [`solve_prepared`] (the same bits),
+/// keeping only two stages' tables instead of K + 1: for a check that
+/// needs the value only (the box check, a coarse grid's estimate).
+pub fn solve_cost(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> Result<f64> {
+    let total = prep.grids[0].grid.total;
+    Ok(backward(prep, theta, opts, Tables::rolling(total))?.expected_cost)
+}
+
+/// Bytes of [`solve_cost`]'s tables and arrays (two stages' tables in place
+/// of K + 1; otherwise as [`memory_needed`]).
+pub fn memory_needed_cost(n: usize, grid: usize) -> u64 {
+    memory_needed(n, grid, 1)
+}
+
+fn backward(
+    prep: Arc<Prepared>,
+    theta: f64,
+    opts: &SolveOptions,
+    mut g: Tables,
+) -> Result<Solution> {
     let k_stages = prep.stages;
     let total = prep.grids[0].grid.total;
-    let mut g = Tables::zeros(k_stages + 1, total);
     let mut g_far = vec![0.0; k_stages + 1];
     let loss = prep.loss;
     let mut w = Work::new(total, loss > 0.0);
