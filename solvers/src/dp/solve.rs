@@ -75,7 +75,7 @@ impl Tables {
         let n = self.nodes;
         if self.rolling {
             let (a, b) = self.data.split_at_mut(n);
-            return if k % 2 == 0 {
+            return if k.is_multiple_of(2) {
                 (a, &b[..n])
             } else {
                 (b, &a[..n])
