@@ -566,6 +566,16 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
         ]);
     }
     write("equal_rate.csv", csv.text().as_bytes(), &mut files)?;
+    // The largest |DP − MC|/se of a plant's checks.
+    let zmax_of = |plant: &str| {
+        rows.iter()
+            .filter(|r| r.plant == plant)
+            .filter_map(|r| r.mc.as_ref())
+            .flat_map(|m| [m.z_total, m.z_rate, m.z_mse])
+            .flatten()
+            .map(f64::abs)
+            .reduce(f64::max)
+    };
     // The figure: one panel per plant, gap in % against θ; and its CSV.
     let theta_rows = |plant: &str, pol: &str| -> Vec<&Row> {
         rows.iter()
@@ -598,12 +608,21 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
             .map(|r| (r.theta, -100.0 * r.tolerance / r.dp.total_cost))
             .collect();
         series.push(Series::new("− grid tolerance", Mark::Dashed, 0, tol));
-        let mut panel = Panel::new(
-            format!(
+        // A plant whose DP Monte Carlo does not confirm says so on its panel.
+        let title = match zmax_of(plant) {
+            Some(z) if z > 3.0 => format!(
+                "{plant} (grid {}, lossless, τ = {}): UNVERIFIED, DP off Monte Carlo by ≤ {z:.0} se",
+                s.plant[i].grid,
+                study.systems[i].delay(),
+            ),
+            _ => format!(
                 "{plant} (grid {}; {}): gap (Ψ − Ψ_opt)/Ψ_opt",
                 s.plant[i].grid,
                 channel(i)
             ),
+        };
+        let mut panel = Panel::new(
+            title,
             "price θ per transmission",
             "gap over the optimum, %",
             series,
@@ -631,14 +650,7 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
             .filter(|r| &r.plant == plant && r.policy == "voip")
             .map(|r| r.gap)
             .reduce(f64::max);
-        let zmax = rows
-            .iter()
-            .filter(|r| &r.plant == plant)
-            .filter_map(|r| r.mc.as_ref())
-            .flat_map(|m| [m.z_total, m.z_rate, m.z_mse])
-            .flatten()
-            .map(f64::abs)
-            .reduce(f64::max);
+        let zmax = zmax_of(plant);
         verdicts.push(Verdict {
             plant: plant.clone(),
             voip_max_gap: g,
