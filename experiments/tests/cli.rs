@@ -971,3 +971,67 @@ fn dp_solve_bad_table_options_leave_no_output() {
         assert!(!out_dir.exists(), "{args:?} left output");
     }
 }
+
+/// On a singular grid whose box the proxy's error leaves (cart_pole at
+/// grid 9), dp_solve warns that VoIP's grid numbers may be far off, and
+/// they are: Monte Carlo of the same rule sends at well under half the
+/// grid's rate. Where the box holds VoIP's error (the paper preset's
+/// definite weights), there is no such warning.
+#[test]
+fn dp_solve_warns_when_the_proxys_error_leaves_a_singular_box() {
+    let dir = scratch("cli", "voip-box");
+    let out = bin("dp_solve")
+        .args([
+            "--preset",
+            "cart_pole",
+            "--grid",
+            "9",
+            "--theta",
+            "0.01",
+            "--quiet",
+        ])
+        .arg("--out")
+        .arg(dir.join("out"))
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("VoIP's error comes near the box edge"),
+        "{err}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("out/summary.json")).unwrap()).unwrap();
+    let row = &summary["results"][0];
+    assert!(row["box"]["voip_mass_leaving"].as_f64().unwrap() > 0.0);
+    let grid_rate = row["voip_rate"].as_f64().unwrap();
+    let sim = bin("simulate")
+        .args([
+            "--preset",
+            "cart_pole",
+            "--policy",
+            "voip",
+            "--theta",
+            "0.01",
+            "--trials",
+            "400",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(sim.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&sim.stdout).unwrap();
+    let mc_rate = v["rate"].as_f64().unwrap();
+    assert!(
+        mc_rate < 0.5 * grid_rate,
+        "simulated VoIP rate {mc_rate} against the grid's {grid_rate}"
+    );
+    let out = bin("dp_solve")
+        .args(["--theta", "0.3", "--quiet"])
+        .arg("--out")
+        .arg(dir.join("paper"))
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("VoIP's error"));
+}

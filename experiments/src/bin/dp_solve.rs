@@ -471,11 +471,19 @@ fn write_tables(dir: &Path, sol: &dp::Solution, choice: TableChoice) -> Result<(
 /// The factor of the box-convergence solve's boxes.
 const LARGER_BOX: f64 = 1.5;
 
+/// VoIP's mass near a singular box's edge per stage, as a share of its
+/// send rate, beyond which its grid valuation is flagged (measured: 7.9 % on
+/// cart_pole at grid 17, whose VoIP rate the grid puts at 3.5 times the
+/// simulated one; 1.6 % on the double integrator at grid 65, whose VoIP
+/// cost agrees with Monte Carlo within 1.4 se).
+const VOIP_MASS_SHARE: f64 = 0.05;
+
 /// What the boxes of a solve are worth (docs/singular.md): exact when every
 /// stage weight is definite (every boundary node sends, checked); for
 /// singular weights the mass that leaves the box under the optimal policy,
 /// the bound on V_0 it implies, and the result with boxes 1.5 times as wide
 /// at the same spacing. Warnings when the box is not good enough.
+#[allow(clippy::too_many_arguments)]
 fn box_check(
     target: &Target,
     theta: f64,
@@ -484,6 +492,7 @@ fn box_check(
     disc: f64,
     opts: &SolveOptions,
     box_tolerance: Option<f64>,
+    voip_rate: f64,
 ) -> Result<(serde_json::Value, Vec<String>), CliError> {
     let singular = sol.prep.singular.iter().filter(|&&s| s).count();
     if theta <= 0.0 {
@@ -530,6 +539,18 @@ fn box_check(
             "θ = {theta}: the optimal cost changes by {change:.3e} (more than {tolerance:.3e}, twice the discretisation error or 0.1 %) with boxes {scale} times as wide: raise --margin or --grid"
         ));
     }
+    // The proxy's error may go where the optimum's does not: the grid
+    // values it as sending near and beyond a singular box's edge, which
+    // the proxy does not do.
+    let voip = voi::policy::Voip::new(target.trigger(), theta)?;
+    let voip_mass = dp::policy_box_mass(&sol.prep, &voip)?;
+    let per_step = voip_mass / sol.stages() as f64;
+    if per_step > VOIP_MASS_SHARE * voip_rate {
+        warnings.push(format!(
+            "θ = {theta}: VoIP's error comes near the box edge {voip_mass:.3e} stage-visits ({:.1} % of its send rate {voip_rate:.4}), where the grid's valuation sends and VoIP does not: its grid numbers may be far off; simulate it (simulate --policy voip)",
+            100.0 * per_step / voip_rate
+        ));
+    }
     if bound > tolerance {
         warnings.push(format!(
             "θ = {theta}: {:.3e} of the error's mass leaves the box under the optimal policy, which can move its cost by up to {bound:.3e}: raise --margin",
@@ -541,6 +562,7 @@ fn box_check(
             "model": "singular stage weights: the grid's value is that of sending outside each box (docs/singular.md)",
             "singular_stages": singular,
             "mass_leaving": mass.total,
+            "voip_mass_leaving": voip_mass,
             "value_bound": bound,
             "larger_box": {
                 "scale": scale,
@@ -648,8 +670,16 @@ fn solve_theta(
     let disc = (optimal_cost - coarse_cost).abs();
     let gap_of = |m: &voi::Metrics| (m.total_cost - optimal_cost) / optimal_cost;
     let gap = gap_of(&voip_m);
-    let (box_report, box_warnings) =
-        box_check(target, theta, sol, optimal_cost, disc, opts, box_tolerance)?;
+    let (box_report, box_warnings) = box_check(
+        target,
+        theta,
+        sol,
+        optimal_cost,
+        disc,
+        opts,
+        box_tolerance,
+        voip_m.rate,
+    )?;
     let tdir = dir.join(theta_dir_name(theta));
     std::fs::create_dir_all(&tdir).map_err(|e| npy_err(&tdir, e))?;
     write_tables(&tdir, sol, sweep.tables)?;

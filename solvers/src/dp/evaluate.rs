@@ -354,3 +354,23 @@ pub(super) fn initial_gaussian(
         mse_part: out[2],
     })
 }
+
+/// The error's mass, summed over stages, that comes within the margin of a
+/// singular box's edge or leaves a box under `policy`'s decisions on these
+/// grids: where a singular grid's valuation of a policy sends whatever the
+/// policy would do (docs/singular.md), so an error in the policy's send
+/// count of up to this many sends. Under the optimum it is
+/// [`Solution::box_mass`]'s `total`.
+pub fn policy_box_mass(prep: &Prepared, policy: &dyn Policy) -> Result<f64> {
+    let s = to_row_major(&prep.whitening.s);
+    let mut eta = vec![0.0; prep.state_dim()];
+    let vmax = vec![0.0; prep.stages + 1];
+    let mass = super::forward::forward_mass(
+        prep,
+        &vmax,
+        prep.margin,
+        |k, w| node_decisions(prep, &s, policy, k, &mut eta, &mut w.send),
+        |_, _| {},
+    )?;
+    Ok(mass.total)
+}

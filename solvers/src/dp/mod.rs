@@ -29,7 +29,7 @@ pub use crate::evaluation::Evaluation;
 pub use crate::grid::StageGrid;
 pub use adapt::{check, Checked};
 pub use adapt::{prepare, solve, REACH_TAIL};
-pub use evaluate::evaluate_prepared;
+pub use evaluate::{evaluate_prepared, policy_box_mass};
 pub use forward::BoxMass;
 pub use options::{
     memory_needed, Progress, SolveOptions, SolveParams, DEFAULT_GRID, DEFAULT_GRID_4D,
