@@ -726,34 +726,48 @@ pub(super) fn blur_axis_body(
             lines.inner_runs(|first, end| {
                 row[done..first].iter_mut().for_each(|x| *x = 0.0);
                 done = end;
-                let mut i0 = first;
-                while i0 + LANES <= end {
-                    let mut acc = [0.0; LANES];
-                    for l in lo..=hi {
-                        let w = k[l + reach - j];
-                        let seg = &src[l * inner + i0..l * inner + i0 + LANES];
-                        for q in 0..LANES {
-                            acc[q] += w * seg[q];
-                        }
-                    }
-                    row[i0..i0 + LANES].copy_from_slice(&acc);
-                    i0 += LANES;
-                }
-                if i0 < end {
-                    let rest = end - i0;
-                    let mut acc = [0.0; LANES];
-                    for l in lo..=hi {
-                        let w = k[l + reach - j];
-                        let seg = &src[l * inner + i0..l * inner + end];
-                        for q in 0..rest {
-                            acc[q] += w * seg[q];
-                        }
-                    }
-                    row[i0..end].copy_from_slice(&acc[..rest]);
-                }
+                tap_rows(src, inner, 0, lo..=hi, (k, reach, j), row, first..end);
             });
             row[done..].iter_mut().for_each(|x| *x = 0.0);
         });
+    }
+}
+
+/// row[i] = Σ_l k[l + reach − j] · src[(l − base)·inner + i] for i in
+/// `cols`, over the source rows l of `rows` in increasing order: the
+/// strided passes' tap loop, in blocks of [`LANES`] accumulators held in
+/// registers (the same sums on every path, so the same bits).
+#[inline(always)]
+fn tap_rows(
+    src: &[f64],
+    inner: usize,
+    base: usize,
+    rows: std::ops::RangeInclusive<usize>,
+    (k, reach, j): (&[f64], usize, usize),
+    row: &mut [f64],
+    cols: std::ops::Range<usize>,
+) {
+    let end = cols.end;
+    let mut i0 = cols.start;
+    while i0 < end {
+        let width = LANES.min(end - i0);
+        let mut acc = [0.0; LANES];
+        for l in rows.clone() {
+            let w = k[l + reach - j];
+            let s = (l - base) * inner + i0;
+            let seg = &src[s..s + width];
+            if width == LANES {
+                for q in 0..LANES {
+                    acc[q] += w * seg[q];
+                }
+            } else {
+                for q in 0..width {
+                    acc[q] += w * seg[q];
+                }
+            }
+        }
+        row[i0..i0 + width].copy_from_slice(&acc[..width]);
+        i0 += width;
     }
 }
 
@@ -966,33 +980,7 @@ impl Boxed<'_> {
                     // Source rows l (grid index) within the box and the taps.
                     let l0 = j.saturating_sub(reach).max(lo);
                     let l1 = (j + reach).min(nodes - 1).min(lo + n_in - 1);
-                    let mut i0 = 0;
-                    while i0 + LANES <= inner {
-                        let mut acc = [0.0; LANES];
-                        for l in l0..=l1 {
-                            let w = k[l + reach - j];
-                            let s = (l - lo) * inner + i0;
-                            let seg = &block[s..s + LANES];
-                            for q in 0..LANES {
-                                acc[q] += w * seg[q];
-                            }
-                        }
-                        row[i0..i0 + LANES].copy_from_slice(&acc);
-                        i0 += LANES;
-                    }
-                    if i0 < inner {
-                        let rest = inner - i0;
-                        let mut acc = [0.0; LANES];
-                        for l in l0..=l1 {
-                            let w = k[l + reach - j];
-                            let s = (l - lo) * inner + i0;
-                            let seg = &block[s..s + rest];
-                            for q in 0..rest {
-                                acc[q] += w * seg[q];
-                            }
-                        }
-                        row[i0..inner].copy_from_slice(&acc[..rest]);
-                    }
+                    tap_rows(block, inner, lo, l0..=l1, (k, reach, j), row, 0..inner);
                 }
             });
         }
