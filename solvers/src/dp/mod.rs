@@ -38,8 +38,7 @@ pub use options::{
 pub use prepare::{expect_gaussian, Prepared, Tails};
 pub use reduce::UNSEEN_TOL;
 pub use solve::{
-    memory_needed_cost, solve_cost, solve_prepared, ExactVoi, Solution, StackedTables, StageTables,
-    Tables,
+    solve_cost, solve_prepared, ExactVoi, Solution, StackedTables, StageTables, Tables,
 };
 pub use unseen::Unseen;
 

@@ -109,12 +109,6 @@ pub fn solve_cost(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> Resul
     Ok(backward(prep, theta, opts, Tables::rolling(total))?.expected_cost)
 }
 
-/// Bytes of [`solve_cost`]'s tables and arrays (two stages' tables in place
-/// of K + 1; otherwise as [`memory_needed`]).
-pub fn memory_needed_cost(n: usize, grid: usize) -> u64 {
-    memory_needed(n, grid, 1)
-}
-
 fn backward(
     prep: Arc<Prepared>,
     theta: f64,

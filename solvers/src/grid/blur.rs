@@ -686,18 +686,7 @@ pub(super) fn blur_axis_body(
             }
             pad.resize(blocks * LANES + 2 * reach, 0.0);
             pad[reach..reach + nodes].copy_from_slice(&input[o * line..(o + 1) * line]);
-            for bl in 0..blocks {
-                let j0 = bl * LANES;
-                let mut acc = [0.0; LANES];
-                for (t, &w) in k.iter().enumerate() {
-                    let seg = &pad[j0 + t..j0 + t + LANES];
-                    for q in 0..LANES {
-                        acc[q] += w * seg[q];
-                    }
-                }
-                let len = LANES.min(nodes - j0);
-                dst[j0..j0 + len].copy_from_slice(&acc[..len]);
-            }
+            tap_line(pad, k, dst);
         };
         if out.len() >= PAR_MIN_NODES {
             out.par_chunks_mut(line)
@@ -730,6 +719,26 @@ pub(super) fn blur_axis_body(
             });
             row[done..].iter_mut().for_each(|x| *x = 0.0);
         });
+    }
+}
+
+/// dst[j] = Σ_t k[t] · pad[j + t] over the taps in order, for a line
+/// copied into a zero-padded buffer (its value at pad[reach + j], at least
+/// a block of [`LANES`] beyond the line's end): the contiguous passes' tap
+/// loop, in blocks of accumulators held in registers.
+#[inline(always)]
+fn tap_line(pad: &[f64], k: &[f64], dst: &mut [f64]) {
+    let nodes = dst.len();
+    for j0 in (0..nodes).step_by(LANES) {
+        let mut acc = [0.0; LANES];
+        for (t, &w) in k.iter().enumerate() {
+            let seg = &pad[j0 + t..j0 + t + LANES];
+            for q in 0..LANES {
+                acc[q] += w * seg[q];
+            }
+        }
+        let len = LANES.min(nodes - j0);
+        dst[j0..j0 + len].copy_from_slice(&acc[..len]);
     }
 }
 
@@ -944,18 +953,7 @@ impl Boxed<'_> {
                 pad.clear();
                 pad.resize(blocks * LANES + 2 * reach, 0.0);
                 pad[reach + lo..reach + lo + n_in].copy_from_slice(&src[o * n_in..(o + 1) * n_in]);
-                for bl in 0..blocks {
-                    let j0 = bl * LANES;
-                    let mut acc = [0.0; LANES];
-                    for (t, &w) in k.iter().enumerate() {
-                        let seg = &pad[j0 + t..j0 + t + LANES];
-                        for q in 0..LANES {
-                            acc[q] += w * seg[q];
-                        }
-                    }
-                    let len = LANES.min(nodes - j0);
-                    line[j0..j0 + len].copy_from_slice(&acc[..len]);
-                }
+                tap_line(pad, k, line);
             };
             let part = &mut out[..lines * nodes];
             if part.len() >= PAR_MIN_NODES {
