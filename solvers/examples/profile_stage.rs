@@ -1,6 +1,7 @@
 //! Repeats backward solves on the paper preset's stationary stage, for a
 //! profiler: `perf record cargo run --release -p voi-solvers --example
-//! profile_stage -- GRID REPEATS STAGES` (defaults 257, 100, 8). Prints the mean
+//! profile_stage -- GRID REPEATS STAGES [PRESET]` (defaults 257, 100, 8,
+//! paper; θ = 0.3, as in the bench). Prints the mean
 //! wall time per stage, which the criterion bench `dp/stage` measures
 //! properly.
 
@@ -9,8 +10,14 @@ use std::time::Instant;
 use voi_solvers::{dp, SolveOptions};
 
 fn main() {
-    let args: Vec<usize> = std::env::args()
-        .skip(1)
+    let mut args: Vec<String> = std::env::args().skip(1).collect();
+    let preset = if args.len() > 3 {
+        args.remove(3)
+    } else {
+        "paper".to_string()
+    };
+    let args: Vec<usize> = args
+        .iter()
         .map(|a| {
             a.parse()
                 .expect("arguments: GRID REPEATS STAGES (integers)")
@@ -18,7 +25,7 @@ fn main() {
         .collect();
     let grid = args.first().copied().unwrap_or(257);
     let repeats = args.get(1).copied().unwrap_or(100);
-    let ncs = voi::NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
+    let ncs = voi::NcsProblem::new(&voi::preset(&preset).unwrap()).unwrap();
     let stages = args.get(2).copied().unwrap_or(8);
     let tp = ncs
         .trigger
@@ -36,7 +43,8 @@ fn main() {
     }
     let per = start.elapsed().as_secs_f64() / (repeats * stages) as f64;
     println!(
-        "grid {grid}^2: V_0(0) = {cost:.9}, {:.3} ms per stage",
+        "{preset} grid {grid}^{}: V_0(0) = {cost:.9}, {:.3} ms per stage",
+        tp.a().nrows(),
         per * 1e3
     );
 }

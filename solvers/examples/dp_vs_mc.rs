@@ -1,0 +1,78 @@
+//! The grid's valuation of the optimum and of the paper's proxy (VoIP)
+//! against a Monte Carlo of the same rules on a preset: DP, MC ± se and
+//! z = (DP − MC)/se for the total cost Ψ, the rate and the mse per step
+//! (the convergence tables of docs/presets.md).
+//!
+//! `cargo run --release -p voi-solvers --example dp_vs_mc -- PRESET THETA
+//! GRID [MARGIN] [TRIALS]` (defaults: the solver's margin, 4000 trials;
+//! seed 7, the constant-delay channel of the preset).
+
+use std::sync::atomic::AtomicBool;
+use voi::montecarlo::{Channel, McConfig};
+use voi_solvers::{compare, PolicyId, SolveParams, Target};
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let usage = "arguments: PRESET THETA GRID [MARGIN] [TRIALS]";
+    let name = args.first().expect(usage);
+    let num = |i: usize| -> Option<f64> { args.get(i).map(|s| s.parse().expect(usage)) };
+    let theta = num(1).expect(usage);
+    let grid = num(2).expect(usage) as usize;
+    let defaults = SolveParams::default();
+    let opts = SolveParams {
+        grid,
+        margin: num(3).unwrap_or(defaults.margin),
+        ..defaults
+    }
+    .check()
+    .unwrap();
+    let trials = num(4).map_or(4000, |t| t as usize);
+    let system = voi::preset(name).unwrap();
+    let ncs = voi::NcsProblem::new(&system).unwrap();
+    let ids = [PolicyId::Optimal, PolicyId::Voip];
+    let start = std::time::Instant::now();
+    let cmp = compare(&Target::Plant(&ncs), theta, &ids, &opts).unwrap();
+    let solved = start.elapsed().as_secs_f64();
+    let channel = Channel::constant(system.delay());
+    let cfg = McConfig {
+        trials,
+        seed: 7,
+        trace_trial: None,
+    };
+    println!(
+        "{name}, theta = {theta}, grid {grid}, margin {}: solve and valuation {solved:.1} s; \
+         Monte Carlo {trials} trials, seed 7",
+        opts.margin()
+    );
+    if let Some(b) = cmp.solution.as_ref().and_then(|s| s.box_mass().ok()) {
+        println!(
+            "mass near or beyond the box edge under the optimum: {:.1e} stage-visits",
+            b.total
+        );
+    }
+    println!("policy | Ψ: DP / MC ± se (z) | rate: DP / MC ± se (z) | mse: DP / MC ± se (z)");
+    for id in ids {
+        let m = cmp.metrics(id).unwrap();
+        let sim = voi_solvers::simulate::simulate_policy(
+            &ncs,
+            id,
+            theta,
+            &channel,
+            &cfg,
+            &opts,
+            &AtomicBool::new(false),
+        )
+        .unwrap();
+        let r = &sim.report;
+        let cell = |dp: f64, mean: f64, se: f64| {
+            format!("{dp:.4} / {mean:.4} ± {se:.4} ({:+.1})", (dp - mean) / se)
+        };
+        println!(
+            "{} | {} | {} | {}",
+            id.name(),
+            cell(m.total_cost, r.total_cost.mean, r.total_cost.se),
+            cell(m.rate, r.rate.mean, r.rate.se),
+            cell(m.mse, r.mse.mean, r.mse.se)
+        );
+    }
+}
