@@ -111,6 +111,14 @@ fn simulate_bad_inputs() {
             "--preset".into(),
             "nope".into(),
         ],
+        vec![
+            "--policy".into(),
+            "optimal".into(),
+            "--theta".into(),
+            "0.3".into(),
+            "--margin".into(),
+            "0".into(),
+        ],
         vec!["--nonsense".into()],
     ];
     for args in cases {
@@ -706,6 +714,78 @@ fn simulate_and_dp_solve_agree_for_every_named_policy_on_a_lossy_channel() {
             );
         }
     }
+}
+
+/// `simulate --policy optimal` takes dp_solve's grid and margin: with the
+/// same ones it simulates the rule dp_solve valued (cost and rate within 3
+/// se of the DP's), and a different margin makes a different rule.
+#[test]
+fn simulate_takes_dp_solves_grid_and_margin() {
+    let d = scratch("cli", "sim_margin");
+    let out = d.join("dp");
+    let grid = ["--grid", "33", "--margin", "3", "--theta", "0.3"];
+    let dp = bin("dp_solve")
+        .args(grid)
+        .args(["--quiet", "--tables", "none", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        dp.status.success(),
+        "{}",
+        String::from_utf8_lossy(&dp.stderr)
+    );
+    let row = read_json(&out.join("summary.json"))["results"][0].clone();
+    let sim = |extra: &[&str]| -> serde_json::Value {
+        let o = bin("simulate")
+            .args(["--policy", "optimal", "--trials", "3000", "--json"])
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let m = sim(&grid);
+    for (what, key) in [("cost", "total_cost"), ("rate", "rate")] {
+        let dp_v = row[format!("optimal_{what}")].as_f64().unwrap();
+        let (mc, se) = (
+            m[key].as_f64().unwrap(),
+            m[format!("{key}_se")].as_f64().unwrap(),
+        );
+        assert!(
+            (dp_v - mc).abs() <= 3.0 * se,
+            "{what}: DP {dp_v} vs simulate {mc} ± {se}"
+        );
+    }
+    let other = sim(&["--grid", "33", "--margin", "4", "--theta", "0.3"]);
+    assert_ne!(m["rate"], other["rate"], "the margin reaches the rule");
+}
+
+/// Without --grid, `simulate --policy optimal` on a four-state preset
+/// solves on dp_solve's 4-D default grid (21 nodes; 65⁴ would not fit the
+/// memory limit): the same records as with --grid 21.
+#[test]
+fn simulate_uses_the_four_dim_default_grid() {
+    let run = |extra: &[&str]| {
+        let o = bin("simulate")
+            .args([
+                "--preset",
+                "batch_reactor",
+                "--policy",
+                "optimal",
+                "--theta",
+                "0.5",
+                "--trials",
+                "50",
+                "--json",
+            ])
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        o.stdout
+    };
+    assert_eq!(run(&[]), run(&["--grid", "21"]));
 }
 
 /// The .npy tables of one θ folder that exist.

@@ -75,6 +75,7 @@ CALLS = [
     ("NaN grid margin (box span)", lambda: voi.solve(PAPER, 0.1, margin=nan), None),
     ("negative grid margin", lambda: voi.solve(PAPER, 0.1, margin=-1), None),
     ("negative grid margin", lambda: voi.compare(PAPER, 0.1, margin=-1), None),
+    ("zero grid margin (simulate's optimal rule)", lambda: voi.solve(PAPER, 0.3, margin=0), None),
     ("zero trials", lambda: voi.simulate(PAPER, "always", trials=0), None),
     ("negative count", lambda: voi.simulate(PAPER, "always", trials=-5), "trials = -5: must be at least 1"),
     ("empty θ list", lambda: voi.compare(PAPER, []), "give at least one θ"),

@@ -939,7 +939,7 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
                     .reduced_to
                     .unwrap_or(target.trigger().n())
             };
-            default_grid(dim)
+            dp::default_grid(dim)
         }
     };
     let opts = SolveParams { grid, ..params }.check()?;
@@ -1001,15 +1001,6 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
         eprintln!("wrote {}", args.out.display());
     }
     Ok(())
-}
-
-/// The default nodes per axis of a grid of `dim` dimensions.
-fn default_grid(dim: usize) -> usize {
-    if dim >= 4 {
-        DEFAULT_GRID_4D
-    } else {
-        DEFAULT_GRID
-    }
 }
 
 fn run_sweep(

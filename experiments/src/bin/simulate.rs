@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use voi::montecarlo::{Channel, Loss, McConfig};
 use voi_experiments::{load_config, parse_args, run_main, CliError};
+use voi_solvers::dp::{self, SolveParams, DEFAULT_GRID, DEFAULT_GRID_4D, MIN_GRID};
 use voi_solvers::PolicyId;
 
 /// Monte Carlo estimate of rate, mse, LQG cost and total cost Ψ of one
@@ -45,9 +46,17 @@ struct Args {
     /// Seed of the random streams.
     #[arg(long, default_value_t = 0, allow_hyphen_values = true)]
     seed: u64,
-    /// Grid nodes per axis of the exact solve (policy optimal).
-    #[arg(long, allow_hyphen_values = true)]
+    #[arg(
+        long,
+        allow_hyphen_values = true,
+        help = format!("Grid nodes per axis of the exact solve (policy optimal; odd, at least {MIN_GRID}). Default: as dp_solve, {DEFAULT_GRID} when the grids have at most three dimensions, {DEFAULT_GRID_4D} when they have four")
+    )]
     grid: Option<usize>,
+    /// Box margin of the exact solve (policy optimal), in noise standard
+    /// deviations, as dp_solve's --margin: give both the same grid and
+    /// margin to simulate the rule dp_solve valued.
+    #[arg(long, default_value_t = 4.0, allow_hyphen_values = true)]
+    margin: f64,
     /// Random delay instead of the system's constant one: a pmf over
     /// steps, e.g. `2=0.7,3=0.2,4=0.1` (packets may overtake; the
     /// controller keeps the freshest).
@@ -166,11 +175,33 @@ fn simulate(args: Args) -> Result<(), CliError> {
             id.name()
         )));
     }
-    let opts = match args.grid {
-        Some(g) => voi_solvers::SolveOptions::on_grid(g)?,
-        None => voi_solvers::SolveOptions::default(),
-    };
     let theta = args.theta.unwrap_or(0.0);
+    let params = SolveParams {
+        grid: args.grid.unwrap_or(DEFAULT_GRID),
+        margin: args.margin,
+        ..SolveParams::default()
+    };
+    let opts = match args.grid {
+        None if id == PolicyId::Optimal => {
+            // dp_solve's default: the grid follows the grids' dimension
+            // (after the exact reduction), found on the smallest grid.
+            let probe = SolveParams {
+                grid: MIN_GRID,
+                max_memory: u64::MAX,
+                ..params.clone()
+            }
+            .check()?;
+            let dim = dp::check(&ncs.trigger, theta, &probe)?
+                .reduced_to
+                .unwrap_or(ncs.trigger.n());
+            SolveParams {
+                grid: dp::default_grid(dim),
+                ..params
+            }
+            .check()?
+        }
+        _ => params.check()?,
+    };
     let cfg = McConfig {
         trials: args.trials,
         seed: args.seed,

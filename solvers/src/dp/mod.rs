@@ -32,8 +32,8 @@ pub use adapt::{prepare, solve, REACH_TAIL};
 pub use evaluate::{evaluate_prepared, policy_box_mass};
 pub use forward::BoxMass;
 pub use options::{
-    memory_needed, Progress, SolveOptions, SolveParams, DEFAULT_GRID, DEFAULT_GRID_4D,
-    DEFAULT_MAX_MEMORY, MIN_GRID,
+    default_grid, memory_needed, Progress, SolveOptions, SolveParams, DEFAULT_GRID,
+    DEFAULT_GRID_4D, DEFAULT_MAX_MEMORY, MIN_GRID,
 };
 pub use prepare::{expect_gaussian, Prepared, Tails};
 pub use reduce::UNSEEN_TOL;

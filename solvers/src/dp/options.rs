@@ -16,6 +16,17 @@ pub const DEFAULT_GRID: usize = 65;
 /// grid is given and the grid has four dimensions.
 pub const DEFAULT_GRID_4D: usize = 21;
 
+/// The default nodes per axis of a grid of `dim` dimensions (the state
+/// dimension less the directions no stage weight sees):
+/// [`DEFAULT_GRID_4D`] from four on, [`DEFAULT_GRID`] below.
+pub fn default_grid(dim: usize) -> usize {
+    if dim >= 4 {
+        DEFAULT_GRID_4D
+    } else {
+        DEFAULT_GRID
+    }
+}
+
 /// Default memory limit for the value tables (4 GiB).
 pub const DEFAULT_MAX_MEMORY: u64 = 4 << 30;
 
