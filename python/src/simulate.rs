@@ -168,7 +168,7 @@ fn count(name: &str, v: i64) -> Result<usize, Failure> {
 ///     period, offset: of the periodic policy (send iff k ≡ offset mod
 ///         period; default 1 and 0).
 ///     grid: nodes per axis of the exact solve of policy optimal (default
-///         65).
+///         as dp_solve: 65, or 21 when the grids have four dimensions).
 ///     channel: None (the system's constant delay, no loss) or a dict with
 ///         any of delay_pmf ({delay: probability}, pairs, or "2=0.7,3=0.3"),
 ///         loss (i.i.d. loss probability), gilbert_elliott ((p_gb, p_bg,
@@ -251,8 +251,15 @@ pub fn simulate<'py>(
                 id.name()
             )));
         }
+        let theta_or_0 = theta.unwrap_or(0.0);
+        let grid = match grid {
+            None if id == PolicyId::Optimal => {
+                crate::solve::grid_for(&ncs.trigger, theta_or_0, None, 4.0)?
+            }
+            g => g.unwrap_or(voi_solvers::dp::DEFAULT_GRID),
+        };
         let opts = voi_solvers::SolveParams {
-            grid: grid.unwrap_or(voi_solvers::dp::DEFAULT_GRID),
+            grid,
             cancel: Some(cancel.clone()),
             ..voi_solvers::SolveParams::default()
         }

@@ -36,6 +36,30 @@ fn options(
     .check()?)
 }
 
+/// The nodes per axis: `grid`, or dp_solve's default for the grids'
+/// dimension (the state dimension less the directions no stage sees,
+/// found on the smallest grid without a memory limit): DEFAULT_GRID below
+/// four dimensions, DEFAULT_GRID_4D in four.
+pub(crate) fn grid_for(
+    tp: &voi::problem::TriggerProblem,
+    theta: f64,
+    grid: Option<usize>,
+    margin: f64,
+) -> Result<usize, Failure> {
+    if let Some(g) = grid {
+        return Ok(g);
+    }
+    let probe = SolveParams {
+        grid: dp::MIN_GRID,
+        margin,
+        max_memory: u64::MAX,
+        ..SolveParams::default()
+    }
+    .check()?;
+    let dim = dp::check(tp, theta, &probe)?.reduced_to.unwrap_or(tp.n());
+    Ok(dp::default_grid(dim))
+}
+
 /// What one solve computes.
 struct SolveOut {
     theta: f64,
@@ -291,7 +315,9 @@ impl Solution {
 /// Args:
 ///     system: a voi.System.
 ///     theta: the transmission cost θ (finite).
-///     grid: nodes per axis (odd, ≥ 9; default 65).
+///     grid: nodes per axis (odd, ≥ 9; default as dp_solve: 65, or 21
+///         when the grids have four dimensions, voi.DEFAULT_GRID and
+///         voi.DEFAULT_GRID_4D).
 ///     margin: box margin beyond the no-send ellipsoid, in noise standard
 ///         deviations (default 4).
 ///     loss: probability that a sent packet is lost (i.i.d., acknowledged),
@@ -310,12 +336,12 @@ impl Solution {
 ///
 /// The solve runs without the GIL.
 #[pyfunction]
-#[pyo3(signature = (system, theta, *, grid=65, margin=4.0, loss=0.0, max_memory=4294967296, tables=true))]
+#[pyo3(signature = (system, theta, *, grid=None, margin=4.0, loss=0.0, max_memory=4294967296, tables=true))]
 pub fn solve(
     py: Python<'_>,
     system: PyRef<'_, System>,
     theta: f64,
-    grid: usize,
+    grid: Option<usize>,
     margin: f64,
     loss: f64,
     max_memory: u64,
@@ -324,6 +350,14 @@ pub fn solve(
     let model = &system.model;
     let out = interruptible(py, |cancel| {
         let model = model.with_loss(loss)?;
+        let grid = match grid {
+            Some(g) => g,
+            None => {
+                model.check_solvable()?;
+                voi::policy::check_theta(theta)?;
+                grid_for(model.trigger(), theta, None, margin)?
+            }
+        };
         let opts = options(grid, margin, max_memory, cancel)?;
         solve_core(&model, theta, &opts, tables)
     })?;
@@ -422,13 +456,13 @@ struct Record {
 ///
 /// The θ run in parallel, without the GIL; Ctrl-C stops them.
 #[pyfunction]
-#[pyo3(signature = (system, thetas, *, policies=None, grid=65, margin=4.0, loss=0.0, max_memory=4294967296))]
+#[pyo3(signature = (system, thetas, *, policies=None, grid=None, margin=4.0, loss=0.0, max_memory=4294967296))]
 pub fn compare<'py>(
     py: Python<'py>,
     system: PyRef<'py, System>,
     thetas: &Bound<'py, PyAny>,
     policies: Option<&Bound<'py, PyAny>>,
-    grid: usize,
+    grid: Option<usize>,
     margin: f64,
     loss: f64,
     max_memory: u64,
@@ -464,13 +498,17 @@ pub fn compare<'py>(
         for &t in &thetas {
             voi::policy::check_theta(t)?;
         }
-        let opts = options(grid, margin, max_memory, cancel)?;
         let grid_policy = ids.iter().any(|id| {
             matches!(
                 id,
                 PolicyId::Optimal | PolicyId::Voip | PolicyId::VoipLossAware
             )
         });
+        let grid = match grid {
+            None if grid_policy => grid_for(model.trigger(), thetas[0], None, margin)?,
+            g => g.unwrap_or(DEFAULT_GRID),
+        };
+        let opts = options(grid, margin, max_memory, cancel)?;
         if grid_policy {
             let top = thetas.iter().cloned().fold(thetas[0], f64::max);
             for theta in [thetas[0], top] {

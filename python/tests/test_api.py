@@ -123,6 +123,22 @@ def test_optimum_is_below_every_policy_and_solution_shapes(plant):
     assert voi.solve(plant, 0.2, grid=33, tables=False).V is None
 
 
+def test_four_state_plants_default_to_dp_solves_4d_grid():
+    # 65^4 nodes would not fit the memory limit: without grid=, a 4-D
+    # plant is solved and simulated on dp_solve's 4-D default, the same
+    # numbers as grid=21; a 2-D plant keeps 65.
+    # (A short-horizon 4-state plant: the default follows the dimension.)
+    eye = np.eye(4)
+    A = 0.9 * eye + 0.1 * np.eye(4, k=1)
+    four = voi.System(A, eye, eye, eye, eye, delay=1, horizon=8)
+    sol = voi.solve(four, 0.5, tables=False)
+    assert voi.DEFAULT_GRID_4D == 21 and sol.grid == voi.DEFAULT_GRID_4D
+    assert sol.optimal_cost == voi.solve(four, 0.5, grid=21, tables=False).optimal_cost
+    sim = voi.simulate(four, "optimal", theta=0.5, trials=20)
+    assert sim == voi.simulate(four, "optimal", theta=0.5, trials=20, grid=21)
+    assert voi.solve(voi.System.preset("paper"), 0.3, tables=False).grid == voi.DEFAULT_GRID
+
+
 def test_system_accessors(plant):
     assert plant.kind == "plant" and (plant.n, plant.m, plant.delay, plant.horizon) == (2, 1, TAU, T)
     assert plant.stages == T - TAU + 1

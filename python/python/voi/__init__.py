@@ -28,6 +28,7 @@ Example::
 
 from ._voi import (
     DEFAULT_GRID,
+    DEFAULT_GRID_4D,
     DEFAULT_MAX_MEMORY,
     POLICIES,
     PRESETS,
@@ -42,6 +43,7 @@ from ._voi import (
 
 __all__ = [
     "DEFAULT_GRID",
+    "DEFAULT_GRID_4D",
     "DEFAULT_MAX_MEMORY",
     "POLICIES",
     "PRESETS",

@@ -10,6 +10,7 @@ __version__: str
 PRESETS: list[str]
 POLICIES: list[str]
 DEFAULT_GRID: int
+DEFAULT_GRID_4D: int
 DEFAULT_MAX_MEMORY: int
 
 MatrixLike = Union[npt.ArrayLike, float]
@@ -155,7 +156,7 @@ def solve(
     system: System,
     theta: float,
     *,
-    grid: int = 65,
+    grid: Optional[int] = None,
     margin: float = 4.0,
     loss: float = 0.0,
     max_memory: int = 4294967296,
@@ -168,7 +169,7 @@ def compare(
     thetas: Union[float, Sequence[float]],
     *,
     policies: Optional[Union[str, Sequence[str]]] = None,
-    grid: int = 65,
+    grid: Optional[int] = None,
     margin: float = 4.0,
     loss: float = 0.0,
     max_memory: int = 4294967296,
