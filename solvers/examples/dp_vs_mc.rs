@@ -51,6 +51,7 @@ fn main() {
         );
     }
     println!("policy | Ψ: DP / MC ± se (z) | rate: DP / MC ± se (z) | mse: DP / MC ± se (z)");
+    let mut backward = None;
     for id in ids {
         let m = cmp.metrics(id).unwrap();
         let sim = voi_solvers::simulate::simulate_policy(
@@ -64,6 +65,12 @@ fn main() {
         )
         .unwrap();
         let r = &sim.report;
+        if id == PolicyId::Optimal {
+            if let Some(sol) = &cmp.solution {
+                let psi = Target::Plant(&ncs).cost_of(sol.expected_cost);
+                backward = Some((psi, (psi - r.total_cost.mean) / r.total_cost.se));
+            }
+        }
         let cell = |dp: f64, mean: f64, se: f64| {
             format!("{dp:.4} / {mean:.4} ± {se:.4} ({:+.1})", (dp - mean) / se)
         };
@@ -73,6 +80,12 @@ fn main() {
             cell(m.total_cost, r.total_cost.mean, r.total_cost.se),
             cell(m.rate, r.rate.mean, r.rate.se),
             cell(m.mse, r.mse.mean, r.mse.se)
+        );
+    }
+    if let Some((psi, z)) = backward {
+        println!(
+            "(the rows' DP values are the exact evaluation of each rule's decisions; the optimum's Ψ \
+             of the backward pass itself, dp_solve's optimal_cost: {psi:.4}, z {z:+.1})"
         );
     }
 }
