@@ -702,17 +702,23 @@ fn simulate_and_dp_solve_agree_for_every_named_policy_on_a_lossy_channel() {
         );
         let m: serde_json::Value = serde_json::from_slice(&sim.stdout).unwrap();
         assert_eq!(m["policy"], policy);
-        for (what, se) in [("cost", "total_cost"), ("rate", "rate")] {
-            let dp_v = row[format!("{key}_{what}")].as_f64().unwrap();
-            let (mc, mc_se) = (
-                m[se].as_f64().unwrap(),
-                m[format!("{se}_se")].as_f64().unwrap(),
-            );
-            assert!(
-                (dp_v - mc).abs() <= 3.0 * mc_se,
-                "{policy} {what}: DP {dp_v} vs simulate {mc} ± {mc_se}"
-            );
-        }
+        assert_dp_within_3se(row, key, &m, policy);
+    }
+}
+
+/// dp_solve's `<key>_cost` and `<key>_rate` (a summary row) are within 3
+/// standard errors of a `simulate --json` record's.
+fn assert_dp_within_3se(row: &serde_json::Value, key: &str, m: &serde_json::Value, label: &str) {
+    for (what, se) in [("cost", "total_cost"), ("rate", "rate")] {
+        let dp_v = row[format!("{key}_{what}")].as_f64().unwrap();
+        let (mc, mc_se) = (
+            m[se].as_f64().unwrap(),
+            m[format!("{se}_se")].as_f64().unwrap(),
+        );
+        assert!(
+            (dp_v - mc).abs() <= 3.0 * mc_se,
+            "{label} {what}: DP {dp_v} vs simulate {mc} ± {mc_se}"
+        );
     }
 }
 
@@ -746,17 +752,7 @@ fn simulate_takes_dp_solves_grid_and_margin() {
         serde_json::from_slice(&o.stdout).unwrap()
     };
     let m = sim(&grid);
-    for (what, key) in [("cost", "total_cost"), ("rate", "rate")] {
-        let dp_v = row[format!("optimal_{what}")].as_f64().unwrap();
-        let (mc, se) = (
-            m[key].as_f64().unwrap(),
-            m[format!("{key}_se")].as_f64().unwrap(),
-        );
-        assert!(
-            (dp_v - mc).abs() <= 3.0 * se,
-            "{what}: DP {dp_v} vs simulate {mc} ± {se}"
-        );
-    }
+    assert_dp_within_3se(&row, "optimal", &m, "optimal");
     let other = sim(&["--grid", "33", "--margin", "4", "--theta", "0.3"]);
     assert_ne!(m["rate"], other["rate"], "the margin reaches the rule");
 }
