@@ -10,7 +10,7 @@ use pyo3::exceptions::PyUserWarning;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
 use voi::montecarlo::{Channel, Loss, McConfig};
-use voi_solvers::PolicyId;
+use voi_solvers::{PolicyId, SolveParams};
 
 /// The keys a channel dict may have.
 const CHANNEL_KEYS: &[&str] = &["delay_pmf", "loss", "gilbert_elliott", "acks"];
@@ -254,14 +254,14 @@ pub fn simulate<'py>(
         let theta_or_0 = theta.unwrap_or(0.0);
         let grid = match grid {
             None if id == PolicyId::Optimal => {
-                crate::solve::grid_for(&ncs.trigger, theta_or_0, None, 4.0)?
+                crate::solve::grid_for(&ncs.trigger, theta_or_0, SolveParams::default().margin)?
             }
             g => g.unwrap_or(voi_solvers::dp::DEFAULT_GRID),
         };
-        let opts = voi_solvers::SolveParams {
+        let opts = SolveParams {
             grid,
             cancel: Some(cancel.clone()),
-            ..voi_solvers::SolveParams::default()
+            ..SolveParams::default()
         }
         .check()?;
         let theta = theta.unwrap_or(0.0);

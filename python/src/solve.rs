@@ -36,28 +36,18 @@ fn options(
     .check()?)
 }
 
-/// The nodes per axis: `grid`, or dp_solve's default for the grids'
-/// dimension (the state dimension less the directions no stage sees,
-/// found on the smallest grid without a memory limit): DEFAULT_GRID below
-/// four dimensions, DEFAULT_GRID_4D in four.
+/// dp_solve's default nodes per axis for the grids' dimension
+/// ([`dp::default_grid_for`], with this margin).
 pub(crate) fn grid_for(
     tp: &voi::problem::TriggerProblem,
     theta: f64,
-    grid: Option<usize>,
     margin: f64,
 ) -> Result<usize, Failure> {
-    if let Some(g) = grid {
-        return Ok(g);
-    }
-    let probe = SolveParams {
-        grid: dp::MIN_GRID,
+    let params = SolveParams {
         margin,
-        max_memory: u64::MAX,
         ..SolveParams::default()
-    }
-    .check()?;
-    let dim = dp::check(tp, theta, &probe)?.reduced_to.unwrap_or(tp.n());
-    Ok(dp::default_grid(dim))
+    };
+    Ok(dp::default_grid_for(tp, theta, &params)?)
 }
 
 /// What one solve computes.
@@ -355,7 +345,7 @@ pub fn solve(
             None => {
                 model.check_solvable()?;
                 voi::policy::check_theta(theta)?;
-                grid_for(model.trigger(), theta, None, margin)?
+                grid_for(model.trigger(), theta, margin)?
             }
         };
         let opts = options(grid, margin, max_memory, cancel)?;
@@ -505,7 +495,7 @@ pub fn compare<'py>(
             )
         });
         let grid = match grid {
-            None if grid_policy => grid_for(model.trigger(), thetas[0], None, margin)?,
+            None if grid_policy => grid_for(model.trigger(), thetas[0], margin)?,
             g => g.unwrap_or(DEFAULT_GRID),
         };
         let opts = options(grid, margin, max_memory, cancel)?;

@@ -924,22 +924,13 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
         Some(g) => g,
         None => {
             // The default grid follows the grids' dimension (after the
-            // exact reduction), which needs no grid to find: checked on
-            // the smallest one without a memory limit.
-            let probe = SolveParams {
-                grid: MIN_GRID,
-                max_memory: u64::MAX,
-                ..params.clone()
-            }
-            .check()?;
-            let dim = if args.stationary {
-                target.trigger().n()
+            // exact reduction; the stationary solver has none).
+            if args.stationary {
+                params.clone().check()?;
+                dp::default_grid(target.trigger().n())
             } else {
-                dp::check(target.trigger(), thetas[0], &probe)?
-                    .reduced_to
-                    .unwrap_or(target.trigger().n())
-            };
-            dp::default_grid(dim)
+                dp::default_grid_for(target.trigger(), thetas[0], &params)?
+            }
         }
     };
     let opts = SolveParams { grid, ..params }.check()?;

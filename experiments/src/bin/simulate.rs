@@ -182,24 +182,12 @@ fn simulate(args: Args) -> Result<(), CliError> {
         ..SolveParams::default()
     };
     let opts = match args.grid {
-        None if id == PolicyId::Optimal => {
-            // dp_solve's default: the grid follows the grids' dimension
-            // (after the exact reduction), found on the smallest grid.
-            let probe = SolveParams {
-                grid: MIN_GRID,
-                max_memory: u64::MAX,
-                ..params.clone()
-            }
-            .check()?;
-            let dim = dp::check(&ncs.trigger, theta, &probe)?
-                .reduced_to
-                .unwrap_or(ncs.trigger.n());
-            SolveParams {
-                grid: dp::default_grid(dim),
-                ..params
-            }
-            .check()?
+        // dp_solve's default: the grid follows the grids' dimension.
+        None if id == PolicyId::Optimal => SolveParams {
+            grid: dp::default_grid_for(&ncs.trigger, theta, &params)?,
+            ..params
         }
+        .check()?,
         _ => params.check()?,
     };
     let cfg = McConfig {

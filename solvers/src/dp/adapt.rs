@@ -109,6 +109,28 @@ pub fn check(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Resul
     })
 }
 
+/// The default nodes per axis of a solve of `problem` at θ:
+/// [`default_grid`](super::default_grid) of its grids' dimension (the state
+/// dimension less the directions no stage weight sees), which needs no grid
+/// to find: [`check`] on the smallest grid, without a memory limit, with
+/// the other settings of `params` (so a bad margin is refused here too).
+pub fn default_grid_for(
+    problem: &TriggerProblem,
+    theta: f64,
+    params: &super::options::SolveParams,
+) -> Result<usize> {
+    let probe = super::options::SolveParams {
+        grid: super::options::MIN_GRID,
+        max_memory: u64::MAX,
+        ..params.clone()
+    }
+    .check()?;
+    let dim = check(problem, theta, &probe)?
+        .reduced_to
+        .unwrap_or(problem.n());
+    Ok(super::options::default_grid(dim))
+}
+
 /// What [`check`] found besides the rules passing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Checked {
