@@ -176,6 +176,30 @@ fn simulate(
 /// leaks, a wrong decision). The optimum is below the proxy.
 #[test]
 fn four_dim_dp_agrees_with_a_direct_simulation() {
+    check_against_simulation(&SolveOptions::on_grid(25).unwrap(), 0.02);
+}
+
+/// The same problem on graded grids (docs/graded.md: the nodes finer
+/// where the switching surface lies): the optimum again within 3 standard
+/// errors, and the proxy's first-order error in sends and mse halved (0.4
+/// to 0.5 % here against 1.4 to 1.6 % uniform), so it is held to 3
+/// standard errors plus 1 %.
+#[test]
+fn graded_four_dim_dp_agrees_with_a_direct_simulation() {
+    let opts = voi_solvers::SolveParams {
+        grid: 25,
+        grade: 2.0,
+        ..Default::default()
+    }
+    .check()
+    .unwrap();
+    check_against_simulation(&opts, 0.01);
+}
+
+/// The optimum's and the proxy's DP valuations against 20 000 simulated
+/// trials each: within 3 standard errors (the proxy's plus `voip_slack`
+/// of the mean).
+fn check_against_simulation(opts: &SolveOptions, voip_slack: f64) {
     let tp = spec(
         vec![
             vec![1.05, 0.1, 0.0, 0.0],
@@ -195,16 +219,16 @@ fn four_dim_dp_agrees_with_a_direct_simulation() {
         20,
     );
     let theta = 3.0;
-    let opts = SolveOptions::on_grid(25).unwrap();
     let cmp = compare(
         &Target::Abstract(&tp),
         theta,
         &[PolicyId::Optimal, PolicyId::Voip],
-        &opts,
+        opts,
     )
     .unwrap();
     let sol = cmp.solution.as_ref().unwrap();
     assert_eq!(sol.prep.dim(), 4);
+    assert_eq!(sol.prep.grid(0).grid.is_graded(), opts.grade() > 0.0);
     let optimal = sol.policy();
     let voip = voi::policy::Voip::new(&tp, theta).unwrap();
     let rules: [(PolicyId, &dyn Policy); 2] =
@@ -222,7 +246,7 @@ fn four_dim_dp_agrees_with_a_direct_simulation() {
             let slack = if id == PolicyId::Optimal {
                 0.0
             } else {
-                0.02 * mean.abs()
+                voip_slack * mean.abs()
             };
             assert!(
                 (d - mean).abs() <= 3.0 * se + slack,
@@ -235,6 +259,6 @@ fn four_dim_dp_agrees_with_a_direct_simulation() {
     assert!(cost(PolicyId::Optimal) < cost(PolicyId::Voip));
     // The solve's own V_0 and the evaluation of its decisions agree to
     // the grid's resolution.
-    let ev = sol.evaluate(&opts).unwrap();
+    let ev = sol.evaluate(opts).unwrap();
     assert!((ev.cost - sol.expected_cost).abs() < 1e-2 * sol.expected_cost);
 }

@@ -294,14 +294,18 @@ pub(crate) fn expectation(
 /// box): lin − ½ t(1 − t) Σ_i Δ²_i, where each second difference lies
 /// within ±2 (max − min), so at most a quarter of the range per axis below
 /// the smallest value. The bound is the `floor` of the next [`bellman`].
-pub(crate) fn add_and_floor(g: &mut [f64], offset: f64, far: f64, dim: usize) -> f64 {
-    add_and_floor_by(g, offset, far, dim)
+///
+/// `rho` is [`Grid::curvature_ratio`] of the table's grid (1 on a uniform
+/// grid): a graded grid's curvature term is at most `rho` times the
+/// uniform bound.
+pub(crate) fn add_and_floor(g: &mut [f64], offset: f64, far: f64, dim: usize, rho: f64) -> f64 {
+    add_and_floor_by(g, offset, far, dim, rho)
 }
 
 /// The floor [`add_and_floor`] returned for a table `g` it made, with the
 /// same far value: min and max do not depend on their order, so the bits
 /// are the same.
-pub(crate) fn floor_of(g: &[f64], far: f64, dim: usize) -> f64 {
+pub(crate) fn floor_of(g: &[f64], far: f64, dim: usize, rho: f64) -> f64 {
     let run = |c: &[f64]| c.iter().fold((far, far), |(a, b), &x| (a.min(x), b.max(x)));
     let (lo, hi) = if g.len() >= PAR_MIN_NODES {
         use rayon::prelude::*;
@@ -311,10 +315,10 @@ pub(crate) fn floor_of(g: &[f64], far: f64, dim: usize) -> f64 {
     } else {
         run(g)
     };
-    lo - 0.25 * dim as f64 * (hi - lo)
+    lo - 0.25 * dim as f64 * (hi - lo) * rho
 }
 
-fn add_and_floor_by(g: &mut [f64], offset: f64, far: f64, dim: usize) -> f64 {
+fn add_and_floor_by(g: &mut [f64], offset: f64, far: f64, dim: usize, rho: f64) -> f64 {
     let run = |c: &mut [f64]| {
         c.iter_mut().fold((far, far), |(a, b), x| {
             *x += offset;
@@ -329,7 +333,7 @@ fn add_and_floor_by(g: &mut [f64], offset: f64, far: f64, dim: usize) -> f64 {
     } else {
         run(g)
     };
-    lo - 0.25 * dim as f64 * (hi - lo)
+    lo - 0.25 * dim as f64 * (hi - lo) * rho
 }
 
 /// The boundary check: every boundary node of the stage's box must send.

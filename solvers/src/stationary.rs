@@ -165,7 +165,7 @@ pub fn solve_stationary_tables(
         }
         h_far = vmax - th0;
         // G_{Th − Th(0)} = (V_max − Th(0)) + blur(lumped min(D, 0)).
-        g_floor = add_and_floor(&mut g_new, h_far, h_far, grid.dim);
+        g_floor = add_and_floor(&mut g_new, h_far, h_far, grid.dim, grid.curvature_ratio());
         std::mem::swap(&mut g, &mut g_new);
         g_far = h_far;
         if hi - lo <= tolerance * lo.abs().max(1.0) {

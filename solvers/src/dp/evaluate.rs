@@ -34,7 +34,9 @@ pub(super) fn policy_crossing(
     // η's dimension: S is n×d (n > d when some directions no stage sees).
     let n = s.len() / d;
     let x0 = sg.point(idx);
-    let h = sg.grid.h[d - 1];
+    let h = sg
+        .grid
+        .cell_width(d - 1, (idx / sg.grid.stride[d - 1]) % sg.grid.nodes);
     let mut xi = [0.0; MAX_DIM];
     let mut eta = [0.0; MAX_DIM];
     let mut score = |t: f64| {
@@ -235,7 +237,7 @@ fn backward_evaluation(
                 // The solve's floor on G_{k+1} (without loss): the same
                 // decisions with fewer interpolations.
                 let floor = if loss == 0.0 {
-                    floor_of(next.g, next.far, step.to.dim)
+                    floor_of(next.g, next.far, step.to.dim, step.to.curvature_ratio())
                 } else {
                     f64::NEG_INFINITY
                 };

@@ -14,7 +14,7 @@
 use super::prepare::Prepared;
 use crate::bellman::{differences, Next, Work};
 use crate::error::Result;
-use crate::grid::{Grid, Stencil, Support};
+use crate::grid::{Grid, Stencil};
 use crate::pool::Buffer;
 
 /// Where the error's mass goes under a policy: per stage and in total.
@@ -87,9 +87,7 @@ pub(super) fn forward_mass(
         }
         q[to.centre()] += sent;
         let before: f64 = q.iter().sum();
-        prep.grid(k + 1)
-            .blur
-            .apply_on(to, &mut q, &mut scratch, &Support::All, false);
+        prep.grid(k + 1).blur.apply_masses(to, &mut q, &mut scratch);
         let after: f64 = q.iter().sum();
         let sg = prep.grid(k + 1);
         // Near the edge matters only where the boundary need not send: a
@@ -131,11 +129,17 @@ pub(super) fn gaussian_masses(prep: &Prepared, cov: &voi::linalg::Matrix) -> Res
     let inv = voi::linalg::spd_inverse("cov(ξ_0)", cov)?;
     let det: f64 = voi::linalg::sym_eig("cov(ξ_0)", cov)?.0.iter().product();
     let sg = prep.grid(0);
-    let vol: f64 = sg.grid.h.iter().product();
-    let norm = vol / ((2.0 * std::f64::consts::PI).powi(n as i32) * det).sqrt();
+    let root = ((2.0 * std::f64::consts::PI).powi(n as i32) * det).sqrt();
+    let graded = sg.grid.is_graded();
+    let norm = if graded {
+        1.0 / root
+    } else {
+        sg.grid.h.iter().product::<f64>() / root
+    };
     let inv = voi::linalg::to_row_major(&inv);
     for (i, x) in p.iter_mut().enumerate() {
-        *x = norm * (-0.5 * voi::linalg::quad_form(&inv, sg.point(i))).exp();
+        let vol = if graded { sg.grid.node_volume(i) } else { 1.0 };
+        *x = vol * norm * (-0.5 * voi::linalg::quad_form(&inv, sg.point(i))).exp();
     }
     let outside = (1.0 - p.iter().sum::<f64>()).max(0.0);
     Ok((p, outside))
@@ -223,7 +227,7 @@ impl super::solve::Solution {
                     beyond += by[j];
                     j -= 1;
                 }
-                *r = r.max(j as f64 * g.h[a]);
+                *r = r.max(g.coord(a, c + j));
             }
         })?;
         Ok((radius, mass))

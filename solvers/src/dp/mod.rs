@@ -92,7 +92,7 @@ mod tests {
                 let st = prep.stencil(k);
                 let (g1, far1) = (&sol.g[k + 1], sol.g_far[k + 1]);
                 let vmax = theta + g1[prep.grid(k + 1).grid.centre()];
-                let floor = add_and_floor(&mut g1.to_vec(), 0.0, far1, sg.grid.dim);
+                let floor = add_and_floor(&mut g1.to_vec(), 0.0, far1, sg.grid.dim, 1.0);
                 let mut out = Vec::new();
                 for f in [floor, f64::NEG_INFINITY] {
                     let mut w = Work::new(total, false);

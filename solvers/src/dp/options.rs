@@ -45,6 +45,10 @@ pub struct SolveParams {
     /// Every box's half-widths times this (≥ 1; 1 is the box rule itself):
     /// to check that a result has converged in box size.
     pub box_scale: f64,
+    /// Grading of the axes the stage weight sees (0: uniform grids): the
+    /// nodes are x_j = L sinh(α u_j)/sinh(α), about α/sinh α of the uniform
+    /// spacing at the centre (docs/graded.md).
+    pub grade: f64,
     /// Set to stop a long solve early (checked once per stage).
     pub cancel: Option<Arc<AtomicBool>>,
     /// Called once per stage of every backward pass of the optimum
@@ -81,6 +85,7 @@ impl Default for SolveParams {
             margin: 4.0,
             max_memory: DEFAULT_MAX_MEMORY,
             box_scale: 1.0,
+            grade: 0.0,
             cancel: None,
             progress: None,
         }
@@ -115,6 +120,14 @@ impl SolveParams {
             )
             .into());
         }
+        if !(self.grade.is_finite() && (0.0..=8.0).contains(&self.grade)) {
+            return Err(voi::Error::param(
+                "grade",
+                self.grade,
+                "must be a finite number from 0 (uniform) to 8",
+            )
+            .into());
+        }
         Ok(SolveOptions { p: self })
     }
 }
@@ -142,6 +155,10 @@ impl SolveOptions {
     /// The factor on every box's half-widths.
     pub fn box_scale(&self) -> f64 {
         self.p.box_scale
+    }
+    /// Grading of the seen axes (0: uniform).
+    pub fn grade(&self) -> f64 {
+        self.p.grade
     }
     /// The same settings with boxes `scale` times as wide and about as many
     /// times the nodes per axis (odd), so that the spacing stays: the

@@ -364,13 +364,25 @@ pub(super) fn build(problem: &TriggerProblem, plan: &Plan, opts: &SolveOptions) 
         tails,
     } = plan;
     let distinct = *distinct;
+    // The axes M̃_0 sees are graded (all of a definite weight's).
+    let n = a_t.nrows();
+    let dmax = (0..n).map(|i| m_t[0][(i, i)]).fold(0.0, f64::max);
+    let grade: Vec<f64> = (0..n)
+        .map(|i| {
+            if m_t[0][(i, i)] > 1e-9 * dmax {
+                opts.grade()
+            } else {
+                0.0
+            }
+        })
+        .collect();
     let mut grids: Vec<Arc<StageGrid>> = Vec::with_capacity(problem.stages() + 1);
     for k in 0..problem.stages() {
         let half = &halves[if distinct == 1 { 0 } else { k }];
         match grids.last() {
             Some(g) if &g.grid.half == half => grids.push(g.clone()),
             _ => grids.push(Arc::new(StageGrid::new(
-                Grid::new(opts.grid(), half.clone()),
+                Grid::graded(opts.grid(), half.clone(), grade.clone()),
                 wh,
             ))),
         }
@@ -439,7 +451,7 @@ impl Prepared {
             }
             let half: Vec<f64> = g.grid.half.iter().map(|h| h * scale).collect();
             grids.push(Arc::new(StageGrid::new(
-                Grid::new(opts.grid(), half),
+                Grid::graded(opts.grid(), half, g.grid.grade.clone()),
                 &self.whitening,
             )));
         }

@@ -159,7 +159,13 @@ fn backward(
         } else {
             vmax
         };
-        g_floor = add_and_floor(gk, offset, offset, step.sg.grid.dim);
+        g_floor = add_and_floor(
+            gk,
+            offset,
+            offset,
+            step.sg.grid.dim,
+            step.sg.grid.curvature_ratio(),
+        );
         g_far[k] = offset;
         if let Some(p) = opts.progress() {
             p.report(k_stages - k, k_stages);

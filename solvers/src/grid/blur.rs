@@ -51,6 +51,277 @@ pub const FFT_MIN_TAPS: usize = 64;
 pub(super) enum AxisBlur {
     Direct(Vec<f64>),
     Fft(Arc<FftConv>),
+    /// A graded axis: dense nodes × nodes matrices (row-major), `value`
+    /// for the expectation of a value table, `mass` for the spread of a
+    /// mass table (the transpose of the nodal one).
+    Dense(Arc<DenseAxis>),
+}
+
+/// The blur of one graded axis as dense matrices.
+pub(super) struct DenseAxis {
+    pub(super) nodes: usize,
+    pub(super) value: Vec<f64>,
+    pub(super) mass: Vec<f64>,
+    /// Per row, the inclusive range of its nonzero entries.
+    value_range: Vec<(usize, usize)>,
+    mass_range: Vec<(usize, usize)>,
+}
+
+/// Φ(hi) − Φ(lo) for the standard normal, without cancellation in the
+/// tails.
+fn normal_mass(lo: f64, hi: f64) -> f64 {
+    use statrs::function::erf::erfc;
+    let q = |x: f64| 0.5 * erfc(x / std::f64::consts::SQRT_2);
+    if lo > 0.0 {
+        q(lo) - q(hi)
+    } else if hi < 0.0 {
+        q(-hi) - q(-lo)
+    } else {
+        1.0 - q(hi) - q(-lo)
+    }
+}
+
+fn normal_pdf(x: f64) -> f64 {
+    (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt()
+}
+
+/// ∫ hat_j(x) φ(x − c) dx for the hat of node j on the nodes `x` (the edge
+/// hats full, over a ghost cell as wide as the last one, when `full`).
+fn hat_gauss(x: &[f64], j: usize, c: f64, full: bool) -> f64 {
+    let n = x.len();
+    let mut sum = 0.0;
+    // Rising piece [a, b] (0 at a, 1 at b = x_j).
+    let left = if j > 0 {
+        Some(x[j - 1])
+    } else if full {
+        Some(2.0 * x[0] - x[1])
+    } else {
+        None
+    };
+    if let Some(a) = left {
+        let b = x[j];
+        let (lo, hi) = (a - c, b - c);
+        sum += ((c - a) * normal_mass(lo, hi) - (normal_pdf(hi) - normal_pdf(lo))) / (b - a);
+    }
+    let right = if j + 1 < n {
+        Some(x[j + 1])
+    } else if full {
+        Some(2.0 * x[n - 1] - x[n - 2])
+    } else {
+        None
+    };
+    if let Some(b) = right {
+        let a = x[j];
+        let (lo, hi) = (a - c, b - c);
+        sum += ((b - c) * normal_mass(lo, hi) + (normal_pdf(hi) - normal_pdf(lo))) / (b - a);
+    }
+    sum
+}
+
+impl DenseAxis {
+    /// The blur matrices of an axis with nodes `x`: for nodal values
+    /// (the piecewise-linear interpolant, edge hats full) K_ij =
+    /// ∫ hat_j φ(· − x_i); for lumped values m_l = ∫ f hat_l (`lumped`)
+    /// K M⁻¹ with M the mass matrix of the box's hats, so that the blur is
+    /// exact for every piecewise-linear f on the box. The mass matrix is
+    /// the transpose of the nodal K.
+    pub(super) fn new(x: &[f64], alpha: f64, lumped: bool) -> DenseAxis {
+        let n = x.len();
+        // Nodal values are point samples of a continuous function: the
+        // trapezoid rule in the uniform coordinate u (x = L sinh(αu)/sinh α),
+        // weights x'(u_j)Δu, spectrally accurate for smooth integrands as
+        // the uniform grid's sampled kernel is.
+        let (l, du) = (x[n - 1], 2.0 / (n - 1) as f64);
+        let c = (n - 1) / 2;
+        let omega: Vec<f64> = (0..n)
+            .map(|j| {
+                if alpha == 0.0 {
+                    x[1] - x[0]
+                } else {
+                    let u = (j as f64 - c as f64) / c as f64;
+                    l * alpha * (alpha * u).cosh() / alpha.sinh() * du
+                }
+            })
+            .collect();
+        // Each row normalised over the axis extended beyond the box (as
+        // the uniform grid's kernel is normalised before it is cut at the
+        // edges), so that a spacing far above the noise's gives the
+        // identity.
+        let at = |j: i64| -> (f64, f64) {
+            let u = (j as f64 - c as f64) / c as f64;
+            if alpha == 0.0 {
+                let h = x[1] - x[0];
+                (u * c as f64 * h, h)
+            } else {
+                (
+                    l * (alpha * u).sinh() / alpha.sinh(),
+                    l * alpha * (alpha * u).cosh() / alpha.sinh() * du,
+                )
+            }
+        };
+        let norm: Vec<f64> = (0..n)
+            .map(|i| {
+                (-(n as i64)..2 * n as i64)
+                    .map(|j| {
+                        let (xj, wj) = at(j);
+                        wj * normal_pdf(xj - x[i])
+                    })
+                    .sum()
+            })
+            .collect();
+        let k_full: Vec<f64> = (0..n * n)
+            .map(|e| {
+                let (i, j) = (e / n, e % n);
+                omega[j] * normal_pdf(x[j] - x[i]) / norm[i]
+            })
+            .collect();
+        let mut mass = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                mass[j * n + i] = k_full[i * n + j];
+            }
+        }
+        let value = if !lumped {
+            k_full
+        } else {
+            let k_half: Vec<f64> = (0..n * n)
+                .map(|e| hat_gauss(x, e % n, x[e / n], false))
+                .collect();
+            // B = K M⁻¹, row i of B solves M bᵢ = kᵢ (M symmetric
+            // tridiagonal): the Thomas algorithm per row.
+            let w: Vec<f64> = (0..n - 1).map(|j| x[j + 1] - x[j]).collect();
+            let diag: Vec<f64> = (0..n)
+                .map(|j| {
+                    let l = if j > 0 { w[j - 1] } else { 0.0 };
+                    let r = if j + 1 < n { w[j] } else { 0.0 };
+                    (l + r) / 3.0
+                })
+                .collect();
+            let off: Vec<f64> = w.iter().map(|&w| w / 6.0).collect();
+            let mut out = vec![0.0; n * n];
+            let mut cp = vec![0.0; n];
+            let mut dp = vec![0.0; n];
+            for i in 0..n {
+                let r = &k_half[i * n..(i + 1) * n];
+                cp[0] = off[0] / diag[0];
+                dp[0] = r[0] / diag[0];
+                for j in 1..n {
+                    let m = diag[j] - off[j - 1] * cp[j - 1];
+                    cp[j] = if j + 1 < n { off[j] / m } else { 0.0 };
+                    dp[j] = (r[j] - off[j - 1] * dp[j - 1]) / m;
+                }
+                let o = &mut out[i * n..(i + 1) * n];
+                o[n - 1] = dp[n - 1];
+                for j in (0..n - 1).rev() {
+                    o[j] = dp[j] - cp[j] * o[j + 1];
+                }
+            }
+            out
+        };
+        // Entries below 1e-16 of their row's largest are dropped (the
+        // uniform kernels' reach of 7σ drops 3e-12 of the mass).
+        let prune = |m: &mut Vec<f64>, rows: bool| {
+            for i in 0..n {
+                let at = |j: usize| if rows { i * n + j } else { j * n + i };
+                let big = (0..n).map(|j| m[at(j)].abs()).fold(0.0, f64::max);
+                for j in 0..n {
+                    if m[at(j)].abs() < 1e-16 * big {
+                        m[at(j)] = 0.0;
+                    }
+                }
+            }
+        };
+        let (mut value, mut mass) = (value, mass);
+        prune(&mut value, true);
+        prune(&mut mass, false);
+        let ranges = |m: &[f64]| -> Vec<(usize, usize)> {
+            (0..n)
+                .map(|i| {
+                    let r = &m[i * n..(i + 1) * n];
+                    let lo = r.iter().position(|&x| x != 0.0).unwrap_or(0);
+                    let hi = r.iter().rposition(|&x| x != 0.0).unwrap_or(0);
+                    (lo, hi.max(lo))
+                })
+                .collect()
+        };
+        DenseAxis {
+            nodes: n,
+            value_range: ranges(&value),
+            mass_range: ranges(&mass),
+            value,
+            mass,
+        }
+    }
+}
+
+/// out = the matrix applied along one axis of `input` ([outer][nodes][inner]),
+/// each row over its nonzero range only.
+fn dense_axis(
+    input: &[f64],
+    out: &mut [f64],
+    nodes: usize,
+    inner: usize,
+    d: &DenseAxis,
+    masses: bool,
+) {
+    let (m, range) = if masses {
+        (&d.mass, &d.mass_range)
+    } else {
+        (&d.value, &d.value_range)
+    };
+    let block = nodes * inner;
+    let par = out.len() >= PAR_MIN_NODES;
+    if inner == 1 {
+        let line = |l: usize, dst: &mut [f64]| {
+            let src = &input[l * nodes..(l + 1) * nodes];
+            for (i, o) in dst.iter_mut().enumerate() {
+                let (lo, hi) = range[i];
+                let row = &m[i * nodes..(i + 1) * nodes];
+                let mut acc = 0.0;
+                for j in lo..=hi {
+                    acc += row[j] * src[j];
+                }
+                *o = acc;
+            }
+        };
+        if par {
+            out.par_chunks_mut(nodes * 64)
+                .enumerate()
+                .for_each(|(c, ch)| {
+                    for (k, dst) in ch.chunks_mut(nodes).enumerate() {
+                        line(c * 64 + k, dst);
+                    }
+                });
+        } else {
+            for (l, dst) in out.chunks_mut(nodes).enumerate() {
+                line(l, dst);
+            }
+        }
+        return;
+    }
+    // One output row (outer o, node i) is `inner` contiguous values: a sum
+    // of axpys of the input rows j of the same outer block.
+    let row = |q: usize, dst: &mut [f64]| {
+        let (o, i) = (q / nodes, q % nodes);
+        let (lo, hi) = range[i];
+        dst.iter_mut().for_each(|x| *x = 0.0);
+        for j in lo..=hi {
+            let w = m[i * nodes + j];
+            let src = &input[o * block + j * inner..o * block + (j + 1) * inner];
+            for (x, &v) in dst.iter_mut().zip(src) {
+                *x += w * v;
+            }
+        }
+    };
+    if par {
+        out.par_chunks_mut(inner)
+            .enumerate()
+            .for_each(|(q, dst)| row(q, dst));
+    } else {
+        for (q, dst) in out.chunks_mut(inner).enumerate() {
+            row(q, dst);
+        }
+    }
 }
 
 /// Linear convolution of a line of `nodes` values with a symmetric kernel
@@ -146,6 +417,7 @@ impl std::fmt::Debug for AxisBlur {
         match self {
             AxisBlur::Direct(k) => write!(f, "Direct({} taps)", k.len()),
             AxisBlur::Fft(c) => c.fmt(f),
+            AxisBlur::Dense(d) => write!(f, "Dense({} nodes)", d.nodes),
         }
     }
 }
@@ -195,6 +467,13 @@ impl Blur {
                     if !wh.noisy[i] {
                         return None;
                     }
+                    if grid.is_graded() {
+                        return Some(AxisBlur::Dense(Arc::new(DenseAxis::new(
+                            &grid.x[i],
+                            grid.grade[i],
+                            i + 1 == grid.dim,
+                        ))));
+                    }
                     let k = kernel(grid.h[i], i + 1 == grid.dim);
                     Some(if k.len() >= fft_min_taps {
                         AxisBlur::Fft(Arc::new(FftConv::new(grid.nodes, &k)))
@@ -213,6 +492,7 @@ impl Blur {
             .map(|a| match a {
                 AxisBlur::Direct(k) => k.len(),
                 AxisBlur::Fft(_) => 0,
+                AxisBlur::Dense(d) => d.nodes,
             })
             .sum()
     }
@@ -294,6 +574,27 @@ impl Blur {
         support: &Support,
         even: bool,
     ) {
+        self.apply_lines_of(grid, u, scratch, support, even, false)
+    }
+    /// The spread of a mass table (nodal masses, hat shares): on a
+    /// uniform grid the blur itself (the kernels are even); on a graded
+    /// one the transposes of the nodal matrices.
+    pub fn apply_masses(&self, grid: &Grid, u: &mut [f64], scratch: &mut [f64]) {
+        if grid.is_graded() {
+            self.apply_lines_of(grid, u, scratch, &Support::All, false, true)
+        } else {
+            self.apply_on(grid, u, scratch, &Support::All, false)
+        }
+    }
+    fn apply_lines_of(
+        &self,
+        grid: &Grid,
+        u: &mut [f64],
+        scratch: &mut [f64],
+        support: &Support,
+        even: bool,
+        masses: bool,
+    ) {
         let mut bounds: Vec<(usize, usize)> = match support {
             Support::Empty => {
                 u.iter_mut().for_each(|x| *x = 0.0);
@@ -317,6 +618,7 @@ impl Blur {
             match a {
                 AxisBlur::Direct(k) => blur_axis(src, dst, grid.nodes, inner, k, &lines, even),
                 AxisBlur::Fft(c) => fft_axis(src, dst, grid.nodes, inner, c, &lines, even),
+                AxisBlur::Dense(d) => dense_axis(src, dst, grid.nodes, inner, d, masses),
             }
             // The blur spreads along the axis.
             bounds[axis] = (0, grid.nodes - 1);

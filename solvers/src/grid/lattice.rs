@@ -24,6 +24,15 @@ pub struct Grid {
     pub stride: Vec<usize>,
     /// nodes^dim.
     pub total: usize,
+    /// Grading per axis (0: uniform): the nodes of a graded axis are
+    /// x_j = L sinh(α u_j)/sinh(α), u_j uniform on [−1, 1], finer near 0
+    /// (docs/graded.md).
+    pub grade: Vec<f64>,
+    /// Node coordinates per axis.
+    pub x: Vec<Vec<f64>>,
+    /// Per axis and node: weights (a, b, c) of the second derivative
+    /// a v_{j−1} + b v_j + c v_{j+1} (nodes 1..nodes−2; graded grids).
+    d2: Vec<Vec<[f64; 3]>>,
 }
 
 impl Grid {
@@ -34,14 +43,228 @@ impl Grid {
         for i in (0..dim.saturating_sub(1)).rev() {
             stride[i] = stride[i + 1] * nodes;
         }
-        Grid {
+        let mut g = Grid {
             dim,
             nodes,
             half,
             h,
             stride,
             total: nodes.pow(dim as u32),
+            grade: vec![0.0; dim],
+            x: Vec::new(),
+            d2: Vec::new(),
+        };
+        g.x = (0..dim).map(|a| g.uniform_axis(a)).collect();
+        g
+    }
+    /// A grid whose axes with `grade[a] > 0` are graded (finer near 0).
+    pub fn graded(nodes: usize, half: Vec<f64>, grade: Vec<f64>) -> Grid {
+        let mut g = Grid::new(nodes, half);
+        if grade.iter().all(|&a| a == 0.0) {
+            return g;
         }
+        let c = (nodes - 1) / 2;
+        for a in 0..g.dim {
+            let al = grade[a];
+            if al > 0.0 {
+                let l = g.half[a];
+                let mut x = vec![0.0; nodes];
+                for j in c + 1..nodes {
+                    let u = (j - c) as f64 / c as f64;
+                    x[j] = l * (al * u).sinh() / al.sinh();
+                    x[2 * c - j] = -x[j];
+                }
+                x[nodes - 1] = l;
+                x[0] = -l;
+                g.x[a] = x;
+            }
+        }
+        g.grade = grade;
+        g.d2 = (0..g.dim)
+            .map(|a| {
+                let x = &g.x[a];
+                (0..nodes)
+                    .map(|j| {
+                        let j = j.clamp(1, nodes - 2);
+                        let (hm, hp) = (x[j] - x[j - 1], x[j + 1] - x[j]);
+                        let s = 2.0 / (hm + hp);
+                        [s / hm, -s * (1.0 / hm + 1.0 / hp), s / hp]
+                    })
+                    .collect()
+            })
+            .collect();
+        g
+    }
+    fn uniform_axis(&self, axis: usize) -> Vec<f64> {
+        let c = ((self.nodes - 1) / 2) as f64;
+        (0..self.nodes)
+            .map(|j| (j as f64 - c) * self.h[axis])
+            .collect()
+    }
+    /// Some axis is graded.
+    pub fn is_graded(&self) -> bool {
+        !self.d2.is_empty()
+    }
+    /// The largest ratio of a cell's width to the other cell at one of
+    /// its nodes (1 on a uniform grid): the curvature term of the
+    /// interpolation is at most this times a quarter of the table's range
+    /// per axis (the floor of [`crate::bellman::add_and_floor`]).
+    pub fn curvature_ratio(&self) -> f64 {
+        if !self.is_graded() {
+            return 1.0;
+        }
+        let mut r: f64 = 1.0;
+        for x in &self.x {
+            for j in 1..self.nodes - 1 {
+                let (hm, hp) = (x[j] - x[j - 1], x[j + 1] - x[j]);
+                r = r.max(hm / hp).max(hp / hm);
+            }
+        }
+        r
+    }
+    /// Width of cell [j, j + 1] along an axis.
+    pub fn cell_width(&self, axis: usize, j: usize) -> f64 {
+        if self.is_graded() {
+            self.x[axis][j + 1] - self.x[axis][j]
+        } else {
+            self.h[axis]
+        }
+    }
+    /// The second derivative along `axis` at node `idx` (axis index `j`),
+    /// taken one node inwards at the box edges (graded grids).
+    #[inline]
+    fn second_derivative(&self, v: &[f64], idx: usize, j: usize, axis: usize) -> f64 {
+        let s = self.stride[axis];
+        let c = if j == 0 {
+            idx + s
+        } else if j == self.nodes - 1 {
+            idx - s
+        } else {
+            idx
+        };
+        let [a, b, cc] = self.d2[axis][j];
+        a * v[c - s] + b * v[c] + cc * v[c + s]
+    }
+    /// The scaled second derivative w² f'' along a line's node j (edge
+    /// rule), for the projection of a graded grid.
+    pub(crate) fn line_second(&self, axis: usize, line: &[f64], j: usize) -> f64 {
+        let jc = j.clamp(1, self.nodes - 2);
+        let [a, b, c] = self.d2[axis][j];
+        a * line[jc - 1] + b * line[jc] + c * line[jc + 1]
+    }
+    /// Node volume (the hat's integral) of a flat node index.
+    pub fn node_volume(&self, idx: usize) -> f64 {
+        if !self.is_graded() {
+            return self.h.iter().product();
+        }
+        let mut r = idx;
+        let mut vol = 1.0;
+        for i in 0..self.dim {
+            let j = r / self.stride[i];
+            r %= self.stride[i];
+            let x = &self.x[i];
+            let lo = if j > 0 { x[j - 1] } else { x[0] };
+            let hi = if j + 1 < self.nodes { x[j + 1] } else { x[j] };
+            vol *= 0.5 * (hi - lo);
+        }
+        vol
+    }
+    /// [`Grid::interp_graded`] on several tables at once, unrolled for
+    /// the dimension (the same arithmetic in the same order, so the same
+    /// bits).
+    #[inline(always)]
+    pub(super) fn interp_graded_fixed<const N: usize, const F: usize>(
+        &self,
+        v: [&[f64]; F],
+        cell: &Cell,
+    ) -> [f64; F] {
+        let mut lin = [0.0; F];
+        let mut curv = [[0.0; MAX_DIM]; F];
+        let top = self.nodes - 1;
+        let mut stride = [0usize; MAX_DIM];
+        stride[..N].copy_from_slice(&self.stride[..N]);
+        // Per axis, the two corner nodes' second-derivative weights and
+        // the shift of the edge rule (one node inwards at the box's ends).
+        let mut wts = [[[0.0; 3]; 2]; MAX_DIM];
+        let mut shift = [[0isize; 2]; MAX_DIM];
+        for i in 0..N {
+            for bit in 0..2 {
+                let j = cell.b[i] as usize + bit;
+                wts[i][bit] = self.d2[i][j];
+                let s = stride[i] as isize;
+                shift[i][bit] = if j == 0 {
+                    s
+                } else if j == top {
+                    -s
+                } else {
+                    0
+                };
+            }
+        }
+        for c in 0..(1usize << N) {
+            let mut w = 1.0;
+            let mut idx = cell.base;
+            let mut bits = [0usize; MAX_DIM];
+            for i in 0..N {
+                let bit = (c >> (N - 1 - i)) & 1;
+                let ti = cell.t[i];
+                w *= if bit == 1 { ti } else { 1.0 - ti };
+                idx += bit * stride[i];
+                bits[i] = bit;
+            }
+            for f in 0..F {
+                let v = v[f];
+                lin[f] += w * v[idx];
+                for i in 0..N {
+                    let s = stride[i];
+                    let c = (idx as isize + shift[i][bits[i]]) as usize;
+                    let [a, b, cc] = wts[i][bits[i]];
+                    curv[f][i] += w * (a * v[c - s] + b * v[c] + cc * v[c + s]);
+                }
+            }
+        }
+        let mut out = lin;
+        for i in 0..N {
+            let ti = cell.t[i];
+            let wc = self.cell_width(i, cell.b[i] as usize);
+            let k = 0.5 * ti * (1.0 - ti) * wc * wc;
+            for f in 0..F {
+                out[f] -= k * curv[f][i];
+            }
+        }
+        out
+    }
+    /// Curvature-corrected multilinear interpolation in a located cell of
+    /// a graded grid: lin − Σ_i ½ t(1−t) w_i² f''_i (f''_i interpolated
+    /// multilinearly over the corners).
+    pub fn interp_graded(&self, v: &[f64], cell: &Cell) -> f64 {
+        let n = self.dim;
+        let mut lin = 0.0;
+        let mut curv = [0.0; MAX_DIM];
+        for c in 0..(1usize << n) {
+            let mut w = 1.0;
+            let mut idx = cell.base;
+            let mut js = [0usize; MAX_DIM];
+            for i in 0..n {
+                let bit = (c >> (n - 1 - i)) & 1;
+                let ti = cell.t[i];
+                w *= if bit == 1 { ti } else { 1.0 - ti };
+                idx += bit * self.stride[i];
+                js[i] = cell.b[i] as usize + bit;
+            }
+            lin += w * v[idx];
+            for i in 0..n {
+                curv[i] += w * self.second_derivative(v, idx, js[i], i);
+            }
+        }
+        let mut out = lin;
+        for i in 0..n {
+            let ti = cell.t[i];
+            let wc = self.cell_width(i, cell.b[i] as usize);
+            out -= 0.5 * ti * (1.0 - ti) * wc * wc * curv[i];
+            debug_assert!(wc > 0.0);
+        }
+        out
     }
     /// Index of the centre node (ξ = 0).
     pub fn centre(&self) -> usize {
@@ -50,8 +273,7 @@ impl Grid {
     }
     /// Coordinate of node j on an axis; exactly antisymmetric about 0.
     pub fn coord(&self, axis: usize, j: usize) -> f64 {
-        let c = ((self.nodes - 1) / 2) as f64;
-        (j as f64 - c) * self.h[axis]
+        self.x[axis][j]
     }
     /// The axis coordinates.
     pub fn axis(&self, axis: usize) -> Vec<f64> {
@@ -88,6 +310,9 @@ impl Grid {
     pub fn interp(&self, values: &[f64], y: &[f64]) -> Option<f64> {
         let cell = self.locate(y)?;
         let n = self.dim;
+        if self.is_graded() {
+            return Some(self.interp_graded(values, &cell));
+        }
         if (0..n).any(|i| cell.b[i] == 0 || cell.b[i] as usize + 2 >= self.nodes) {
             return Some(self.interp_cell(values, &cell));
         }
@@ -108,6 +333,27 @@ impl Grid {
         };
         let top = (self.nodes - 1) as f64;
         for i in 0..self.dim {
+            if self.grade[i] > 0.0 {
+                let x = &self.x[i];
+                let l = self.half[i];
+                if y[i].is_nan() || y[i].abs() > l * (1.0 + 1e-12) {
+                    return None;
+                }
+                let al = self.grade[i];
+                let u = (y[i] / l * al.sinh()).asinh() / al;
+                let f = ((u + 1.0) * 0.5 * top).clamp(0.0, top);
+                let mut b = (f.floor() as usize).min(self.nodes - 2);
+                while b > 0 && y[i] < x[b] {
+                    b -= 1;
+                }
+                while b + 2 < self.nodes && y[i] > x[b + 1] {
+                    b += 1;
+                }
+                cell.t[i] = ((y[i] - x[b]) / (x[b + 1] - x[b])).clamp(0.0, 1.0);
+                cell.b[i] = b as u32;
+                cell.base += b * self.stride[i];
+                continue;
+            }
             let f = (y[i] + self.half[i]) / self.h[i];
             // A hair of slack so that nodes mapped onto the boundary stay in.
             if !(f >= -1e-9 && f <= top + 1e-9) {
@@ -138,6 +384,9 @@ impl Grid {
     /// Curvature-corrected interpolation inside a located cell.
     #[inline]
     pub fn interp_cell(&self, v: &[f64], cell: &Cell) -> f64 {
+        if self.is_graded() {
+            return self.interp_graded(v, cell);
+        }
         let n = self.dim;
         let mut lin = 0.0;
         let mut curv = [0.0; MAX_DIM];

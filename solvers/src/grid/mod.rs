@@ -330,4 +330,197 @@ mod tests {
             assert!((var + h * h / 6.0 - 1.0).abs() < 1e-7, "h {h}: var {var}");
         }
     }
+
+    /// A graded axis: nodes antisymmetric about 0, the box's ends exact,
+    /// spacing growing away from the centre (to about α/sinh α of the
+    /// uniform spacing there); an axis with grade 0 keeps the uniform
+    /// grid's bits.
+    #[test]
+    fn graded_nodes_are_symmetric_and_finer_at_the_centre() {
+        let g = Grid::graded(21, vec![5.0, 3.0], vec![3.0, 0.0]);
+        let u = Grid::new(21, vec![5.0, 3.0]);
+        let x = &g.x[0];
+        assert_eq!((x[0], x[20], x[10]), (-5.0, 5.0, 0.0));
+        for j in 0..21 {
+            assert_eq!(x[j], -x[20 - j]);
+            assert_eq!(g.x[1][j].to_bits(), u.x[1][j].to_bits());
+        }
+        let w: Vec<f64> = (10..20).map(|j| x[j + 1] - x[j]).collect();
+        assert!(w.windows(2).all(|p| p[1] > p[0]), "{w:?}");
+        let ratio = w[0] / u.h[0];
+        let al: f64 = 3.0;
+        assert!((ratio - al / al.sinh()).abs() < 0.02, "{ratio}");
+    }
+
+    /// On a graded grid, locate finds the cell holding y and the
+    /// curvature-corrected interpolation reproduces every quadratic
+    /// (MODEL.md §7's property of the uniform grid), in 1-3 dimensions.
+    #[test]
+    fn graded_interpolation_reproduces_quadratics() {
+        for dim in 1..=3 {
+            let half: Vec<f64> = (0..dim).map(|a| 4.0 + a as f64).collect();
+            let grade: Vec<f64> = (0..dim).map(|a| [2.5, 0.0, 1.0][a]).collect();
+            let g = Grid::graded(17, half.clone(), grade);
+            let q = |y: &[f64]| -> f64 {
+                let mut v = 0.7;
+                for i in 0..y.len() {
+                    v += (0.3 + i as f64) * y[i] * y[i] - 0.4 * y[i];
+                    for j in 0..i {
+                        v += 0.25 * y[i] * y[j];
+                    }
+                }
+                v
+            };
+            let mut p = vec![0.0; dim];
+            let vals: Vec<f64> = (0..g.total)
+                .map(|i| {
+                    g.point(i, &mut p);
+                    q(&p)
+                })
+                .collect();
+            for s in 0..500 {
+                let y: Vec<f64> = (0..dim)
+                    .map(|a| half[a] * (((s * 7919 + a * 104_729) % 2001) as f64 / 1000.0 - 1.0))
+                    .collect();
+                let c = g.locate(&y).unwrap();
+                for a in 0..dim {
+                    let (b, t) = (c.b[a] as usize, c.t[a]);
+                    let x = g.coord(a, b) + t * g.cell_width(a, b);
+                    assert!((x - y[a]).abs() < 1e-12 && (0.0..=1.0).contains(&t));
+                }
+                let got = g.interp(&vals, &y).unwrap();
+                assert!(
+                    (got - q(&y)).abs() < 1e-10,
+                    "{dim} {y:?}: {got} vs {}",
+                    q(&y)
+                );
+            }
+            assert!(g.locate(&vec![half[0] * 1.01; dim]).is_none());
+        }
+    }
+
+    /// The ∫ of f(x)·φ(x − c) over [a, b] by composite Simpson (many
+    /// points: the reference the closed forms are checked against).
+    fn simpson(f: impl Fn(f64) -> f64, a: f64, b: f64, c: f64) -> f64 {
+        let n = 2000;
+        let h = (b - a) / n as f64;
+        let phi = |x: f64| (-0.5 * (x - c) * (x - c)).exp() / (2.0 * std::f64::consts::PI).sqrt();
+        (0..=n)
+            .map(|i| {
+                let x = a + i as f64 * h;
+                let w = if i == 0 || i == n {
+                    1.0
+                } else if i % 2 == 1 {
+                    4.0
+                } else {
+                    2.0
+                };
+                w * f(x) * phi(x)
+            })
+            .sum::<f64>()
+            * h
+            / 3.0
+    }
+
+    /// The lumped blur of a graded axis is exact for a piecewise-linear f
+    /// on the box (zero outside): fed the moments m_l = ∫ f hat_l, it
+    /// returns ∫ f(x) φ(x − x_i) dx at every node, both by quadrature.
+    #[test]
+    fn graded_lumped_blur_is_exact_for_piecewise_linear_functions() {
+        let g = Grid::graded(15, vec![6.0], vec![2.0]);
+        let x = &g.x[0];
+        let n = x.len();
+        let v: Vec<f64> = (0..n).map(|j| ((j * 37) % 11) as f64 / 5.0 - 1.0).collect();
+        // f and the hats, cell by cell.
+        let f = |y: f64| -> f64 {
+            let c = g.locate(&[y]).unwrap();
+            let (b, t) = (c.b[0] as usize, c.t[0]);
+            v[b] * (1.0 - t) + v[b + 1] * t
+        };
+        let hat = |l: usize, y: f64| -> f64 {
+            if l > 0 && y >= x[l - 1] && y <= x[l] {
+                (y - x[l - 1]) / (x[l] - x[l - 1])
+            } else if l + 1 < n && y >= x[l] && y <= x[l + 1] {
+                (x[l + 1] - y) / (x[l + 1] - x[l])
+            } else {
+                0.0
+            }
+        };
+        // m_l = ∫ f hat_l: Simpson with φ ≡ 1 (c far away scaled out).
+        let moment = |l: usize| -> f64 {
+            let mut s = 0.0;
+            for cell in l.saturating_sub(1)..(l + 1).min(n - 1) {
+                let (a, b) = (x[cell], x[cell + 1]);
+                let m = 2000;
+                let h = (b - a) / m as f64;
+                s += (0..=m)
+                    .map(|i| {
+                        let y = a + i as f64 * h;
+                        let w = if i == 0 || i == m {
+                            1.0
+                        } else if i % 2 == 1 {
+                            4.0
+                        } else {
+                            2.0
+                        };
+                        w * f(y) * hat(l, y)
+                    })
+                    .sum::<f64>()
+                    * h
+                    / 3.0;
+            }
+            s
+        };
+        let mut u: Vec<f64> = (0..n).map(moment).collect();
+        let wh = Whitening::new(&Mat::identity(1, 1)).unwrap();
+        let blur = Blur::new(&g, &wh);
+        let mut scratch = vec![0.0; n];
+        blur.apply(&g, &mut u, &mut scratch);
+        for i in 0..n {
+            let want: f64 = (0..n - 1)
+                .map(|cell| simpson(f, x[cell], x[cell + 1], x[i]))
+                .sum();
+            assert!((u[i] - want).abs() < 1e-9, "node {i}: {} vs {want}", u[i]);
+        }
+    }
+
+    /// The nodal blur of a graded axis is the Gaussian expectation of a
+    /// smooth function at the nodes well inside the box (x² + 1 for x²,
+    /// e^{−1/2} cos x for cos x), and its mass matrix moves each interior
+    /// node's mass without loss.
+    #[test]
+    fn graded_nodal_blur_is_the_gaussian_expectation() {
+        let g = Grid::graded(41, vec![14.0], vec![2.0]);
+        let x = &g.x[0];
+        let nn = g.nodes;
+        let d = DenseAxis::new(x, 2.0, false);
+        type Case = (fn(f64) -> f64, fn(f64) -> f64);
+        let cases: [Case; 2] = [
+            (|y| y * y, |y| y * y + 1.0),
+            (|y| y.cos(), |y| (-0.5f64).exp() * y.cos()),
+        ];
+        for (f, ef) in cases {
+            let v: Vec<f64> = x.iter().map(|&y| f(y)).collect();
+            for i in 0..nn {
+                if x[i].abs() > 6.0 {
+                    continue;
+                }
+                let got: f64 = (0..nn).map(|j| d.value[i * nn + j] * v[j]).sum();
+                assert!(
+                    (got - ef(x[i])).abs() < 1e-6,
+                    "x {}: {got} vs {}",
+                    x[i],
+                    ef(x[i])
+                );
+            }
+        }
+        // Mass: a unit mass at an interior node stays whole.
+        for j in 0..nn {
+            if x[j].abs() > 6.0 {
+                continue;
+            }
+            let col: f64 = (0..nn).map(|i| d.mass[i * nn + j]).sum();
+            assert!((col - 1.0).abs() < 1e-9, "node {j}: {col}");
+        }
+    }
 }

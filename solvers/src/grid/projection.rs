@@ -71,6 +71,8 @@ pub fn lumped_last_axis(
         let j = j.clamp(1, nn - 2);
         line[j - 1] - 2.0 * line[j] + line[j + 1]
     };
+    let graded = grid.is_graded();
+    let axis = grid.dim - 1;
     for_chunks(&mut u[..stop], nn, |l, ul| {
         ul.iter_mut().for_each(|x| *x = 0.0);
         let base = l * nn;
@@ -83,6 +85,18 @@ pub fn lumped_last_axis(
                 (false, true) => (moments(0.0, t[i0]), bump(0.0, t[i0])),
                 (true, false) => (moments(t[i0], 1.0), bump(t[i0], 1.0)),
             };
+            if graded {
+                // m_l = ∫ f hat_l dx: the cell's width times the same
+                // moments; c = w² D''/2 from the graded second derivative.
+                let w = grid.cell_width(axis, j);
+                let c = 0.25
+                    * w
+                    * w
+                    * (grid.line_second(axis, line, j) + grid.line_second(axis, line, j + 1));
+                ul[j] += w * (d[i0] * i00 + d[i1] * i01 - c * b0);
+                ul[j + 1] += w * (d[i0] * i01 + d[i1] * i11 - c * b1);
+                continue;
+            }
             // D(s) = lin(s) − c s(1−s) with c = h² D''/2 ≈ mean Δ²/2.
             let c = 0.25 * (second(line, j) + second(line, j + 1));
             ul[j] += d[i0] * i00 + d[i1] * i01 - c * b0;

@@ -72,6 +72,10 @@ impl Stencil {
         far: [f64; F],
     ) -> [f64; F] {
         match self.cell(to, idx) {
+            Some(c) if to.is_graded() => voi::fixed_dim!(
+                self.dim, D => to.interp_graded_fixed::<D, F>(g, &c),
+                _ => g.map(|g| to.interp_graded(g, &c)),
+            ),
             Some(c) => voi::fixed_dim!(
                 self.dim, D => to.interp_cell_fixed::<D, F>(g, &c),
                 _ => g.map(|g| to.interp_cell(g, &c)),
@@ -112,7 +116,7 @@ impl Stencil {
         far: [f64; F],
     ) -> [f64; F] {
         let b = self.base[idx];
-        if b & EDGE != 0 {
+        if b & EDGE != 0 || to.is_graded() {
             return self.apply_edge(to, idx, g, far);
         }
         let t = &self.t[idx * self.dim..(idx + 1) * self.dim];
