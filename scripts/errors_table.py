@@ -25,6 +25,8 @@ ROWS = [
     ("infinite θ", "simulate --policy voip --theta inf", "cli.rs: dp_solve_bad_inputs_leave_no_output (dp_solve --theta inf)"),
     ("NaN grid margin (box span)", "dp_solve --margin nan --out OUT", "—"),
     ("negative grid margin", "dp_solve --margin -1 --out OUT", "—"),
+    ("grid grading above 8", "dp_solve --grade 9 --out OUT", "—"),
+    ("NaN grid grading (simulate's optimal rule)", "simulate --policy optimal --theta 0.3 --grade nan", "—"),
     ("zero grid margin (simulate's optimal rule)", "simulate --policy optimal --theta 0.3 --margin 0", "cli.rs: simulate_bad_inputs"),
     ("non-symmetric W", f"dp_solve --config {BAD}/nonsym_w.toml --out OUT", "tests/validation.rs: non_symmetric_covariances_and_weights"),
     ("indefinite Q", f"dp_solve --config {BAD}/indef_q.toml --out OUT", "tests/validation.rs: indefinite_covariances_and_weights"),

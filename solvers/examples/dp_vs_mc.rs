@@ -4,7 +4,8 @@
 //! (the convergence tables of docs/presets.md).
 //!
 //! `cargo run --release -p voi-solvers --example dp_vs_mc -- PRESET THETA
-//! GRID [MARGIN] [TRIALS]` (defaults: the solver's margin, 4000 trials;
+//! GRID [MARGIN] [TRIALS] [GRADE]` (defaults: the solver's margin, 4000
+//! trials, grade 0 = uniform grids (docs/graded.md);
 //! seed 7, the constant-delay channel of the preset).
 
 use std::sync::atomic::AtomicBool;
@@ -13,7 +14,7 @@ use voi_solvers::{compare, PolicyId, SolveParams, Target};
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let usage = "arguments: PRESET THETA GRID [MARGIN] [TRIALS]";
+    let usage = "arguments: PRESET THETA GRID [MARGIN] [TRIALS] [GRADE]";
     let name = args.first().expect(usage);
     let num = |i: usize| -> Option<f64> { args.get(i).map(|s| s.parse().expect(usage)) };
     let theta = num(1).expect(usage);
@@ -22,6 +23,7 @@ fn main() {
     let opts = SolveParams {
         grid,
         margin: num(3).unwrap_or(defaults.margin),
+        grade: num(5).unwrap_or(0.0),
         ..defaults
     }
     .check()
@@ -40,9 +42,10 @@ fn main() {
         trace_trial: None,
     };
     println!(
-        "{name}, theta = {theta}, grid {grid}, margin {}: solve and valuation {solved:.1} s; \
-         Monte Carlo {trials} trials, seed 7",
-        opts.margin()
+        "{name}, theta = {theta}, grid {grid}, margin {}, grade {}: solve and valuation \
+         {solved:.1} s; Monte Carlo {trials} trials, seed 7",
+        opts.margin(),
+        opts.grade()
     );
     if let Some(b) = cmp.solution.as_ref().and_then(|s| s.box_mass().ok()) {
         println!(

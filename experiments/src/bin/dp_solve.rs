@@ -69,6 +69,14 @@ struct Args {
     /// Box margin beyond the no-send ellipsoid, in noise standard deviations.
     #[arg(long, default_value_t = 4.0, allow_hyphen_values = true)]
     margin: f64,
+    /// Graded grids (0 = uniform): along the axes the stage weight sees,
+    /// the nodes are x_j = L sinh(α u_j)/sinh(α) with u_j uniform, α this
+    /// value (0 to 8), so the spacing at the centre is α/sinh(α) of the
+    /// uniform one (3: 0.30) and the switching surface is resolved on far
+    /// fewer nodes; the rate and mse of 4-D optima agree with Monte Carlo
+    /// at `--grade 3` (docs/graded.md). About 2-3 times slower per node.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    grade: f64,
     /// Average-cost optimum of the time-invariant problem (relative value
     /// iteration; a `[system]` uses the DARE's Γ).
     #[arg(long)]
@@ -699,6 +707,9 @@ fn solve_theta(
             "decision": "1 = send (VoI_k > 0), uint8",
         },
     });
+    if opts.grade() > 0.0 {
+        meta["grade"] = json!(opts.grade());
+    }
     if !sweep.tables.is_default() {
         let describe = |name: &str| match name {
             "V" => format!(
@@ -916,6 +927,7 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
     let params = SolveParams {
         grid: args.grid.unwrap_or(DEFAULT_GRID),
         margin: args.margin,
+        grade: args.grade,
         max_memory: args.max_memory,
         cancel: Some(voi_experiments::interrupt_flag()),
         ..SolveParams::default()
@@ -1008,7 +1020,7 @@ fn run_sweep(
         args.quiet,
         if args.stationary { "stationary" } else { "DP" },
     );
-    let header = json!({
+    let mut header = json!({
         "version": voi::VERSION,
         "config": target.config_json(),
         "grid": opts.grid(),
@@ -1018,6 +1030,9 @@ fn run_sweep(
             Target::Abstract(_) => "V_0(0)/K: cost per stage",
         },
     });
+    if opts.grade() > 0.0 {
+        header["grade"] = json!(opts.grade());
+    }
     if args.stationary {
         let results = par_map_ordered(thetas, &bar, |&t| stationary_theta(target, t, opts))?;
         if !args.quiet {

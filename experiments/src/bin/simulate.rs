@@ -57,6 +57,14 @@ struct Args {
     /// margin to simulate the rule dp_solve valued.
     #[arg(long, default_value_t = 4.0, allow_hyphen_values = true)]
     margin: f64,
+    /// Graded grids (0 = uniform): along the axes the stage weight sees,
+    /// the nodes are x_j = L sinh(α u_j)/sinh(α) with u_j uniform, α this
+    /// value (0 to 8), so the spacing at the centre is α/sinh(α) of the
+    /// uniform one (3: 0.30) and the switching surface is resolved on far
+    /// fewer nodes; the rate and mse of 4-D optima agree with Monte Carlo
+    /// at `--grade 3` (docs/graded.md). About 2-3 times slower per node.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    grade: f64,
     /// Random delay instead of the system's constant one: a pmf over
     /// steps, e.g. `2=0.7,3=0.2,4=0.1` (packets may overtake; the
     /// controller keeps the freshest).
@@ -179,6 +187,7 @@ fn simulate(args: Args) -> Result<(), CliError> {
     let params = SolveParams {
         grid: args.grid.unwrap_or(DEFAULT_GRID),
         margin: args.margin,
+        grade: args.grade,
         ..SolveParams::default()
     };
     let opts = match args.grid {
