@@ -23,12 +23,14 @@ const _: () = assert!(DEFAULT_GRID == 65 && DEFAULT_MAX_MEMORY == 4294967296);
 fn options(
     grid: usize,
     margin: f64,
+    grade: f64,
     max_memory: u64,
     cancel: &Arc<AtomicBool>,
 ) -> Result<SolveOptions, Failure> {
     Ok(SolveParams {
         grid,
         margin,
+        grade,
         max_memory,
         cancel: Some(cancel.clone()),
         ..SolveParams::default()
@@ -310,6 +312,8 @@ impl Solution {
 ///         voi.DEFAULT_GRID_4D).
 ///     margin: box margin beyond the no-send ellipsoid, in noise standard
 ///         deviations (default 4).
+///     grade: graded grids, 0 (uniform, default) to 8: nodes finer where
+///         the policy switches (dp_solve --grade; docs/graded.md).
 ///     loss: probability that a sent packet is lost (i.i.d., acknowledged),
 ///         in [0, 1) (dp_solve --loss).
 ///     max_memory: refuse tables larger than this many bytes (default
@@ -326,13 +330,14 @@ impl Solution {
 ///
 /// The solve runs without the GIL.
 #[pyfunction]
-#[pyo3(signature = (system, theta, *, grid=None, margin=4.0, loss=0.0, max_memory=4294967296, tables=true))]
+#[pyo3(signature = (system, theta, *, grid=None, margin=4.0, grade=0.0, loss=0.0, max_memory=4294967296, tables=true))]
 pub fn solve(
     py: Python<'_>,
     system: PyRef<'_, System>,
     theta: f64,
     grid: Option<usize>,
     margin: f64,
+    grade: f64,
     loss: f64,
     max_memory: u64,
     tables: bool,
@@ -348,7 +353,7 @@ pub fn solve(
                 grid_for(model.trigger(), theta, margin)?
             }
         };
-        let opts = options(grid, margin, max_memory, cancel)?;
+        let opts = options(grid, margin, grade, max_memory, cancel)?;
         solve_core(&model, theta, &opts, tables)
     })?;
     Solution::new(py, out, units(model))
@@ -434,7 +439,7 @@ struct Record {
 ///     policies: names (voi.POLICIES), periodic as "periodic:P" or
 ///         "periodic:P:OFFSET"; default optimal, voip, aoi, age_optimal
 ///         (and voip_loss_aware when loss > 0), as dp_solve.
-///     grid, margin, loss, max_memory: as for voi.solve.
+///     grid, margin, grade, loss, max_memory: as for voi.solve.
 ///
 /// Returns:
 ///     a list of dicts with keys theta, policy, period, offset (None
@@ -446,7 +451,7 @@ struct Record {
 ///
 /// The θ run in parallel, without the GIL; Ctrl-C stops them.
 #[pyfunction]
-#[pyo3(signature = (system, thetas, *, policies=None, grid=None, margin=4.0, loss=0.0, max_memory=4294967296))]
+#[pyo3(signature = (system, thetas, *, policies=None, grid=None, margin=4.0, grade=0.0, loss=0.0, max_memory=4294967296))]
 pub fn compare<'py>(
     py: Python<'py>,
     system: PyRef<'py, System>,
@@ -454,6 +459,7 @@ pub fn compare<'py>(
     policies: Option<&Bound<'py, PyAny>>,
     grid: Option<usize>,
     margin: f64,
+    grade: f64,
     loss: f64,
     max_memory: u64,
 ) -> PyResult<Bound<'py, PyList>> {
@@ -498,7 +504,7 @@ pub fn compare<'py>(
             None if grid_policy => grid_for(model.trigger(), thetas[0], margin)?,
             g => g.unwrap_or(DEFAULT_GRID),
         };
-        let opts = options(grid, margin, max_memory, cancel)?;
+        let opts = options(grid, margin, grade, max_memory, cancel)?;
         if grid_policy {
             let top = thetas.iter().cloned().fold(thetas[0], f64::max);
             for theta in [thetas[0], top] {
@@ -625,7 +631,7 @@ pub fn _bench_library_solve(
             for _ in 0..reps {
                 let start = std::time::Instant::now();
                 let model = model.with_loss(0.0)?;
-                let opts = options(grid, 4.0, DEFAULT_MAX_MEMORY, &cancel)?;
+                let opts = options(grid, 4.0, 0.0, DEFAULT_MAX_MEMORY, &cancel)?;
                 let out = solve_core(&model, theta, &opts, tables)?;
                 times.push(start.elapsed().as_secs_f64());
                 drop(std::hint::black_box(out));

@@ -139,6 +139,24 @@ def test_four_state_plants_default_to_dp_solves_4d_grid():
     assert voi.solve(voi.System.preset("paper"), 0.3, tables=False).grid == voi.DEFAULT_GRID
 
 
+def test_graded_grids_solve_the_same_problem():
+    # grade= reaches the solver (a different grid, so other bits) and the
+    # graded grid solves the same problem: the paper preset's optimum
+    # within 0.2 % of the uniform grid's (docs/graded.md), the grid's
+    # nodes finer at the centre than at the edge.
+    paper = voi.System.preset("paper")
+    uni = voi.solve(paper, 0.3, grid=33)
+    gra = voi.solve(paper, 0.3, grid=33, grade=2.0)
+    assert gra.optimal_cost != uni.optimal_cost
+    assert abs(gra.optimal_cost - uni.optimal_cost) < 2e-3 * uni.optimal_cost
+    assert abs(gra.optimal_rate - uni.optimal_rate) < 5e-3 * uni.optimal_rate
+    x = np.asarray(gra.axes[0])[0]
+    w = np.diff(x)
+    assert w[len(w) // 2] < w[0] and np.allclose(x, -x[::-1])
+    rec = voi.compare(paper, 0.3, policies="optimal", grid=33, grade=2.0)[0]
+    assert rec["total_cost"] == gra.optimal_cost
+
+
 def test_system_accessors(plant):
     assert plant.kind == "plant" and (plant.n, plant.m, plant.delay, plant.horizon) == (2, 1, TAU, T)
     assert plant.stages == T - TAU + 1

@@ -158,6 +158,7 @@ def solve(
     *,
     grid: Optional[int] = None,
     margin: float = 4.0,
+    grade: float = 0.0,
     loss: float = 0.0,
     max_memory: int = 4294967296,
     tables: bool = True,
@@ -171,6 +172,7 @@ def compare(
     policies: Optional[Union[str, Sequence[str]]] = None,
     grid: Optional[int] = None,
     margin: float = 4.0,
+    grade: float = 0.0,
     loss: float = 0.0,
     max_memory: int = 4294967296,
 ) -> list[dict[str, Any]]:
@@ -198,6 +200,7 @@ def simulate(
     period: int = 1,
     offset: int = 0,
     grid: Optional[int] = None,
+    grade: float = 0.0,
     channel: Optional[ChannelSpec] = None,
 ) -> dict[str, Any]:
     """Monte Carlo of one policy: the keys of simulate --json."""
