@@ -727,9 +727,46 @@ fn assert_dp_within_3se(row: &serde_json::Value, key: &str, m: &serde_json::Valu
 /// se of the DP's), and a different margin makes a different rule.
 #[test]
 fn simulate_takes_dp_solves_grid_and_margin() {
-    let d = scratch("cli", "sim_margin");
-    let out = d.join("dp");
     let grid = ["--grid", "33", "--margin", "3", "--theta", "0.3"];
+    let (summary, m) = dp_and_simulate("sim_margin", &grid);
+    assert!(
+        summary.get("grade").is_none(),
+        "a uniform run records no grade"
+    );
+    let other = simulate_optimal(&["--grid", "33", "--margin", "4", "--theta", "0.3"]);
+    assert_ne!(m["rate"], other["rate"], "the margin reaches the rule");
+}
+
+/// The same on a graded grid (--grade, docs/graded.md): dp_solve records
+/// the grade, `simulate` with the same flags simulates the rule dp_solve
+/// valued (its DP cost and rate within 3 se), and the grade reaches that
+/// rule.
+#[test]
+fn simulate_takes_dp_solves_grade() {
+    let grid = ["--grid", "33", "--grade", "2", "--theta", "0.3"];
+    let (summary, m) = dp_and_simulate("sim_grade", &grid);
+    assert_eq!(summary["grade"], serde_json::json!(2.0));
+    let uniform = simulate_optimal(&["--grid", "33", "--theta", "0.3"]);
+    assert_ne!(m["rate"], uniform["rate"], "the grade reaches the rule");
+}
+
+/// `simulate --policy optimal --trials 3000 --json` with `extra`.
+fn simulate_optimal(extra: &[&str]) -> serde_json::Value {
+    let o = bin("simulate")
+        .args(["--policy", "optimal", "--trials", "3000", "--json"])
+        .args(extra)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+/// dp_solve and simulate of the optimum with the same grid flags: the
+/// simulated cost and rate within 3 se of dp_solve's (one θ); returns
+/// summary.json and the simulated record.
+fn dp_and_simulate(name: &str, grid: &[&str]) -> (serde_json::Value, serde_json::Value) {
+    let d = scratch("cli", name);
+    let out = d.join("dp");
     let dp = bin("dp_solve")
         .args(grid)
         .args(["--quiet", "--tables", "none", "--out"])
@@ -741,20 +778,11 @@ fn simulate_takes_dp_solves_grid_and_margin() {
         "{}",
         String::from_utf8_lossy(&dp.stderr)
     );
-    let row = read_json(&out.join("summary.json"))["results"][0].clone();
-    let sim = |extra: &[&str]| -> serde_json::Value {
-        let o = bin("simulate")
-            .args(["--policy", "optimal", "--trials", "3000", "--json"])
-            .args(extra)
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        serde_json::from_slice(&o.stdout).unwrap()
-    };
-    let m = sim(&grid);
+    let summary = read_json(&out.join("summary.json"));
+    let row = summary["results"][0].clone();
+    let m = simulate_optimal(grid);
     assert_dp_within_3se(&row, "optimal", &m, "optimal");
-    let other = sim(&["--grid", "33", "--margin", "4", "--theta", "0.3"]);
-    assert_ne!(m["rate"], other["rate"], "the margin reaches the rule");
+    (summary, m)
 }
 
 /// Without --grid, `simulate --policy optimal` on a four-state preset

@@ -238,33 +238,7 @@ impl Grid {
     /// a graded grid: lin − Σ_i ½ t(1−t) w_i² f''_i (f''_i interpolated
     /// multilinearly over the corners).
     pub fn interp_graded(&self, v: &[f64], cell: &Cell) -> f64 {
-        let n = self.dim;
-        let mut lin = 0.0;
-        let mut curv = [0.0; MAX_DIM];
-        for c in 0..(1usize << n) {
-            let mut w = 1.0;
-            let mut idx = cell.base;
-            let mut js = [0usize; MAX_DIM];
-            for i in 0..n {
-                let bit = (c >> (n - 1 - i)) & 1;
-                let ti = cell.t[i];
-                w *= if bit == 1 { ti } else { 1.0 - ti };
-                idx += bit * self.stride[i];
-                js[i] = cell.b[i] as usize + bit;
-            }
-            lin += w * v[idx];
-            for i in 0..n {
-                curv[i] += w * self.second_derivative(v, idx, js[i], i);
-            }
-        }
-        let mut out = lin;
-        for i in 0..n {
-            let ti = cell.t[i];
-            let wc = self.cell_width(i, cell.b[i] as usize);
-            out -= 0.5 * ti * (1.0 - ti) * wc * wc * curv[i];
-            debug_assert!(wc > 0.0);
-        }
-        out
+        self.interp_corners(v, cell, true)
     }
     /// Index of the centre node (ξ = 0).
     pub fn centre(&self) -> usize {
@@ -384,9 +358,13 @@ impl Grid {
     /// Curvature-corrected interpolation inside a located cell.
     #[inline]
     pub fn interp_cell(&self, v: &[f64], cell: &Cell) -> f64 {
-        if self.is_graded() {
-            return self.interp_graded(v, cell);
-        }
+        self.interp_corners(v, cell, self.is_graded())
+    }
+    /// The corner sum of [`Grid::interp_cell`] (uniform: second
+    /// differences) and [`Grid::interp_graded`] (graded: w² times the
+    /// unequal-spacing second derivative).
+    #[inline]
+    fn interp_corners(&self, v: &[f64], cell: &Cell, graded: bool) -> f64 {
         let n = self.dim;
         let mut lin = 0.0;
         let mut curv = [0.0; MAX_DIM];
@@ -403,13 +381,24 @@ impl Grid {
             }
             lin += w * v[idx];
             for i in 0..n {
-                curv[i] += w * self.second_diff(v, idx, js[i], i);
+                let d2 = if graded {
+                    self.second_derivative(v, idx, js[i], i)
+                } else {
+                    self.second_diff(v, idx, js[i], i)
+                };
+                curv[i] += w * d2;
             }
         }
         let mut out = lin;
         for i in 0..n {
             let ti = cell.t[i];
-            out -= 0.5 * ti * (1.0 - ti) * curv[i];
+            let k = if graded {
+                let wc = self.cell_width(i, cell.b[i] as usize);
+                0.5 * ti * (1.0 - ti) * wc * wc
+            } else {
+                0.5 * ti * (1.0 - ti)
+            };
+            out -= k * curv[i];
         }
         out
     }

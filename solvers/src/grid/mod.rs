@@ -280,13 +280,13 @@ mod tests {
     }
 
     /// The stencil's fast interior path and its edge path give the bits
-    /// of the general interpolation, in 1, 2 and 3 dimensions, for points
-    /// inside, at the edge of and outside the box.
+    /// of the general interpolation, in 1 to 4 dimensions, on uniform and
+    /// graded grids, for points inside, at the edge of and outside the box.
     #[test]
     fn stencil_interpolation_matches_general_interpolation() {
-        for dim in 1..=MAX_DIM {
+        for (dim, grade) in (1..=MAX_DIM).flat_map(|d| [(d, 0.0), (d, 2.0)]) {
             let from = Grid::new(9, vec![2.0; dim]);
-            let to = Grid::new(11, vec![2.2; dim]);
+            let to = Grid::graded(11, vec![2.2; dim], vec![grade; dim]);
             let v: Vec<f64> = (0..to.total).map(|i| ((i * 31) % 17) as f64).collect();
             // A rotation-like map that sends the outer nodes off the box.
             let a: Vec<f64> = (0..dim * dim)
