@@ -41,11 +41,39 @@ pub struct PlantSpec {
     pub preset: String,
     /// DP grid nodes per axis (odd).
     pub grid: usize,
+    /// Grading of the DP's grids (0: uniform; dp_solve's --grade,
+    /// docs/graded.md).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub grade: f64,
     /// Prices θ of the sweep.
     pub thetas: Vec<f64>,
     /// The θ (among `thetas`) at which the optimum and VoIP are simulated.
     #[serde(default)]
     pub mc_thetas: Vec<f64>,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
+}
+
+impl PlantSpec {
+    /// The grid as the REPORT and the figure name it: "21", or "21,
+    /// grade 3" on a graded grid.
+    /// ", graded (α = 3, docs/graded.md)" on a graded grid, else "".
+    pub fn grade_note(&self) -> String {
+        if self.grade > 0.0 {
+            format!(", graded (α = {}, docs/graded.md)", self.grade)
+        } else {
+            String::new()
+        }
+    }
+    pub fn grid_label(&self) -> String {
+        if self.grade > 0.0 {
+            format!("{}, grade {}", self.grid, self.grade)
+        } else {
+            self.grid.to_string()
+        }
+    }
 }
 
 /// The `[benchmarks]` table.
@@ -132,6 +160,12 @@ pub fn parse(text: &str) -> Result<Study, CliError> {
         }
         .check()
         .map_err(|e| bad(&f("grid"), e))?;
+        SolveParams {
+            grade: p.grade,
+            ..SolveParams::default()
+        }
+        .check()
+        .map_err(|e| bad(&f("grade"), e))?;
         if p.thetas.is_empty() {
             return Err(bad(&f("thetas"), "give at least one θ"));
         }
@@ -202,6 +236,7 @@ impl Study {
     fn opts(&self, i: usize) -> Result<SolveOptions, CliError> {
         Ok(SolveParams {
             grid: self.spec.plant[i].grid,
+            grade: self.spec.plant[i].grade,
             cancel: Some(crate::interrupt_flag()),
             ..SolveParams::default()
         }
@@ -612,12 +647,12 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
         let title = match zmax_of(plant) {
             Some(z) if z > 3.0 => format!(
                 "{plant} (grid {}, lossless, τ = {}): UNVERIFIED, DP off Monte Carlo by ≤ {z:.0} se",
-                s.plant[i].grid,
+                s.plant[i].grid_label(),
                 study.systems[i].delay(),
             ),
             _ => format!(
                 "{plant} (grid {}; {}): gap (Ψ − Ψ_opt)/Ψ_opt",
-                s.plant[i].grid,
+                s.plant[i].grid_label(),
                 channel(i)
             ),
         };
@@ -782,7 +817,7 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
             "| {} | {} | {} | {} ({}) | {} | {} |\n",
             v.plant,
             channel(i),
-            s.plant[i].grid,
+            s.plant[i].grid_label(),
             pct(v.voip_max_gap),
             v.voip_max_gap_theta,
             v.voip_max_equal_rate_gap.map_or("—".into(), pct),
@@ -791,9 +826,10 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
     }
     for (i, plant) in plants.iter().enumerate() {
         r.push_str(&format!(
-            "\n## {plant}\n\nChannel: {}. Grid {} nodes per axis.\n\n### Gap against θ (DP)\n\n| θ | Ψ_opt | rate_opt | tolerance | VoIP gap | AoI gap | periodic (best p) gap | age-optimal gap |\n|---|---|---|---|---|---|---|---|\n",
+            "\n## {plant}\n\nChannel: {}. Grid {} nodes per axis{}.\n\n### Gap against θ (DP)\n\n| θ | Ψ_opt | rate_opt | tolerance | VoIP gap | AoI gap | periodic (best p) gap | age-optimal gap |\n|---|---|---|---|---|---|---|---|\n",
             channel(i),
-            s.plant[i].grid
+            s.plant[i].grid,
+            s.plant[i].grade_note()
         ));
         for t in &s.plant[i].thetas {
             let get = |pol: &str| {
@@ -932,4 +968,32 @@ fn rows_opt_cost(rows: &[Row], r: &Row) -> f64 {
             o.plant == r.plant && o.kind == "theta" && o.policy == "optimal" && o.theta == r.theta
         })
         .map_or(f64::NAN, |o| o.dp.total_cost)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(grade: &str) -> String {
+        format!(
+            "[benchmarks]\nname = \"g\"\nseed = 1\ntrials = 10\nmax_period = 2\nnear_optimal = 0.01\n\n\
+             [[benchmarks.plant]]\npreset = \"paper\"\ngrid = 33\n{grade}thetas = [0.1]\n"
+        )
+    }
+
+    /// A plant's `grade` reaches its solves and its labels; left out, the
+    /// grids are uniform and the spec serialises as before (no `grade`
+    /// key); out of range, the spec is refused naming the field.
+    #[test]
+    fn a_plants_grade_reaches_its_solves_and_labels() {
+        let s = parse(&spec("grade = 3.0\n")).unwrap();
+        assert_eq!(s.opts(0).unwrap().grade(), 3.0);
+        assert_eq!(s.spec.plant[0].grid_label(), "33, grade 3");
+        let u = parse(&spec("")).unwrap();
+        assert_eq!(u.opts(0).unwrap().grade(), 0.0);
+        assert_eq!(u.spec.plant[0].grid_label(), "33");
+        assert!(!serde_json::to_string(&u.spec).unwrap().contains("grade"));
+        let e = format!("{:?}", parse(&spec("grade = 9.0\n")).unwrap_err());
+        assert!(e.contains("benchmarks.plant[0].grade"), "{e}");
+    }
 }
