@@ -85,33 +85,19 @@ fn normal_pdf(x: f64) -> f64 {
     (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt()
 }
 
-/// ∫ hat_j(x) φ(x − c) dx for the hat of node j on the nodes `x` (the edge
-/// hats full, over a ghost cell as wide as the last one, when `full`).
-fn hat_gauss(x: &[f64], j: usize, c: f64, full: bool) -> f64 {
-    let n = x.len();
+/// ∫ hat_j(x) φ(x − c) dx for the hat of node j on the nodes `x` (the
+/// edge hats halves: f is zero outside the box).
+fn hat_gauss(x: &[f64], j: usize, c: f64) -> f64 {
     let mut sum = 0.0;
     // Rising piece [a, b] (0 at a, 1 at b = x_j).
-    let left = if j > 0 {
-        Some(x[j - 1])
-    } else if full {
-        Some(2.0 * x[0] - x[1])
-    } else {
-        None
-    };
-    if let Some(a) = left {
-        let b = x[j];
+    if j > 0 {
+        let (a, b) = (x[j - 1], x[j]);
         let (lo, hi) = (a - c, b - c);
         sum += ((c - a) * normal_mass(lo, hi) - (normal_pdf(hi) - normal_pdf(lo))) / (b - a);
     }
-    let right = if j + 1 < n {
-        Some(x[j + 1])
-    } else if full {
-        Some(2.0 * x[n - 1] - x[n - 2])
-    } else {
-        None
-    };
-    if let Some(b) = right {
-        let a = x[j];
+    // Falling piece [a = x_j, b].
+    if j + 1 < x.len() {
+        let (a, b) = (x[j], x[j + 1]);
         let (lo, hi) = (a - c, b - c);
         sum += ((b - c) * normal_mass(lo, hi) + (normal_pdf(hi) - normal_pdf(lo))) / (b - a);
     }
@@ -119,12 +105,12 @@ fn hat_gauss(x: &[f64], j: usize, c: f64, full: bool) -> f64 {
 }
 
 impl DenseAxis {
-    /// The blur matrices of an axis with nodes `x`: for nodal values
-    /// (the piecewise-linear interpolant, edge hats full) K_ij =
-    /// ∫ hat_j φ(· − x_i); for lumped values m_l = ∫ f hat_l (`lumped`)
-    /// K M⁻¹ with M the mass matrix of the box's hats, so that the blur is
-    /// exact for every piecewise-linear f on the box. The mass matrix is
-    /// the transpose of the nodal K.
+    /// The blur matrices of an axis with nodes `x` (grade `alpha`): for
+    /// point samples the trapezoid rule in u, each row normalised; for
+    /// lumped values m_l = ∫ f hat_l (`lumped`) K M⁻¹, with K_il =
+    /// ∫ hat_l φ(· − x_i) and M the mass matrix of the box's hats, exact
+    /// for every piecewise-linear f on the box. The mass matrix is the
+    /// transpose of the point-sample one.
     pub(super) fn new(x: &[f64], alpha: f64, lumped: bool) -> DenseAxis {
         let n = x.len();
         // Nodal values are point samples of a continuous function: the
@@ -133,16 +119,7 @@ impl DenseAxis {
         // the uniform grid's sampled kernel is.
         let (l, du) = (x[n - 1], 2.0 / (n - 1) as f64);
         let c = (n - 1) / 2;
-        let omega: Vec<f64> = (0..n)
-            .map(|j| {
-                if alpha == 0.0 {
-                    x[1] - x[0]
-                } else {
-                    let u = (j as f64 - c as f64) / c as f64;
-                    l * alpha * (alpha * u).cosh() / alpha.sinh() * du
-                }
-            })
-            .collect();
+        // Node j of the axis extended beyond the box, and its weight.
         // Each row normalised over the axis extended beyond the box (as
         // the uniform grid's kernel is normalised before it is cut at the
         // edges), so that a spacing far above the noise's gives the
@@ -169,6 +146,7 @@ impl DenseAxis {
                     .sum()
             })
             .collect();
+        let omega: Vec<f64> = (0..n as i64).map(|j| at(j).1).collect();
         let k_full: Vec<f64> = (0..n * n)
             .map(|e| {
                 let (i, j) = (e / n, e % n);
@@ -184,9 +162,7 @@ impl DenseAxis {
         let value = if !lumped {
             k_full
         } else {
-            let k_half: Vec<f64> = (0..n * n)
-                .map(|e| hat_gauss(x, e % n, x[e / n], false))
-                .collect();
+            let k_half: Vec<f64> = (0..n * n).map(|e| hat_gauss(x, e % n, x[e / n])).collect();
             // B = K M⁻¹, row i of B solves M bᵢ = kᵢ (M symmetric
             // tridiagonal): the Thomas algorithm per row.
             let w: Vec<f64> = (0..n - 1).map(|j| x[j + 1] - x[j]).collect();

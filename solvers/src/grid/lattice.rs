@@ -145,14 +145,16 @@ impl Grid {
         let [a, b, cc] = self.d2[axis][j];
         a * v[c - s] + b * v[c] + cc * v[c + s]
     }
-    /// The scaled second derivative w² f'' along a line's node j (edge
+    /// The second derivative f'' at node j of a line along `axis` (edge
     /// rule), for the projection of a graded grid.
     pub(crate) fn line_second(&self, axis: usize, line: &[f64], j: usize) -> f64 {
         let jc = j.clamp(1, self.nodes - 2);
         let [a, b, c] = self.d2[axis][j];
         a * line[jc - 1] + b * line[jc] + c * line[jc + 1]
     }
-    /// Node volume (the hat's integral) of a flat node index.
+    /// Node volume of a flat node index: the hat's integral, the edge
+    /// nodes' over a ghost cell as wide as the last (full, as the blur's
+    /// trapezoid weights are).
     pub fn node_volume(&self, idx: usize) -> f64 {
         if !self.is_graded() {
             return self.h.iter().product();
@@ -163,8 +165,13 @@ impl Grid {
             let j = r / self.stride[i];
             r %= self.stride[i];
             let x = &self.x[i];
-            let lo = if j > 0 { x[j - 1] } else { x[0] };
-            let hi = if j + 1 < self.nodes { x[j + 1] } else { x[j] };
+            let n = self.nodes;
+            let lo = if j > 0 { x[j - 1] } else { 2.0 * x[0] - x[1] };
+            let hi = if j + 1 < n {
+                x[j + 1]
+            } else {
+                2.0 * x[n - 1] - x[n - 2]
+            };
             vol *= 0.5 * (hi - lo);
         }
         vol

@@ -399,15 +399,13 @@ mod tests {
         }
     }
 
-    /// The ∫ of f(x)·φ(x − c) over [a, b] by composite Simpson (many
-    /// points: the reference the closed forms are checked against).
-    fn simpson(f: impl Fn(f64) -> f64, a: f64, b: f64, c: f64) -> f64 {
+    /// ∫ f over [a, b] by composite Simpson with 2000 panels (the
+    /// reference the closed forms are checked against).
+    fn simpson(f: impl Fn(f64) -> f64, a: f64, b: f64) -> f64 {
         let n = 2000;
         let h = (b - a) / n as f64;
-        let phi = |x: f64| (-0.5 * (x - c) * (x - c)).exp() / (2.0 * std::f64::consts::PI).sqrt();
         (0..=n)
             .map(|i| {
-                let x = a + i as f64 * h;
                 let w = if i == 0 || i == n {
                     1.0
                 } else if i % 2 == 1 {
@@ -415,7 +413,7 @@ mod tests {
                 } else {
                     2.0
                 };
-                w * f(x) * phi(x)
+                w * f(a + i as f64 * h)
             })
             .sum::<f64>()
             * h
@@ -446,30 +444,11 @@ mod tests {
                 0.0
             }
         };
-        // m_l = ∫ f hat_l: Simpson with φ ≡ 1 (c far away scaled out).
+        // m_l = ∫ f hat_l, cell by cell by Simpson.
         let moment = |l: usize| -> f64 {
-            let mut s = 0.0;
-            for cell in l.saturating_sub(1)..(l + 1).min(n - 1) {
-                let (a, b) = (x[cell], x[cell + 1]);
-                let m = 2000;
-                let h = (b - a) / m as f64;
-                s += (0..=m)
-                    .map(|i| {
-                        let y = a + i as f64 * h;
-                        let w = if i == 0 || i == m {
-                            1.0
-                        } else if i % 2 == 1 {
-                            4.0
-                        } else {
-                            2.0
-                        };
-                        w * f(y) * hat(l, y)
-                    })
-                    .sum::<f64>()
-                    * h
-                    / 3.0;
-            }
-            s
+            (l.saturating_sub(1)..(l + 1).min(n - 1))
+                .map(|cell| simpson(|y| f(y) * hat(l, y), x[cell], x[cell + 1]))
+                .sum()
         };
         let mut u: Vec<f64> = (0..n).map(moment).collect();
         let wh = Whitening::new(&Mat::identity(1, 1)).unwrap();
@@ -478,7 +457,12 @@ mod tests {
         blur.apply(&g, &mut u, &mut scratch);
         for i in 0..n {
             let want: f64 = (0..n - 1)
-                .map(|cell| simpson(f, x[cell], x[cell + 1], x[i]))
+                .map(|cell| {
+                    let phi = |y: f64| {
+                        (-0.5 * (y - x[i]).powi(2)).exp() / (2.0 * std::f64::consts::PI).sqrt()
+                    };
+                    simpson(|y| f(y) * phi(y), x[cell], x[cell + 1])
+                })
                 .sum();
             assert!((u[i] - want).abs() < 1e-9, "node {i}: {} vs {want}", u[i]);
         }
