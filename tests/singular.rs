@@ -31,9 +31,19 @@ horizon = 80
 }
 
 fn dp_matches_mc(sys: &voi::System, theta: f64, grid: usize, trials: usize, what: &str) {
-    let ncs = NcsProblem::new(sys).unwrap();
     let opts = SolveOptions::on_grid(grid).unwrap();
-    let cmp = compare(&Target::Plant(&ncs), theta, &TWO, &opts).unwrap();
+    dp_matches_mc_on(sys, theta, &opts, trials, what);
+}
+
+fn dp_matches_mc_on(
+    sys: &voi::System,
+    theta: f64,
+    opts: &SolveOptions,
+    trials: usize,
+    what: &str,
+) -> voi_solvers::Comparison {
+    let ncs = NcsProblem::new(sys).unwrap();
+    let cmp = compare(&Target::Plant(&ncs), theta, &TWO, opts).unwrap();
     let sol = cmp.solution.as_ref().unwrap();
     assert!(
         sol.prep.singular.iter().any(|&s| s),
@@ -65,6 +75,7 @@ fn dp_matches_mc(sys: &voi::System, theta: f64, grid: usize, trials: usize, what
         o < v,
         "{what}, θ = {theta}: optimum {o} not below the proxy {v}"
     );
+    cmp
 }
 
 #[test]
@@ -79,6 +90,56 @@ fn double_integrator_dp_matches_monte_carlo() {
 #[test]
 fn single_input_rotation_dp_matches_monte_carlo() {
     dp_matches_mc(&rotation(), 0.1, 97, 4000, "rotation");
+}
+
+/// A chain of three states with one input at its end (x₁ ← x₂ ← x₃ ← u)
+/// and noise on every state: a singular weight with a two-axis strip.
+fn chain() -> voi::System {
+    voi::config::parse_system(
+        r#"
+[system]
+A = [[1.0, 0.1, 0.0], [0.0, 1.0, 0.1], [0.0, 0.0, 0.95]]
+B = [[0.0], [0.0], [1.0]]
+W = [[0.01, 0.0, 0.0], [0.0, 0.01, 0.0], [0.0, 0.0, 0.01]]
+Q = [[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
+R = [[1.0]]
+delay = 2
+horizon = 60
+"#,
+    )
+    .unwrap()
+}
+
+/// On a graded grid the boxes of the singular stages hold the error of a
+/// pilot Monte Carlo of VoIP, and a strip of two or more axes is turned
+/// onto that error's principal axes (docs/graded.md): the one-input
+/// rotation (a one-axis strip) and the three-state chain (a two-axis
+/// strip) agree with 20 000 Monte Carlo trials (the chain's Ψ and mse are
+/// 2 se from it, within 0.7 %, at grids 25 to 41 alike), and their strip
+/// axes are graded.
+#[test]
+fn piloted_graded_grids_match_monte_carlo() {
+    let params = |grid| voi_solvers::SolveParams {
+        grid,
+        grade: 3.0,
+        ..Default::default()
+    };
+    for (sys, theta, grid, what) in [
+        (rotation(), 0.1, 49, "rotation, graded"),
+        (chain(), 0.05, 33, "chain, graded"),
+    ] {
+        let opts = params(grid).check().unwrap();
+        let cmp = dp_matches_mc_on(&sys, theta, &opts, 20000, what);
+        let g = &cmp.solution.as_ref().unwrap().prep.grid(0).grid;
+        let graded = (0..g.dim)
+            .filter(|&a| g.grade[a] > 0.0 && g.cell_width(a, g.nodes / 2) < g.cell_width(a, 0))
+            .count();
+        assert_eq!(
+            graded, g.dim,
+            "{what}: every axis graded (the strip to the pilot's error): {:?}",
+            g.grade
+        );
+    }
 }
 
 /// Qf = 0 makes the last stage weight zero (L_T = 0, so Γ_T = 0): the

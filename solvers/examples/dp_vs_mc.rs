@@ -4,8 +4,10 @@
 //! (the convergence tables of docs/presets.md).
 //!
 //! `cargo run --release -p voi-solvers --example dp_vs_mc -- PRESET THETA
-//! GRID [MARGIN] [TRIALS] [GRADE]` (defaults: the solver's margin, 4000
-//! trials, grade 0 = uniform grids (docs/graded.md);
+//! GRID [MARGIN] [TRIALS] [GRADE] [BOX_SCALE]` (defaults: the solver's
+//! margin, 4000 trials, grade 0 = uniform grids (docs/graded.md), box
+//! scale 1 (a larger value widens every box by that factor, keeping the
+//! nodes per axis);
 //! seed 7, the constant-delay channel of the preset).
 
 use std::sync::atomic::AtomicBool;
@@ -14,7 +16,7 @@ use voi_solvers::{compare, PolicyId, SolveParams, Target};
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let usage = "arguments: PRESET THETA GRID [MARGIN] [TRIALS] [GRADE]";
+    let usage = "arguments: PRESET THETA GRID [MARGIN] [TRIALS] [GRADE] [BOX_SCALE]";
     let name = args.first().expect(usage);
     let num = |i: usize| -> Option<f64> { args.get(i).map(|s| s.parse().expect(usage)) };
     let theta = num(1).expect(usage);
@@ -24,6 +26,7 @@ fn main() {
         grid,
         margin: num(3).unwrap_or(defaults.margin),
         grade: num(5).unwrap_or(0.0),
+        box_scale: num(6).unwrap_or(1.0),
         ..defaults
     }
     .check()
@@ -42,10 +45,11 @@ fn main() {
         trace_trial: None,
     };
     println!(
-        "{name}, theta = {theta}, grid {grid}, margin {}, grade {}: solve and valuation \
-         {solved:.1} s; Monte Carlo {trials} trials, seed 7",
+        "{name}, theta = {theta}, grid {grid}, margin {}, grade {}, box scale {}: solve and \
+         valuation {solved:.1} s; Monte Carlo {trials} trials, seed 7",
         opts.margin(),
-        opts.grade()
+        opts.grade(),
+        opts.box_scale()
     );
     if let Some(b) = cmp.solution.as_ref().and_then(|s| s.box_mass().ok()) {
         println!(

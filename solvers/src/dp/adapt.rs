@@ -46,7 +46,7 @@ fn prepare_observable(
     opts: &SolveOptions,
 ) -> Result<Prepared> {
     let (mut prep, mut plan) = prepare_plan(problem, theta, opts)?;
-    if theta <= 0.0 || !plan.singular.iter().any(|&s| s) {
+    if theta <= 0.0 || plan.piloted || !plan.singular.iter().any(|&s| s) {
         return Ok(prep);
     }
     // A one-stage problem with a constant weight is the stationary

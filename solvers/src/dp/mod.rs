@@ -20,6 +20,7 @@ mod adapt;
 mod evaluate;
 mod forward;
 mod options;
+mod pilot;
 mod prepare;
 mod reduce;
 mod solve;

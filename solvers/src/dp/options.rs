@@ -30,6 +30,9 @@ pub fn default_grid(dim: usize) -> usize {
 /// Default memory limit for the value tables (4 GiB).
 pub const DEFAULT_MAX_MEMORY: u64 = 4 << 30;
 
+/// The largest grid grade α (docs/graded.md).
+pub const MAX_GRADE: f64 = 8.0;
+
 /// Settings of a grid solve as given, unchecked (linfa's `Params`): set
 /// the fields, then [`SolveParams::check`] makes the [`SolveOptions`] every
 /// solver function takes.
@@ -120,7 +123,7 @@ impl SolveParams {
             )
             .into());
         }
-        if !(self.grade.is_finite() && (0.0..=8.0).contains(&self.grade)) {
+        if !(self.grade.is_finite() && (0.0..=MAX_GRADE).contains(&self.grade)) {
             return Err(voi::Error::param(
                 "grade",
                 self.grade,

@@ -162,6 +162,11 @@ pub(super) struct Plan {
     pub(super) singular: Vec<bool>,
     e_t: Matrix,
     tails: Option<Tails>,
+    /// The grade α of each axis (0: uniform).
+    grades: Vec<f64>,
+    /// The boxes of the singular stages hold a pilot's error (graded
+    /// grids, [`super::pilot`]): they are not refined on the grid.
+    pub(super) piloted: bool,
 }
 
 pub(super) fn plan(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Plan> {
@@ -206,6 +211,41 @@ pub(super) fn plan(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) ->
         wh.s = &wh.s * &r;
         wh.s_inv = r.transpose() * &wh.s_inv;
         m_t = whitened(&wh.s);
+    }
+    // The axes M̃_0 sees; the others are the strip of a singular weight.
+    let dmax = (0..n).map(|i| m_t[0][(i, i)]).fold(0.0, f64::max);
+    let seen: Vec<bool> = (0..n).map(|i| m_t[0][(i, i)] > 1e-9 * dmax).collect();
+    // On a graded grid, where a singular weight's error goes is simulated
+    // (docs/graded.md): the strip is turned onto the principal axes of
+    // VoIP's error, and the boxes of the singular stages hold that error.
+    let mut spread = None;
+    if any_singular && opts.grade() > 0.0 && theta > 0.0 {
+        let stages = pilot_stages(problem);
+        let run = |wh: &Whitening, m_t: &[Matrix]| {
+            let a_t = &wh.s_inv * problem.a() * &wh.s;
+            let xi0_cov = (!problem.eta0_is_zero())
+                .then(|| &wh.s_inv * problem.eta0_cov() * wh.s_inv.transpose());
+            super::pilot::spread(&super::pilot::PilotProblem {
+                a_t: &a_t,
+                m_t,
+                noisy: &wh.noisy,
+                xi0_cov,
+                theta,
+                loss: problem.loss(),
+                stages,
+            })
+        };
+        let mut first = run(&wh, &m_t)?;
+        let strip: Vec<usize> = (0..n).filter(|&i| !seen[i]).collect();
+        if wh.noisy.iter().all(|&z| z) {
+            if let Some(r) = super::pilot::strip_rotation(&first.second, &strip)? {
+                wh.s = &wh.s * &r;
+                wh.s_inv = r.transpose() * &wh.s_inv;
+                m_t = whitened(&wh.s);
+                first = run(&wh, &m_t)?;
+            }
+        }
+        spread = Some(first);
     }
     let s = &wh.s;
     let a_t = &wh.s_inv * problem.a() * s;
@@ -254,7 +294,11 @@ pub(super) fn plan(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) ->
                 }
                 checked = true;
             }
-            if theta > 0.0 {
+            if let Some(sp) = &spread {
+                for (h, &r) in half.iter_mut().zip(&sp.reach) {
+                    *h += ladder(r);
+                }
+            } else if theta > 0.0 {
                 // A first guess of where the error goes while it is not
                 // sent (refined by `adapt`): one standard deviation of the
                 // never-sent error at the age at which its expected stage
@@ -270,6 +314,16 @@ pub(super) fn plan(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) ->
         }
         halves.push(half);
     }
+    // The axes M̃_0 sees take the grade asked for; a strip axis is graded
+    // only on a piloted grid, to the error the pilot saw there.
+    let strip_half = singular.iter().position(|&s| s).map(|k| &halves[k]);
+    let grades: Vec<f64> = (0..n)
+        .map(|i| match (&spread, strip_half) {
+            _ if seen[i] => opts.grade(),
+            (Some(sp), Some(h)) => strip_grade(sp, i, h[i]),
+            _ => 0.0,
+        })
+        .collect();
     let e_t = voi::linalg::symmetrize(&(s.transpose() * problem.mse_weight() * s));
     let tails = if problem.loss() > 0.0 {
         Some(Tails::new(
@@ -291,7 +345,34 @@ pub(super) fn plan(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) ->
         singular,
         e_t,
         tails,
+        grades,
+        piloted: spread.is_some(),
     })
+}
+
+/// The stages over which a problem's error is followed: a one-stage
+/// problem with a constant weight is the stationary problem of relative
+/// value iteration, whose error is seen over a long horizon of that weight.
+pub(super) fn pilot_stages(problem: &TriggerProblem) -> usize {
+    match problem.weights() {
+        voi::problem::StageWeights::Constant(_) if problem.stages() == 1 => {
+            super::adapt::PROBE_STAGES
+        }
+        _ => problem.stages(),
+    }
+}
+
+/// The grade of strip axis `i` on a piloted grid: the one that puts the
+/// node halfway out (u = ½, at L/(2 cosh(α/2))) at the 99 % quantile q of
+/// the pilot's |ξ_i|, α = 2 acosh(L/(2q)); half the nodes then hold 99 %
+/// of the error and the others its tail (docs/graded.md). Uniform when L
+/// is at most 2q.
+fn strip_grade(sp: &super::pilot::Spread, i: usize, half: f64) -> f64 {
+    let q = sp.quantiles[i][super::pilot::Q99];
+    if q <= 0.0 {
+        return 0.0;
+    }
+    (2.0 * (half / (2.0 * q)).max(1.0).acosh()).min(super::options::MAX_GRADE)
 }
 
 /// Condition number of a (whitened) stage weight above which its no-send
@@ -362,20 +443,10 @@ pub(super) fn build(problem: &TriggerProblem, plan: &Plan, opts: &SolveOptions) 
         singular,
         e_t,
         tails,
+        grades: grade,
+        piloted: _,
     } = plan;
     let distinct = *distinct;
-    // The axes M̃_0 sees are graded (all of a definite weight's).
-    let n = a_t.nrows();
-    let dmax = (0..n).map(|i| m_t[0][(i, i)]).fold(0.0, f64::max);
-    let grade: Vec<f64> = (0..n)
-        .map(|i| {
-            if m_t[0][(i, i)] > 1e-9 * dmax {
-                opts.grade()
-            } else {
-                0.0
-            }
-        })
-        .collect();
     let mut grids: Vec<Arc<StageGrid>> = Vec::with_capacity(problem.stages() + 1);
     for k in 0..problem.stages() {
         let half = &halves[if distinct == 1 { 0 } else { k }];
