@@ -750,6 +750,48 @@ fn simulate_takes_dp_solves_grade() {
     assert_ne!(m["rate"], uniform["rate"], "the grade reaches the rule");
 }
 
+/// With a singular weight, a graded dp_solve sizes its boxes by a pilot
+/// Monte Carlo of VoIP and says so in the box report (docs/graded.md);
+/// `simulate` with the same flags simulates the rule dp_solve valued. A
+/// uniform run sizes them on the grid and has no such entry (its rate at
+/// this grid is not accurate enough to compare: tests/singular.rs uses
+/// 129 nodes).
+#[test]
+fn a_graded_singular_solve_reports_its_pilot() {
+    let flags = [
+        "--preset",
+        "double_integrator",
+        "--theta",
+        "0.15",
+        "--grid",
+        "65",
+    ];
+    let graded: Vec<&str> = flags.iter().copied().chain(["--grade", "3"]).collect();
+    let (summary, _) = dp_and_simulate("sim_pilot", &graded);
+    let sizing = summary["results"][0]["box"]["sizing"]
+        .as_str()
+        .unwrap_or_default();
+    assert!(sizing.contains("pilot Monte Carlo of VoIP"), "{summary}");
+    let out = scratch("cli", "nopilot").join("dp");
+    let dp = bin("dp_solve")
+        .args(flags)
+        .args(["--quiet", "--tables", "none", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        dp.status.success(),
+        "{}",
+        String::from_utf8_lossy(&dp.stderr)
+    );
+    let uniform = read_json(&out.join("summary.json"));
+    let report = &uniform["results"][0]["box"];
+    assert!(
+        report["mass_leaving"].is_number() && report.get("sizing").is_none(),
+        "{uniform}"
+    );
+}
+
 /// `simulate --policy optimal --trials 3000 --json` with `extra`.
 fn simulate_optimal(extra: &[&str]) -> serde_json::Value {
     let o = bin("simulate")

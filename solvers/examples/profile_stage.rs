@@ -1,16 +1,21 @@
 //! Repeats backward solves on the paper preset's stationary stage, for a
 //! profiler: `perf record cargo run --release -p voi-solvers --example
-//! profile_stage -- GRID REPEATS STAGES [PRESET]` (defaults 257, 100, 8,
-//! paper; θ = 0.3, as in the bench). Prints the mean
+//! profile_stage -- GRID REPEATS STAGES [PRESET] [GRADE]` (defaults 257,
+//! 100, 8, paper, 0 = uniform; θ = 0.3, as in the bench). Prints the mean
 //! wall time per stage, which the criterion bench `dp/stage` measures
 //! properly.
 
 use std::sync::Arc;
 use std::time::Instant;
-use voi_solvers::{dp, SolveOptions};
+use voi_solvers::dp;
 
 fn main() {
     let mut args: Vec<String> = std::env::args().skip(1).collect();
+    let grade: f64 = if args.len() > 4 {
+        args.remove(4).parse().expect("GRADE: a number")
+    } else {
+        0.0
+    };
     let preset = if args.len() > 3 {
         args.remove(3)
     } else {
@@ -32,7 +37,13 @@ fn main() {
         .with_constant_weight(ncs.trigger.m(0).clone())
         .with_stages(stages)
         .unwrap();
-    let opts = SolveOptions::on_grid(grid).unwrap();
+    let opts = voi_solvers::SolveParams {
+        grid,
+        grade,
+        ..Default::default()
+    }
+    .check()
+    .unwrap();
     let prep = Arc::new(dp::prepare(&tp, 0.3, &opts).unwrap());
     let start = Instant::now();
     let mut cost = 0.0;
@@ -43,7 +54,7 @@ fn main() {
     }
     let per = start.elapsed().as_secs_f64() / (repeats * stages) as f64;
     println!(
-        "{preset} grid {grid}^{}: V_0(0) = {cost:.9}, {:.3} ms per stage",
+        "{preset} grid {grid}^{} grade {grade}: V_0(0) = {cost:.9}, {:.3} ms per stage",
         tp.a().nrows(),
         per * 1e3
     );

@@ -74,7 +74,10 @@ struct Args {
     /// value (0 to 8), so the spacing at the centre is α/sinh(α) of the
     /// uniform one (3: 0.30) and the switching surface is resolved on far
     /// fewer nodes; the rate and mse of 4-D optima agree with Monte Carlo
-    /// at `--grade 3` (docs/graded.md). About 2-3 times slower per node.
+    /// (batch_reactor: `--grid 25 --grade 3`; cart_pole: `--grade 4`).
+    /// With a singular weight, the boxes, the strip's axes and their
+    /// grading come from a pilot Monte Carlo of VoIP (docs/graded.md).
+    /// About 2-3 times slower per node.
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     grade: f64,
     /// Average-cost optimum of the time-invariant problem (relative value
@@ -565,8 +568,7 @@ fn box_check(
             mass.total
         ));
     }
-    Ok((
-        json!({
+    let mut report = json!({
             "model": "singular stage weights: the grid's value is that of sending outside each box (docs/singular.md)",
             "singular_stages": singular,
             "mass_leaving": mass.total,
@@ -579,9 +581,14 @@ fn box_check(
                 "change": change,
             },
             "converged": converged,
-        }),
-        warnings,
-    ))
+    });
+    if sol.prep.piloted {
+        report["sizing"] = json!(format!(
+            "boxes, strip axes and strip grading from a pilot Monte Carlo of VoIP ({} trials; docs/graded.md)",
+            dp::PILOT_TRIALS
+        ));
+    }
+    Ok((report, warnings))
 }
 
 /// The settings of one θ's solves besides the options.

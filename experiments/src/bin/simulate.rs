@@ -62,7 +62,10 @@ struct Args {
     /// value (0 to 8), so the spacing at the centre is α/sinh(α) of the
     /// uniform one (3: 0.30) and the switching surface is resolved on far
     /// fewer nodes; the rate and mse of 4-D optima agree with Monte Carlo
-    /// at `--grade 3` (docs/graded.md). About 2-3 times slower per node.
+    /// (batch_reactor: `--grid 25 --grade 3`; cart_pole: `--grade 4`).
+    /// With a singular weight, the boxes, the strip's axes and their
+    /// grading come from a pilot Monte Carlo of VoIP (docs/graded.md).
+    /// About 2-3 times slower per node.
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     grade: f64,
     /// Random delay instead of the system's constant one: a pmf over

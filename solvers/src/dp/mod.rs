@@ -36,6 +36,7 @@ pub use options::{
     default_grid, memory_needed, Progress, SolveOptions, SolveParams, DEFAULT_GRID,
     DEFAULT_GRID_4D, DEFAULT_MAX_MEMORY, MIN_GRID,
 };
+pub use pilot::PILOT_TRIALS;
 pub use prepare::{expect_gaussian, Prepared, Tails};
 pub use reduce::UNSEEN_TOL;
 pub use solve::{

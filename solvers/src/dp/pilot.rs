@@ -38,6 +38,9 @@ pub const QUANTILES: [f64; 5] = [0.5, 0.9, 0.99, 0.999, 0.9999];
 /// The index of the 99 % quantile in [`QUANTILES`].
 pub const Q99: usize = 2;
 
+/// The most samples an axis keeps for its quantiles.
+const QUANTILE_SAMPLES: usize = 1 << 20;
+
 /// The problem the pilot simulates, in whitened coordinates.
 pub(super) struct PilotProblem<'a> {
     /// Ã = S⁻¹AS.
@@ -81,7 +84,12 @@ pub(super) fn spread(p: &PilotProblem) -> voi::Result<Spread> {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(PILOT_SEED);
     let mut reach = vec![0.0f64; n];
     let mut second = vec![0.0f64; n * n];
-    let mut samples: Vec<Vec<f64>> = vec![Vec::with_capacity(PILOT_TRIALS * p.stages); n];
+    // The quantiles come from every `every`-th sample (at most
+    // QUANTILE_SAMPLES an axis, whatever the horizon).
+    let total = PILOT_TRIALS * p.stages;
+    let every = total.div_ceil(QUANTILE_SAMPLES).max(1);
+    let mut samples: Vec<Vec<f64>> = vec![Vec::with_capacity(total.div_ceil(every)); n];
+    let mut seen = 0usize;
     let (mut xi, mut next, mut z) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     for _ in 0..PILOT_TRIALS {
         match &root {
@@ -116,9 +124,13 @@ pub(super) fn spread(p: &PilotProblem) -> voi::Result<Spread> {
                 next[i] = kept + z[i];
             }
             std::mem::swap(&mut xi, &mut next);
+            let keep = seen % every == 0;
+            seen += 1;
             for i in 0..n {
                 reach[i] = reach[i].max(xi[i].abs());
-                samples[i].push(xi[i].abs());
+                if keep {
+                    samples[i].push(xi[i].abs());
+                }
                 for j in 0..n {
                     second[i * n + j] += xi[i] * xi[j];
                 }

@@ -57,6 +57,10 @@ pub struct Prepared {
     /// (MODEL.md §5b's exact reduction, `whitening` maps the grid's ξ to
     /// the full η) and this holds what the mse of the unseen ones needs.
     pub unseen: Option<Arc<super::unseen::Unseen>>,
+    /// The boxes of the singular stages hold the error of a pilot Monte
+    /// Carlo of VoIP, which also oriented and graded the strip (graded
+    /// grids, docs/graded.md); otherwise they were sized on the grid.
+    pub piloted: bool,
 }
 
 /// Under acknowledged loss p > 0 a send fails with probability p, so far
@@ -444,7 +448,7 @@ pub(super) fn build(problem: &TriggerProblem, plan: &Plan, opts: &SolveOptions) 
         e_t,
         tails,
         grades: grade,
-        piloted: _,
+        piloted,
     } = plan;
     let distinct = *distinct;
     let mut grids: Vec<Arc<StageGrid>> = Vec::with_capacity(problem.stages() + 1);
@@ -494,6 +498,7 @@ pub(super) fn build(problem: &TriggerProblem, plan: &Plan, opts: &SolveOptions) 
         stencil_of,
         stencils: (0..pairs).map(|_| std::sync::OnceLock::new()).collect(),
         unseen: None,
+        piloted: *piloted,
     }
 }
 
