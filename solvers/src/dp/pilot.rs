@@ -124,7 +124,7 @@ pub(super) fn spread(p: &PilotProblem) -> voi::Result<Spread> {
                 next[i] = kept + z[i];
             }
             std::mem::swap(&mut xi, &mut next);
-            let keep = seen % every == 0;
+            let keep = seen.is_multiple_of(every);
             seen += 1;
             for i in 0..n {
                 reach[i] = reach[i].max(xi[i].abs());
