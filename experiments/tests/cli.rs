@@ -772,19 +772,7 @@ fn a_graded_singular_solve_reports_its_pilot() {
         .as_str()
         .unwrap_or_default();
     assert!(sizing.contains("pilot Monte Carlo of VoIP"), "{summary}");
-    let out = scratch("cli", "nopilot").join("dp");
-    let dp = bin("dp_solve")
-        .args(flags)
-        .args(["--quiet", "--tables", "none", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(
-        dp.status.success(),
-        "{}",
-        String::from_utf8_lossy(&dp.stderr)
-    );
-    let uniform = read_json(&out.join("summary.json"));
+    let uniform = dp_summary("nopilot", &flags);
     let report = &uniform["results"][0]["box"];
     assert!(
         report["mass_leaving"].is_number() && report.get("sizing").is_none(),
@@ -807,10 +795,18 @@ fn simulate_optimal(extra: &[&str]) -> serde_json::Value {
 /// simulated cost and rate within 3 se of dp_solve's (one θ); returns
 /// summary.json and the simulated record.
 fn dp_and_simulate(name: &str, grid: &[&str]) -> (serde_json::Value, serde_json::Value) {
-    let d = scratch("cli", name);
-    let out = d.join("dp");
+    let summary = dp_summary(name, grid);
+    let row = summary["results"][0].clone();
+    let m = simulate_optimal(grid);
+    assert_dp_within_3se(&row, "optimal", &m, "optimal");
+    (summary, m)
+}
+
+/// The summary.json of `dp_solve FLAGS --quiet --tables none`.
+fn dp_summary(name: &str, flags: &[&str]) -> serde_json::Value {
+    let out = scratch("cli", name).join("dp");
     let dp = bin("dp_solve")
-        .args(grid)
+        .args(flags)
         .args(["--quiet", "--tables", "none", "--out"])
         .arg(&out)
         .output()
@@ -820,11 +816,7 @@ fn dp_and_simulate(name: &str, grid: &[&str]) -> (serde_json::Value, serde_json:
         "{}",
         String::from_utf8_lossy(&dp.stderr)
     );
-    let summary = read_json(&out.join("summary.json"));
-    let row = summary["results"][0].clone();
-    let m = simulate_optimal(grid);
-    assert_dp_within_3se(&row, "optimal", &m, "optimal");
-    (summary, m)
+    read_json(&out.join("summary.json"))
 }
 
 /// Without --grid, `simulate --policy optimal` on a four-state preset

@@ -51,6 +51,25 @@ fn main() {
         opts.grade(),
         opts.box_scale()
     );
+    if let Some(sol) = cmp.solution.as_ref() {
+        let g = &sol.prep.grid(0).grid;
+        let f = |v: &[f64], p: usize| {
+            v.iter()
+                .map(|x| format!("{x:.prec$}", prec = p))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        println!(
+            "stage 0: box half-widths [{}], grades [{}]{}",
+            f(&g.half, 1),
+            f(&g.grade, 2),
+            if sol.prep.piloted {
+                " (sized by the pilot)"
+            } else {
+                ""
+            }
+        );
+    }
     if let Some(b) = cmp.solution.as_ref().and_then(|s| s.box_mass().ok()) {
         println!(
             "mass near or beyond the box edge under the optimum: {:.1e} stage-visits",

@@ -260,6 +260,7 @@ pub(super) fn plan(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) ->
     // unbounded no-send strip (MODEL.md §5b): its box is sized by the
     // window weight instead (docs/singular.md), and its boundary need not
     // send.
+    let price = theta;
     let theta = theta / (1.0 - problem.loss());
     let mut halves: Vec<Vec<f64>> = Vec::with_capacity(distinct);
     let mut singular = Vec::with_capacity(distinct);
@@ -318,11 +319,16 @@ pub(super) fn plan(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) ->
         }
         halves.push(half);
     }
-    // The axes M̃_0 sees take the grade asked for; a strip axis is graded
+    // The axes M̃_0 sees take the grade asked for (on a piloted grid at
+    // least the one that resolves VoIP's band); a strip axis is graded
     // only on a piloted grid, to the error the pilot saw there.
     let strip_half = singular.iter().position(|&s| s).map(|k| &halves[k]);
     let grades: Vec<f64> = (0..n)
         .map(|i| match (&spread, strip_half) {
+            (Some(_), Some(h)) if seen[i] => {
+                let band = (price / m_t[0][(i, i)]).sqrt();
+                seen_grade(h[i], band, opts.grid()).max(opts.grade())
+            }
             _ if seen[i] => opts.grade(),
             (Some(sp), Some(h)) => strip_grade(sp, i, h[i]),
             _ => 0.0,
@@ -364,6 +370,36 @@ pub(super) fn pilot_stages(problem: &TriggerProblem) -> usize {
         }
         _ => problem.stages(),
     }
+}
+
+/// The least grade of a seen axis of half-width L on a piloted grid: the
+/// one whose centre cell, (L/c)·α/sinh α with c = (nodes − 1)/2, is half
+/// the half-width b = sqrt(θ/λ) of VoIP's no-send band along it (λ the
+/// axis's entry of the diagonal M̃_0). The pilot's box is sized by where
+/// the error goes, tens of band widths out on `cart_pole`, so a fixed
+/// grade would leave the band under-resolved at small θ or in a wider
+/// box (docs/graded.md).
+fn seen_grade(half: f64, band: f64, nodes: usize) -> f64 {
+    let c = ((nodes - 1) / 2) as f64;
+    let target = band * c / (2.0 * half);
+    let max = super::options::MAX_GRADE;
+    // α/sinh α falls from 1 (α → 0) to max/sinh(max): bisection between.
+    if target >= 1.0 {
+        return 0.0;
+    }
+    if max / max.sinh() >= target {
+        return max;
+    }
+    let (mut lo, mut hi) = (0.0f64, max);
+    for _ in 0..64 {
+        let mid = 0.5 * (lo + hi);
+        if mid / mid.sinh() > target {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    hi
 }
 
 /// The grade of strip axis `i` on a piloted grid: the one that puts the
@@ -609,4 +645,27 @@ pub(super) fn interp_far(prep: &Prepared, k: usize, g: &[f64], far: f64, xi: &[f
     let d = prep.dim();
     mat_vec(&prep.a_tilde, xi, &mut y[..d]);
     prep.grid(k).grid.interp(g, &y[..d]).unwrap_or(far)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The seen axis's grade puts the centre cell at half the band's
+    /// half-width: (L/c)·α/sinh α = b/2; uniform when the uniform cell
+    /// already is that fine; the largest grade when none is.
+    #[test]
+    fn the_seen_grade_resolves_the_band() {
+        let (half, nodes) = (56.7, 21);
+        for band in [0.5, 1.65, 4.0] {
+            let a = seen_grade(half, band, nodes);
+            let centre = half / 10.0 * a / a.sinh();
+            assert!(
+                (centre - band / 2.0).abs() < 1e-9 * band,
+                "band {band}: α {a}, centre {centre}"
+            );
+        }
+        assert_eq!(seen_grade(10.0, 3.0, 21), 0.0);
+        assert_eq!(seen_grade(1e6, 1e-3, 21), super::super::options::MAX_GRADE);
+    }
 }
