@@ -11,7 +11,7 @@
 //! margin.
 
 use super::options::SolveOptions;
-use super::prepare::{build, ladder, plan, prepare_plan, Prepared};
+use super::prepare::{build, ladder, plan, prepare_plan, Prepared, PROBE_STAGES};
 use super::solve::{solve_prepared, Solution};
 use crate::error::Result;
 use std::sync::Arc;
@@ -19,10 +19,6 @@ use voi::problem::TriggerProblem;
 
 /// The mass beyond the reach a box is cut to.
 pub const REACH_TAIL: f64 = 1e-9;
-
-/// Stages of the horizon over which a stationary (one-stage) problem's
-/// reach is measured.
-pub const PROBE_STAGES: usize = 200;
 
 /// Validates ([`super::check`]) and builds the grids of one (problem, θ):
 /// per stage a box from the no-send ellipsoid of M̃_k plus the margin when

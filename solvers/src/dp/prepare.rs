@@ -360,14 +360,16 @@ pub(super) fn plan(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) ->
     })
 }
 
+/// Stages of the horizon over which a stationary (one-stage) problem's
+/// reach is measured (by the grid's forward pass or by the pilot).
+pub const PROBE_STAGES: usize = 200;
+
 /// The stages over which a problem's error is followed: a one-stage
 /// problem with a constant weight is the stationary problem of relative
 /// value iteration, whose error is seen over a long horizon of that weight.
 pub(super) fn pilot_stages(problem: &TriggerProblem) -> usize {
     match problem.weights() {
-        voi::problem::StageWeights::Constant(_) if problem.stages() == 1 => {
-            super::adapt::PROBE_STAGES
-        }
+        voi::problem::StageWeights::Constant(_) if problem.stages() == 1 => PROBE_STAGES,
         _ => problem.stages(),
     }
 }
