@@ -11,7 +11,7 @@
 //! margin.
 
 use super::options::SolveOptions;
-use super::prepare::{build, ladder, plan, prepare_plan, Prepared, PROBE_STAGES};
+use super::prepare::{build, ladder, pilot_stages, plan, prepare_plan, Prepared};
 use super::solve::{solve_prepared, Solution};
 use crate::error::Result;
 use std::sync::Arc;
@@ -47,14 +47,14 @@ fn prepare_observable(
     }
     // A one-stage problem with a constant weight is the stationary
     // problem of relative value iteration: where its error goes is seen
-    // over a long horizon of the same weight.
-    let probe = match problem.weights() {
-        voi::problem::StageWeights::Constant(_) if problem.stages() == 1 => {
-            let long = problem.with_stages(PROBE_STAGES)?;
-            prep = build(&long, &plan, opts);
-            long
-        }
-        _ => problem.clone(),
+    // over a long horizon of the same weight (`pilot_stages`).
+    let stages = pilot_stages(problem);
+    let probe = if stages == problem.stages() {
+        problem.clone()
+    } else {
+        let long = problem.with_stages(stages)?;
+        prep = build(&long, &plan, opts);
+        long
     };
     let mut tries = 0;
     let reach = loop {
