@@ -90,14 +90,16 @@ pub fn solve(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Resul
 
 /// Every rule [`prepare`](crate::dp::prepare) checks (θ, loss, dimension, stages, memory, the
 /// noise's whitening, definite stage weights for θ > 0, the loss tails),
-/// without building a grid: for a caller that must refuse bad input before
-/// it writes anything.
+/// without building a grid and without the pilot Monte Carlo of a graded
+/// singular problem (docs/graded.md; [`prepare`] runs it): for a caller
+/// that must refuse bad input before it writes anything.
 pub fn check(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Checked> {
     let reduction = super::reduce::reduce(problem)?;
     let p = plan(
         reduction.as_ref().map_or(problem, |r| &r.problem),
         theta,
         opts,
+        false,
     )?;
     Ok(Checked {
         singular: p.singular.iter().any(|&s| s),

@@ -173,7 +173,16 @@ pub(super) struct Plan {
     pub(super) piloted: bool,
 }
 
-pub(super) fn plan(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Result<Plan> {
+/// The boxes, whitening and grades of one (problem, θ), after every rule of
+/// [`super::check`]. With `pilot` false the pilot Monte Carlo of a graded
+/// singular problem is skipped (its boxes and strip are then those of an
+/// ungraded grid): for a caller that only validates.
+pub(super) fn plan(
+    problem: &TriggerProblem,
+    theta: f64,
+    opts: &SolveOptions,
+    pilot: bool,
+) -> Result<Plan> {
     voi::policy::check_theta(theta)?;
     voi::problem::check_loss(problem.loss())?;
     let n = problem.n();
@@ -223,7 +232,7 @@ pub(super) fn plan(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) ->
     // (docs/graded.md): the strip is turned onto the principal axes of
     // VoIP's error, and the boxes of the singular stages hold that error.
     let mut spread = None;
-    if any_singular && opts.grade() > 0.0 && theta > 0.0 {
+    if pilot && any_singular && opts.grade() > 0.0 && theta > 0.0 {
         let stages = pilot_stages(problem);
         let run = |wh: &Whitening, m_t: &[Matrix]| {
             let a_t = &wh.s_inv * problem.a() * &wh.s;
@@ -470,7 +479,7 @@ pub(super) fn prepare_plan(
     theta: f64,
     opts: &SolveOptions,
 ) -> Result<(Prepared, Plan)> {
-    let plan = plan(problem, theta, opts)?;
+    let plan = plan(problem, theta, opts, true)?;
     Ok((build(problem, &plan, opts), plan))
 }
 

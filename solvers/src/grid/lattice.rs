@@ -176,70 +176,70 @@ impl Grid {
         }
         vol
     }
-    /// [`Grid::interp_graded`] on several tables at once, unrolled for
-    /// the dimension (the same arithmetic in the same order, so the same
-    /// bits).
+    /// [`Grid::interp_graded`] on several tables at once, for a fixed
+    /// dimension: the same function, evaluated axis by axis ([`Cross`])
+    /// on the 2^n corners and, per axis, the two further nodes its second
+    /// derivatives read (80 values in 4-D, against 16 corners × 13), so
+    /// equal to it up to rounding. Every graded interpolation of the
+    /// solver (stencils and off-grid queries alike) takes this path, so
+    /// the DP's nodes and its queries agree to the bit.
     #[inline(always)]
     pub(super) fn interp_graded_fixed<const N: usize, const F: usize>(
         &self,
         v: [&[f64]; F],
         cell: &Cell,
     ) -> [f64; F] {
-        let mut lin = [0.0; F];
-        let mut curv = [[0.0; MAX_DIM]; F];
-        let top = self.nodes - 1;
-        let mut stride = [0usize; MAX_DIM];
-        stride[..N].copy_from_slice(&self.stride[..N]);
-        // Per axis, the two corner nodes' second-derivative weights and
-        // the shift of the edge rule (one node inwards at the box's ends).
-        let mut wts = [[[0.0; 3]; 2]; MAX_DIM];
-        let mut shift = [[0isize; 2]; MAX_DIM];
-        for i in 0..N {
-            for bit in 0..2 {
-                let j = cell.b[i] as usize + bit;
-                wts[i][bit] = self.d2[i][j];
-                let s = stride[i] as isize;
-                shift[i][bit] = if j == 0 {
-                    s
-                } else if j == top {
-                    -s
-                } else {
-                    0
-                };
-            }
+        let mut ax = [CrossAxis::default(); MAX_DIM];
+        for (i, a) in ax.iter_mut().enumerate().take(N) {
+            *a = self.graded_axis(i, cell.b[i] as usize, cell.t[i]);
         }
-        for c in 0..(1usize << N) {
-            let mut w = 1.0;
-            let mut idx = cell.base;
-            let mut bits = [0usize; MAX_DIM];
-            for i in 0..N {
-                let bit = (c >> (N - 1 - i)) & 1;
-                let ti = cell.t[i];
-                w *= if bit == 1 { ti } else { 1.0 - ti };
-                idx += bit * stride[i];
-                bits[i] = bit;
-            }
-            for f in 0..F {
-                let v = v[f];
-                lin[f] += w * v[idx];
-                for i in 0..N {
-                    let s = stride[i];
-                    let c = (idx as isize + shift[i][bits[i]]) as usize;
-                    let [a, b, cc] = wts[i][bits[i]];
-                    curv[f][i] += w * (a * v[c - s] + b * v[c] + cc * v[c + s]);
-                }
-            }
-        }
-        let mut out = lin;
-        for i in 0..N {
-            let ti = cell.t[i];
-            let wc = self.cell_width(i, cell.b[i] as usize);
-            let k = 0.5 * ti * (1.0 - ti) * wc * wc;
-            for f in 0..F {
-                out[f] -= k * curv[f][i];
-            }
+        let mut out = [0.0; F];
+        for f in 0..F {
+            let (lin, curv) = match N {
+                1 => <S<Z>>::both(&ax[..1], v[f], cell.base),
+                2 => <S<S<Z>>>::both(&ax[..2], v[f], cell.base),
+                3 => <S<S<S<Z>>>>::both(&ax[..3], v[f], cell.base),
+                _ => <S<S<S<S<Z>>>>>::both(&ax[..4], v[f], cell.base),
+            };
+            out[f] = lin - curv;
         }
         out
+    }
+    /// The [`Cross`] data of axis `i` of a graded grid in cell `b` at
+    /// local coordinate `t`: the curvature term ½ t(1 − t) w² times
+    /// (1 − t) f''_b plus t f''_{b+1} (each f'' by its node's weights, one
+    /// node inwards at the box's ends), gathered onto the four nodes of
+    /// the window b − 1 … b + 2, shifted to lie in the box (at least 4
+    /// nodes).
+    #[inline(always)]
+    fn graded_axis(&self, i: usize, b: usize, t: f64) -> CrossAxis {
+        let top = self.nodes - 1;
+        let u = 1.0 - t;
+        let wc = self.x[i][b + 1] - self.x[i][b];
+        let k = 0.5 * t * u * wc * wc;
+        let ws = (b.max(1) - 1).min(top - 3);
+        let mut w = [0.0; 4];
+        for (bit, l) in [(0, u), (1, t)] {
+            let j = b + bit;
+            let c = j.clamp(1, top - 1);
+            let [p, q, r] = self.d2[i][j];
+            w[c - 1 - ws] += k * l * p;
+            w[c - ws] += k * l * q;
+            w[c + 1 - ws] += k * l * r;
+        }
+        // The window's two nodes other than the corners b and b + 1.
+        let (e, c) = match b - ws {
+            0 => ([2, 3], [w[2], w[0], w[1], w[3]]),
+            1 => ([-1, 2], [w[0], w[1], w[2], w[3]]),
+            _ => ([-2, -1], [w[0], w[2], w[3], w[1]]),
+        };
+        CrossAxis {
+            s: self.stride[i],
+            t,
+            u,
+            e,
+            c,
+        }
     }
     /// Curvature-corrected multilinear interpolation in a located cell of
     /// a graded grid: lin − Σ_i ½ t(1−t) w_i² f''_i (f''_i interpolated
@@ -292,7 +292,11 @@ impl Grid {
         let cell = self.locate(y)?;
         let n = self.dim;
         if self.is_graded() {
-            return Some(self.interp_graded(values, &cell));
+            // The unrolled path of the stencils (same bits).
+            return Some(voi::fixed_dim!(
+                n, D => self.interp_graded_fixed::<D, 1>([values], &cell)[0],
+                _ => self.interp_graded(values, &cell),
+            ));
         }
         if (0..n).any(|i| cell.b[i] == 0 || cell.b[i] as usize + 2 >= self.nodes) {
             return Some(self.interp_cell(values, &cell));
@@ -323,7 +327,8 @@ impl Grid {
                 let al = self.grade[i];
                 let u = (y[i] / l * al.sinh()).asinh() / al;
                 let f = ((u + 1.0) * 0.5 * top).clamp(0.0, top);
-                let mut b = (f.floor() as usize).min(self.nodes - 2);
+                // f ≥ 0: the cast truncates, which is floor (and no libm call).
+                let mut b = (f as usize).min(self.nodes - 2);
                 while b > 0 && y[i] < x[b] {
                     b -= 1;
                 }
@@ -341,7 +346,7 @@ impl Grid {
                 return None;
             }
             let f = f.clamp(0.0, top);
-            let b = (f.floor() as usize).min(self.nodes - 2);
+            let b = (f as usize).min(self.nodes - 2);
             cell.t[i] = f - b as f64;
             cell.b[i] = b as u32;
             cell.base += b * self.stride[i];
@@ -497,6 +502,63 @@ impl Grid {
             }
         }
         out
+    }
+}
+
+/// One axis of [`Cross`]: its stride, the local coordinate t and 1 − t,
+/// the two nodes besides the corners that its curvature term reads
+/// (offsets `e` from the cell's base node b along the axis, in nodes) and
+/// the term's weights on [e₀, b, b + 1, e₁].
+#[derive(Clone, Copy, Default)]
+struct CrossAxis {
+    s: usize,
+    t: f64,
+    u: f64,
+    e: [isize; 2],
+    c: [f64; 4],
+}
+
+/// The curvature-corrected interpolation in a cell, one axis at a time
+/// (type-level recursion, so that every level is inlined): `lin` is the
+/// multilinear interpolation over the remaining axes, `both` returns it
+/// with the sum of the remaining axes' curvature terms. The term of an
+/// axis needs the multilinear interpolation of the later axes on four
+/// nodes of that axis only (the corners and two more): 2^n + n·2^n reads.
+trait Cross {
+    fn lin(ax: &[CrossAxis], v: &[f64], o: usize) -> f64;
+    fn both(ax: &[CrossAxis], v: &[f64], o: usize) -> (f64, f64);
+}
+
+struct Z;
+struct S<T>(std::marker::PhantomData<T>);
+
+impl Cross for Z {
+    #[inline(always)]
+    fn lin(_: &[CrossAxis], v: &[f64], o: usize) -> f64 {
+        v[o]
+    }
+    #[inline(always)]
+    fn both(_: &[CrossAxis], v: &[f64], o: usize) -> (f64, f64) {
+        (v[o], 0.0)
+    }
+}
+
+impl<T: Cross> Cross for S<T> {
+    #[inline(always)]
+    fn lin(ax: &[CrossAxis], v: &[f64], o: usize) -> f64 {
+        let (a, rest) = (&ax[0], &ax[1..]);
+        a.u * T::lin(rest, v, o) + a.t * T::lin(rest, v, o + a.s)
+    }
+    #[inline(always)]
+    fn both(ax: &[CrossAxis], v: &[f64], o: usize) -> (f64, f64) {
+        let (a, rest) = (&ax[0], &ax[1..]);
+        let at = |e: isize| (o as isize + e * a.s as isize) as usize;
+        let (l0, c0) = T::both(rest, v, o);
+        let (l1, c1) = T::both(rest, v, o + a.s);
+        let le = T::lin(rest, v, at(a.e[0]));
+        let lf = T::lin(rest, v, at(a.e[1]));
+        let here = a.c[0] * le + a.c[1] * l0 + a.c[2] * l1 + a.c[3] * lf;
+        (a.u * l0 + a.t * l1, a.u * c0 + a.t * c1 + here)
     }
 }
 

@@ -354,12 +354,12 @@ mod tests {
 
     /// On a graded grid, locate finds the cell holding y and the
     /// curvature-corrected interpolation reproduces every quadratic
-    /// (MODEL.md §7's property of the uniform grid), in 1-3 dimensions.
+    /// (MODEL.md §7's property of the uniform grid), in 1-4 dimensions.
     #[test]
     fn graded_interpolation_reproduces_quadratics() {
-        for dim in 1..=3 {
+        for dim in 1..=4 {
             let half: Vec<f64> = (0..dim).map(|a| 4.0 + a as f64).collect();
-            let grade: Vec<f64> = (0..dim).map(|a| [2.5, 0.0, 1.0][a]).collect();
+            let grade: Vec<f64> = (0..dim).map(|a| [2.5, 0.0, 1.0, 2.0][a]).collect();
             let g = Grid::graded(17, half.clone(), grade);
             let q = |y: &[f64]| -> f64 {
                 let mut v = 0.7;
@@ -396,6 +396,43 @@ mod tests {
                 );
             }
             assert!(g.locate(&vec![half[0] * 1.01; dim]).is_none());
+        }
+    }
+
+    /// The axis-by-axis evaluation of the graded interpolation (the path
+    /// of every graded stencil and query) equals the plain sum over the
+    /// corners of the multilinear weight times value and second
+    /// derivatives, up to rounding, on tables that are not quadratic, in
+    /// cells at the box's edges (the edge rule) and inside, in 1-4
+    /// dimensions, with 9 nodes (the least grid: the window of four nodes
+    /// shifted at both ends).
+    #[test]
+    fn graded_cross_interpolation_is_the_corner_sum() {
+        for dim in 1..=4 {
+            let half: Vec<f64> = (0..dim).map(|a| 3.0 + a as f64).collect();
+            let grade: Vec<f64> = (0..dim).map(|a| [2.0, 0.0, 3.0, 1.0][a]).collect();
+            let g = Grid::graded(9, half.clone(), grade);
+            let vals: Vec<f64> = (0..g.total)
+                .map(|i| ((i * 7919) % 1009) as f64 / 1009.0 - 0.4)
+                .collect();
+            let mut edges = 0;
+            for s in 0..400 {
+                let y: Vec<f64> = (0..dim)
+                    .map(|a| half[a] * (((s * 7919 + a * 104_729) % 2001) as f64 / 1000.0 - 1.0))
+                    .collect();
+                let c = g.locate(&y).unwrap();
+                edges += usize::from((0..dim).any(|a| c.b[a] == 0 || c.b[a] == 7));
+                let want = g.interp_graded(&vals, &c);
+                let got = voi::fixed_dim!(
+                    dim, D => g.interp_graded_fixed::<D, 1>([&vals], &c)[0],
+                    _ => unreachable!(),
+                );
+                assert!(
+                    (got - want).abs() <= 1e-13 * (1.0 + want.abs()),
+                    "{dim} {y:?}: {got} vs {want}"
+                );
+            }
+            assert!(edges > 40 && edges < 400, "{dim}: {edges} edge cells");
         }
     }
 

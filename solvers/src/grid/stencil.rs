@@ -95,8 +95,10 @@ impl Stencil {
             b: [0; MAX_DIM],
             t: [0.0; MAX_DIM],
         };
+        // In u32 (the base fits, `MAX_NODES`): the divisions are cheaper.
+        let b32 = base as u32;
         for i in 0..self.dim {
-            cell.b[i] = ((base / to.stride[i]) % to.nodes) as u32;
+            cell.b[i] = (b32 / to.stride[i] as u32) % to.nodes as u32;
             cell.t[i] = self.t[idx * self.dim + i];
         }
         Some(cell)
