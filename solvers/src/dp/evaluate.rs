@@ -272,7 +272,7 @@ fn backward_evaluation(
             }
             break;
         }
-        crate::grid::find_crossings(&sg.grid, &w.send, &mut w.s.t, |i| {
+        crate::grid::find_crossings_par(&sg.grid, &w.send, &mut w.s.t, |i| {
             policy_crossing(sg, &s, policy, k, i)
         });
         let support = if loss == 0.0 {

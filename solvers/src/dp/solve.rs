@@ -6,7 +6,7 @@ use super::options::*;
 use super::prepare::*;
 use crate::bellman::{add_and_floor, bellman, Lossy, Next, Work};
 use crate::error::Result;
-use crate::grid::MAX_DIM;
+use crate::grid::{MAX_DIM, PAR_MIN_NODES};
 use crate::pool::Buffer;
 use std::sync::Arc;
 use voi::linalg::{mat_vec, quad_form};
@@ -295,23 +295,42 @@ impl Solution {
         // and local coordinates `interp_far` would locate, computed once.
         let st = p.stencil(k);
         let to = &p.grid(k + 1).grid;
-        for idx in 0..total {
+        // One node: (V, ρ, decision).
+        let node = |idx: usize| -> (f64, f64, u8) {
             let xi = sg.point(idx);
             let gi = st.apply(to, idx, g1, far);
             if loss == 0.0 {
                 let cont = quad_form(m, xi) + gi;
-                t.rho[idx] = gi - g1_0;
-                t.v[idx] = vmax.min(cont);
-                t.decision[idx] = u8::from(cont > vmax);
+                (vmax.min(cont), gi - g1_0, u8::from(cont > vmax))
             } else {
                 let qk = quad_form(q_k, xi);
                 let d = qk + gi - g1_0 - reach;
                 let tail = qk - quad_form(m, xi);
-                t.rho[idx] = tail + gi - g1_0;
                 let sigma = tr1 + g1_0 + reach;
-                t.v[idx] = sigma + if d > 0.0 { loss * d } else { d };
-                t.decision[idx] = u8::from(d > 0.0);
+                (
+                    sigma + if d > 0.0 { loss * d } else { d },
+                    tail + gi - g1_0,
+                    u8::from(d > 0.0),
+                )
             }
+        };
+        // Chunks of nodes, over the pool on large grids (the same
+        // arithmetic per node either way).
+        let run = |start: usize, v: &mut [f64], rho: &mut [f64], dec: &mut [u8]| {
+            for i in 0..v.len() {
+                (v[i], rho[i], dec[i]) = node(start + i);
+            }
+        };
+        if total >= PAR_MIN_NODES {
+            use rayon::prelude::*;
+            const CHUNK: usize = 4096;
+            t.v.par_chunks_mut(CHUNK)
+                .zip(t.rho.par_chunks_mut(CHUNK))
+                .zip(t.decision.par_chunks_mut(CHUNK))
+                .enumerate()
+                .for_each(|(c, ((v, rho), dec))| run(c * CHUNK, v, rho, dec));
+        } else {
+            run(0, &mut t.v, &mut t.rho, &mut t.decision);
         }
         t
     }

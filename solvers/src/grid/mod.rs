@@ -24,7 +24,7 @@ pub use blur::{kernel, no_send_support, Blur, Support, FFT_MIN_TAPS};
 pub use lattice::{Cell, Grid, MAX_DIM};
 pub(crate) use par::for_chunks;
 pub use par::{fill_nodes, fill_nodes_many, PAR_MIN_NODES};
-pub use projection::{find_crossings, lumped_last_axis};
+pub use projection::{find_crossings, find_crossings_par, lumped_last_axis};
 pub use stage::StageGrid;
 pub use stencil::Stencil;
 pub use whitening::{Whitening, NOISE_TOL};

@@ -27,6 +27,30 @@ pub fn find_crossings(
     }
 }
 
+/// [`find_crossings`] with a thread-safe `locate`, the lines split over
+/// the pool on large grids (each crossing is found alone, so the same
+/// bits): for a costly `locate`, as a policy's off-grid root search is.
+pub fn find_crossings_par(
+    grid: &Grid,
+    send: &[bool],
+    t: &mut [f64],
+    locate: impl Fn(usize) -> f64 + Sync,
+) {
+    let nn = grid.nodes;
+    // Lines per work item.
+    const LINES: usize = 16;
+    for_chunks(&mut t[..send.len()], nn * LINES, |c, tc| {
+        let start = c * nn * LINES;
+        for (l, line) in send[start..start + tc.len()].chunks(nn).enumerate() {
+            for j in 0..nn - 1 {
+                if line[j] != line[j + 1] {
+                    tc[l * nn + j] = locate(start + l * nn + j).clamp(0.0, 1.0);
+                }
+            }
+        }
+    });
+}
+
 /// Lumped projection along the last axis of f = (1 − δ)·D, where D is the
 /// piecewise-linear interpolant of the nodal values `d` and δ the send
 /// indicator, switching inside a cell at the crossing `t`:
