@@ -4,11 +4,11 @@
 //! (the convergence tables of docs/presets.md).
 //!
 //! `cargo run --release -p voi-solvers --example dp_vs_mc -- PRESET THETA
-//! GRID [MARGIN] [TRIALS] [GRADE] [BOX_SCALE]` (defaults: the solver's
-//! margin, 4000 trials, grade 0 = uniform grids (docs/graded.md), box
-//! scale 1 (a larger value widens every box by that factor, keeping the
-//! nodes per axis);
-//! seed 7, the constant-delay channel of the preset).
+//! GRID [MARGIN] [TRIALS] [GRADE] [BOX_SCALE] [SEED]` (defaults: the
+//! solver's margin, 4000 trials, grade 0 = uniform grids (docs/graded.md),
+//! box scale 1 (a larger value widens every box by that factor, keeping
+//! the nodes per axis), seed 7; the constant-delay channel of the preset).
+//! One seed is one draw: compare several before reading a 2-se gap.
 
 use std::sync::atomic::AtomicBool;
 use voi::montecarlo::{Channel, McConfig};
@@ -16,7 +16,7 @@ use voi_solvers::{compare, PolicyId, SolveParams, Target};
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let usage = "arguments: PRESET THETA GRID [MARGIN] [TRIALS] [GRADE] [BOX_SCALE]";
+    let usage = "arguments: PRESET THETA GRID [MARGIN] [TRIALS] [GRADE] [BOX_SCALE] [SEED]";
     let name = args.first().expect(usage);
     let num = |i: usize| -> Option<f64> { args.get(i).map(|s| s.parse().expect(usage)) };
     let theta = num(1).expect(usage);
@@ -32,6 +32,7 @@ fn main() {
     .check()
     .unwrap();
     let trials = num(4).map_or(4000, |t| t as usize);
+    let seed = num(7).map_or(7, |s| s as u64);
     let system = voi::preset(name).unwrap();
     let ncs = voi::NcsProblem::new(&system).unwrap();
     let ids = [PolicyId::Optimal, PolicyId::Voip];
@@ -41,12 +42,12 @@ fn main() {
     let channel = Channel::constant(system.delay());
     let cfg = McConfig {
         trials,
-        seed: 7,
+        seed,
         trace_trial: None,
     };
     println!(
         "{name}, theta = {theta}, grid {grid}, margin {}, grade {}, box scale {}: solve and \
-         valuation {solved:.1} s; Monte Carlo {trials} trials, seed 7",
+         valuation {solved:.1} s; Monte Carlo {trials} trials, seed {seed}",
         opts.margin(),
         opts.grade(),
         opts.box_scale()

@@ -228,6 +228,15 @@ pub(super) fn plan(
     // The axes M̃_0 sees; the others are the strip of a singular weight.
     let dmax = (0..n).map(|i| m_t[0][(i, i)]).fold(0.0, f64::max);
     let seen: Vec<bool> = (0..n).map(|i| m_t[0][(i, i)] > 1e-9 * dmax).collect();
+    // A graded grid's strip axes keep the noise's variance in their blur
+    // (`grid::match_variance`). A uniform grid's boxes are sized by its own
+    // forward pass, through the same blur: matched, the strip's random walk
+    // shows, and the boxes grow beyond what a uniform grid can resolve
+    // (cart_pole at 33⁴: half-widths of 700 σ), so uniform grids keep the
+    // sampled kernel (docs/singular.md).
+    if any_singular && opts.grade() > 0.0 {
+        wh.strip = seen.iter().map(|&s| !s).collect();
+    }
     // On a graded grid, where a singular weight's error goes is simulated
     // (docs/graded.md): the strip is turned onto the principal axes of
     // VoIP's error, and the boxes of the singular stages hold that error.

@@ -149,6 +149,7 @@ impl Reduction {
             s_inv: &s_inv * &self.p1,
             s: lifted,
             noisy: prep.whitening.noisy.clone(),
+            strip: prep.whitening.strip.clone(),
         };
         prep.s_inv = to_row_major(&prep.whitening.s_inv);
         prep.unseen = Some(std::sync::Arc::new(Unseen {

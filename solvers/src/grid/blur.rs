@@ -41,6 +41,51 @@ pub fn kernel(h: f64, lumped: bool) -> Vec<f64> {
     w
 }
 
+/// Variance deficits below this are the sampled Gaussian's own rounding
+/// (a spacing below about 0.8 σ): [`match_variance`] leaves the kernel.
+pub const VARIANCE_TOL: f64 = 1e-12;
+
+/// The three taps at a node (cells `hl` and `hr` wide on its two sides)
+/// that raise a point-sample blur row's second moment from `var` to 1
+/// without changing its sum or its first moment: α_l = D/(h_l(h_l + h_r)),
+/// α_r = D/(h_r(h_l + h_r)) and −α_l − α_r at the node, D = 1 − var;
+/// `None` when |D| ≤ [`VARIANCE_TOL`].
+pub(super) fn unit_variance(var: f64, hl: f64, hr: f64) -> Option<[f64; 3]> {
+    let d = 1.0 - var;
+    if d.abs() <= VARIANCE_TOL {
+        return None;
+    }
+    let (l, r) = (d / (hl * (hl + hr)), d / (hr * (hl + hr)));
+    Some([l, -(l + r), r])
+}
+
+/// A point-sample kernel of spacing h ([`kernel`] with `lumped = false`)
+/// with its variance restored to 1 by a second difference at the centre.
+///
+/// The sampled unit Gaussian's variance is 1 up to exponentially small
+/// terms while h is below about σ; on a coarser axis it falls towards 0
+/// (at h = 2.5 it is 0.5; at 6σ the kernel is the identity), and the blur
+/// drops the noise the axis receives each step. On a singular weight's
+/// strip (cells of many σ, along which the proxy's decision does not
+/// change) that is the error's variance the mse weight sees and no stage
+/// weight does; the matched kernel makes the blur exact for quadratics
+/// there (docs/singular.md). Not applied on other axes: where a decision
+/// switches along a coarse axis the three taps would carry values across
+/// the switch that the Gaussian does not reach.
+pub fn match_variance(k: &mut [f64], h: f64) {
+    let c = k.len() / 2;
+    let var: f64 = k
+        .iter()
+        .enumerate()
+        .map(|(i, &w)| w * ((i as f64 - c as f64) * h).powi(2))
+        .sum();
+    if let Some([l, m, r]) = unit_variance(var, h, h) {
+        k[c - 1] += l;
+        k[c] += m;
+        k[c + 1] += r;
+    }
+}
+
 /// Kernels of at least this many taps are applied by FFT (measured on this
 /// machine: below it the blocked direct sum is faster; see the README).
 pub const FFT_MIN_TAPS: usize = 64;
@@ -111,7 +156,7 @@ impl DenseAxis {
     /// ∫ hat_l φ(· − x_i) and M the mass matrix of the box's hats, exact
     /// for every piecewise-linear f on the box. The mass matrix is the
     /// transpose of the point-sample one.
-    pub(super) fn new(x: &[f64], alpha: f64, lumped: bool) -> DenseAxis {
+    pub(super) fn new(x: &[f64], alpha: f64, lumped: bool, matched: bool) -> DenseAxis {
         let n = x.len();
         // Nodal values are point samples of a continuous function: the
         // trapezoid rule in the uniform coordinate u (x = L sinh(αu)/sinh α),
@@ -147,12 +192,32 @@ impl DenseAxis {
             })
             .collect();
         let omega: Vec<f64> = (0..n as i64).map(|j| at(j).1).collect();
-        let k_full: Vec<f64> = (0..n * n)
+        let mut k_full: Vec<f64> = (0..n * n)
             .map(|e| {
                 let (i, j) = (e / n, e % n);
                 omega[j] * normal_pdf(x[j] - x[i]) / norm[i]
             })
             .collect();
+        // A strip axis (`matched`): each interior row's second moment over
+        // the extended axis (the box's cut is the zero padding, not a lack
+        // of variance) restored to 1 where the cells are coarse (see
+        // `match_variance`; a point-sample axis only, as on uniform grids).
+        if matched && !lumped {
+            for i in 1..n - 1 {
+                let var: f64 = (-(n as i64)..2 * n as i64)
+                    .map(|j| {
+                        let (xj, wj) = at(j);
+                        wj * normal_pdf(xj - x[i]) * (xj - x[i]).powi(2)
+                    })
+                    .sum::<f64>()
+                    / norm[i];
+                if let Some(t) = unit_variance(var, x[i] - x[i - 1], x[i + 1] - x[i]) {
+                    for (d, tap) in t.into_iter().enumerate() {
+                        k_full[i * n + i + d - 1] += tap;
+                    }
+                }
+            }
+        }
         let mut mass = vec![0.0; n * n];
         for i in 0..n {
             for j in 0..n {
@@ -448,9 +513,14 @@ impl Blur {
                             &grid.x[i],
                             grid.grade[i],
                             i + 1 == grid.dim,
+                            wh.strip[i],
                         ))));
                     }
-                    let k = kernel(grid.h[i], i + 1 == grid.dim);
+                    let lumped = i + 1 == grid.dim;
+                    let mut k = kernel(grid.h[i], lumped);
+                    if wh.strip[i] && !lumped {
+                        match_variance(&mut k, grid.h[i]);
+                    }
                     Some(if k.len() >= fft_min_taps {
                         AxisBlur::Fft(Arc::new(FftConv::new(grid.nodes, &k)))
                     } else {

@@ -20,7 +20,9 @@ mod stencil;
 mod whitening;
 
 pub(crate) use blur::mirrored_from;
-pub use blur::{kernel, no_send_support, Blur, Support, FFT_MIN_TAPS};
+pub use blur::{
+    kernel, match_variance, no_send_support, Blur, Support, FFT_MIN_TAPS, VARIANCE_TOL,
+};
 pub use lattice::{Cell, Grid, MAX_DIM};
 pub(crate) use par::for_chunks;
 pub use par::{fill_nodes, fill_nodes_many, PAR_MIN_NODES};
@@ -352,6 +354,67 @@ mod tests {
         assert!((ratio - al / al.sinh()).abs() < 0.02, "{ratio}");
     }
 
+    /// The matched kernel of a strip axis keeps the sum, the symmetry and
+    /// the unit variance; once the sampled Gaussian is the identity it is
+    /// the closed-form [1/(2h²), 1 − 1/h², 1/(2h²)]; a fine axis's kernel
+    /// keeps its bits. So the blur of a quadratic along a coarse strip adds
+    /// exactly the noise's variance, on uniform and graded grids, where the
+    /// plain blur adds none.
+    #[test]
+    fn a_coarse_strip_blur_adds_the_noise_variance() {
+        for h in [0.3, 0.9, 1.5, 2.5, 8.0, 40.0] {
+            let plain = kernel(h, false);
+            let mut k = plain.clone();
+            match_variance(&mut k, h);
+            let c = k.len() / 2;
+            let sum: f64 = k.iter().sum();
+            let var: f64 = (0..k.len())
+                .map(|i| k[i] * ((i as f64 - c as f64) * h).powi(2))
+                .sum();
+            assert!(
+                (sum - 1.0).abs() < 1e-14 && (var - 1.0).abs() < 1e-12,
+                "h {h}: {sum} {var}"
+            );
+            assert!((0..k.len()).all(|i| k[i] == k[k.len() - 1 - i]), "h {h}");
+            if h <= 0.3 {
+                assert!(k
+                    .iter()
+                    .zip(&plain)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()));
+            }
+            if h >= 8.0 {
+                let side = 0.5 / (h * h);
+                assert!(
+                    (k[c - 1] - side).abs() < 1e-15 && (k[c] - (1.0 - 2.0 * side)).abs() < 1e-15
+                );
+            }
+        }
+        for grade in [0.0, 2.0] {
+            // Axis 1 noise-free: only the strip is blurred.
+            let g = Grid::graded(21, vec![200.0, 12.0], vec![grade, 0.0]);
+            let mut wh = Whitening::new(&Mat::identity(2, 2)).unwrap();
+            wh.noisy = vec![true, false];
+            for strip in [false, true] {
+                wh.strip = vec![strip, false];
+                let blur = Blur::new(&g, &wh);
+                let mut u: Vec<f64> = (0..g.total).map(|i| g.coord(0, i / 21).powi(2)).collect();
+                let mut scratch = vec![0.0; g.total];
+                blur.apply(&g, &mut u, &mut scratch);
+                // Interior nodes of axis 0 (to the rounding of x² up to
+                // 4·10⁴).
+                for j in 1..20 {
+                    let x = g.coord(0, j);
+                    let added = u[j * 21 + 10] - x * x;
+                    let want = if strip { 1.0 } else { 0.0 };
+                    assert!(
+                        (added - want).abs() < 1e-9 + 1e-7 * x * x,
+                        "grade {grade} strip {strip} node {j}: added {added}"
+                    );
+                }
+            }
+        }
+    }
+
     /// On a graded grid, locate finds the cell holding y and the
     /// curvature-corrected interpolation reproduces every quadratic
     /// (MODEL.md §7's property of the uniform grid), in 1-4 dimensions.
@@ -514,7 +577,7 @@ mod tests {
         let g = Grid::graded(41, vec![14.0], vec![2.0]);
         let x = &g.x[0];
         let nn = g.nodes;
-        let d = DenseAxis::new(x, 2.0, false);
+        let d = DenseAxis::new(x, 2.0, false, false);
         type Case = (fn(f64) -> f64, fn(f64) -> f64);
         let cases: [Case; 2] = [
             (|y| y * y, |y| y * y + 1.0),

@@ -15,6 +15,11 @@ pub struct Whitening {
     pub s: Matrix,
     pub s_inv: Matrix,
     pub noisy: Vec<bool>,
+    /// The axes of a singular weight's strip on a graded grid (no stage-0
+    /// weight on them; set by the DP's plan, all false here): their cells
+    /// are typically many σ wide, and their point-sample blur is held to
+    /// the noise's unit variance exactly ([`crate::grid::match_variance`]).
+    pub strip: Vec<bool>,
 }
 
 impl Whitening {
@@ -33,6 +38,11 @@ impl Whitening {
             .collect();
         let s = Mat::from_fn(n, n, |i, j| u[(i, j)] * scale[j]);
         let s_inv = inverse(&s);
-        Ok(Whitening { s, s_inv, noisy })
+        Ok(Whitening {
+            s,
+            s_inv,
+            strip: vec![false; n],
+            noisy,
+        })
     }
 }
