@@ -324,11 +324,11 @@ impl Grid {
                 if y[i].is_nan() || y[i].abs() > l * (1.0 + 1e-12) {
                     return None;
                 }
-                let al = self.grade[i];
-                let u = (y[i] / l * al.sinh()).asinh() / al;
-                let f = ((u + 1.0) * 0.5 * top).clamp(0.0, top);
-                // f ≥ 0: the cast truncates, which is floor (and no libm call).
-                let mut b = (f as usize).min(self.nodes - 2);
+                // The cell by bisection on the nodes (cheaper than
+                // inverting the sinh map: asinh is a log1p and a hypot).
+                // On a node either neighbouring cell may be taken; the
+                // interpolation there is the node's value in both.
+                let mut b = x[1..self.nodes - 1].partition_point(|&xj| xj <= y[i]);
                 while b > 0 && y[i] < x[b] {
                     b -= 1;
                 }
