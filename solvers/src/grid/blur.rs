@@ -69,7 +69,7 @@ pub(super) fn unit_variance(var: f64, hl: f64, hr: f64) -> Option<[f64; 3]> {
 /// strip (cells of many σ, along which the proxy's decision does not
 /// change) that is the error's variance the mse weight sees and no stage
 /// weight does; the matched kernel makes the blur exact for quadratics
-/// there (docs/singular.md). Not applied on other axes: where a decision
+/// there (docs/graded.md). The DP applies it on graded grids only. Not applied on other axes: where a decision
 /// switches along a coarse axis the three taps would carry values across
 /// the switch that the Gaussian does not reach.
 pub fn match_variance(k: &mut [f64], h: f64) {
