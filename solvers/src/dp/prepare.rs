@@ -233,7 +233,7 @@ pub(super) fn plan(
     // forward pass, through the same blur: matched, the strip's random walk
     // shows, and the boxes grow beyond what a uniform grid can resolve
     // (cart_pole at 33⁴: half-widths of 700 σ), so uniform grids keep the
-    // sampled kernel (docs/singular.md).
+    // sampled kernel (docs/graded.md).
     if any_singular && opts.grade() > 0.0 {
         wh.strip = seen.iter().map(|&s| !s).collect();
     }

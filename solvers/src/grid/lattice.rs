@@ -292,7 +292,7 @@ impl Grid {
         let cell = self.locate(y)?;
         let n = self.dim;
         if self.is_graded() {
-            // The unrolled path of the stencils (same bits).
+            // The stencils' path (same bits).
             return Some(voi::fixed_dim!(
                 n, D => self.interp_graded_fixed::<D, 1>([values], &cell)[0],
                 _ => self.interp_graded(values, &cell),
@@ -326,15 +326,11 @@ impl Grid {
                 }
                 // The cell by bisection on the nodes (cheaper than
                 // inverting the sinh map: asinh is a log1p and a hypot).
-                // On a node either neighbouring cell may be taken; the
-                // interpolation there is the node's value in both.
-                let mut b = x[1..self.nodes - 1].partition_point(|&xj| xj <= y[i]);
-                while b > 0 && y[i] < x[b] {
-                    b -= 1;
-                }
-                while b + 2 < self.nodes && y[i] > x[b + 1] {
-                    b += 1;
-                }
+                // b counts the interior nodes at or below y, so x_b ≤ y ≤
+                // x_{b+1} (up to the slack at the ends). On a node either
+                // neighbouring cell would do: the interpolation there is
+                // the node's value in both.
+                let b = x[1..self.nodes - 1].partition_point(|&xj| xj <= y[i]);
                 cell.t[i] = ((y[i] - x[b]) / (x[b + 1] - x[b])).clamp(0.0, 1.0);
                 cell.b[i] = b as u32;
                 cell.base += b * self.stride[i];

@@ -16,12 +16,22 @@ pub fn find_crossings(
 ) {
     // `send` may be a prefix of whole lines (the first half of an even
     // table).
-    let nn = grid.nodes;
+    line_crossings(grid.nodes, send, t, 0, &mut locate);
+}
+
+/// The crossings of the whole lines `send` (flat index `start` on), into
+/// `t` (indexed from `start`).
+fn line_crossings(
+    nn: usize,
+    send: &[bool],
+    t: &mut [f64],
+    start: usize,
+    locate: &mut impl FnMut(usize) -> f64,
+) {
     for (l, line) in send.chunks(nn).enumerate() {
         for j in 0..nn - 1 {
             if line[j] != line[j + 1] {
-                let idx = l * nn + j;
-                t[idx] = locate(idx).clamp(0.0, 1.0);
+                t[l * nn + j] = locate(start + l * nn + j).clamp(0.0, 1.0);
             }
         }
     }
@@ -41,13 +51,7 @@ pub fn find_crossings_par(
     const LINES: usize = 16;
     for_chunks(&mut t[..send.len()], nn * LINES, |c, tc| {
         let start = c * nn * LINES;
-        for (l, line) in send[start..start + tc.len()].chunks(nn).enumerate() {
-            for j in 0..nn - 1 {
-                if line[j] != line[j + 1] {
-                    tc[l * nn + j] = locate(start + l * nn + j).clamp(0.0, 1.0);
-                }
-            }
-        }
+        line_crossings(nn, &send[start..start + tc.len()], tc, start, &mut &locate);
     });
 }
 
