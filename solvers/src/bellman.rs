@@ -149,7 +149,7 @@ pub(crate) fn bellman(
         total
     };
     let d = &w.d;
-    crate::grid::find_crossings(&sg.grid, &w.send[..scan], &mut w.s.t, |i| {
+    crate::grid::find_crossings_par(&sg.grid, &w.send[..scan], &mut w.s.t, |i| {
         d[i] / (d[i] - d[i + 1])
     });
     let support = if even {
@@ -216,13 +216,49 @@ pub(crate) fn differences(step: &Step, m: &[f64], next: Next, vmax: f64, floor: 
     });
     // Mirror from the centre node on (overwriting the computed right half
     // of the middle line), so that D is exactly even.
+    mirror_and_flag(&mut w.d, &mut w.send);
+}
+
+/// The second half of the even table `d` mirrored from its first (from
+/// the centre node on) and the send flags `d > 0` of every node: one
+/// parallel pass on large grids.
+fn mirror_and_flag(d: &mut [f64], send: &mut [bool]) {
+    let total = d.len();
     let half = total / 2 + 1;
-    let (lo, hi) = w.d.split_at_mut(half);
-    for (i, x) in hi.iter_mut().enumerate() {
-        *x = lo[total - 1 - (half + i)];
-    }
-    for (sd, &dv) in w.send.iter_mut().zip(w.d.iter()) {
-        *sd = dv > 0.0;
+    let (lo, hi) = d.split_at_mut(half);
+    let (send_lo, send_hi) = send.split_at_mut(half);
+    let lo = &*lo;
+    let flag = |s: &mut [bool], v: &[f64]| {
+        for (sd, &dv) in s.iter_mut().zip(v) {
+            *sd = dv > 0.0;
+        }
+    };
+    let mirror = |start: usize, h: &mut [f64], s: &mut [bool]| {
+        for (i, x) in h.iter_mut().enumerate() {
+            *x = lo[total - 1 - (half + start + i)];
+        }
+        flag(s, h);
+    };
+    if total >= PAR_MIN_NODES {
+        use rayon::prelude::*;
+        const CHUNK: usize = 8192;
+        rayon::join(
+            || {
+                send_lo
+                    .par_chunks_mut(CHUNK)
+                    .zip(lo.par_chunks(CHUNK))
+                    .for_each(|(s, v)| flag(s, v))
+            },
+            || {
+                hi.par_chunks_mut(CHUNK)
+                    .zip(send_hi.par_chunks_mut(CHUNK))
+                    .enumerate()
+                    .for_each(|(c, (h, s))| mirror(c * CHUNK, h, s))
+            },
+        );
+    } else {
+        flag(send_lo, lo);
+        mirror(0, hi, send_hi);
     }
 }
 
@@ -306,7 +342,7 @@ pub(crate) fn add_and_floor(g: &mut [f64], offset: f64, far: f64, dim: usize, rh
 /// same far value: min and max do not depend on their order, so the bits
 /// are the same.
 pub(crate) fn floor_of(g: &[f64], far: f64, dim: usize, rho: f64) -> f64 {
-    let run = |c: &[f64]| c.iter().fold((far, far), |(a, b), &x| (a.min(x), b.max(x)));
+    let run = |c: &[f64]| min_max(c, far);
     let (lo, hi) = if g.len() >= PAR_MIN_NODES {
         use rayon::prelude::*;
         g.par_chunks(4096)
@@ -318,12 +354,31 @@ pub(crate) fn floor_of(g: &[f64], far: f64, dim: usize, rho: f64) -> f64 {
     lo - 0.25 * dim as f64 * (hi - lo) * rho
 }
 
+/// The minimum and maximum of `far` and the values of `c`, in eight
+/// independent lanes (minima and maxima do not depend on the order, and
+/// the lanes let the compiler vectorise the loop).
+fn min_max(c: &[f64], far: f64) -> (f64, f64) {
+    const L: usize = 8;
+    let (mut lo, mut hi) = ([far; L], [far; L]);
+    let mut blocks = c.chunks_exact(L);
+    for b in &mut blocks {
+        for i in 0..L {
+            lo[i] = lo[i].min(b[i]);
+            hi[i] = hi[i].max(b[i]);
+        }
+    }
+    let rest = blocks.remainder().iter();
+    let (lo, hi) = (lo.iter().chain(rest.clone()), hi.iter().chain(rest));
+    (
+        lo.fold(far, |a, &x| a.min(x)),
+        hi.fold(far, |a, &x| a.max(x)),
+    )
+}
+
 fn add_and_floor_by(g: &mut [f64], offset: f64, far: f64, dim: usize, rho: f64) -> f64 {
     let run = |c: &mut [f64]| {
-        c.iter_mut().fold((far, far), |(a, b), x| {
-            *x += offset;
-            (a.min(*x), b.max(*x))
-        })
+        c.iter_mut().for_each(|x| *x += offset);
+        min_max(c, far)
     };
     let (lo, hi) = if g.len() >= PAR_MIN_NODES {
         use rayon::prelude::*;

@@ -31,17 +31,7 @@ impl Buffer {
     /// `len` zeros, in pooled storage when a large enough block is free
     /// (the smallest such), else freshly allocated.
     pub fn zeros(len: usize) -> Buffer {
-        let reused = {
-            let mut pool = POOL.lock().unwrap_or_else(|e| e.into_inner());
-            let best = pool
-                .iter()
-                .enumerate()
-                .filter(|(_, v)| v.capacity() >= len)
-                .min_by_key(|(_, v)| v.capacity())
-                .map(|(i, _)| i);
-            best.map(|i| pool.swap_remove(i))
-        };
-        let data = match reused {
+        let data = match take_pooled(len) {
             Some(mut v) => {
                 v.clear();
                 v.resize(len, 0.0);
@@ -51,6 +41,40 @@ impl Buffer {
         };
         Buffer { data }
     }
+    /// `len` values for an array that is written before it is read: a
+    /// pooled block keeps its old contents (only a part beyond its old
+    /// length is zeroed), so taking it back costs no pass over memory; a
+    /// fresh block is zeros.
+    pub fn reused(len: usize) -> Buffer {
+        let data = match take_pooled(len) {
+            Some(v) => fit(v, len),
+            None => vec![0.0; len],
+        };
+        Buffer { data }
+    }
+}
+
+/// `v` at length `len`: its first values kept, any new ones zero.
+fn fit(mut v: Vec<f64>, len: usize) -> Vec<f64> {
+    if v.len() >= len {
+        v.truncate(len);
+    } else {
+        v.resize(len, 0.0);
+    }
+    v
+}
+
+/// The smallest pooled block of capacity at least `len`, taken out of the
+/// pool.
+fn take_pooled(len: usize) -> Option<Vec<f64>> {
+    let mut pool = POOL.lock().unwrap_or_else(|e| e.into_inner());
+    let best = pool
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| v.capacity() >= len)
+        .min_by_key(|(_, v)| v.capacity())
+        .map(|(i, _)| i);
+    best.map(|i| pool.swap_remove(i))
 }
 
 impl Drop for Buffer {
@@ -121,5 +145,18 @@ mod tests {
         assert!(b.iter().all(|&x| x == 0.0));
         let c = Buffer::zeros(2000);
         assert!(c.iter().all(|&x| x == 0.0) && c.len() == 2000);
+    }
+
+    #[test]
+    fn a_reused_block_keeps_its_values_and_zeroes_the_rest() {
+        let v = vec![7.0; 10];
+        assert_eq!(fit(v.clone(), 4), vec![7.0; 4]);
+        let w = fit(v, 15);
+        assert_eq!(w.len(), 15);
+        assert!(w[..10].iter().all(|&x| x == 7.0) && w[10..].iter().all(|&x| x == 0.0));
+        // Whatever the pool holds (the tests share it): the length asked.
+        for len in [0, 100, 5000] {
+            assert_eq!(Buffer::reused(len).len(), len);
+        }
     }
 }

@@ -78,6 +78,44 @@ mod tests {
         }
     }
 
+    /// A solve's tables come from the pool with former values in them
+    /// (only G_K is zeroed): every table is written before it is read, so
+    /// the tables do not depend on what the storage held. The same solve
+    /// on storage filled with NaN and with 7, on a definite 2-D and a
+    /// singular 4-D plant (the block freed last, of exactly the tables'
+    /// size, is the one the pool hands back).
+    #[test]
+    fn reused_table_storage_leaves_no_trace() {
+        let paper = voi::NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
+        let reactor = voi::NcsProblem::new(&voi::preset("batch_reactor").unwrap()).unwrap();
+        let cases = [
+            (paper.trigger.clone(), 33, 0.3),
+            (reactor.trigger.with_stages(6).unwrap(), 9, 0.5),
+        ];
+        for (tp, grid, theta) in cases {
+            let opts = SolveOptions::on_grid(grid).unwrap();
+            let prep = Arc::new(prepare(&tp, theta, &opts).unwrap());
+            let len = (prep.stages + 1) * prep.grid(0).grid.total;
+            let tables = |fill: f64| {
+                let mut junk = crate::pool::Buffer::zeros(len);
+                junk.fill(fill);
+                drop(junk);
+                let sol = solve_prepared(prep.clone(), theta, &opts).unwrap();
+                let bits: Vec<u64> = (0..sol.g.len())
+                    .flat_map(|k| sol.g[k].iter().map(|x| x.to_bits()).collect::<Vec<_>>())
+                    .collect();
+                (bits, sol.expected_cost.to_bits())
+            };
+            let (a, b) = (tables(f64::NAN), tables(7.0));
+            assert!(
+                a.0.iter().all(|&x| !f64::from_bits(x).is_nan()),
+                "n = {}: NaN",
+                tp.n()
+            );
+            assert!(a == b, "n = {}: the tables depend on the storage", tp.n());
+        }
+    }
+
     /// Skipping the interpolation at nodes that surely send changes
     /// neither a decision nor anything the projection reads: the lumped
     /// tables with and without the skip are identical to the bit.

@@ -41,19 +41,19 @@ pub struct Tables {
 }
 
 impl Tables {
-    fn zeros(count: usize, nodes: usize) -> Tables {
-        Tables {
-            data: Buffer::zeros(count * nodes),
+    /// The tables of a backward pass over `count` = K + 1 stages (two
+    /// slots if `rolling`): G_K ≡ 0 is zeroed; the others are written by
+    /// the pass before they are read (every stage writes its whole table),
+    /// so their pooled storage is taken as it is.
+    fn for_pass(count: usize, nodes: usize, rolling: bool) -> Tables {
+        let mut t = Tables {
+            data: Buffer::reused(if rolling { 2 } else { count } * nodes),
             nodes,
-            rolling: false,
-        }
-    }
-    fn rolling(nodes: usize) -> Tables {
-        Tables {
-            data: Buffer::zeros(2 * nodes),
-            nodes,
-            rolling: true,
-        }
+            rolling,
+        };
+        let last = t.slot(count - 1);
+        t.data[last * nodes..(last + 1) * nodes].fill(0.0);
+        t
     }
     fn slot(&self, k: usize) -> usize {
         if self.rolling {
@@ -97,7 +97,7 @@ impl std::ops::Index<usize> for Tables {
 /// [`solve`](crate::dp::solve) on prepared grids.
 pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> Result<Solution> {
     let total = prep.grids[0].grid.total;
-    let g = Tables::zeros(prep.stages + 1, total);
+    let g = Tables::for_pass(prep.stages + 1, total, false);
     backward(prep, theta, opts, g)
 }
 
@@ -105,8 +105,8 @@ pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> R
 /// keeping only two stages' tables instead of K + 1: for a check that
 /// needs the value only (the box check, a coarse grid's estimate).
 pub fn solve_cost(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> Result<f64> {
-    let total = prep.grids[0].grid.total;
-    Ok(backward(prep, theta, opts, Tables::rolling(total))?.expected_cost)
+    let g = Tables::for_pass(prep.stages + 1, prep.grids[0].grid.total, true);
+    Ok(backward(prep, theta, opts, g)?.expected_cost)
 }
 
 fn backward(

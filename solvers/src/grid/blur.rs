@@ -693,25 +693,47 @@ pub enum Support {
 pub fn no_send_support(grid: &Grid, send: &[bool]) -> Support {
     let nn = grid.nodes;
     let n = grid.dim;
-    let mut b = vec![(usize::MAX, 0usize); n];
-    for (l, line) in send.chunks(nn).enumerate() {
-        let Some(first) = line.iter().position(|&s| !s) else {
-            continue;
-        };
-        let last = line.iter().rposition(|&s| !s).unwrap_or(first);
-        let mut r = l;
-        for a in (0..n - 1).rev() {
-            let c = r % nn;
-            r /= nn;
-            b[a] = (b[a].0.min(c), b[a].1.max(c));
+    type Bounds = [(usize, usize); MAX_DIM];
+    const NONE: Bounds = [(usize::MAX, 0); MAX_DIM];
+    // The bounds over the lines `lines` (line index `l0` on).
+    let over = |l0: usize, lines: &[bool]| -> Bounds {
+        let mut b = NONE;
+        for (l, line) in lines.chunks(nn).enumerate() {
+            let Some(first) = line.iter().position(|&s| !s) else {
+                continue;
+            };
+            let last = line.iter().rposition(|&s| !s).unwrap_or(first);
+            let mut r = l0 + l;
+            for a in (0..n - 1).rev() {
+                let c = r % nn;
+                r /= nn;
+                b[a] = (b[a].0.min(c), b[a].1.max(c));
+            }
+            let (lo, hi) = (first.saturating_sub(1), (last + 1).min(nn - 1));
+            b[n - 1] = (b[n - 1].0.min(lo), b[n - 1].1.max(hi));
         }
-        let (lo, hi) = (first.saturating_sub(1), (last + 1).min(nn - 1));
-        b[n - 1] = (b[n - 1].0.min(lo), b[n - 1].1.max(hi));
-    }
+        b
+    };
+    let join = |mut a: Bounds, b: Bounds| {
+        for (x, y) in a.iter_mut().zip(b) {
+            *x = (x.0.min(y.0), x.1.max(y.1));
+        }
+        a
+    };
+    // Minima and maxima: the same box however the lines are split.
+    let b = if send.len() >= PAR_MIN_NODES {
+        const LINES: usize = 64;
+        send.par_chunks(nn * LINES)
+            .enumerate()
+            .map(|(c, lines)| over(c * LINES, lines))
+            .reduce(|| NONE, join)
+    } else {
+        over(0, send)
+    };
     if b[0].0 == usize::MAX {
         Support::Empty
     } else {
-        Support::Box(b)
+        Support::Box(b[..n].to_vec())
     }
 }
 
@@ -839,8 +861,19 @@ pub(super) fn mirror_tail(u: &mut [f64], start: usize) {
     // A single line (1-D): fold at the centre node.
     let start = start.min(total / 2 + 1);
     let (lo, hi) = u.split_at_mut(start);
-    for (i, x) in hi.iter_mut().enumerate() {
-        *x = lo[total - 1 - (start + i)];
+    let lo = &*lo;
+    let copy = |from: usize, h: &mut [f64]| {
+        for (i, x) in h.iter_mut().enumerate() {
+            *x = lo[total - 1 - (start + from + i)];
+        }
+    };
+    if total >= PAR_MIN_NODES {
+        const CHUNK: usize = 8192;
+        hi.par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, h)| copy(c * CHUNK, h));
+    } else {
+        copy(0, hi);
     }
 }
 
