@@ -184,6 +184,8 @@ pub(crate) fn differences(step: &Step, m: &[f64], next: Next, vmax: f64, floor: 
     // skipped: the same decisions and the same tables, bit for bit.
     let cut = vmax - floor;
     let (g_next, far_next) = (next.g, next.far);
+    // The coordinates along the last axis (the same on every line).
+    let last = sg.grid.axis(sg.grid.dim - 1);
     for_chunks(&mut w.d[..done], nn, |l, row| {
         let base = l * nn;
         if !cut.is_finite() {
@@ -193,9 +195,7 @@ pub(crate) fn differences(step: &Step, m: &[f64], next: Next, vmax: f64, floor: 
             }
             return;
         }
-        for (j, x) in row.iter_mut().enumerate() {
-            *x = quad_form(m, sg.point(base + j));
-        }
+        line_quad_forms(m, sg.point(base), &last, row);
         // Interpolated: from two nodes before the first node of the line
         // that may not send to two after the last (all of them between,
         // too); the others surely send.
@@ -217,6 +217,51 @@ pub(crate) fn differences(step: &Step, m: &[f64], next: Next, vmax: f64, floor: 
     // Mirror from the centre node on (overwriting the computed right half
     // of the middle line), so that D is exactly even.
     mirror_and_flag(&mut w.d, &mut w.send);
+}
+
+/// ξ'mξ at the nodes of one line along the last axis: `first` is the
+/// line's first node (its other coordinates are the line's), `last` the
+/// coordinates along the last axis. The arithmetic of
+/// [`quad_form`] in its order (r_i = Σ_j m_ij ξ_j, then Σ_i ξ_i r_i), with
+/// the part of each r_i that is constant along the line summed once: the
+/// same bits, without reading every node's coordinates.
+fn line_quad_forms(m: &[f64], first: &[f64], last: &[f64], out: &mut [f64]) {
+    voi::fixed_dim!(
+        first.len(), N => line_quad_forms_n::<N>(m, first, last, out),
+        _ => {
+            let mut x = first.to_vec();
+            for (o, &xl) in out.iter_mut().zip(last) {
+                *x.last_mut().expect("dimension ≥ 1") = xl;
+                *o = quad_form(m, &x);
+            }
+        },
+    )
+}
+
+#[inline(always)]
+fn line_quad_forms_n<const N: usize>(m: &[f64], first: &[f64], last: &[f64], out: &mut [f64]) {
+    let m = &m[..N * N];
+    let mut x = [0.0; N];
+    x.copy_from_slice(&first[..N]);
+    // p_i = Σ_{j < N−1} m_ij ξ_j, summed from 0.0 as quad_form does.
+    let mut p = [0.0; N];
+    let mut c = [0.0; N];
+    for i in 0..N {
+        let mut r = 0.0;
+        for j in 0..N - 1 {
+            r += m[i * N + j] * x[j];
+        }
+        p[i] = r;
+        c[i] = m[i * N + N - 1];
+    }
+    for (o, &xl) in out.iter_mut().zip(last) {
+        x[N - 1] = xl;
+        let mut s = 0.0;
+        for i in 0..N {
+            s += x[i] * (p[i] + c[i] * xl);
+        }
+        *o = s;
+    }
 }
 
 /// The second half of the even table `d` mirrored from its first (from
@@ -420,4 +465,41 @@ pub(crate) fn needed_nodes(grid: &Grid, send: &[bool], need: &mut [bool]) {
         }
     }
     need[grid.centre()] = true;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The line form gives quad_form's bits at every node of a line, in
+    /// 1-D to 5-D (5: the generic path), for a full matrix with entries
+    /// of both signs and magnitudes apart.
+    #[test]
+    fn line_quad_forms_have_the_bits_of_quad_form() {
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut draw = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for n in 1..=5 {
+            let m: Vec<f64> = (0..n * n)
+                .map(|i| draw() * 10f64.powi(i as i32 % 3))
+                .collect();
+            let first: Vec<f64> = (0..n).map(|_| 5.0 * draw()).collect();
+            let last: Vec<f64> = (0..17).map(|_| 3.0 * draw()).collect();
+            let mut out = vec![0.0; last.len()];
+            line_quad_forms(&m, &first, &last, &mut out);
+            for (j, &o) in out.iter().enumerate() {
+                let mut x = first.clone();
+                x[n - 1] = last[j];
+                assert_eq!(
+                    o.to_bits(),
+                    quad_form(&m, &x).to_bits(),
+                    "n = {n}, node {j}"
+                );
+            }
+        }
+    }
 }
