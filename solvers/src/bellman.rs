@@ -407,9 +407,11 @@ fn min_max(c: &[f64], far: f64) -> (f64, f64) {
     let (mut lo, mut hi) = ([far; L], [far; L]);
     let mut blocks = c.chunks_exact(L);
     for b in &mut blocks {
+        // Compare-and-select (a NaN is skipped, as by f64::min and max):
+        // the form the compiler turns into vector min and max.
         for i in 0..L {
-            lo[i] = lo[i].min(b[i]);
-            hi[i] = hi[i].max(b[i]);
+            lo[i] = if b[i] < lo[i] { b[i] } else { lo[i] };
+            hi[i] = if b[i] > hi[i] { b[i] } else { hi[i] };
         }
     }
     let rest = blocks.remainder().iter();

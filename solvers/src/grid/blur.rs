@@ -938,35 +938,50 @@ pub(super) fn fft_axis(
                 dst.iter_mut().for_each(|x| *x = 0.0);
                 continue;
             }
-            for_chunks(&mut cols, nodes, |ci, col| {
+            // One column is a whole transform: split over the pool
+            // whenever the grid is (not by the columns' node count).
+            let col = |ci: usize, col: &mut [f64]| {
                 let i = i0 + ci;
                 with_bufs(&mut |b| c.apply(b, (0..nodes).map(|l| src[l * inner + i]), col));
-            });
+            };
+            if u.len() >= PAR_MIN_NODES {
+                cols.par_chunks_mut(nodes)
+                    .enumerate()
+                    .for_each(|(ci, c)| col(ci, c));
+            } else {
+                cols.chunks_mut(nodes)
+                    .enumerate()
+                    .for_each(|(ci, c)| col(ci, c));
+            }
             let cols = &*cols;
+            // Column i of row l from the transforms (0 outside them).
+            let at = |l: usize, i: usize| {
+                if (i0..=i1).contains(&i) {
+                    cols[(i - i0) * nodes + l]
+                } else {
+                    0.0
+                }
+            };
+            let half = mirrored_from(inner);
             for_chunks(dst, inner, |l, row| {
                 row[..i0.min(i1 + 1)].iter_mut().for_each(|x| *x = 0.0);
                 row[i1 + 1..].iter_mut().for_each(|x| *x = 0.0);
                 for (ci, x) in row[i0.min(i1 + 1)..=i1].iter_mut().enumerate() {
                     *x = cols[ci * nodes + l];
                 }
-            });
-            if fold {
-                // Column i > half of row l is column inner−1−i of row
-                // nodes−1−l.
-                let half = mirrored_from(inner);
-                for l in 0..nodes {
+                if fold {
+                    // Column i ≥ half of row l is column inner−1−i of row
+                    // nodes−1−l.
                     for i in half..inner {
-                        dst[l * inner + i] = dst[(nodes - 1 - l) * inner + (inner - 1 - i)];
+                        row[i] = at(nodes - 1 - l, inner - 1 - i);
                     }
-                }
-                if inner % 2 == 1 {
                     // The middle column is its own mirror image.
-                    let mid = inner / 2;
-                    for l in nodes / 2 + 1..nodes {
-                        dst[l * inner + mid] = dst[(nodes - 1 - l) * inner + mid];
+                    if inner % 2 == 1 && l > nodes / 2 {
+                        let mid = inner / 2;
+                        row[mid] = at(nodes - 1 - l, mid);
                     }
                 }
-            }
+            });
         }
     }
     COLUMNS.with(|cell| *cell.borrow_mut() = cols);
