@@ -32,7 +32,7 @@
 use crate::error::{Result, SolverError};
 use crate::grid::{
     fill_nodes, fill_nodes_many, for_chunks, lumped_last_axis, mirrored_from, no_send_support,
-    Grid, StageGrid, Stencil, Support, PAR_MIN_NODES,
+    Grid, StageGrid, Stencil, Support, PAR_MIN_LIGHT, PAR_MIN_NODES,
 };
 use crate::pool::Buffer;
 use voi::linalg::quad_form;
@@ -149,9 +149,12 @@ pub(crate) fn bellman(
         total
     };
     let d = &w.d;
-    crate::grid::find_crossings_par(&sg.grid, &w.send[..scan], &mut w.s.t, |i| {
-        d[i] / (d[i] - d[i + 1])
-    });
+    let locate = |i: usize| d[i] / (d[i] - d[i + 1]);
+    if scan >= PAR_MIN_LIGHT {
+        crate::grid::find_crossings_par(&sg.grid, &w.send[..scan], &mut w.s.t, locate);
+    } else {
+        crate::grid::find_crossings(&sg.grid, &w.send[..scan], &mut w.s.t, locate);
+    }
     let support = if even {
         no_send_support(&sg.grid, &w.send)
     } else {
@@ -284,7 +287,7 @@ fn mirror_and_flag(d: &mut [f64], send: &mut [bool]) {
         }
         flag(s, h);
     };
-    if total >= PAR_MIN_NODES {
+    if total >= PAR_MIN_LIGHT {
         use rayon::prelude::*;
         const CHUNK: usize = 8192;
         rayon::join(

@@ -721,7 +721,7 @@ pub fn no_send_support(grid: &Grid, send: &[bool]) -> Support {
         a
     };
     // Minima and maxima: the same box however the lines are split.
-    let b = if send.len() >= PAR_MIN_NODES {
+    let b = if send.len() >= PAR_MIN_LIGHT {
         const LINES: usize = 64;
         send.par_chunks(nn * LINES)
             .enumerate()
@@ -867,7 +867,7 @@ pub(super) fn mirror_tail(u: &mut [f64], start: usize) {
             *x = lo[total - 1 - (start + from + i)];
         }
     };
-    if total >= PAR_MIN_NODES {
+    if total >= PAR_MIN_LIGHT {
         const CHUNK: usize = 8192;
         hi.par_chunks_mut(CHUNK)
             .enumerate()

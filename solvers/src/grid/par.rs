@@ -9,6 +9,13 @@ use rayon::prelude::*;
 /// is the same either way, so results do not depend on the split.
 pub const PAR_MIN_NODES: usize = 1 << 14;
 
+/// Light passes over a table (a few operations a node: mirroring, send
+/// flags, the no-send support, the crossings of the greedy decision) split
+/// over the pool only on grids of at least this many nodes: a parallel
+/// region costs the order of 10 µs, such a pass over 2^16 nodes some
+/// 30 µs. (On 129² nodes, splitting them made a stage 25 % slower.)
+pub const PAR_MIN_LIGHT: usize = 1 << 16;
+
 /// Nodes per parallel work item.
 pub(super) const PAR_CHUNK: usize = 2048;
 
