@@ -281,9 +281,11 @@ fn mirror_and_flag(d: &mut [f64], send: &mut [bool]) {
             *sd = dv > 0.0;
         }
     };
+    // hi[start + i] = lo[total − 1 − (half + start + i)]: a reversed copy.
     let mirror = |start: usize, h: &mut [f64], s: &mut [bool]| {
-        for (i, x) in h.iter_mut().enumerate() {
-            *x = lo[total - 1 - (half + start + i)];
+        let (end, len) = (total - half - start, h.len());
+        for (x, &y) in h.iter_mut().zip(lo[end - len..end].iter().rev()) {
+            *x = y;
         }
         flag(s, h);
     };

@@ -862,9 +862,11 @@ pub(super) fn mirror_tail(u: &mut [f64], start: usize) {
     let start = start.min(total / 2 + 1);
     let (lo, hi) = u.split_at_mut(start);
     let lo = &*lo;
+    // hi[from + i] = lo[total − 1 − (start + from + i)]: a reversed copy.
     let copy = |from: usize, h: &mut [f64]| {
-        for (i, x) in h.iter_mut().enumerate() {
-            *x = lo[total - 1 - (start + from + i)];
+        let (end, len) = (total - start - from, h.len());
+        for (x, &y) in h.iter_mut().zip(lo[end - len..end].iter().rev()) {
+            *x = y;
         }
     };
     if total >= PAR_MIN_LIGHT {
