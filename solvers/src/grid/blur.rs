@@ -313,46 +313,35 @@ fn dense_axis(
     let block = nodes * inner;
     let par = out.len() >= PAR_MIN_NODES;
     if inner == 1 {
-        let line = |l: usize, dst: &mut [f64]| {
-            let src = &input[l * nodes..(l + 1) * nodes];
-            for (i, o) in dst.iter_mut().enumerate() {
-                let (lo, hi) = range[i];
-                let row = &m[i * nodes..(i + 1) * nodes];
-                let mut acc = 0.0;
-                for j in lo..=hi {
-                    acc += row[j] * src[j];
-                }
-                *o = acc;
-            }
+        // Contiguous lines, LINES at a time (`dense_lines`).
+        let lines = |first: usize, ch: &mut [f64]| {
+            let count = ch.len() / nodes;
+            dense_lines(
+                &input[first * nodes..(first + count) * nodes],
+                ch,
+                m,
+                range,
+                nodes,
+            );
         };
         if par {
-            out.par_chunks_mut(nodes * 64)
+            out.par_chunks_mut(nodes * LINES)
                 .enumerate()
-                .for_each(|(c, ch)| {
-                    for (k, dst) in ch.chunks_mut(nodes).enumerate() {
-                        line(c * 64 + k, dst);
-                    }
-                });
+                .for_each(|(c, ch)| lines(c * LINES, ch));
         } else {
-            for (l, dst) in out.chunks_mut(nodes).enumerate() {
-                line(l, dst);
+            for (c, ch) in out.chunks_mut(nodes * LINES).enumerate() {
+                lines(c * LINES, ch);
             }
         }
         return;
     }
     // One output row (outer o, node i) is `inner` contiguous values: a sum
-    // of axpys of the input rows j of the same outer block.
+    // of axpys of the input rows j of the same outer block (`dense_row`).
     let row = |q: usize, dst: &mut [f64]| {
         let (o, i) = (q / nodes, q % nodes);
         let (lo, hi) = range[i];
-        dst.iter_mut().for_each(|x| *x = 0.0);
-        for j in lo..=hi {
-            let w = m[i * nodes + j];
-            let src = &input[o * block + j * inner..o * block + (j + 1) * inner];
-            for (x, &v) in dst.iter_mut().zip(src) {
-                *x += w * v;
-            }
-        }
+        let w = &m[i * nodes + lo..=i * nodes + hi];
+        dense_row(dst, input, w, o * block + lo * inner, inner);
     };
     if par {
         out.par_chunks_mut(inner)
@@ -361,6 +350,118 @@ fn dense_axis(
     } else {
         for (q, dst) in out.chunks_mut(inner).enumerate() {
             row(q, dst);
+        }
+    }
+}
+
+/// Lines of a dense pass at a time (contiguous lines).
+const LINES: usize = 8;
+
+/// Columns of a strided dense pass summed at a time (they stay in the
+/// first-level cache across the input rows).
+const COLS: usize = 512;
+
+/// The dense pass on up to [`LINES`] contiguous lines `src` into `ch`:
+/// the lines transposed (node-major, LINES lanes), so that each output's
+/// sum over j, in the order of a single line's, runs in LINES independent
+/// lanes instead of one latency-bound chain. With AVX when the CPU has it;
+/// separate multiplies and adds in the same order on every path, so the
+/// same bits.
+fn dense_lines(src: &[f64], ch: &mut [f64], m: &[f64], range: &[(usize, usize)], nodes: usize) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU supports AVX (checked just above).
+            unsafe { dense_lines_avx(src, ch, m, range, nodes) };
+            return;
+        }
+    }
+    dense_lines_body(src, ch, m, range, nodes)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn dense_lines_avx(
+    src: &[f64],
+    ch: &mut [f64],
+    m: &[f64],
+    range: &[(usize, usize)],
+    nodes: usize,
+) {
+    dense_lines_body(src, ch, m, range, nodes)
+}
+
+#[inline(always)]
+fn dense_lines_body(
+    src: &[f64],
+    ch: &mut [f64],
+    m: &[f64],
+    range: &[(usize, usize)],
+    nodes: usize,
+) {
+    let count = ch.len() / nodes;
+    let mut tr = [0.0; 64 * LINES];
+    let mut heap = Vec::new();
+    let tr: &mut [f64] = if nodes <= 64 {
+        &mut tr[..nodes * LINES]
+    } else {
+        heap.resize(nodes * LINES, 0.0);
+        &mut heap
+    };
+    for (k, line) in src.chunks(nodes).enumerate() {
+        for (j, &v) in line.iter().enumerate() {
+            tr[j * LINES + k] = v;
+        }
+    }
+    for i in 0..nodes {
+        let (lo, hi) = range[i];
+        let row = &m[i * nodes..(i + 1) * nodes];
+        let mut acc = [0.0; LINES];
+        for j in lo..=hi {
+            let (w, t) = (row[j], &tr[j * LINES..(j + 1) * LINES]);
+            for k in 0..LINES {
+                acc[k] += w * t[k];
+            }
+        }
+        for (k, &a) in acc.iter().enumerate().take(count) {
+            ch[k * nodes + i] = a;
+        }
+    }
+}
+
+/// One output row of a strided dense pass: dst = Σ_j w_j · (the input row
+/// j, `inner` values from `first + j·inner`), each value summed in the
+/// order of j, in blocks of [`COLS`] columns (so the bits do not depend on
+/// the blocking). With AVX when the CPU has it (the same bits).
+fn dense_row(dst: &mut [f64], input: &[f64], w: &[f64], first: usize, inner: usize) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU supports AVX (checked just above).
+            unsafe { dense_row_avx(dst, input, w, first, inner) };
+            return;
+        }
+    }
+    dense_row_body(dst, input, w, first, inner)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn dense_row_avx(dst: &mut [f64], input: &[f64], w: &[f64], first: usize, inner: usize) {
+    dense_row_body(dst, input, w, first, inner)
+}
+
+#[inline(always)]
+fn dense_row_body(dst: &mut [f64], input: &[f64], w: &[f64], first: usize, inner: usize) {
+    for c0 in (0..dst.len()).step_by(COLS) {
+        let c1 = (c0 + COLS).min(dst.len());
+        let d = &mut dst[c0..c1];
+        d.iter_mut().for_each(|x| *x = 0.0);
+        for (j, &wj) in w.iter().enumerate() {
+            let at = first + j * inner;
+            for (x, &v) in d.iter_mut().zip(&input[at + c0..at + c1]) {
+                *x += wj * v;
+            }
         }
     }
 }
