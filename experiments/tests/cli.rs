@@ -819,9 +819,10 @@ fn dp_summary(name: &str, flags: &[&str]) -> serde_json::Value {
     read_json(&out.join("summary.json"))
 }
 
-/// Without --grid, `simulate --policy optimal` on a four-state preset
-/// solves on dp_solve's 4-D default grid (21 nodes; 65⁴ would not fit the
-/// memory limit): the same records as with --grid 21.
+/// Without --grid and --grade, `simulate --policy optimal` on a
+/// four-state preset solves on dp_solve's 4-D default grid (21 nodes,
+/// graded 3; 65⁴ would not fit the memory limit): the same records as
+/// with --grid 21 --grade 3, and other records than the uniform grid's.
 #[test]
 fn simulate_uses_the_four_dim_default_grid() {
     let run = |extra: &[&str]| {
@@ -843,7 +844,9 @@ fn simulate_uses_the_four_dim_default_grid() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         o.stdout
     };
-    assert_eq!(run(&[]), run(&["--grid", "21"]));
+    let default = run(&[]);
+    assert_eq!(default, run(&["--grid", "21", "--grade", "3"]));
+    assert_ne!(default, run(&["--grid", "21", "--grade", "0"]));
 }
 
 /// The .npy tables of one θ folder that exist.
@@ -996,6 +999,8 @@ fn dp_solve_four_dimensional_tables() {
     let meta = read_json(&t.join("meta.json"));
     let k = meta["stages"].as_u64().unwrap() as usize;
     assert_eq!(meta["grid"], 9);
+    // Without --grade a four-dimensional grid is graded (DEFAULT_GRADE_4D).
+    assert_eq!(meta["grade"], 3.0);
     let d: ArrayD<u8> = read_npy(t.join("decision.npy")).unwrap();
     assert_eq!(d.shape(), [k, 9, 9, 9, 9]);
     assert!(d.iter().all(|&x| x <= 1) && d.iter().any(|&x| x == 1));
@@ -1110,8 +1115,8 @@ fn dp_solve_bad_table_options_leave_no_output() {
     }
 }
 
-/// On a singular grid whose box the proxy's error leaves (cart_pole at
-/// grid 9), dp_solve warns that VoIP's grid numbers may be far off, and
+/// On a singular grid whose box the proxy's error leaves (cart_pole on
+/// the uniform grid 9), dp_solve warns that VoIP's grid numbers may be far off, and
 /// they are: Monte Carlo of the same rule sends at well under half the
 /// grid's rate. Where the box holds VoIP's error (the paper preset's
 /// definite weights), there is no such warning.
@@ -1124,6 +1129,8 @@ fn dp_solve_warns_when_the_proxys_error_leaves_a_singular_box() {
             "cart_pole",
             "--grid",
             "9",
+            "--grade",
+            "0",
             "--theta",
             "0.01",
             "--quiet",

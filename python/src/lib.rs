@@ -44,6 +44,7 @@ fn _voi(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("POLICIES", names)?;
     m.add("DEFAULT_GRID", voi_solvers::dp::DEFAULT_GRID)?;
     m.add("DEFAULT_GRID_4D", voi_solvers::dp::DEFAULT_GRID_4D)?;
+    m.add("DEFAULT_GRADE_4D", voi_solvers::dp::DEFAULT_GRADE_4D)?;
     m.add("DEFAULT_MAX_MEMORY", voi_solvers::dp::DEFAULT_MAX_MEMORY)?;
     Ok(())
 }

@@ -169,8 +169,8 @@ fn count(name: &str, v: i64) -> Result<usize, Failure> {
 ///         period; default 1 and 0).
 ///     grid: nodes per axis of the exact solve of policy optimal (default
 ///         as dp_solve: 65, or 21 when the grids have four dimensions).
-///     grade: graded grids of that solve, as voi.solve's (default 0,
-///         uniform).
+///     grade: graded grids of that solve, as voi.solve's (default as
+///         dp_solve: 0, or 3 when the grids have four dimensions).
 ///     channel: None (the system's constant delay, no loss) or a dict with
 ///         any of delay_pmf ({delay: probability}, pairs, or "2=0.7,3=0.3"),
 ///         loss (i.i.d. loss probability), gilbert_elliott ((p_gb, p_bg,
@@ -187,7 +187,7 @@ fn count(name: &str, v: i64) -> Result<usize, Failure> {
 /// Warns (UserWarning) when the delay exceeds the horizon. Runs without
 /// the GIL; Ctrl-C stops it within a trial.
 #[pyfunction]
-#[pyo3(signature = (system, policy, *, theta=None, trials=1000, seed=0, period=1, offset=0, grid=None, grade=0.0, channel=None))]
+#[pyo3(signature = (system, policy, *, theta=None, trials=1000, seed=0, period=1, offset=0, grid=None, grade=None, channel=None))]
 pub fn simulate<'py>(
     py: Python<'py>,
     system: PyRef<'py, System>,
@@ -198,7 +198,7 @@ pub fn simulate<'py>(
     period: i64,
     offset: i64,
     grid: Option<usize>,
-    grade: f64,
+    grade: Option<f64>,
     channel: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let ncs = system.plant("simulate")?;
@@ -255,11 +255,14 @@ pub fn simulate<'py>(
             )));
         }
         let theta_or_0 = theta.unwrap_or(0.0);
-        let grid = match grid {
-            None if id == PolicyId::Optimal => {
-                crate::solve::grid_for(&ncs.trigger, theta_or_0, SolveParams::default().margin)?
-            }
-            g => g.unwrap_or(voi_solvers::dp::DEFAULT_GRID),
+        let (grid, grade) = if id == PolicyId::Optimal {
+            let margin = SolveParams::default().margin;
+            crate::solve::grid_and_grade_for(&ncs.trigger, theta_or_0, margin, grid, grade)?
+        } else {
+            (
+                grid.unwrap_or(voi_solvers::dp::DEFAULT_GRID),
+                grade.unwrap_or(0.0),
+            )
         };
         let opts = SolveParams {
             grid,

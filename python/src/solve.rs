@@ -38,18 +38,28 @@ fn options(
     .check()?)
 }
 
-/// dp_solve's default nodes per axis for the grids' dimension
-/// ([`dp::default_grid_for`], with this margin).
-pub(crate) fn grid_for(
+/// dp_solve's defaults for the grids' dimension ([`dp::grid_dim_for`],
+/// with this margin): the nodes per axis and the grade, where not given.
+pub(crate) fn grid_and_grade_for(
     tp: &voi::problem::TriggerProblem,
     theta: f64,
     margin: f64,
-) -> Result<usize, Failure> {
+    grid: Option<usize>,
+    grade: Option<f64>,
+) -> Result<(usize, f64), Failure> {
+    if let (Some(g), Some(a)) = (grid, grade) {
+        return Ok((g, a));
+    }
     let params = SolveParams {
         margin,
+        grade: grade.unwrap_or(0.0),
         ..SolveParams::default()
     };
-    Ok(dp::default_grid_for(tp, theta, &params)?)
+    let dim = dp::grid_dim_for(tp, theta, &params)?;
+    Ok((
+        grid.unwrap_or(dp::default_grid(dim)),
+        grade.unwrap_or(dp::default_grade(dim)),
+    ))
 }
 
 /// What one solve computes.
@@ -312,8 +322,10 @@ impl Solution {
 ///         voi.DEFAULT_GRID_4D).
 ///     margin: box margin beyond the no-send ellipsoid, in noise standard
 ///         deviations (default 4).
-///     grade: graded grids, 0 (uniform, default) to 8: nodes finer where
-///         the policy switches (dp_solve --grade; docs/graded.md).
+///     grade: graded grids, 0 (uniform) to 8: nodes finer where the
+///         policy switches (dp_solve --grade; docs/graded.md); default as
+///         dp_solve: 0, or 3 when the grids have four dimensions
+///         (voi.DEFAULT_GRADE_4D).
 ///     loss: probability that a sent packet is lost (i.i.d., acknowledged),
 ///         in [0, 1) (dp_solve --loss).
 ///     max_memory: refuse tables larger than this many bytes (default
@@ -330,14 +342,14 @@ impl Solution {
 ///
 /// The solve runs without the GIL.
 #[pyfunction]
-#[pyo3(signature = (system, theta, *, grid=None, margin=4.0, grade=0.0, loss=0.0, max_memory=4294967296, tables=true))]
+#[pyo3(signature = (system, theta, *, grid=None, margin=4.0, grade=None, loss=0.0, max_memory=4294967296, tables=true))]
 pub fn solve(
     py: Python<'_>,
     system: PyRef<'_, System>,
     theta: f64,
     grid: Option<usize>,
     margin: f64,
-    grade: f64,
+    grade: Option<f64>,
     loss: f64,
     max_memory: u64,
     tables: bool,
@@ -345,14 +357,11 @@ pub fn solve(
     let model = &system.model;
     let out = interruptible(py, |cancel| {
         let model = model.with_loss(loss)?;
-        let grid = match grid {
-            Some(g) => g,
-            None => {
-                model.check_solvable()?;
-                voi::policy::check_theta(theta)?;
-                grid_for(model.trigger(), theta, margin)?
-            }
-        };
+        if grid.is_none() || grade.is_none() {
+            model.check_solvable()?;
+            voi::policy::check_theta(theta)?;
+        }
+        let (grid, grade) = grid_and_grade_for(model.trigger(), theta, margin, grid, grade)?;
         let opts = options(grid, margin, grade, max_memory, cancel)?;
         solve_core(&model, theta, &opts, tables)
     })?;
@@ -451,7 +460,7 @@ struct Record {
 ///
 /// The θ run in parallel, without the GIL; Ctrl-C stops them.
 #[pyfunction]
-#[pyo3(signature = (system, thetas, *, policies=None, grid=None, margin=4.0, grade=0.0, loss=0.0, max_memory=4294967296))]
+#[pyo3(signature = (system, thetas, *, policies=None, grid=None, margin=4.0, grade=None, loss=0.0, max_memory=4294967296))]
 pub fn compare<'py>(
     py: Python<'py>,
     system: PyRef<'py, System>,
@@ -459,7 +468,7 @@ pub fn compare<'py>(
     policies: Option<&Bound<'py, PyAny>>,
     grid: Option<usize>,
     margin: f64,
-    grade: f64,
+    grade: Option<f64>,
     loss: f64,
     max_memory: u64,
 ) -> PyResult<Bound<'py, PyList>> {
@@ -500,9 +509,10 @@ pub fn compare<'py>(
                 PolicyId::Optimal | PolicyId::Voip | PolicyId::VoipLossAware
             )
         });
-        let grid = match grid {
-            None if grid_policy => grid_for(model.trigger(), thetas[0], margin)?,
-            g => g.unwrap_or(DEFAULT_GRID),
+        let (grid, grade) = if grid_policy {
+            grid_and_grade_for(model.trigger(), thetas[0], margin, grid, grade)?
+        } else {
+            (grid.unwrap_or(DEFAULT_GRID), grade.unwrap_or(0.0))
         };
         let opts = options(grid, margin, grade, max_memory, cancel)?;
         if grid_policy {

@@ -187,9 +187,28 @@ def test_delay_beyond_horizon_warns(error_rows, bad_inputs):
     assert r["trials"] == 10
 
 
+# Numerical failures (exit status 1 in the CLI): RuntimeError, with the
+# row's message. dp_solve's default grid and grade for cart_pole at
+# --grid 9 are voi.solve's at grid=9.
+NUMERICAL = [
+    (
+        "graded grid too coarse for a singular weight's boxes (negative optimal cost)",
+        lambda: voi.solve(voi.System.preset("cart_pole"), 0.01, grid=9, tables=False),
+    ),
+]
+
+
+@pytest.mark.parametrize("cls, call", NUMERICAL, ids=[c for c, _ in NUMERICAL])
+def test_numerical_failures(error_rows, cls, call):
+    with pytest.raises(RuntimeError) as e:
+        call()
+    assert str(e.value) == message(error_rows, cls)
+
+
 def test_every_row_is_decided(error_rows):
     covered = {c for c, _ in CONSTRUCTION} | {c for c, _, _ in SOLVE_FILES}
     covered |= {c for c, _ in TOML_ONLY} | {c for c, _, _ in CALLS}
+    covered |= {c for c, _ in NUMERICAL}
     undecided = set(error_rows) - covered - set(NOT_APPLICABLE)
     assert not undecided, f"rows of docs/errors.md neither tested nor marked not applicable: {undecided}"
 

@@ -47,6 +47,17 @@ pub enum SolverError {
         span: f64,
         tolerance: f64,
     },
+    /// The grid's optimal cost came out below its least possible value
+    /// K·min(θ, 0) (or not a number): the grid's operator is not stable on
+    /// this grid (a graded grid too coarse for the boxes of a singular
+    /// weight).
+    #[error("θ = {theta}: the grid's optimal cost came out {cost:e}, below the least possible cost (the error's costs are non-negative, at most one send a stage): the grid ({grid} nodes per axis, grade {grade}) is too coarse for this problem's boxes; raise --grid (or use --grade 0)")]
+    Unstable {
+        theta: f64,
+        cost: f64,
+        grid: usize,
+        grade: f64,
+    },
     /// The run was interrupted.
     #[error("interrupted")]
     Interrupted,
@@ -57,7 +68,9 @@ impl SolverError {
     pub fn is_input_error(&self) -> bool {
         match self {
             SolverError::Core(e) => e.is_input_error(),
-            SolverError::NotConverged { .. } | SolverError::Interrupted => false,
+            SolverError::NotConverged { .. }
+            | SolverError::Unstable { .. }
+            | SolverError::Interrupted => false,
             _ => true,
         }
     }

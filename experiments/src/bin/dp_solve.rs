@@ -20,7 +20,8 @@ use voi_experiments::{
     OutputDir,
 };
 use voi_solvers::dp::{
-    self, SolveOptions, SolveParams, DEFAULT_GRID, DEFAULT_GRID_4D, DEFAULT_MAX_MEMORY, MIN_GRID,
+    self, SolveOptions, SolveParams, DEFAULT_GRADE_4D, DEFAULT_GRID, DEFAULT_GRID_4D,
+    DEFAULT_MAX_MEMORY, MIN_GRID,
 };
 use voi_solvers::{best_period, compare, stationary, PolicyId};
 
@@ -69,17 +70,12 @@ struct Args {
     /// Box margin beyond the no-send ellipsoid, in noise standard deviations.
     #[arg(long, default_value_t = 4.0, allow_hyphen_values = true)]
     margin: f64,
-    /// Graded grids (0 = uniform): along the axes the stage weight sees,
-    /// the nodes are x_j = L sinh(α u_j)/sinh(α) with u_j uniform, α this
-    /// value (0 to 8), so the spacing at the centre is α/sinh(α) of the
-    /// uniform one (3: 0.30) and the switching surface is resolved on far
-    /// fewer nodes; the rate and mse of 4-D optima agree with Monte Carlo
-    /// (batch_reactor: `--grid 25 --grade 3`; cart_pole: `--grade 4`).
-    /// With a singular weight, the boxes, the strip's axes and their
-    /// grading come from a pilot Monte Carlo of VoIP (docs/graded.md).
-    /// About 2-3 times slower per node.
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
-    grade: f64,
+    #[arg(
+        long,
+        allow_hyphen_values = true,
+        help = format!("Graded grids (0 = uniform): along the axes the stage weight sees, the nodes are x_j = L sinh(α u_j)/sinh(α) with u_j uniform, α this value (0 to 8), so the spacing at the centre is α/sinh(α) of the uniform one (3: 0.30) and the switching surface is resolved on far fewer nodes. With a singular weight, the boxes, the strip's axes and their grading come from a pilot Monte Carlo of VoIP (docs/graded.md). About 2-3 times slower per node. Default: 0 when the grids have at most three dimensions, {DEFAULT_GRADE_4D} when they have four (there the uniform default grid puts the optimum's rate several per cent off)")
+    )]
+    grade: Option<f64>,
     /// Average-cost optimum of the time-invariant problem (relative value
     /// iteration; a `[system]` uses the DARE's Γ).
     #[arg(long)]
@@ -934,25 +930,36 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
     let params = SolveParams {
         grid: args.grid.unwrap_or(DEFAULT_GRID),
         margin: args.margin,
-        grade: args.grade,
+        grade: args.grade.unwrap_or(0.0),
         max_memory: args.max_memory,
         cancel: Some(voi_experiments::interrupt_flag()),
         ..SolveParams::default()
     };
-    let grid = match args.grid {
-        Some(g) => g,
-        None => {
-            // The default grid follows the grids' dimension (after the
-            // exact reduction; the stationary solver has none).
-            if args.stationary {
-                params.clone().check()?;
-                dp::default_grid(target.trigger().n())
-            } else {
-                dp::default_grid_for(target.trigger(), thetas[0], &params)?
-            }
-        }
+    // The default grid and grade follow the grids' dimension (after the
+    // exact reduction; the stationary solver has none and is uniform).
+    let dim = if args.grid.is_some() && args.grade.is_some() {
+        None
+    } else if args.stationary {
+        params.clone().check()?;
+        Some(target.trigger().n())
+    } else {
+        Some(dp::grid_dim_for(target.trigger(), thetas[0], &params)?)
     };
-    let opts = SolveParams { grid, ..params }.check()?;
+    let grid = args
+        .grid
+        .or(dim.map(dp::default_grid))
+        .unwrap_or(DEFAULT_GRID);
+    let grade = match (args.grade, dim) {
+        (Some(a), _) => a,
+        (None, Some(d)) if !args.stationary => dp::default_grade(d),
+        _ => 0.0,
+    };
+    let opts = SolveParams {
+        grid,
+        grade,
+        ..params
+    }
+    .check()?;
     // Validate dimension and memory before anything is written.
     let stages = if args.stationary {
         1

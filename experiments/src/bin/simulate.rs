@@ -5,7 +5,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use voi::montecarlo::{Channel, Loss, McConfig};
 use voi_experiments::{load_config, parse_args, run_main, CliError};
-use voi_solvers::dp::{self, SolveParams, DEFAULT_GRID, DEFAULT_GRID_4D, MIN_GRID};
+use voi_solvers::dp::{
+    self, SolveParams, DEFAULT_GRADE_4D, DEFAULT_GRID, DEFAULT_GRID_4D, MIN_GRID,
+};
 use voi_solvers::PolicyId;
 
 /// Monte Carlo estimate of rate, mse, LQG cost and total cost Ψ of one
@@ -57,17 +59,12 @@ struct Args {
     /// margin to simulate the rule dp_solve valued.
     #[arg(long, default_value_t = 4.0, allow_hyphen_values = true)]
     margin: f64,
-    /// Graded grids (0 = uniform): along the axes the stage weight sees,
-    /// the nodes are x_j = L sinh(α u_j)/sinh(α) with u_j uniform, α this
-    /// value (0 to 8), so the spacing at the centre is α/sinh(α) of the
-    /// uniform one (3: 0.30) and the switching surface is resolved on far
-    /// fewer nodes; the rate and mse of 4-D optima agree with Monte Carlo
-    /// (batch_reactor: `--grid 25 --grade 3`; cart_pole: `--grade 4`).
-    /// With a singular weight, the boxes, the strip's axes and their
-    /// grading come from a pilot Monte Carlo of VoIP (docs/graded.md).
-    /// About 2-3 times slower per node.
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
-    grade: f64,
+    #[arg(
+        long,
+        allow_hyphen_values = true,
+        help = format!("Graded grids of the exact solve (policy optimal; 0 = uniform, up to 8), as dp_solve's --grade (docs/graded.md). Default: as dp_solve, 0 when the grids have at most three dimensions, {DEFAULT_GRADE_4D} when they have four")
+    )]
+    grade: Option<f64>,
     /// Random delay instead of the system's constant one: a pmf over
     /// steps, e.g. `2=0.7,3=0.2,4=0.1` (packets may overtake; the
     /// controller keeps the freshest).
@@ -190,17 +187,20 @@ fn simulate(args: Args) -> Result<(), CliError> {
     let params = SolveParams {
         grid: args.grid.unwrap_or(DEFAULT_GRID),
         margin: args.margin,
-        grade: args.grade,
+        grade: args.grade.unwrap_or(0.0),
         ..SolveParams::default()
     };
-    let opts = match args.grid {
-        // dp_solve's default: the grid follows the grids' dimension.
-        None if id == PolicyId::Optimal => SolveParams {
-            grid: dp::default_grid_for(&ncs.trigger, theta, &params)?,
+    // dp_solve's defaults: the grid and grade follow the grids' dimension.
+    let opts = if id == PolicyId::Optimal && (args.grid.is_none() || args.grade.is_none()) {
+        let dim = dp::grid_dim_for(&ncs.trigger, theta, &params)?;
+        SolveParams {
+            grid: args.grid.unwrap_or(dp::default_grid(dim)),
+            grade: args.grade.unwrap_or(dp::default_grade(dim)),
             ..params
         }
-        .check()?,
-        _ => params.check()?,
+        .check()?
+    } else {
+        params.check()?
     };
     let cfg = McConfig {
         trials: args.trials,

@@ -28,6 +28,7 @@ Example::
 
 from ._voi import (
     DEFAULT_GRID,
+    DEFAULT_GRADE_4D,
     DEFAULT_GRID_4D,
     DEFAULT_MAX_MEMORY,
     POLICIES,
@@ -43,6 +44,7 @@ from ._voi import (
 
 __all__ = [
     "DEFAULT_GRID",
+    "DEFAULT_GRADE_4D",
     "DEFAULT_GRID_4D",
     "DEFAULT_MAX_MEMORY",
     "POLICIES",

@@ -11,6 +11,7 @@ PRESETS: list[str]
 POLICIES: list[str]
 DEFAULT_GRID: int
 DEFAULT_GRID_4D: int
+DEFAULT_GRADE_4D: float
 DEFAULT_MAX_MEMORY: int
 
 MatrixLike = Union[npt.ArrayLike, float]
@@ -158,7 +159,7 @@ def solve(
     *,
     grid: Optional[int] = None,
     margin: float = 4.0,
-    grade: float = 0.0,
+    grade: Optional[float] = None,
     loss: float = 0.0,
     max_memory: int = 4294967296,
     tables: bool = True,
@@ -172,7 +173,7 @@ def compare(
     policies: Optional[Union[str, Sequence[str]]] = None,
     grid: Optional[int] = None,
     margin: float = 4.0,
-    grade: float = 0.0,
+    grade: Optional[float] = None,
     loss: float = 0.0,
     max_memory: int = 4294967296,
 ) -> list[dict[str, Any]]:
@@ -200,7 +201,7 @@ def simulate(
     period: int = 1,
     offset: int = 0,
     grid: Optional[int] = None,
-    grade: float = 0.0,
+    grade: Optional[float] = None,
     channel: Optional[ChannelSpec] = None,
 ) -> dict[str, Any]:
     """Monte Carlo of one policy: the keys of simulate --json."""

@@ -117,16 +117,29 @@ pub fn default_grid_for(
     theta: f64,
     params: &super::options::SolveParams,
 ) -> Result<usize> {
+    Ok(super::options::default_grid(grid_dim_for(
+        problem, theta, params,
+    )?))
+}
+
+/// The dimension of the grids of a solve of `problem` at θ (the state
+/// dimension less the directions no stage weight sees), found as by
+/// [`default_grid_for`]: what [`default_grid`](super::default_grid) and
+/// [`default_grade`](super::default_grade) take.
+pub fn grid_dim_for(
+    problem: &TriggerProblem,
+    theta: f64,
+    params: &super::options::SolveParams,
+) -> Result<usize> {
     let probe = super::options::SolveParams {
         grid: super::options::MIN_GRID,
         max_memory: u64::MAX,
         ..params.clone()
     }
     .check()?;
-    let dim = check(problem, theta, &probe)?
+    Ok(check(problem, theta, &probe)?
         .reduced_to
-        .unwrap_or(problem.n());
-    Ok(super::options::default_grid(dim))
+        .unwrap_or(problem.n()))
 }
 
 /// What [`check`] found besides the rules passing.

@@ -28,13 +28,13 @@ mod unseen;
 
 pub use crate::evaluation::Evaluation;
 pub use crate::grid::StageGrid;
-pub use adapt::{check, default_grid_for, Checked};
+pub use adapt::{check, default_grid_for, grid_dim_for, Checked};
 pub use adapt::{prepare, solve, REACH_TAIL};
 pub use evaluate::{evaluate_prepared, policy_box_mass};
 pub use forward::BoxMass;
 pub use options::{
-    default_grid, memory_needed, Progress, SolveOptions, SolveParams, DEFAULT_GRID,
-    DEFAULT_GRID_4D, DEFAULT_MAX_MEMORY, MIN_GRID,
+    default_grade, default_grid, memory_needed, Progress, SolveOptions, SolveParams,
+    DEFAULT_GRADE_4D, DEFAULT_GRID, DEFAULT_GRID_4D, DEFAULT_MAX_MEMORY, MIN_GRID,
 };
 pub use pilot::PILOT_TRIALS;
 pub use prepare::{expect_gaussian, Prepared, Tails};
@@ -114,6 +114,35 @@ mod tests {
             );
             assert!(a == b, "n = {}: the tables depend on the storage", tp.n());
         }
+    }
+
+    /// A value below zero is refused, not reported: on `cart_pole` a
+    /// graded 9-node grid (its pilot boxes are hundreds of σ wide on 9
+    /// nodes) amplifies, and E V_0 comes out hugely negative; 13 nodes
+    /// give a positive, finite cost.
+    #[test]
+    fn a_negative_value_is_refused() {
+        let cp = voi::NcsProblem::new(&voi::preset("cart_pole").unwrap()).unwrap();
+        let run = |grid| {
+            let opts = SolveParams {
+                grid,
+                grade: 3.0,
+                ..SolveParams::default()
+            }
+            .check()
+            .unwrap();
+            let prep = Arc::new(prepare(&cp.trigger, 0.01, &opts).unwrap());
+            solve_prepared(prep, 0.01, &opts)
+        };
+        match run(9) {
+            Err(crate::SolverError::Unstable { cost, grid: 9, .. }) => assert!(cost < 0.0),
+            other => panic!(
+                "expected Unstable, got {:?}",
+                other.map(|s| s.expected_cost)
+            ),
+        }
+        let cost = run(13).unwrap().expected_cost;
+        assert!(cost > 0.0 && cost.is_finite(), "{cost}");
     }
 
     /// Skipping the interpolation at nodes that surely send changes

@@ -27,6 +27,22 @@ pub fn default_grid(dim: usize) -> usize {
     }
 }
 
+/// Default grade of a four-dimensional grid (docs/graded.md): on the 4-D
+/// presets the uniform 21⁴ grid puts the optimum's send rate 8 % off
+/// Monte Carlo (batch_reactor, θ = 0.5), the graded one 0.4 %.
+pub const DEFAULT_GRADE_4D: f64 = 3.0;
+
+/// The default grade of a grid of `dim` dimensions: [`DEFAULT_GRADE_4D`]
+/// from four on, 0 (uniform) below (the 1-D to 3-D defaults are resolved
+/// on uniform grids).
+pub fn default_grade(dim: usize) -> f64 {
+    if dim >= 4 {
+        DEFAULT_GRADE_4D
+    } else {
+        0.0
+    }
+}
+
 /// Default memory limit for the value tables (4 GiB).
 pub const DEFAULT_MAX_MEMORY: u64 = 4 << 30;
 

@@ -5,7 +5,7 @@
 use super::options::*;
 use super::prepare::*;
 use crate::bellman::{add_and_floor, bellman, Lossy, Next, Work};
-use crate::error::Result;
+use crate::error::{Result, SolverError};
 use crate::grid::{MAX_DIM, PAR_MIN_NODES};
 use crate::pool::Buffer;
 use std::sync::Arc;
@@ -193,6 +193,21 @@ fn backward(
             })?
         }
     };
+    // E V_0 ≥ K·min(θ, 0): the error's stage costs are non-negative and at
+    // most one send a stage (θ < 0 is a reward per send). Rounding cannot
+    // take it 1e-9 (1 + K|θ|) below that; further below, or NaN, the
+    // discrete operator amplified (a graded grid far too coarse for its
+    // boxes).
+    let least = k_stages as f64 * theta.min(0.0);
+    let slack = 1e-9 * (1.0 + k_stages as f64 * theta.abs());
+    if expected_cost.is_nan() || expected_cost < least - slack {
+        return Err(SolverError::Unstable {
+            theta,
+            cost: expected_cost,
+            grid: opts.grid(),
+            grade: opts.grade(),
+        });
+    }
     Ok(Solution {
         theta,
         prep,
