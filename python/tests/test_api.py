@@ -208,6 +208,18 @@ def test_solve_releases_the_gil():
     ids=["solve", "compare", "simulate"],
 )
 def test_ctrl_c_stops_a_long_call_within_a_second(call):
+    # Python turns SIGINT into KeyboardInterrupt only if the process
+    # started with SIGINT at its default; a test runner started in the
+    # background of a shell without job control inherits it ignored. So
+    # the test installs Python's handler itself (and puts back the old one).
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        ctrl_c_stops(call)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def ctrl_c_stops(call):
     system = long_system()
     fired = {}
 
