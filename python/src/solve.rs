@@ -38,8 +38,8 @@ fn options(
     .check()?)
 }
 
-/// dp_solve's defaults for the grids' dimension ([`dp::grid_dim_for`],
-/// with this margin): the nodes per axis and the grade, where not given.
+/// dp_solve's defaults for the grids' dimension, where not given
+/// ([`dp::grid_and_grade_for`], with this margin).
 pub(crate) fn grid_and_grade_for(
     tp: &voi::problem::TriggerProblem,
     theta: f64,
@@ -47,19 +47,11 @@ pub(crate) fn grid_and_grade_for(
     grid: Option<usize>,
     grade: Option<f64>,
 ) -> Result<(usize, f64), Failure> {
-    if let (Some(g), Some(a)) = (grid, grade) {
-        return Ok((g, a));
-    }
     let params = SolveParams {
         margin,
-        grade: grade.unwrap_or(0.0),
         ..SolveParams::default()
     };
-    let dim = dp::grid_dim_for(tp, theta, &params)?;
-    Ok((
-        grid.unwrap_or(dp::default_grid(dim)),
-        grade.unwrap_or(dp::default_grade(dim)),
-    ))
+    Ok(dp::grid_and_grade_for(tp, theta, &params, grid, grade)?)
 }
 
 /// What one solve computes.

@@ -31,8 +31,8 @@
 
 use crate::error::{Result, SolverError};
 use crate::grid::{
-    fill_nodes, fill_nodes_many, for_chunks, lumped_last_axis, mirrored_from, no_send_support,
-    Grid, StageGrid, Stencil, Support, PAR_MIN_LIGHT, PAR_MIN_NODES,
+    fill_nodes, fill_nodes_many, for_chunks, lumped_last_axis, mirror_part, mirrored_from,
+    no_send_support, Grid, StageGrid, Stencil, Support, PAR_MIN_LIGHT, PAR_MIN_NODES,
 };
 use crate::pool::Buffer;
 use voi::linalg::quad_form;
@@ -281,12 +281,8 @@ fn mirror_and_flag(d: &mut [f64], send: &mut [bool]) {
             *sd = dv > 0.0;
         }
     };
-    // hi[start + i] = lo[total − 1 − (half + start + i)]: a reversed copy.
-    let mirror = |start: usize, h: &mut [f64], s: &mut [bool]| {
-        let (end, len) = (total - half - start, h.len());
-        for (x, &y) in h.iter_mut().zip(lo[end - len..end].iter().rev()) {
-            *x = y;
-        }
+    let mirror = |from: usize, h: &mut [f64], s: &mut [bool]| {
+        mirror_part(lo, total, half, from, h);
         flag(s, h);
     };
     if total >= PAR_MIN_LIGHT {

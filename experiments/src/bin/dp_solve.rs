@@ -937,22 +937,12 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
     };
     // The default grid and grade follow the grids' dimension (after the
     // exact reduction; the stationary solver has none and is uniform).
-    let dim = if args.grid.is_some() && args.grade.is_some() {
-        None
-    } else if args.stationary {
+    let (grid, grade) = if args.stationary {
         params.clone().check()?;
-        Some(target.trigger().n())
+        let grid = args.grid.unwrap_or(dp::default_grid(target.trigger().n()));
+        (grid, args.grade.unwrap_or(0.0))
     } else {
-        Some(dp::grid_dim_for(target.trigger(), thetas[0], &params)?)
-    };
-    let grid = args
-        .grid
-        .or(dim.map(dp::default_grid))
-        .unwrap_or(DEFAULT_GRID);
-    let grade = match (args.grade, dim) {
-        (Some(a), _) => a,
-        (None, Some(d)) if !args.stationary => dp::default_grade(d),
-        _ => 0.0,
+        dp::grid_and_grade_for(target.trigger(), thetas[0], &params, args.grid, args.grade)?
     };
     let opts = SolveParams {
         grid,

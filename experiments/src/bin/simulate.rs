@@ -191,11 +191,12 @@ fn simulate(args: Args) -> Result<(), CliError> {
         ..SolveParams::default()
     };
     // dp_solve's defaults: the grid and grade follow the grids' dimension.
-    let opts = if id == PolicyId::Optimal && (args.grid.is_none() || args.grade.is_none()) {
-        let dim = dp::grid_dim_for(&ncs.trigger, theta, &params)?;
+    let opts = if id == PolicyId::Optimal {
+        let (grid, grade) =
+            dp::grid_and_grade_for(&ncs.trigger, theta, &params, args.grid, args.grade)?;
         SolveParams {
-            grid: args.grid.unwrap_or(dp::default_grid(dim)),
-            grade: args.grade.unwrap_or(dp::default_grade(dim)),
+            grid,
+            grade,
             ..params
         }
         .check()?

@@ -107,39 +107,38 @@ pub fn check(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Resul
     })
 }
 
-/// The default nodes per axis of a solve of `problem` at θ:
-/// [`default_grid`](super::default_grid) of its grids' dimension (the state
-/// dimension less the directions no stage weight sees), which needs no grid
+/// The nodes per axis and the grade of a solve of `problem` at θ, each
+/// as given or else dp_solve's default for the grids' dimension (the state
+/// dimension less the directions no stage weight sees):
+/// [`default_grid`](super::default_grid) and
+/// [`default_grade`](super::default_grade). The dimension needs no grid
 /// to find: [`check`] on the smallest grid, without a memory limit, with
-/// the other settings of `params` (so a bad margin is refused here too).
-pub fn default_grid_for(
+/// the other settings of `params` (so a bad margin is refused here too);
+/// with both given nothing is checked.
+pub fn grid_and_grade_for(
     problem: &TriggerProblem,
     theta: f64,
     params: &super::options::SolveParams,
-) -> Result<usize> {
-    Ok(super::options::default_grid(grid_dim_for(
-        problem, theta, params,
-    )?))
-}
-
-/// The dimension of the grids of a solve of `problem` at θ (the state
-/// dimension less the directions no stage weight sees), found as by
-/// [`default_grid_for`]: what [`default_grid`](super::default_grid) and
-/// [`default_grade`](super::default_grade) take.
-pub fn grid_dim_for(
-    problem: &TriggerProblem,
-    theta: f64,
-    params: &super::options::SolveParams,
-) -> Result<usize> {
+    grid: Option<usize>,
+    grade: Option<f64>,
+) -> Result<(usize, f64)> {
+    if let (Some(g), Some(a)) = (grid, grade) {
+        return Ok((g, a));
+    }
     let probe = super::options::SolveParams {
         grid: super::options::MIN_GRID,
+        grade: grade.unwrap_or(0.0),
         max_memory: u64::MAX,
         ..params.clone()
     }
     .check()?;
-    Ok(check(problem, theta, &probe)?
+    let dim = check(problem, theta, &probe)?
         .reduced_to
-        .unwrap_or(problem.n()))
+        .unwrap_or(problem.n());
+    Ok((
+        grid.unwrap_or(super::options::default_grid(dim)),
+        grade.unwrap_or(super::options::default_grade(dim)),
+    ))
 }
 
 /// What [`check`] found besides the rules passing.

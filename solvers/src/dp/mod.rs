@@ -28,7 +28,7 @@ mod unseen;
 
 pub use crate::evaluation::Evaluation;
 pub use crate::grid::StageGrid;
-pub use adapt::{check, default_grid_for, grid_dim_for, Checked};
+pub use adapt::{check, grid_and_grade_for, Checked};
 pub use adapt::{prepare, solve, REACH_TAIL};
 pub use evaluate::{evaluate_prepared, policy_box_mass};
 pub use forward::BoxMass;

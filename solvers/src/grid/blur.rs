@@ -108,8 +108,8 @@ pub(super) struct DenseAxis {
     pub(super) value: Vec<f64>,
     pub(super) mass: Vec<f64>,
     /// Per row, the inclusive range of its nonzero entries.
-    value_range: Vec<(usize, usize)>,
-    mass_range: Vec<(usize, usize)>,
+    pub(super) value_range: Vec<(usize, usize)>,
+    pub(super) mass_range: Vec<(usize, usize)>,
 }
 
 /// Φ(hi) − Φ(lo) for the standard normal, without cancellation in the
@@ -297,7 +297,7 @@ impl DenseAxis {
 
 /// out = the matrix applied along one axis of `input` ([outer][nodes][inner]),
 /// each row over its nonzero range only.
-fn dense_axis(
+pub(super) fn dense_axis(
     input: &[f64],
     out: &mut [f64],
     nodes: usize,
@@ -963,13 +963,7 @@ pub(super) fn mirror_tail(u: &mut [f64], start: usize) {
     let start = start.min(total / 2 + 1);
     let (lo, hi) = u.split_at_mut(start);
     let lo = &*lo;
-    // hi[from + i] = lo[total − 1 − (start + from + i)]: a reversed copy.
-    let copy = |from: usize, h: &mut [f64]| {
-        let (end, len) = (total - start - from, h.len());
-        for (x, &y) in h.iter_mut().zip(lo[end - len..end].iter().rev()) {
-            *x = y;
-        }
-    };
+    let copy = |from: usize, h: &mut [f64]| mirror_part(lo, total, start, from, h);
     if total >= PAR_MIN_LIGHT {
         const CHUNK: usize = 8192;
         hi.par_chunks_mut(CHUNK)
@@ -977,6 +971,17 @@ pub(super) fn mirror_tail(u: &mut [f64], start: usize) {
             .for_each(|(c, h)| copy(c * CHUNK, h));
     } else {
         copy(0, hi);
+    }
+}
+
+/// A part `h` of the second half of an even table of `total` values, the
+/// part that begins `from` values after `start`, from the first half `lo`
+/// (= u[..start]): h[i] = u[total − 1 − (start + from + i)], a reversed
+/// copy.
+pub(crate) fn mirror_part(lo: &[f64], total: usize, start: usize, from: usize, h: &mut [f64]) {
+    let (end, len) = (total - start - from, h.len());
+    for (x, &y) in h.iter_mut().zip(lo[end - len..end].iter().rev()) {
+        *x = y;
     }
 }
 

@@ -19,10 +19,10 @@ mod stage;
 mod stencil;
 mod whitening;
 
-pub(crate) use blur::mirrored_from;
 pub use blur::{
     kernel, match_variance, no_send_support, Blur, Support, FFT_MIN_TAPS, VARIANCE_TOL,
 };
+pub(crate) use blur::{mirror_part, mirrored_from};
 pub use lattice::{Cell, Grid, MAX_DIM};
 pub(crate) use par::for_chunks;
 pub use par::{fill_nodes, fill_nodes_many, PAR_MIN_LIGHT, PAR_MIN_NODES};
@@ -565,6 +565,48 @@ mod tests {
                 })
                 .sum();
             assert!((u[i] - want).abs() < 1e-9, "node {i}: {} vs {want}", u[i]);
+        }
+    }
+
+    /// The dense pass of a graded axis (contiguous lines eight at a time,
+    /// strided rows in column blocks, AVX where the CPU has it) gives, to
+    /// the bit, the plain sum Σ_j m_ij u_j over each row's range in the
+    /// order of j: along each axis of a 3-D array of 67 nodes an axis (more
+    /// than the transpose's 64-node stack buffer; 67² lines, so a last
+    /// chunk of one line; strided rows of 67 and 67² values, the latter in
+    /// several column blocks), for the value and the mass matrices.
+    #[test]
+    fn dense_passes_are_the_plain_row_sums() {
+        let nn = 67;
+        let x = Grid::graded(nn, vec![10.0], vec![3.0]).x[0].clone();
+        let d = DenseAxis::new(&x, 3.0, false, false);
+        let total = nn * nn * nn;
+        let u: Vec<f64> = (0..total)
+            .map(|i| ((i * 7919) % 1013) as f64 / 97.0 - 5.0)
+            .collect();
+        for inner in [1, nn, nn * nn] {
+            for masses in [false, true] {
+                let mut out = vec![f64::NAN; total];
+                dense_axis(&u, &mut out, nn, inner, &d, masses);
+                let (m, range) = if masses {
+                    (&d.mass, &d.mass_range)
+                } else {
+                    (&d.value, &d.value_range)
+                };
+                for (idx, &got) in out.iter().enumerate() {
+                    let (o, i, r) = (idx / (nn * inner), (idx / inner) % nn, idx % inner);
+                    let (lo, hi) = range[i];
+                    let mut want = 0.0;
+                    for j in lo..=hi {
+                        want += m[i * nn + j] * u[o * nn * inner + j * inner + r];
+                    }
+                    assert_eq!(
+                        got.to_bits(),
+                        want.to_bits(),
+                        "inner {inner}, masses {masses}, node {idx}"
+                    );
+                }
+            }
         }
     }
 
