@@ -55,3 +55,41 @@ fn scalar_plant_dp_matches_monte_carlo() {
         check(&ncs, theta, 4000, 5);
     }
 }
+
+/// A no-send set a few cells across on a coarse graded grid (θ = 0.002,
+/// 17 nodes, grade 3; rate ≈ 0.78): where the set ends between two lines
+/// along the first axis, the node lines alone put the send count 0.13–0.3 %
+/// off (−7 se against these 40 000 trials); the sub-lines of the
+/// evaluation (docs/graded.md) bring both rules' rates within 3 se.
+#[test]
+fn a_coarse_graded_grid_values_the_send_rate_of_a_small_no_send_set() {
+    let ncs = NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
+    let opts = voi_solvers::SolveParams {
+        grid: 17,
+        grade: 3.0,
+        ..Default::default()
+    }
+    .check()
+    .unwrap();
+    let theta = 0.002;
+    let cmp = voi_solvers::compare(
+        &voi_solvers::Target::Plant(&ncs),
+        theta,
+        &[PolicyId::Optimal, PolicyId::Voip],
+        &opts,
+    )
+    .unwrap();
+    let mc = run(
+        &ncs,
+        &entries(&cmp),
+        &McConfig {
+            trials: 40_000,
+            seed: 8,
+            trace_trial: None,
+        },
+    )
+    .unwrap();
+    for (c, rep) in cmp.results.iter().zip(&mc.reports) {
+        common::within_3se(&format!("{} rate", rep.policy), c.metrics.rate, &rep.rate);
+    }
+}

@@ -99,7 +99,7 @@ fn main() {
             }
         }
         let cell = |dp: f64, mean: f64, se: f64| {
-            format!("{dp:.4} / {mean:.4} ± {se:.4} ({:+.1})", (dp - mean) / se)
+            format!("{dp:.5} / {mean:.5} ± {se:.5} ({:+.1})", (dp - mean) / se)
         };
         println!(
             "{} | {} | {} | {}",

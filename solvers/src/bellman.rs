@@ -357,7 +357,25 @@ pub(crate) fn expectation(
     s: &mut Scratch,
     out: &mut [f64],
 ) {
+    expectation_with(sg, d, send, even, lossy, support, s, out, |_, _| {})
+}
+
+/// [`expectation`] with `fix` applied to the lumped projection before the
+/// loss part and the blur (the evaluation's sub-line correction).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn expectation_with(
+    sg: &StageGrid,
+    d: &[f64],
+    send: &[bool],
+    even: bool,
+    lossy: Option<Lossy>,
+    support: &Support,
+    s: &mut Scratch,
+    out: &mut [f64],
+    fix: impl FnOnce(&mut [f64], &[f64]),
+) {
     lumped_last_axis(&sg.grid, d, send, &s.t, out, even);
+    fix(out, &s.t);
     if let Some(l) = lossy {
         fill_nodes(&mut s.e, |idx| {
             l.p * (d[idx] - quad_form(l.q, sg.point(idx)) + l.vmax - l.far)

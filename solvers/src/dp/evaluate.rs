@@ -7,13 +7,12 @@ use super::options::*;
 use super::prepare::*;
 use super::solve::*;
 use crate::bellman::{
-    check_boundary, differences, expectation, floor_of, needed_nodes, policy_differences, Lossy,
-    Next, Work,
+    check_boundary, differences, expectation_with, floor_of, needed_nodes, policy_differences,
+    Lossy, Next, Work,
 };
 use crate::error::Result;
 use crate::evaluation::Evaluation;
-use crate::grid::StageGrid;
-use crate::grid::MAX_DIM;
+use crate::grid::{lumped_cell, Grid, StageGrid, MAX_DIM};
 use crate::pool::Buffer;
 use voi::linalg::{mat_vec, quad_form, to_row_major, Matrix};
 use voi::policy::{Policy, SensorView};
@@ -31,12 +30,18 @@ pub(super) fn policy_crossing(
     idx: usize,
 ) -> f64 {
     let d = sg.grid.dim;
-    // η's dimension: S is n×d (n > d when some directions no stage sees).
-    let n = s.len() / d;
-    let x0 = sg.point(idx);
     let h = sg
         .grid
         .cell_width(d - 1, (idx / sg.grid.stride[d - 1]) % sg.grid.nodes);
+    crossing_from(sg.point(idx), h, s, policy, k)
+}
+
+/// [`policy_crossing`] on the segment from `x0` a length `h` along the last
+/// axis (a cell of a line, or of a sub-line off the nodes).
+fn crossing_from(x0: &[f64], h: f64, s: &[f64], policy: &dyn Policy, k: usize) -> f64 {
+    let d = x0.len();
+    // η's dimension: S is n×d (n > d when some directions no stage sees).
+    let n = s.len() / d;
     let mut xi = [0.0; MAX_DIM];
     let mut eta = [0.0; MAX_DIM];
     let mut score = |t: f64| {
@@ -89,6 +94,453 @@ pub(super) fn policy_crossing(
         }
     }
     0.5 * (a + b)
+}
+
+/// Where D switches sign in the cell [i, i + 1] of a line of nodal values
+/// `v` along the last axis, on the model the lumped projection integrates:
+/// D(s) = (1 − s) v_i + s v_{i+1} − c s(1 − s), c = w² (D''_i + D''_{i+1})/4.
+fn table_crossing(grid: &Grid, v: &[f64], i: usize) -> f64 {
+    let nn = grid.nodes;
+    let axis = grid.dim - 1;
+    let c = if grid.is_graded() {
+        let w = grid.cell_width(axis, i);
+        0.25 * w * w * (grid.line_second(axis, v, i) + grid.line_second(axis, v, i + 1))
+    } else {
+        let second = |j: usize| {
+            let j = j.clamp(1, nn - 2);
+            v[j - 1] - 2.0 * v[j] + v[j + 1]
+        };
+        0.25 * (second(i) + second(i + 1))
+    };
+    let (d0, d1) = (v[i], v[i + 1]);
+    let lin = d0 / (d0 - d1);
+    // c s² + (d1 − d0 − c) s + d0 = 0 has one root in [0, 1] when d0 and
+    // d1 differ in sign; take the linear one when c is negligible.
+    let (a, b) = (c, d1 - d0 - c);
+    if a.abs() <= 1e-12 * (d0.abs() + d1.abs()) {
+        return lin.clamp(0.0, 1.0);
+    }
+    let disc = (b * b - 4.0 * a * d0).max(0.0).sqrt();
+    // The numerically stable pair of roots.
+    let q = -0.5 * (b + b.signum() * disc);
+    let roots = [q / a, if q != 0.0 { d0 / q } else { lin }];
+    roots
+        .into_iter()
+        .filter(|r| (0.0..=1.0).contains(r))
+        .min_by(|x, y| (x - lin).abs().total_cmp(&(y - lin).abs()))
+        .unwrap_or(lin)
+        .clamp(0.0, 1.0)
+}
+
+/// Sub-lines per node spacing (odd: the middle one is the node's own line).
+pub const SUB_LINES: usize = 5;
+
+/// A sub-line to decide: its line, axis, node along the axis, offset (in
+/// node spacings of u) and the range of nodes along the line to decide.
+type Task = (usize, usize, usize, f64, (usize, usize));
+
+/// Where the sub-lines' decisions come from.
+enum Scorer<'a> {
+    /// The policy's score off the nodes (its crossings by root search).
+    Policy(&'a dyn Policy, &'a [f64]),
+    /// The solve's own table D at the nodes (the optimum), interpolated
+    /// along the sub-line's axis through three nodes, its crossings where
+    /// the interpolated D is 0 on the projection's model of D
+    /// ([`table_crossing`]). `exact(idx)` is D at a node whose tabled value
+    /// may be the solve's lower bound (a node that surely sends, whose
+    /// interpolation the solve skipped), None where the table is exact.
+    Table(&'a [f64], &'a (dyn Fn(usize) -> Option<f64> + Sync)),
+}
+
+/// The policy's decisions on the sub-lines of the lines at the ends of
+/// its no-send set along an axis (docs/graded.md, "Sub-lines").
+///
+/// Along an axis other than the last, the blur reads each line's lumped
+/// projection at its node only: the trapezoid rule, spectrally accurate
+/// for the smooth chord of a no-send set through its middle, but only of
+/// order h^1.5 where the set ends between two lines (the chord vanishes
+/// like a square root there), an error in the valued send count that
+/// changes sign with the grid. So a line whose neighbour along such an
+/// axis decides differently in kind (one line never sends, the next
+/// always does, or one line both sends and not while its neighbour does
+/// only one) is also projected with the decisions and crossings of
+/// `SUB_LINES − 1` parallel lines spread over its share of the axis, at
+/// u_j + o Δu with o = ±1/5, ±2/5 (the midpoints of five equal parts),
+/// and its lumped line is the mean of the five, axis by axis (to first
+/// order the cell average of the no-send indicator). D itself stays the
+/// node line's, since it is smooth. The axes are those the stage weight
+/// sees; along the strip of a singular weight the proxy's surface does
+/// not change.
+struct SubLines {
+    nn: usize,
+    /// Per line, its sub-lines `from[l]..from[l + 1]`.
+    from: Vec<usize>,
+    /// Their decisions and crossings, `nn` per sub-line.
+    send: Vec<bool>,
+    t: Vec<f64>,
+    /// Per sub-line, how a nodal table is interpolated onto it: the flat
+    /// index of the first of its three lines along the sub-line's axis,
+    /// their flat stride, and the Lagrange weights.
+    lagrange: Vec<(usize, usize, [f64; 3])>,
+}
+
+/// The Lagrange weights at `x` through the nodes jc − 1, jc, jc + 1
+/// (jc = j kept one node inside) of an axis, and the first of them.
+fn lagrange_at(grid: &Grid, a: usize, j: usize, x: f64) -> (usize, [f64; 3]) {
+    let nn = grid.nodes;
+    let jc = j.clamp(1, nn - 2);
+    let xs = [
+        grid.coord(a, jc - 1),
+        grid.coord(a, jc),
+        grid.coord(a, jc + 1),
+    ];
+    let w = std::array::from_fn(|p| {
+        let mut w = 1.0;
+        for q in 0..3 {
+            if q != p {
+                w *= (x - xs[q]) / (xs[p] - xs[q]);
+            }
+        }
+        w
+    });
+    (jc - 1, w)
+}
+
+impl SubLines {
+    fn empty(nn: usize) -> SubLines {
+        SubLines {
+            nn,
+            from: Vec::new(),
+            send: Vec::new(),
+            t: Vec::new(),
+            lagrange: Vec::new(),
+        }
+    }
+
+    /// The sub-lines of stage k, given the node decisions. `singular`:
+    /// outside the box the policy sends (the grid's convention).
+    #[allow(clippy::too_many_arguments)]
+    fn build(
+        sg: &StageGrid,
+        scorer: Scorer,
+        scheduled: bool,
+        singular: bool,
+        k: usize,
+        m: &[f64],
+        noisy: &[bool],
+        send: &[bool],
+    ) -> SubLines {
+        use rayon::prelude::*;
+        let grid = &sg.grid;
+        let (d, nn) = (grid.dim, grid.nodes);
+        let mut out = SubLines::empty(nn);
+        if d < 2 || scheduled {
+            return out;
+        }
+        let dmax = (0..d).map(|i| m[i * d + i]).fold(0.0, f64::max);
+        let axes: Vec<usize> = (0..d - 1)
+            .filter(|&i| noisy[i] && m[i * d + i] > 1e-9 * dmax)
+            .collect();
+        // Measured (docs/graded.md): with one such axis, graded, the
+        // sub-lines remove the error; on uniform grids, whose cells may be
+        // as wide as the no-send set, and with several axes (the corners
+        // of a definite weight's ellipsoid) they overshoot, so there the
+        // node lines stand alone.
+        if axes.len() != 1 || grid.grade[axes[0]] == 0.0 {
+            return out;
+        }
+        // Per line: its kind (0 all send, 1 none sends, 2 both) and the
+        // range of its no-send nodes.
+        let lines = grid.total / nn;
+        let info: Vec<(u8, usize, usize)> = send
+            .chunks(nn)
+            .map(|l| match l.iter().position(|&x| !x) {
+                None => (0, nn, 0),
+                Some(f) => {
+                    let last = l.iter().rposition(|&x| !x).unwrap_or(f);
+                    let kind = if l.iter().all(|&x| !x) { 1 } else { 2 };
+                    (kind, f, last)
+                }
+            })
+            .collect();
+        let offsets: Vec<f64> = (0..SUB_LINES)
+            .filter(|&q| 2 * q + 1 != SUB_LINES)
+            .map(|q| (q as f64 + 0.5) / SUB_LINES as f64 - 0.5)
+            .collect();
+        // (line, axis, node along it, offset, range of nodes to decide).
+        let mut tasks: Vec<Task> = Vec::new();
+        for l in 0..lines {
+            for &a in &axes {
+                let ls = grid.stride[a] / nn;
+                let j = (l / ls) % nn;
+                let mut kinds = [false; 3];
+                let (mut lo, mut hi) = (nn, 0);
+                let mut note = |m: usize| {
+                    let (kind, f, last) = info[m];
+                    kinds[kind as usize] = true;
+                    if kind > 0 {
+                        lo = lo.min(f);
+                        hi = hi.max(last);
+                    }
+                };
+                note(l);
+                if j > 0 {
+                    note(l - ls);
+                }
+                if j + 1 < nn {
+                    note(l + ls);
+                }
+                if kinds.iter().filter(|&&x| x).count() > 1 {
+                    let r = (lo.saturating_sub(1), (hi + 1).min(nn - 1));
+                    for &o in &offsets {
+                        tasks.push((l, a, j, o, r));
+                    }
+                }
+            }
+        }
+        if tasks.is_empty() {
+            return out;
+        }
+        // The optimum's table with the bound of every node the sub-lines
+        // read replaced by D itself (each node once).
+        let fixed;
+        let scorer = match scorer {
+            Scorer::Table(dt, exact) => {
+                let mut reach = vec![(nn, 0usize); lines];
+                for &(l, a, j, _, (lo, hi)) in &tasks {
+                    let ls = grid.stride[a] / nn;
+                    let jc = j.clamp(1, nn - 2);
+                    let first = l - j * ls + (jc - 1) * ls;
+                    for p in 0..3 {
+                        let r = &mut reach[first + p * ls];
+                        *r = (r.0.min(lo.saturating_sub(1)), r.1.max((hi + 1).min(nn - 1)));
+                    }
+                }
+                let mut table = dt.to_vec();
+                crate::grid::for_chunks(&mut table, nn, |l, row| {
+                    let (lo, hi) = reach[l];
+                    for i in lo..=hi.min(nn - 1) {
+                        if let Some(v) = exact(l * nn + i) {
+                            row[i] = v;
+                        }
+                    }
+                });
+                fixed = table;
+                Scorer::Table(&fixed, exact)
+            }
+            other => other,
+        };
+        let last = d - 1;
+        out.send = vec![true; tasks.len() * nn];
+        out.t = vec![0.0; tasks.len() * nn];
+        let row = |(&(l, a, j, o, (lo, hi)), (sd, t)): (&Task, (&mut [bool], &mut [f64]))| {
+            let x_a = grid.coord_at(a, j, o);
+            if singular && x_a.abs() > grid.half[a] {
+                return;
+            }
+            let base = l * nn;
+            match &scorer {
+                Scorer::Policy(policy, s) => {
+                    // Scores over the range and one node beyond (for the
+                    // crossings' model); decisions as `decide` makes them.
+                    let n = s.len() / d;
+                    let mut xi = [0.0; MAX_DIM];
+                    let mut eta = [0.0; MAX_DIM];
+                    let (vlo, vhi) = (lo.saturating_sub(1), (hi + 1).min(nn - 1));
+                    let mut v = vec![0.0; nn];
+                    for i in vlo..=vhi {
+                        xi[..d].copy_from_slice(sg.point(base + i));
+                        xi[a] = x_a;
+                        mat_vec(s, &xi[..d], &mut eta[..n]);
+                        v[i] = policy.value(&SensorView {
+                            k,
+                            eta: &eta[..n],
+                            since_send: None,
+                        });
+                    }
+                    for i in lo..=hi {
+                        sd[i] = v[i] > 0.0;
+                    }
+                    for i in lo..hi {
+                        if sd[i] != sd[i + 1] {
+                            // The quadratic model of the score along the
+                            // line (exact for VoIP's), or a root search
+                            // where a score near it is not finite.
+                            let near = (i.saturating_sub(1)..=(i + 2).min(nn - 1))
+                                .all(|m| v[m].is_finite());
+                            t[i] = if near {
+                                table_crossing(grid, &v, i)
+                            } else {
+                                xi[..d].copy_from_slice(sg.point(base + i));
+                                xi[a] = x_a;
+                                let h = grid.cell_width(last, i);
+                                crossing_from(&xi[..d], h, s, *policy, k).clamp(0.0, 1.0)
+                            };
+                        }
+                    }
+                }
+                Scorer::Table(dt, _) => {
+                    let (j0, wts) = lagrange_at(grid, a, j, x_a);
+                    let ls = grid.stride[a];
+                    let b0 = base - j * ls + j0 * ls;
+                    // The whole line, for the second differences of the
+                    // crossings' model (the range's ends read one node
+                    // beyond).
+                    let (vlo, vhi) = (lo.saturating_sub(1), (hi + 1).min(nn - 1));
+                    let mut v = [0.0f64; 3];
+                    let mut line = vec![0.0; nn];
+                    for (i, x) in line.iter_mut().enumerate().take(vhi + 1).skip(vlo) {
+                        for (p, vp) in v.iter_mut().enumerate() {
+                            let idx = b0 + p * ls + i;
+                            *vp = dt[idx];
+                        }
+                        *x = wts[0] * v[0] + wts[1] * v[1] + wts[2] * v[2];
+                    }
+                    for i in lo..=hi {
+                        sd[i] = line[i] > 0.0;
+                    }
+                    for i in lo..hi {
+                        if sd[i] != sd[i + 1] {
+                            t[i] = table_crossing(grid, &line, i);
+                        }
+                    }
+                }
+            }
+        };
+        if tasks.len() >= 64 {
+            tasks
+                .par_iter()
+                .zip(out.send.par_chunks_mut(nn).zip(out.t.par_chunks_mut(nn)))
+                .for_each(row);
+        } else {
+            let chunks = out.send.chunks_mut(nn).zip(out.t.chunks_mut(nn));
+            tasks.iter().zip(chunks).for_each(row);
+        }
+        out.lagrange = tasks
+            .iter()
+            .map(|&(l, a, j, o, _)| {
+                let (j0, w) = lagrange_at(grid, a, j, grid.coord_at(a, j, o));
+                let ls = grid.stride[a];
+                (l * nn - j * ls + j0 * ls, ls, w)
+            })
+            .collect();
+        out.from = vec![0; lines + 1];
+        for &(l, ..) in &tasks {
+            out.from[l + 1] += 1;
+        }
+        for l in 0..lines {
+            out.from[l + 1] += out.from[l];
+        }
+        out
+    }
+
+    /// The sub-lines of line l: (decisions, crossings) each.
+    fn of(&self, l: usize) -> impl Iterator<Item = (&[bool], &[f64])> {
+        let nn = self.nn;
+        let r = if self.from.is_empty() {
+            0..0
+        } else {
+            self.from[l]..self.from[l + 1]
+        };
+        r.map(move |e| {
+            (
+                &self.send[e * nn..(e + 1) * nn],
+                &self.t[e * nn..(e + 1) * nn],
+            )
+        })
+    }
+
+    /// The nodes of a cell's projection: j − 1 ..= j + 2, kept on the line.
+    fn cell_nodes(&self, j: usize) -> std::ops::RangeInclusive<usize> {
+        let nn = self.nn;
+        (j.max(1) - 1)..=((j + 1).min(nn - 2) + 1)
+    }
+
+    /// Marks the nodes whose D the sub-lines' projections read: those of
+    /// each cell where a sub-line decides unlike its line, on the three
+    /// lines it is interpolated from. The line's decisions are `send`;
+    /// its crossings are not known yet, so every cell with a sub-line's
+    /// crossing counts.
+    fn mark_needed(&self, need: &mut [bool]) {
+        let nn = self.nn;
+        for l in 0..self.from.len().saturating_sub(1) {
+            for e in self.from[l]..self.from[l + 1] {
+                let sd = &self.send[e * nn..(e + 1) * nn];
+                let (b0, ls, _) = self.lagrange[e];
+                for j in 0..nn - 1 {
+                    if sd[j] && sd[j + 1] {
+                        continue;
+                    }
+                    for p in 0..3 {
+                        for i in self.cell_nodes(j) {
+                            need[b0 + p * ls + i] = true;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// The node decisions with every sub-line's no-send nodes cleared too
+    /// (the support of the corrected projection).
+    fn combined(&self, send: &[bool]) -> Vec<bool> {
+        let nn = self.nn;
+        let mut c = send.to_vec();
+        for (l, cl) in c.chunks_mut(nn).enumerate() {
+            for (sd, _) in self.of(l) {
+                for (x, &y) in cl.iter_mut().zip(sd) {
+                    *x &= y;
+                }
+            }
+        }
+        c
+    }
+
+    /// Adds to the lumped projection `u` of `d` (node decisions `send`,
+    /// crossings `t`) each sub-line's difference from its node line, over
+    /// `SUB_LINES`.
+    fn correct(&self, grid: &Grid, d: &[f64], u: &mut [f64]) {
+        if self.from.is_empty() {
+            return;
+        }
+        let nn = self.nn;
+        let w = 1.0 / SUB_LINES as f64;
+        // The node lines' own projections, which the quadratic through
+        // three of them carries onto a sub-line.
+        let u0 = u.to_vec();
+        crate::grid::for_chunks(u, nn, |l, ul| {
+            if self.from[l] == self.from[l + 1] {
+                return;
+            }
+            let mut dsub = vec![0.0; nn];
+            for e in self.from[l]..self.from[l + 1] {
+                let (sd, st) = (
+                    &self.send[e * nn..(e + 1) * nn],
+                    &self.t[e * nn..(e + 1) * nn],
+                );
+                let (b0, ls, wts) = self.lagrange[e];
+                for j in 0..nn - 1 {
+                    if sd[j] && sd[j + 1] {
+                        continue;
+                    }
+                    for i in self.cell_nodes(j) {
+                        dsub[i] = wts[0] * d[b0 + i]
+                            + wts[1] * d[b0 + ls + i]
+                            + wts[2] * d[b0 + 2 * ls + i];
+                    }
+                    let (p0, p1) = lumped_cell(grid, &dsub, j, sd[j], sd[j + 1], st[j]);
+                    ul[j] += w * p0;
+                    ul[j + 1] += w * p1;
+                }
+                for (i, x) in ul.iter_mut().enumerate() {
+                    let q = wts[0] * u0[b0 + i]
+                        + wts[1] * u0[b0 + ls + i]
+                        + wts[2] * u0[b0 + 2 * ls + i];
+                    *x -= w * q;
+                }
+            }
+        });
+    }
 }
 
 /// Grid evaluation of a (k, η)-feedback policy on prepared grids: T_σ
@@ -227,6 +679,9 @@ fn backward_evaluation(
         let sg = step.sg;
         let (qc, qe) = (prep.quad(0, k), prep.quad(1, k));
         let c1 = step.to.centre();
+        // For the optimum: G_{k+1}, V_max and the solve's cut (a node whose
+        // ξ'M̃ξ exceeds it surely sends, and its D is tabled as a bound).
+        let mut greedy = None;
         match decisions {
             Decisions::Greedy(sol, _) => {
                 let next = Next {
@@ -242,6 +697,7 @@ fn backward_evaluation(
                     f64::NEG_INFINITY
                 };
                 differences(&step, qc, next, vmax, floor, &mut w);
+                greedy = Some((next, vmax, vmax - floor));
             }
             Decisions::Policy(policy) => {
                 node_decisions(prep, &s, *policy, k, &mut eta, &mut w.send)
@@ -254,11 +710,37 @@ fn backward_evaluation(
         let sv = [theta / keep + g[0][c1], 1.0 / keep + g[1][c1], g[2][c1]];
         // tr P_{f,k+1} for cost, count, mse.
         let tr1 = [prep.tail_trace(0, k + 1), 0.0, prep.tail_trace(1, k + 1)];
+        let exact = |idx: usize| -> Option<f64> {
+            let (next, vmax, cut) = greedy?;
+            let q = quad_form(qc, sg.point(idx));
+            (cut.is_finite() && q > cut)
+                .then(|| q + step.st.apply(step.to, idx, next.g, next.far) - vmax)
+        };
+        let subs = if k > 0 {
+            let scorer = match decisions {
+                Decisions::Greedy(..) => Scorer::Table(&w.d, &exact),
+                Decisions::Policy(p) => Scorer::Policy(*p, &s),
+            };
+            let scheduled = policy.kind() == voi::policy::PolicyKind::ScheduleOnly;
+            SubLines::build(
+                sg,
+                scorer,
+                scheduled,
+                step.singular,
+                k,
+                prep.m(k),
+                &prep.whitening.noisy,
+                &w.send,
+            )
+        } else {
+            SubLines::empty(sg.grid.nodes)
+        };
         {
             let [g0, g1, g2] = &g;
             let [d0, d1, d2] = &mut dv;
             let need = if loss == 0.0 && k > 0 {
                 needed_nodes(&sg.grid, &w.send, &mut need_buf);
+                subs.mark_needed(&mut need_buf);
                 Some(&need_buf[..])
             } else {
                 None
@@ -276,7 +758,7 @@ fn backward_evaluation(
             policy_crossing(sg, &s, policy, k, i)
         });
         let support = if loss == 0.0 {
-            crate::grid::no_send_support(&sg.grid, &w.send)
+            crate::grid::no_send_support(&sg.grid, &subs.combined(&w.send))
         } else {
             crate::grid::Support::All
         };
@@ -292,8 +774,17 @@ fn backward_evaluation(
                 vmax: sv[f],
                 far: far[f],
             });
-            expectation(
-                sg, &dv[f], &w.send, false, lossy, &support, &mut w.s, &mut g[f],
+            let (grid, dvf, send) = (&sg.grid, &dv[f], &w.send[..]);
+            expectation_with(
+                sg,
+                dvf,
+                send,
+                false,
+                lossy,
+                &support,
+                &mut w.s,
+                &mut g[f],
+                |u, _| subs.correct(grid, dvf, u),
             );
             g[f].iter_mut().for_each(|x| *x += offset);
             far[f] = offset;

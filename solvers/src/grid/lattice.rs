@@ -256,6 +256,19 @@ impl Grid {
     pub fn coord(&self, axis: usize, j: usize) -> f64 {
         self.x[axis][j]
     }
+    /// The coordinate a fraction `o` of a node spacing in u from node j
+    /// (u_j + o/c with c the centre node's index; x = L u on a uniform axis,
+    /// L sinh(α u)/sinh α on a graded one). It may lie beyond the box.
+    pub fn coord_at(&self, axis: usize, j: usize, o: f64) -> f64 {
+        let c = ((self.nodes - 1) / 2) as f64;
+        let u = (j as f64 - c + o) / c;
+        let (l, al) = (self.half[axis], self.grade[axis]);
+        if al > 0.0 {
+            l * (al * u).sinh() / al.sinh()
+        } else {
+            l * u
+        }
+    }
     /// The axis coordinates.
     pub fn axis(&self, axis: usize) -> Vec<f64> {
         (0..self.nodes).map(|j| self.coord(axis, j)).collect()

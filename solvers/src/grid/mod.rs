@@ -26,7 +26,9 @@ pub(crate) use blur::{mirror_part, mirrored_from};
 pub use lattice::{Cell, Grid, MAX_DIM};
 pub(crate) use par::for_chunks;
 pub use par::{fill_nodes, fill_nodes_many, PAR_MIN_LIGHT, PAR_MIN_NODES};
-pub use projection::{find_crossings, find_crossings_par, lumped_last_axis};
+pub use projection::{
+    find_crossings, find_crossings_par, lumped_cell, lumped_last_axis, lumped_line,
+};
 pub use stage::StageGrid;
 pub use stencil::Stencil;
 pub use whitening::{Whitening, NOISE_TOL};

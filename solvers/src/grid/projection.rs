@@ -80,6 +80,37 @@ pub fn lumped_last_axis(
     } else {
         u.len()
     };
+    for_chunks(&mut u[..stop], nn, |l, ul| {
+        let r = l * nn..(l + 1) * nn;
+        lumped_line(grid, &d[r.clone()], &send[r.clone()], &t[r], ul);
+    });
+    if even {
+        mirror_tail(u, stop);
+    }
+}
+
+/// The lumped projection of one line along the last axis (its nodal D,
+/// send flags and crossings) into `ul`, as [`lumped_last_axis`] projects
+/// each line.
+pub fn lumped_line(grid: &Grid, line: &[f64], send: &[bool], t: &[f64], ul: &mut [f64]) {
+    let nn = grid.nodes;
+    ul.iter_mut().for_each(|x| *x = 0.0);
+    for j in 0..nn - 1 {
+        if send[j] && send[j + 1] {
+            continue;
+        }
+        let (a, b) = lumped_cell(grid, line, j, send[j], send[j + 1], t[j]);
+        ul[j] += a;
+        ul[j + 1] += b;
+    }
+}
+
+/// The contributions of the cell [j, j + 1] of a line to the lumped
+/// values of its two nodes, with the decisions `s0`, `s1` at its nodes and
+/// the crossing `t` (read when they differ).
+#[inline]
+pub fn lumped_cell(grid: &Grid, line: &[f64], j: usize, s0: bool, s1: bool, t: f64) -> (f64, f64) {
+    let nn = grid.nodes;
     // ∫_a^b of (1−s)², s(1−s), s² over the no-send part of a cell.
     let moments = |a: f64, b: f64| {
         let f00 = |s: f64| -(1.0 - s).powi(3) / 3.0;
@@ -95,43 +126,30 @@ pub fn lumped_last_axis(
     };
     let full = (1.0 / 3.0, 1.0 / 6.0, 1.0 / 3.0);
     let full_bump = (1.0 / 12.0, 1.0 / 12.0);
-    let second = |line: &[f64], j: usize| -> f64 {
+    let ((i00, i01, i11), (b0, b1)) = match (s0, s1) {
+        (true, true) => return (0.0, 0.0),
+        (false, false) => (full, full_bump),
+        (false, true) => (moments(0.0, t), bump(0.0, t)),
+        (true, false) => (moments(t, 1.0), bump(t, 1.0)),
+    };
+    let (d0, d1) = (line[j], line[j + 1]);
+    if grid.is_graded() {
+        // m_l = ∫ f hat_l dx: the cell's width times the same
+        // moments; c = w² D''/2 from the graded second derivative.
+        let axis = grid.dim - 1;
+        let w = grid.cell_width(axis, j);
+        let c =
+            0.25 * w * w * (grid.line_second(axis, line, j) + grid.line_second(axis, line, j + 1));
+        return (
+            w * (d0 * i00 + d1 * i01 - c * b0),
+            w * (d0 * i01 + d1 * i11 - c * b1),
+        );
+    }
+    // D(s) = lin(s) − c s(1−s) with c = h² D''/2 ≈ mean Δ²/2.
+    let second = |j: usize| -> f64 {
         let j = j.clamp(1, nn - 2);
         line[j - 1] - 2.0 * line[j] + line[j + 1]
     };
-    let graded = grid.is_graded();
-    let axis = grid.dim - 1;
-    for_chunks(&mut u[..stop], nn, |l, ul| {
-        ul.iter_mut().for_each(|x| *x = 0.0);
-        let base = l * nn;
-        let line = &d[base..base + nn];
-        for j in 0..nn - 1 {
-            let (i0, i1) = (base + j, base + j + 1);
-            let ((i00, i01, i11), (b0, b1)) = match (send[i0], send[i1]) {
-                (true, true) => continue,
-                (false, false) => (full, full_bump),
-                (false, true) => (moments(0.0, t[i0]), bump(0.0, t[i0])),
-                (true, false) => (moments(t[i0], 1.0), bump(t[i0], 1.0)),
-            };
-            if graded {
-                // m_l = ∫ f hat_l dx: the cell's width times the same
-                // moments; c = w² D''/2 from the graded second derivative.
-                let w = grid.cell_width(axis, j);
-                let c = 0.25
-                    * w
-                    * w
-                    * (grid.line_second(axis, line, j) + grid.line_second(axis, line, j + 1));
-                ul[j] += w * (d[i0] * i00 + d[i1] * i01 - c * b0);
-                ul[j + 1] += w * (d[i0] * i01 + d[i1] * i11 - c * b1);
-                continue;
-            }
-            // D(s) = lin(s) − c s(1−s) with c = h² D''/2 ≈ mean Δ²/2.
-            let c = 0.25 * (second(line, j) + second(line, j + 1));
-            ul[j] += d[i0] * i00 + d[i1] * i01 - c * b0;
-            ul[j + 1] += d[i0] * i01 + d[i1] * i11 - c * b1;
-        }
-    });
-    if even {
-        mirror_tail(u, stop);
-    }
+    let c = 0.25 * (second(j) + second(j + 1));
+    (d0 * i00 + d1 * i01 - c * b0, d0 * i01 + d1 * i11 - c * b1)
 }
