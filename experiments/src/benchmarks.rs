@@ -650,10 +650,12 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
                 s.plant[i].grid_label(),
                 study.systems[i].delay(),
             ),
+            // Short enough for the panel's width with a graded grid's label.
             _ => format!(
-                "{plant} (grid {}; {}): gap (Ψ − Ψ_opt)/Ψ_opt",
+                "{plant} (grid {}; lossless, delay τ = {}, horizon {}): gap (Ψ − Ψ_opt)/Ψ_opt",
                 s.plant[i].grid_label(),
-                channel(i)
+                study.systems[i].delay(),
+                study.systems[i].horizon()
             ),
         };
         let mut panel = Panel::new(
