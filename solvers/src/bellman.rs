@@ -160,7 +160,17 @@ pub(crate) fn bellman(
     } else {
         Support::All
     };
-    expectation(sg, &w.d, &w.send, even, lossy, &support, &mut w.s, out);
+    expectation(
+        sg,
+        &w.d,
+        &w.send,
+        even,
+        lossy,
+        &support,
+        &mut w.s,
+        out,
+        |_| {},
+    );
     Ok(())
 }
 
@@ -342,10 +352,12 @@ pub(crate) fn policy_differences(
 
 /// The expectation half of T and T_σ: blur[lumped (1 − δ)·D (+ the loss
 /// part)] into `out`, the expectation of the stage's value less σ. `d`,
-/// `send` and the crossings `s.t` describe the decision; `support` bounds
-/// where the lumped values can be non-zero (lines outside are not
-/// transformed); `even` projects and blurs half the lines of an even table
-/// and mirrors the rest.
+/// `send` and the crossings `s.t` describe the decision; `fix` is applied
+/// to the lumped projection before the loss part and the blur (the
+/// evaluation's sub-lines; T passes nothing); `support` bounds where the
+/// lumped values can be non-zero (lines outside are not transformed);
+/// `even` projects and blurs half the lines of an even table and mirrors
+/// the rest.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn expectation(
     sg: &StageGrid,
@@ -356,26 +368,10 @@ pub(crate) fn expectation(
     support: &Support,
     s: &mut Scratch,
     out: &mut [f64],
-) {
-    expectation_with(sg, d, send, even, lossy, support, s, out, |_, _| {})
-}
-
-/// [`expectation`] with `fix` applied to the lumped projection before the
-/// loss part and the blur (the evaluation's sub-line correction).
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn expectation_with(
-    sg: &StageGrid,
-    d: &[f64],
-    send: &[bool],
-    even: bool,
-    lossy: Option<Lossy>,
-    support: &Support,
-    s: &mut Scratch,
-    out: &mut [f64],
-    fix: impl FnOnce(&mut [f64], &[f64]),
+    fix: impl FnOnce(&mut [f64]),
 ) {
     lumped_last_axis(&sg.grid, d, send, &s.t, out, even);
-    fix(out, &s.t);
+    fix(out);
     if let Some(l) = lossy {
         fill_nodes(&mut s.e, |idx| {
             l.p * (d[idx] - quad_form(l.q, sg.point(idx)) + l.vmax - l.far)

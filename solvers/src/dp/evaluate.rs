@@ -7,12 +7,12 @@ use super::options::*;
 use super::prepare::*;
 use super::solve::*;
 use crate::bellman::{
-    check_boundary, differences, expectation_with, floor_of, needed_nodes, policy_differences,
-    Lossy, Next, Work,
+    check_boundary, differences, expectation, floor_of, needed_nodes, policy_differences, Lossy,
+    Next, Work,
 };
 use crate::error::Result;
 use crate::evaluation::Evaluation;
-use crate::grid::{lumped_cell, Grid, StageGrid, MAX_DIM};
+use crate::grid::{cell_curvature, lumped_cell, Grid, StageGrid, MAX_DIM};
 use crate::pool::Buffer;
 use voi::linalg::{mat_vec, quad_form, to_row_major, Matrix};
 use voi::policy::{Policy, SensorView};
@@ -98,20 +98,9 @@ fn crossing_from(x0: &[f64], h: f64, s: &[f64], policy: &dyn Policy, k: usize) -
 
 /// Where D switches sign in the cell [i, i + 1] of a line of nodal values
 /// `v` along the last axis, on the model the lumped projection integrates:
-/// D(s) = (1 − s) v_i + s v_{i+1} − c s(1 − s), c = w² (D''_i + D''_{i+1})/4.
+/// D(s) = (1 − s) v_i + s v_{i+1} − c s(1 − s) ([`cell_curvature`]).
 fn table_crossing(grid: &Grid, v: &[f64], i: usize) -> f64 {
-    let nn = grid.nodes;
-    let axis = grid.dim - 1;
-    let c = if grid.is_graded() {
-        let w = grid.cell_width(axis, i);
-        0.25 * w * w * (grid.line_second(axis, v, i) + grid.line_second(axis, v, i + 1))
-    } else {
-        let second = |j: usize| {
-            let j = j.clamp(1, nn - 2);
-            v[j - 1] - 2.0 * v[j] + v[j + 1]
-        };
-        0.25 * (second(i) + second(i + 1))
-    };
+    let c = cell_curvature(grid, v, i);
     let (d0, d1) = (v[i], v[i + 1]);
     let lin = d0 / (d0 - d1);
     // c s² + (d1 − d0 − c) s + d0 = 0 has one root in [0, 1] when d0 and
@@ -133,7 +122,7 @@ fn table_crossing(grid: &Grid, v: &[f64], i: usize) -> f64 {
 }
 
 /// Sub-lines per node spacing (odd: the middle one is the node's own line).
-pub const SUB_LINES: usize = 5;
+const SUB_LINES: usize = 5;
 
 /// A sub-line to decide: its line, axis, node along the axis, offset (in
 /// node spacings of u) and the range of nodes along the line to decide.
@@ -141,7 +130,10 @@ type Task = (usize, usize, usize, f64, (usize, usize));
 
 /// Where the sub-lines' decisions come from.
 enum Scorer<'a> {
-    /// The policy's score off the nodes (its crossings by root search).
+    /// The policy's score off the nodes (with S, row-major): its crossings
+    /// on the projection's quadratic model of the score ([`table_crossing`],
+    /// exact for VoIP's), by root search where a score near them is not
+    /// finite.
     Policy(&'a dyn Policy, &'a [f64]),
     /// The solve's own table D at the nodes (the optimum), interpolated
     /// along the sub-line's axis through three nodes, its crossings where
@@ -166,11 +158,12 @@ enum Scorer<'a> {
 /// only one) is also projected with the decisions and crossings of
 /// `SUB_LINES − 1` parallel lines spread over its share of the axis, at
 /// u_j + o Δu with o = ±1/5, ±2/5 (the midpoints of five equal parts),
-/// and its lumped line is the mean of the five, axis by axis (to first
-/// order the cell average of the no-send indicator). D itself stays the
-/// node line's, since it is smooth. The axes are those the stage weight
-/// sees; along the strip of a singular weight the proxy's surface does
-/// not change.
+/// each with D interpolated onto it through three lines along the axis;
+/// less the quadratic through those three node lines' own projections,
+/// taken at the sub-line (so a chord that is smooth across the lines gets
+/// no correction), a fifth of each is added to the line's projection
+/// ([`SubLines::correct`]). Only on a graded axis, and when it is the only
+/// one (the gate in [`SubLines::build`]).
 struct SubLines {
     nn: usize,
     /// Per line, its sub-lines `from[l]..from[l + 1]`.
@@ -178,10 +171,43 @@ struct SubLines {
     /// Their decisions and crossings, `nn` per sub-line.
     send: Vec<bool>,
     t: Vec<f64>,
-    /// Per sub-line, how a nodal table is interpolated onto it: the flat
-    /// index of the first of its three lines along the sub-line's axis,
-    /// their flat stride, and the Lagrange weights.
-    lagrange: Vec<(usize, usize, [f64; 3])>,
+    /// Per sub-line, how a nodal table is interpolated onto it
+    /// ([`Lagrange::at`]).
+    lagrange: Vec<Lagrange>,
+}
+
+/// A nodal table interpolated onto a sub-line: the flat index of the first
+/// node of the first of its three lines along the sub-line's axis, their
+/// flat stride, and the Lagrange weights.
+#[derive(Clone, Copy)]
+struct Lagrange {
+    first: usize,
+    stride: usize,
+    w: [f64; 3],
+}
+
+impl Lagrange {
+    /// The sub-line of line l (node j along axis a) at coordinate x there.
+    fn new(grid: &Grid, l: usize, a: usize, j: usize, x: f64) -> Lagrange {
+        let nn = grid.nodes;
+        let (j0, w) = lagrange_at(grid, a, j, x);
+        let stride = grid.stride[a];
+        Lagrange {
+            first: l * nn - j * stride + j0 * stride,
+            stride,
+            w,
+        }
+    }
+    /// The interpolated value at node i along the last axis.
+    #[inline]
+    fn at(&self, table: &[f64], i: usize) -> f64 {
+        let (b, s) = (self.first + i, self.stride);
+        self.w[0] * table[b] + self.w[1] * table[b + s] + self.w[2] * table[b + 2 * s]
+    }
+    /// The line index of the p-th line it reads.
+    fn line(&self, p: usize, nn: usize) -> usize {
+        (self.first + p * self.stride) / nn
+    }
 }
 
 /// The Lagrange weights at `x` through the nodes jc − 1, jc, jc + 1
@@ -301,18 +327,19 @@ impl SubLines {
         if tasks.is_empty() {
             return out;
         }
+        out.lagrange = tasks
+            .iter()
+            .map(|&(l, a, j, o, _)| Lagrange::new(grid, l, a, j, grid.coord_at(a, j, o)))
+            .collect();
         // The optimum's table with the bound of every node the sub-lines
         // read replaced by D itself (each node once).
         let fixed;
         let scorer = match scorer {
             Scorer::Table(dt, exact) => {
                 let mut reach = vec![(nn, 0usize); lines];
-                for &(l, a, j, _, (lo, hi)) in &tasks {
-                    let ls = grid.stride[a] / nn;
-                    let jc = j.clamp(1, nn - 2);
-                    let first = l - j * ls + (jc - 1) * ls;
+                for (&(.., (lo, hi)), lag) in tasks.iter().zip(&out.lagrange) {
                     for p in 0..3 {
-                        let r = &mut reach[first + p * ls];
+                        let r = &mut reach[lag.line(p, nn)];
                         *r = (r.0.min(lo.saturating_sub(1)), r.1.max((hi + 1).min(nn - 1)));
                     }
                 }
@@ -333,97 +360,85 @@ impl SubLines {
         let last = d - 1;
         out.send = vec![true; tasks.len() * nn];
         out.t = vec![0.0; tasks.len() * nn];
-        let row = |(&(l, a, j, o, (lo, hi)), (sd, t)): (&Task, (&mut [bool], &mut [f64]))| {
-            let x_a = grid.coord_at(a, j, o);
-            if singular && x_a.abs() > grid.half[a] {
-                return;
-            }
-            let base = l * nn;
-            match &scorer {
-                Scorer::Policy(policy, s) => {
-                    // Scores over the range and one node beyond (for the
-                    // crossings' model); decisions as `decide` makes them.
-                    let n = s.len() / d;
-                    let mut xi = [0.0; MAX_DIM];
-                    let mut eta = [0.0; MAX_DIM];
-                    let (vlo, vhi) = (lo.saturating_sub(1), (hi + 1).min(nn - 1));
-                    let mut v = vec![0.0; nn];
-                    for i in vlo..=vhi {
-                        xi[..d].copy_from_slice(sg.point(base + i));
-                        xi[a] = x_a;
-                        mat_vec(s, &xi[..d], &mut eta[..n]);
-                        v[i] = policy.value(&SensorView {
-                            k,
-                            eta: &eta[..n],
-                            since_send: None,
-                        });
+        let lagrange = &out.lagrange;
+        let row =
+            |&(l, a, j, o, (lo, hi)): &Task, lag: &Lagrange, sd: &mut [bool], t: &mut [f64]| {
+                let x_a = grid.coord_at(a, j, o);
+                if singular && x_a.abs() > grid.half[a] {
+                    return;
+                }
+                let base = l * nn;
+                match &scorer {
+                    Scorer::Policy(policy, s) => {
+                        // Scores over the range and one node beyond (for the
+                        // crossings' model); decisions as `decide` makes them.
+                        let n = s.len() / d;
+                        let mut xi = [0.0; MAX_DIM];
+                        let mut eta = [0.0; MAX_DIM];
+                        let (vlo, vhi) = (lo.saturating_sub(1), (hi + 1).min(nn - 1));
+                        let mut v = vec![0.0; nn];
+                        for i in vlo..=vhi {
+                            xi[..d].copy_from_slice(sg.point(base + i));
+                            xi[a] = x_a;
+                            mat_vec(s, &xi[..d], &mut eta[..n]);
+                            v[i] = policy.value(&SensorView {
+                                k,
+                                eta: &eta[..n],
+                                since_send: None,
+                            });
+                        }
+                        for i in lo..=hi {
+                            sd[i] = v[i] > 0.0;
+                        }
+                        for i in lo..hi {
+                            if sd[i] != sd[i + 1] {
+                                // The quadratic model of the score along the
+                                // line (exact for VoIP's), or a root search
+                                // where a score near it is not finite.
+                                let near = (i.saturating_sub(1)..=(i + 2).min(nn - 1))
+                                    .all(|m| v[m].is_finite());
+                                t[i] = if near {
+                                    table_crossing(grid, &v, i)
+                                } else {
+                                    xi[..d].copy_from_slice(sg.point(base + i));
+                                    xi[a] = x_a;
+                                    let h = grid.cell_width(last, i);
+                                    crossing_from(&xi[..d], h, s, *policy, k).clamp(0.0, 1.0)
+                                };
+                            }
+                        }
                     }
-                    for i in lo..=hi {
-                        sd[i] = v[i] > 0.0;
-                    }
-                    for i in lo..hi {
-                        if sd[i] != sd[i + 1] {
-                            // The quadratic model of the score along the
-                            // line (exact for VoIP's), or a root search
-                            // where a score near it is not finite.
-                            let near = (i.saturating_sub(1)..=(i + 2).min(nn - 1))
-                                .all(|m| v[m].is_finite());
-                            t[i] = if near {
-                                table_crossing(grid, &v, i)
-                            } else {
-                                xi[..d].copy_from_slice(sg.point(base + i));
-                                xi[a] = x_a;
-                                let h = grid.cell_width(last, i);
-                                crossing_from(&xi[..d], h, s, *policy, k).clamp(0.0, 1.0)
-                            };
+                    Scorer::Table(dt, _) => {
+                        // The range and one node beyond (the second differences
+                        // of the crossings' model).
+                        let (vlo, vhi) = (lo.saturating_sub(1), (hi + 1).min(nn - 1));
+                        let mut line = vec![0.0; nn];
+                        for (i, x) in line.iter_mut().enumerate().take(vhi + 1).skip(vlo) {
+                            *x = lag.at(dt, i);
+                        }
+                        for i in lo..=hi {
+                            sd[i] = line[i] > 0.0;
+                        }
+                        for i in lo..hi {
+                            if sd[i] != sd[i + 1] {
+                                t[i] = table_crossing(grid, &line, i);
+                            }
                         }
                     }
                 }
-                Scorer::Table(dt, _) => {
-                    let (j0, wts) = lagrange_at(grid, a, j, x_a);
-                    let ls = grid.stride[a];
-                    let b0 = base - j * ls + j0 * ls;
-                    // The whole line, for the second differences of the
-                    // crossings' model (the range's ends read one node
-                    // beyond).
-                    let (vlo, vhi) = (lo.saturating_sub(1), (hi + 1).min(nn - 1));
-                    let mut v = [0.0f64; 3];
-                    let mut line = vec![0.0; nn];
-                    for (i, x) in line.iter_mut().enumerate().take(vhi + 1).skip(vlo) {
-                        for (p, vp) in v.iter_mut().enumerate() {
-                            let idx = b0 + p * ls + i;
-                            *vp = dt[idx];
-                        }
-                        *x = wts[0] * v[0] + wts[1] * v[1] + wts[2] * v[2];
-                    }
-                    for i in lo..=hi {
-                        sd[i] = line[i] > 0.0;
-                    }
-                    for i in lo..hi {
-                        if sd[i] != sd[i + 1] {
-                            t[i] = table_crossing(grid, &line, i);
-                        }
-                    }
-                }
-            }
-        };
+            };
         if tasks.len() >= 64 {
             tasks
                 .par_iter()
+                .zip(lagrange)
                 .zip(out.send.par_chunks_mut(nn).zip(out.t.par_chunks_mut(nn)))
-                .for_each(row);
+                .for_each(|((task, lag), (sd, t))| row(task, lag, sd, t));
         } else {
             let chunks = out.send.chunks_mut(nn).zip(out.t.chunks_mut(nn));
-            tasks.iter().zip(chunks).for_each(row);
+            for ((task, lag), (sd, t)) in tasks.iter().zip(lagrange).zip(chunks) {
+                row(task, lag, sd, t);
+            }
         }
-        out.lagrange = tasks
-            .iter()
-            .map(|&(l, a, j, o, _)| {
-                let (j0, w) = lagrange_at(grid, a, j, grid.coord_at(a, j, o));
-                let ls = grid.stride[a];
-                (l * nn - j * ls + j0 * ls, ls, w)
-            })
-            .collect();
         out.from = vec![0; lines + 1];
         for &(l, ..) in &tasks {
             out.from[l + 1] += 1;
@@ -457,24 +472,20 @@ impl SubLines {
     }
 
     /// Marks the nodes whose D the sub-lines' projections read: those of
-    /// each cell where a sub-line decides unlike its line, on the three
-    /// lines it is interpolated from. The line's decisions are `send`;
-    /// its crossings are not known yet, so every cell with a sub-line's
-    /// crossing counts.
+    /// every cell with a sub-line's no-send node, on the three lines it is
+    /// interpolated from.
     fn mark_needed(&self, need: &mut [bool]) {
         let nn = self.nn;
-        for l in 0..self.from.len().saturating_sub(1) {
-            for e in self.from[l]..self.from[l + 1] {
-                let sd = &self.send[e * nn..(e + 1) * nn];
-                let (b0, ls, _) = self.lagrange[e];
-                for j in 0..nn - 1 {
-                    if sd[j] && sd[j + 1] {
-                        continue;
-                    }
-                    for p in 0..3 {
-                        for i in self.cell_nodes(j) {
-                            need[b0 + p * ls + i] = true;
-                        }
+        for (e, lag) in self.lagrange.iter().enumerate() {
+            let sd = &self.send[e * nn..(e + 1) * nn];
+            for j in 0..nn - 1 {
+                if sd[j] && sd[j + 1] {
+                    continue;
+                }
+                for p in 0..3 {
+                    let base = lag.line(p, nn) * nn;
+                    for i in self.cell_nodes(j) {
+                        need[base + i] = true;
                     }
                 }
             }
@@ -496,9 +507,10 @@ impl SubLines {
         c
     }
 
-    /// Adds to the lumped projection `u` of `d` (node decisions `send`,
-    /// crossings `t`) each sub-line's difference from its node line, over
-    /// `SUB_LINES`.
+    /// Adds to the lumped projection `u` of `d` (the node lines', as
+    /// `lumped_last_axis` made it) a fifth of each sub-line's projection
+    /// (its decisions and crossings, D interpolated onto it) less the
+    /// quadratic through its three lines' projections at the sub-line.
     fn correct(&self, grid: &Grid, d: &[f64], u: &mut [f64]) {
         if self.from.is_empty() {
             return;
@@ -518,25 +530,20 @@ impl SubLines {
                     &self.send[e * nn..(e + 1) * nn],
                     &self.t[e * nn..(e + 1) * nn],
                 );
-                let (b0, ls, wts) = self.lagrange[e];
+                let lag = &self.lagrange[e];
                 for j in 0..nn - 1 {
                     if sd[j] && sd[j + 1] {
                         continue;
                     }
                     for i in self.cell_nodes(j) {
-                        dsub[i] = wts[0] * d[b0 + i]
-                            + wts[1] * d[b0 + ls + i]
-                            + wts[2] * d[b0 + 2 * ls + i];
+                        dsub[i] = lag.at(d, i);
                     }
                     let (p0, p1) = lumped_cell(grid, &dsub, j, sd[j], sd[j + 1], st[j]);
                     ul[j] += w * p0;
                     ul[j + 1] += w * p1;
                 }
                 for (i, x) in ul.iter_mut().enumerate() {
-                    let q = wts[0] * u0[b0 + i]
-                        + wts[1] * u0[b0 + ls + i]
-                        + wts[2] * u0[b0 + 2 * ls + i];
-                    *x -= w * q;
+                    *x -= w * lag.at(&u0, i);
                 }
             }
         });
@@ -775,7 +782,7 @@ fn backward_evaluation(
                 far: far[f],
             });
             let (grid, dvf, send) = (&sg.grid, &dv[f], &w.send[..]);
-            expectation_with(
+            expectation(
                 sg,
                 dvf,
                 send,
@@ -784,7 +791,7 @@ fn backward_evaluation(
                 &support,
                 &mut w.s,
                 &mut g[f],
-                |u, _| subs.correct(grid, dvf, u),
+                |u| subs.correct(grid, dvf, u),
             );
             g[f].iter_mut().for_each(|x| *x += offset);
             far[f] = offset;

@@ -27,7 +27,7 @@ pub use lattice::{Cell, Grid, MAX_DIM};
 pub(crate) use par::for_chunks;
 pub use par::{fill_nodes, fill_nodes_many, PAR_MIN_LIGHT, PAR_MIN_NODES};
 pub use projection::{
-    find_crossings, find_crossings_par, lumped_cell, lumped_last_axis, lumped_line,
+    cell_curvature, find_crossings, find_crossings_par, lumped_cell, lumped_last_axis,
 };
 pub use stage::StageGrid;
 pub use stencil::Stencil;

@@ -92,7 +92,7 @@ pub fn lumped_last_axis(
 /// The lumped projection of one line along the last axis (its nodal D,
 /// send flags and crossings) into `ul`, as [`lumped_last_axis`] projects
 /// each line.
-pub fn lumped_line(grid: &Grid, line: &[f64], send: &[bool], t: &[f64], ul: &mut [f64]) {
+fn lumped_line(grid: &Grid, line: &[f64], send: &[bool], t: &[f64], ul: &mut [f64]) {
     let nn = grid.nodes;
     ul.iter_mut().for_each(|x| *x = 0.0);
     for j in 0..nn - 1 {
@@ -110,7 +110,6 @@ pub fn lumped_line(grid: &Grid, line: &[f64], send: &[bool], t: &[f64], ul: &mut
 /// the crossing `t` (read when they differ).
 #[inline]
 pub fn lumped_cell(grid: &Grid, line: &[f64], j: usize, s0: bool, s1: bool, t: f64) -> (f64, f64) {
-    let nn = grid.nodes;
     // ∫_a^b of (1−s)², s(1−s), s² over the no-send part of a cell.
     let moments = |a: f64, b: f64| {
         let f00 = |s: f64| -(1.0 - s).powi(3) / 3.0;
@@ -133,23 +132,36 @@ pub fn lumped_cell(grid: &Grid, line: &[f64], j: usize, s0: bool, s1: bool, t: f
         (true, false) => (moments(t, 1.0), bump(t, 1.0)),
     };
     let (d0, d1) = (line[j], line[j + 1]);
+    let c = cell_curvature(grid, line, j);
     if grid.is_graded() {
-        // m_l = ∫ f hat_l dx: the cell's width times the same
-        // moments; c = w² D''/2 from the graded second derivative.
-        let axis = grid.dim - 1;
-        let w = grid.cell_width(axis, j);
-        let c =
-            0.25 * w * w * (grid.line_second(axis, line, j) + grid.line_second(axis, line, j + 1));
+        // m_l = ∫ f hat_l dx: the cell's width times the same moments.
+        let w = grid.cell_width(grid.dim - 1, j);
         return (
             w * (d0 * i00 + d1 * i01 - c * b0),
             w * (d0 * i01 + d1 * i11 - c * b1),
         );
     }
-    // D(s) = lin(s) − c s(1−s) with c = h² D''/2 ≈ mean Δ²/2.
+    (d0 * i00 + d1 * i01 - c * b0, d0 * i01 + d1 * i11 - c * b1)
+}
+
+/// The curvature c of the projection's model of D in the cell [j, j + 1]
+/// of a line along the last axis, D(s) = lin(s) − c s(1 − s): c = w² D''/2
+/// from the graded second derivative at the two nodes, or the mean second
+/// difference over 2 on a uniform grid (one node inwards at the ends).
+#[inline]
+pub fn cell_curvature(grid: &Grid, line: &[f64], j: usize) -> f64 {
+    if grid.is_graded() {
+        let axis = grid.dim - 1;
+        let w = grid.cell_width(axis, j);
+        return 0.25
+            * w
+            * w
+            * (grid.line_second(axis, line, j) + grid.line_second(axis, line, j + 1));
+    }
+    let nn = grid.nodes;
     let second = |j: usize| -> f64 {
         let j = j.clamp(1, nn - 2);
         line[j - 1] - 2.0 * line[j] + line[j + 1]
     };
-    let c = 0.25 * (second(j) + second(j + 1));
-    (d0 * i00 + d1 * i01 - c * b0, d0 * i01 + d1 * i11 - c * b1)
+    0.25 * (second(j) + second(j + 1))
 }
