@@ -93,3 +93,54 @@ fn a_coarse_graded_grid_values_the_send_rate_of_a_small_no_send_set() {
         common::within_3se(&format!("{} rate", rep.policy), c.metrics.rate, &rep.rate);
     }
 }
+
+/// Issue 28's standard at the default grid on the paper preset: every
+/// policy's Ψ within 0.1 % and its rate and mse within 0.5 % of a Monte
+/// Carlo of the same rule (the triggering problem with the
+/// conditional-expectation stage cost, `voi_solvers::validate`), whose
+/// standard error is below a third of each tolerance (asserted: a check
+/// without that power would pass whatever the grid did).
+#[test]
+fn paper_preset_default_grid_is_within_a_tenth_of_a_percent() {
+    let ncs = NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
+    let target = voi_solvers::Target::Plant(&ncs);
+    let ids = [
+        PolicyId::Optimal,
+        PolicyId::Voip,
+        PolicyId::Aoi,
+        PolicyId::AgeOptimal,
+    ];
+    for theta in [0.03, 0.3] {
+        let cmp = voi_solvers::compare(&target, theta, &ids, &SolveOptions::default()).unwrap();
+        let cfg = McConfig {
+            trials: 200_000,
+            seed: 21,
+            trace_trial: None,
+        };
+        let stop = std::sync::atomic::AtomicBool::new(false);
+        let v = voi_solvers::validate(&target, &cmp, &cfg, &stop).unwrap();
+        for p in &v.policies {
+            for (what, a, tol) in [
+                ("Ψ", &p.total_cost, 1e-3),
+                ("rate", &p.rate, 5e-3),
+                ("mse", &p.mse, 5e-3),
+            ] {
+                assert!(
+                    a.se_relative() < tol / 3.0,
+                    "θ {theta} {} {what}: se {:.2e} of the value, too weak for {tol}",
+                    p.name,
+                    a.se_relative()
+                );
+                assert!(
+                    a.relative().abs() <= tol,
+                    "θ {theta} {} {what}: DP {} against MC {} ± {} ({:+.3} %)",
+                    p.name,
+                    a.dp,
+                    a.mc.mean,
+                    a.mc.se,
+                    100.0 * a.relative()
+                );
+            }
+        }
+    }
+}

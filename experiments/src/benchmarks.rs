@@ -9,7 +9,9 @@
 //! [benchmarks]
 //! name = "benchmarks"
 //! seed = 14
-//! trials = 2000        # Monte Carlo trials of each DP-vs-MC check
+//! trials = 20000       # pilot Monte Carlo trials of each DP-vs-MC check
+//! mc_se = 0.0005       # then enough trials for se(Ψ) ≤ 0.05 % of Ψ ...
+//! max_trials = 1000000 # ... but at most these
 //! max_period = 20      # periods tried for "periodic, best period"
 //! near_optimal = 0.01  # a max gap below this counts as near-optimal
 //!
@@ -29,7 +31,7 @@ use crate::shard::Cells;
 use crate::CliError;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
-use voi::montecarlo::{Entry, McConfig};
+use voi::montecarlo::McConfig;
 use voi::{NcsProblem, System};
 use voi_solvers::{best_period, compare, dp, PolicyId, SolveOptions, SolveParams, Target};
 
@@ -84,8 +86,16 @@ pub struct BenchSpec {
     #[serde(default)]
     pub description: String,
     pub seed: u64,
-    /// Monte Carlo trials of each DP-vs-MC check.
+    /// Monte Carlo trials of each DP-vs-MC check: the pilot run; more
+    /// are run when its standard error of Ψ is above `mc_se`.
     pub trials: usize,
+    /// The standard error of Ψ, relative to Ψ, that every policy's check
+    /// must reach: the pilot's se sets the trials of the check (at most
+    /// `max_trials`).
+    #[serde(default = "default_mc_se")]
+    pub mc_se: f64,
+    #[serde(default = "default_max_trials")]
+    pub max_trials: usize,
     #[serde(default = "default_max_period")]
     pub max_period: usize,
     /// The proxy is called near-optimal on a plant when its largest gap
@@ -95,6 +105,12 @@ pub struct BenchSpec {
     pub plant: Vec<PlantSpec>,
 }
 
+fn default_mc_se() -> f64 {
+    5e-4
+}
+fn default_max_trials() -> usize {
+    1_000_000
+}
 fn default_max_period() -> usize {
     20
 }
@@ -130,6 +146,18 @@ pub fn parse(text: &str) -> Result<Study, CliError> {
     }
     if s.trials < 2 {
         return Err(bad("trials", format!("{} (need at least 2)", s.trials)));
+    }
+    if !(s.mc_se > 0.0 && s.mc_se.is_finite()) {
+        return Err(bad(
+            "mc_se",
+            format!("{} (need a positive number)", s.mc_se),
+        ));
+    }
+    if s.max_trials < s.trials {
+        return Err(bad(
+            "max_trials",
+            format!("{} (need at least trials = {})", s.max_trials, s.trials),
+        ));
     }
     if s.max_period == 0 {
         return Err(bad("max_period", "must be at least 1"));
@@ -193,6 +221,9 @@ pub fn parse(text: &str) -> Result<Study, CliError> {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct McCheck {
     pub mc: McPoint,
+    /// The trials of the check (the pilot's, or as many as `mc_se` asked).
+    #[serde(default)]
+    pub trials: usize,
     pub z_total: Option<f64>,
     pub z_rate: Option<f64>,
     pub z_mse: Option<f64>,
@@ -228,12 +259,9 @@ pub struct Row {
     pub mc: Option<McCheck>,
 }
 
-fn z(dp: f64, e: &voi::montecarlo::Estimate) -> Option<f64> {
-    (e.se > 0.0 && e.se.is_finite()).then(|| (dp - e.mean) / e.se)
-}
-
 impl Study {
-    fn opts(&self, i: usize) -> Result<SolveOptions, CliError> {
+    /// The solver options of plant i (its grid and grade).
+    pub fn opts(&self, i: usize) -> Result<SolveOptions, CliError> {
         Ok(SolveParams {
             grid: self.spec.plant[i].grid,
             grade: self.spec.plant[i].grade,
@@ -267,7 +295,7 @@ impl Study {
         ];
         let cmp = compare(&target, theta, &ids, &opts)?;
         let solve_cost = cmp
-            .optimal_cost(&target)
+            .backward_cost(&target)
             .ok_or_else(|| CliError::internal("the optimum was not solved"))?;
         let (best_p, best_m) = best_period(&target, theta, self.spec.max_period)?
             .ok_or_else(|| CliError::internal("no period evaluated"))?;
@@ -284,37 +312,51 @@ impl Study {
             .metrics(PolicyId::Optimal)
             .ok_or_else(|| CliError::internal("optimal not compared"))?;
         let tolerance = disc + (opt.total_cost - solve_cost).abs();
-        // Monte Carlo of the optimum and VoIP on the plant's own channel.
-        let mc: Option<Vec<McPoint>> = if p.mc_thetas.contains(&theta) {
-            let entries: Vec<Entry> = [PolicyId::Optimal, PolicyId::Voip]
-                .iter()
-                .map(|&id| -> Result<Entry, CliError> {
-                    Ok(Entry {
-                        policy: cmp
-                            .get(id)
-                            .ok_or_else(|| CliError::internal("not compared"))?
-                            .rule
-                            .as_policy(),
-                        theta,
-                    })
-                })
-                .collect::<Result<_, _>>()?;
-            let res = voi::montecarlo::run_cancellable(
-                &ncs,
-                &entries,
-                &McConfig {
-                    trials: self.spec.trials,
+        // Every compared policy against a Monte Carlo of the same rules
+        // (the triggering problem with the conditional-expectation stage
+        // cost, common random numbers: voi_solvers::validate).
+        // A pilot of `trials`; then as many trials as bring the se of Ψ of
+        // every rule valued on the grid to `mc_se` of Ψ (the se falls as
+        // 1/√trials), at most `max_trials`. Schedule-only rules, valued
+        // exactly without a grid, are checked at the same trials.
+        let mc: Option<Vec<McCheck>> = if p.mc_thetas.contains(&theta) {
+            let run = |trials: usize| {
+                let cfg = McConfig {
+                    trials,
                     seed: self.spec.seed,
                     trace_trial: None,
-                },
-                &crate::interrupt_flag(),
-            )?;
-            Some(res.reports.iter().map(McPoint::from).collect())
+                };
+                voi_solvers::validate(&target, &cmp, &cfg, &crate::interrupt_flag())
+            };
+            let mut v = run(self.spec.trials)?;
+            let worst = v.max_se_relative_on_grid();
+            if worst > self.spec.mc_se {
+                let more = self.spec.trials as f64 * (worst / self.spec.mc_se).powi(2) * 1.05;
+                v = run((more.ceil() as usize).min(self.spec.max_trials))?;
+            }
+            let z = |a: &voi_solvers::validate::Agreement| Some(a.z());
+            Some(
+                v.policies
+                    .iter()
+                    .map(|a| McCheck {
+                        mc: McPoint {
+                            rate: a.rate.mc,
+                            mse: a.mse.mc,
+                            lqg_cost: a.lqg_cost.mc,
+                            total_cost: a.total_cost.mc,
+                        },
+                        trials: v.trials,
+                        z_total: z(&a.total_cost),
+                        z_rate: z(&a.rate),
+                        z_mse: z(&a.mse),
+                    })
+                    .collect(),
+            )
         } else {
             None
         };
         let mut rows = Vec::new();
-        let row = |policy: &str, period: usize, m: voi::Metrics, mc: Option<McPoint>| Row {
+        let row = |policy: &str, period: usize, m: voi::Metrics, mc: Option<McCheck>| Row {
             plant: p.preset.clone(),
             grid: p.grid,
             kind: "theta".into(),
@@ -325,18 +367,13 @@ impl Study {
             gap: Some((m.total_cost - opt.total_cost) / opt.total_cost),
             discretisation_error: disc,
             tolerance,
-            mc: mc.map(|mc| McCheck {
-                z_total: z(m.total_cost, &mc.total_cost),
-                z_rate: z(m.rate, &mc.rate),
-                z_mse: z(m.mse, &mc.mse),
-                mc,
-            }),
+            mc,
         };
         for (k, &id) in ids.iter().enumerate() {
             let m = cmp
                 .metrics(id)
                 .ok_or_else(|| CliError::internal("not compared"))?;
-            let mcp = mc.as_ref().and_then(|v| v.get(k).copied());
+            let mcp = mc.as_ref().and_then(|v| v.get(k).cloned());
             rows.push(row(id.name(), 0, m, mcp));
         }
         rows.push(row("periodic_best", best_p, best_m, None));
@@ -547,6 +584,7 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
         "z_total",
         "z_rate",
         "z_mse",
+        "mc_trials",
     ]);
     let o = |x: Option<f64>| x.map(|v| v.to_string()).unwrap_or_default();
     for r in &rows {
@@ -574,6 +612,7 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
             o(m.and_then(|m| m.z_total)),
             o(m.and_then(|m| m.z_rate)),
             o(m.and_then(|m| m.z_mse)),
+            m.map(|m| m.trials.to_string()).unwrap_or_default(),
         ]);
     }
     write("benchmarks.csv", csv.text().as_bytes(), &mut files)?;
@@ -770,12 +809,14 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
 
     // REPORT.md.
     let mut r = format!(
-        "# {}\n\n{}\n\nGenerated by `reproduce`, version {}. Seed {}, {} Monte Carlo trials per checked policy and θ, periodic = the best period p ≤ {}.\n\n",
+        "# {}\n\n{}\n\nGenerated by `reproduce`, version {}. Seed {}; Monte Carlo of each checked θ: a pilot of {} trials, then as many as bring the se of Ψ of every grid-valued policy to {} % of Ψ (at most {}; the trials of each θ are in its DP-vs-MC table); periodic = the best period p ≤ {}.\n\n",
         s.name,
         s.description,
         voi::VERSION,
         s.seed,
         s.trials,
+        100.0 * s.mc_se,
+        s.max_trials,
         s.max_period
     );
     r.push_str(
@@ -887,7 +928,7 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
             .filter(|r| &r.plant == plant && r.mc.is_some())
             .collect();
         if !mc.is_empty() {
-            r.push_str(&format!("\n### DP against Monte Carlo ({} trials, same policy, same channel)\n\n| θ | policy | DP Ψ | MC Ψ ± se | z Ψ | DP rate | MC rate ± se | z rate | DP mse | MC mse ± se | z mse |\n|---|---|---|---|---|---|---|---|---|---|---|\n", s.trials));
+            r.push_str(&format!("\n### DP against Monte Carlo (the triggering problem: the same rules, the conditional-expectation stage cost, common random numbers; trials chosen so that the se of every grid-valued policy's Ψ is at most {} % of it, at most {})\n\n| θ | policy | trials | DP Ψ | MC Ψ ± se | z Ψ | Ψ rel | DP rate | MC rate ± se | z rate | DP mse | MC mse ± se | z mse |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n", 100.0 * s.mc_se, s.max_trials));
             for row in mc {
                 let m = row.mc.as_ref().expect("filtered");
                 let flag = |z: Option<f64>| {
@@ -899,13 +940,15 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
                     }
                 };
                 r.push_str(&format!(
-                    "| {} | {} | {:.6} | {:.6} ± {:.1e} | {} | {:.4} | {:.4} ± {:.1e} | {} | {:.6} | {:.6} ± {:.1e} | {} |\n",
+                    "| {} | {} | {} | {:.6} | {:.6} ± {:.1e} | {} | {} | {:.4} | {:.4} ± {:.1e} | {} | {:.6} | {:.6} ± {:.1e} | {} |\n",
                     row.theta,
                     row.policy,
+                    m.trials,
                     row.dp.total_cost,
                     m.mc.total_cost.mean,
                     m.mc.total_cost.se,
                     flag(m.z_total),
+                    pct((row.dp.total_cost - m.mc.total_cost.mean) / m.mc.total_cost.mean),
                     row.dp.rate,
                     m.mc.rate.mean,
                     m.mc.rate.se,

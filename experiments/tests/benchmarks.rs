@@ -134,14 +134,15 @@ fn benchmarks_quick_outputs_and_invariants() {
                 let mc = &m["mc"][fig];
                 let diff = f(&dp[fig]) - f(&mc["mean"]);
                 let se = f(&mc["se"]);
-                assert!(
-                    diff.abs() <= 4.0 * se,
-                    "{} {} θ = {} {fig}: DP − MC = {diff}, se {se}",
-                    r["plant"],
-                    r["policy"],
-                    r["theta"]
-                );
-                assert!(close(f(&m[z]), diff / se));
+                let what = format!("{} {} θ = {} {fig}", r["plant"], r["policy"], r["theta"]);
+                if se > 1e-12 * f(&mc["mean"]).abs() {
+                    assert!(diff.abs() <= 4.0 * se, "{what}: DP − MC = {diff}, se {se}");
+                    assert!(close(f(&m[z]), diff / se), "{what}");
+                } else {
+                    // A figure the rule fixes (a schedule's rate): exact.
+                    assert!(diff.abs() <= 1e-9 * f(&dp[fig]).abs(), "{what}: {diff}");
+                    assert_eq!(f(&m[z]), 0.0, "{what}");
+                }
             }
         }
     }

@@ -1,7 +1,10 @@
-//! The grid's valuation of the optimum and of the paper's proxy (VoIP)
-//! against a Monte Carlo of the same rules on a preset: DP, MC ± se and
-//! z = (DP − MC)/se for the total cost Ψ, the rate and the mse per step
-//! (the convergence tables of docs/presets.md).
+//! The grid's valuation of the optimum, the paper's proxy (VoIP) and the
+//! AoI rule against a Monte Carlo of the same rules on a preset
+//! ([`voi_solvers::validate`]: the triggering problem with the
+//! conditional-expectation stage cost, common random numbers): DP,
+//! MC ± se, z = (DP − MC)/se and the relative error for the total cost
+//! Ψ, the rate and the mse per step, and each gap to the optimum, paired
+//! (the tables of docs/validation.md).
 //!
 //! `cargo run --release -p voi-solvers --example dp_vs_mc -- PRESET THETA
 //! GRID [MARGIN] [TRIALS] [GRADE] [BOX_SCALE] [SEED]` (defaults: the
@@ -11,8 +14,8 @@
 //! One seed is one draw: compare several before reading a 2-se gap.
 
 use std::sync::atomic::AtomicBool;
-use voi::montecarlo::{Channel, McConfig};
-use voi_solvers::{compare, PolicyId, SolveParams, Target};
+use voi::montecarlo::McConfig;
+use voi_solvers::{compare, validate, PolicyId, SolveParams, Target};
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -35,11 +38,10 @@ fn main() {
     let seed = num(7).map_or(7, |s| s as u64);
     let system = voi::preset(name).unwrap();
     let ncs = voi::NcsProblem::new(&system).unwrap();
-    let ids = [PolicyId::Optimal, PolicyId::Voip];
+    let ids = [PolicyId::Optimal, PolicyId::Voip, PolicyId::Aoi];
     let start = std::time::Instant::now();
     let cmp = compare(&Target::Plant(&ncs), theta, &ids, &opts).unwrap();
     let solved = start.elapsed().as_secs_f64();
-    let channel = Channel::constant(system.delay());
     let cfg = McConfig {
         trials,
         seed,
@@ -77,42 +79,61 @@ fn main() {
             b.total
         );
     }
-    println!("policy | Ψ: DP / MC ± se (z) | rate: DP / MC ± se (z) | mse: DP / MC ± se (z)");
-    let mut backward = None;
-    for id in ids {
-        let m = cmp.metrics(id).unwrap();
-        let sim = voi_solvers::simulate::simulate_policy(
-            &ncs,
-            id,
-            theta,
-            &channel,
-            &cfg,
-            &opts,
-            &AtomicBool::new(false),
+    let target = Target::Plant(&ncs);
+    let start = std::time::Instant::now();
+    let v = validate(&target, &cmp, &cfg, &AtomicBool::new(false)).unwrap();
+    println!(
+        "Monte Carlo of the triggering problem (conditional-expectation stage cost, common random \
+         numbers): {:.1} s",
+        start.elapsed().as_secs_f64()
+    );
+    println!(
+        "policy | Ψ: DP / MC ± se (z, rel) | rate: DP / MC ± se (z, rel) | mse: DP / MC ± se (z, rel)"
+    );
+    let cell = |a: &voi_solvers::validate::Agreement| {
+        format!(
+            "{:.6} / {:.6} ± {:.6} ({:+.1}, {:+.3} %)",
+            a.dp,
+            a.mc.mean,
+            a.mc.se,
+            a.z(),
+            100.0 * a.relative()
         )
-        .unwrap();
-        let r = &sim.report;
-        if id == PolicyId::Optimal {
-            if let Some(sol) = &cmp.solution {
-                let psi = Target::Plant(&ncs).cost_of(sol.expected_cost);
-                backward = Some((psi, (psi - r.total_cost.mean) / r.total_cost.se));
-            }
-        }
-        let cell = |dp: f64, mean: f64, se: f64| {
-            format!("{dp:.5} / {mean:.5} ± {se:.5} ({:+.1})", (dp - mean) / se)
-        };
+    };
+    for p in &v.policies {
         println!(
             "{} | {} | {} | {}",
-            id.name(),
-            cell(m.total_cost, r.total_cost.mean, r.total_cost.se),
-            cell(m.rate, r.rate.mean, r.rate.se),
-            cell(m.mse, r.mse.mean, r.mse.se)
+            p.name,
+            cell(&p.total_cost),
+            cell(&p.rate),
+            cell(&p.mse)
         );
     }
-    if let Some((psi, z)) = backward {
+    for p in v.policies.iter().skip(1) {
+        let g = p.gap.as_ref().unwrap();
         println!(
-            "(the rows' DP values are the exact evaluation of each rule's decisions; the optimum's Ψ \
-             of the backward pass itself, dp_solve's optimal_cost: {psi:.4}, z {z:+.1})"
+            "gap {} − {}: DP {:.6} / MC {:.6} ± {:.6} (paired; z {:+.1})",
+            p.name,
+            v.policies[0].name,
+            g.dp,
+            g.mc.mean,
+            g.mc.se,
+            g.z()
         );
     }
+    if let (Some(sol), Some(opt)) = (&cmp.solution, v.get(PolicyId::Optimal)) {
+        let psi = target.cost_of(sol.expected_cost);
+        let mc = opt.total_cost.mc;
+        println!(
+            "(DP values are the exact evaluation of each rule's decisions; the optimum's Ψ of the \
+             backward pass itself, dp_solve's optimal_cost: {psi:.6}, z {:+.1}, {:+.3} %)",
+            (psi - mc.mean) / mc.se,
+            100.0 * (psi - mc.mean) / mc.mean
+        );
+    }
+    println!(
+        "largest |z| {:.2}; se of Ψ at most {:.4} % of Ψ",
+        v.max_abs_z(),
+        100.0 * v.max_se_relative()
+    );
 }

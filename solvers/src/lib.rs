@@ -62,6 +62,7 @@ pub mod lagrange;
 pub mod pool;
 pub mod simulate;
 pub mod stationary;
+pub mod validate;
 
 pub use compare::{
     best_period, build, compare, evaluate, Compared, Comparison, PolicyId, Rule, Target,
@@ -69,3 +70,4 @@ pub use compare::{
 pub use dp::{solve, ExactVoi, Solution, SolveOptions, SolveParams};
 pub use error::SolverError;
 pub use evaluation::Evaluation;
+pub use validate::{validate, Validation};

@@ -13,6 +13,8 @@
 //! prediction from its last sent state and so knows η_k.
 
 pub use crate::channel::{Channel, Loss};
+pub mod trigger;
+
 use crate::error::{Error, Result};
 use crate::linalg::{copy_small, mat_vec, mat_vec_add, psd_factor, quad_form, to_row_major};
 use crate::policy::{Policy, SensorView};
