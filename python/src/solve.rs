@@ -104,7 +104,8 @@ fn solve_core(
     let solution = cmp
         .solution
         .ok_or_else(|| Failure::Internal("the optimum was not solved".into()))?;
-    let optimal_cost = t.cost_of(solution.expected_cost);
+    // One cost per policy: the optimum's Ψ, rate and mse from one evaluation.
+    let optimal_cost = metrics.total_cost;
     let tables = tables.then(|| solution.stacked_tables());
     Ok(SolveOut {
         theta,
@@ -125,13 +126,14 @@ fn solve_core(
 /// Attributes:
 ///     theta: the transmission cost θ.
 ///     optimal_cost: the optimal total cost Ψ per step (a plant) or V_0/K
-///         (an abstract problem), from the backward pass: summary.json's
-///         optimal_cost.
-///     optimal_rate, optimal_mse: its transmission rate and mse per step
-///         (exact evaluation of the optimal policy on the same grid).
+///         (an abstract problem): summary.json's optimal_cost.
+///     optimal_rate, optimal_mse: its transmission rate and mse per step.
+///         All three come from one exact evaluation of the optimal policy
+///         on the solve's grid (one cost per policy).
 ///     optimal_lqg_cost: optimal_cost − θ · optimal_rate.
-///     expected_cost: E V_0 of the triggering problem (before the
-///         constant and the normalisation).
+///     expected_cost: E V_0 of the triggering problem from the backward
+///         pass itself (before the constant and the normalisation); it
+///         agrees with optimal_cost to the grid's resolution.
 ///     grid, margin, loss, stages: the settings and K.
 ///     grid_dim: the grids' dimension d: n, or fewer when some directions
 ///         of the error are seen by no stage weight (MODEL.md §5b's exact
@@ -519,19 +521,13 @@ pub fn compare<'py>(
             .map(|&theta| {
                 guard(|| {
                     let cmp = voi_solvers::compare(&t, theta, &ids, &opts)?;
-                    let optimal = cmp.optimal_cost(&t);
+                    let optimal = cmp.optimal_cost();
                     Ok(cmp
                         .results
                         .iter()
                         .map(|c| {
-                            let mut metrics = c.metrics;
-                            let gap = optimal.map(|o| {
-                                if c.policy == PolicyId::Optimal {
-                                    metrics.total_cost = o;
-                                    metrics.lqg_cost = o - theta * metrics.rate;
-                                }
-                                (metrics.total_cost - o) / o
-                            });
+                            let metrics = c.metrics;
+                            let gap = optimal.map(|o| (metrics.total_cost - o) / o);
                             Record {
                                 theta,
                                 policy: c.policy,

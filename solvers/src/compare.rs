@@ -237,10 +237,16 @@ impl Comparison {
     pub fn metrics(&self, policy: PolicyId) -> Option<Metrics> {
         self.get(policy).map(|c| c.metrics)
     }
-    /// The optimum's reported total cost from its own backward pass (E V_0
-    /// of the solve, not of the evaluation; the two agree to the grid's
-    /// resolution).
-    pub fn optimal_cost(&self, target: &Target) -> Option<f64> {
+    /// The optimum's reported total cost: the evaluation of its decisions,
+    /// the computation its rate and mse come from (the number every output
+    /// prints as the optimum's cost).
+    pub fn optimal_cost(&self) -> Option<f64> {
+        self.metrics(PolicyId::Optimal).map(|m| m.total_cost)
+    }
+    /// The solve's own E V_0 as a total cost (not the evaluation's; the
+    /// two agree to the grid's resolution): what the convergence checks
+    /// set against other solves (a coarser grid, larger boxes).
+    pub fn backward_cost(&self, target: &Target) -> Option<f64> {
         self.solution
             .as_ref()
             .map(|s| target.cost_of(s.expected_cost))

@@ -654,7 +654,10 @@ fn solve_theta(
         .solution
         .as_ref()
         .ok_or_else(|| CliError::internal("the optimum was not solved"))?;
-    let optimal_cost = t.cost_of(sol.expected_cost);
+    // The solve's own E V_0: what the convergence checks (coarse grid,
+    // larger box) compare against solves of theirs. Every printed figure
+    // of the optimum (cost, rate, mse) is the one evaluation below.
+    let backward_cost = t.cost_of(sol.expected_cost);
     let metrics = |id: PolicyId| {
         cmp.metrics(id)
             .ok_or_else(|| CliError::internal(format!("{} was not compared", id.name())))
@@ -665,6 +668,7 @@ fn solve_theta(
         metrics(PolicyId::Aoi)?,
         metrics(PolicyId::AgeOptimal)?,
     );
+    let optimal_cost = opt.total_cost;
     let (best_p, best_m) = best_period(&t, theta, max_period)?
         .ok_or_else(|| CliError::internal("no period evaluated"))?;
     // Discretisation error: the change against a grid of half the resolution.
@@ -678,14 +682,14 @@ fn solve_theta(
     };
     let coarse = opts.with_grid(coarse_nodes.max(dp::MIN_GRID))?;
     let coarse_cost = t.cost_of(dp::solve(tp, theta, &coarse)?.expected_cost);
-    let disc = (optimal_cost - coarse_cost).abs();
+    let disc = (backward_cost - coarse_cost).abs();
     let gap_of = |m: &voi::Metrics| (m.total_cost - optimal_cost) / optimal_cost;
     let gap = gap_of(&voip_m);
     let (box_report, box_warnings) = box_check(
         target,
         theta,
         sol,
-        optimal_cost,
+        backward_cost,
         disc,
         opts,
         box_tolerance,
@@ -740,7 +744,7 @@ fn solve_theta(
         "optimal_cost": optimal_cost,
         "optimal_rate": opt.rate,
         "optimal_mse": opt.mse,
-        "optimal_lqg_cost": optimal_cost - theta * opt.rate,
+        "optimal_lqg_cost": opt.lqg_cost,
         "voip_cost": voip_m.total_cost,
         "voip_rate": voip_m.rate,
         "voip_mse": voip_m.mse,
