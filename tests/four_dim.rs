@@ -170,36 +170,39 @@ fn simulate(
 /// decisions within 3 standard errors at 25 nodes per axis. The proxy's
 /// functionals jump where it switches, and the lumped projection resolves
 /// a switching surface along the last axis only: in 4-D its valuation has a
-/// first-order error that alternates with the grid (1.4–1.6 % in sends and
-/// mse here at 21 and 25 nodes; docs/presets.md), so it is held to 3
-/// standard errors plus 2 %, which still catches a wrong model (a box that
-/// leaks, a wrong decision). The optimum is below the proxy.
+/// first-order error that alternates in sign with the grid
+/// (docs/presets.md), so it is held to 3 standard errors plus the grid's
+/// own measure of that error, the change of each figure against 21 nodes
+/// (for an error that alternates, at least the error itself): no slack
+/// chosen from the observed difference. The optimum is below the proxy.
 #[test]
 fn four_dim_dp_agrees_with_a_direct_simulation() {
-    check_against_simulation(&SolveOptions::on_grid(25).unwrap(), 0.02);
+    let opts = |grid| SolveOptions::on_grid(grid).unwrap();
+    check_against_simulation(&opts(25), &opts(21));
 }
 
 /// The same problem on graded grids (docs/graded.md: the nodes finer
 /// where the switching surface lies): the optimum again within 3 standard
-/// errors, and the proxy's first-order error in sends and mse halved (0.4
-/// to 0.5 % here against 1.4 to 1.6 % uniform), so it is held to 3
-/// standard errors plus 1 %.
+/// errors, the proxy within 3 standard errors plus the change of each
+/// figure against the graded 21-node grid.
 #[test]
 fn graded_four_dim_dp_agrees_with_a_direct_simulation() {
-    let opts = voi_solvers::SolveParams {
-        grid: 25,
-        grade: 2.0,
-        ..Default::default()
-    }
-    .check()
-    .unwrap();
-    check_against_simulation(&opts, 0.01);
+    let opts = |grid| {
+        voi_solvers::SolveParams {
+            grid,
+            grade: 2.0,
+            ..Default::default()
+        }
+        .check()
+        .unwrap()
+    };
+    check_against_simulation(&opts(25), &opts(21));
 }
 
 /// The optimum's and the proxy's DP valuations against 20 000 simulated
-/// trials each: within 3 standard errors (the proxy's plus `voip_slack`
-/// of the mean).
-fn check_against_simulation(opts: &SolveOptions, voip_slack: f64) {
+/// trials each: within 3 standard errors, the proxy's plus the change of
+/// its figure between `opts` and the coarser `coarse`.
+fn check_against_simulation(opts: &SolveOptions, coarse: &SolveOptions) {
     let tp = spec(
         vec![
             vec![1.05, 0.1, 0.0, 0.0],
@@ -226,6 +229,10 @@ fn check_against_simulation(opts: &SolveOptions, voip_slack: f64) {
         opts,
     )
     .unwrap();
+    let voip_coarse = compare(&Target::Abstract(&tp), theta, &[PolicyId::Voip], coarse)
+        .unwrap()
+        .metrics(PolicyId::Voip)
+        .unwrap();
     let sol = cmp.solution.as_ref().unwrap();
     assert_eq!(sol.prep.dim(), 4);
     assert_eq!(sol.prep.grid(0).grid.is_graded(), opts.grade() > 0.0);
@@ -237,17 +244,21 @@ fn check_against_simulation(opts: &SolveOptions, voip_slack: f64) {
     for (i, (id, rule)) in rules.into_iter().enumerate() {
         let m = cmp.metrics(id).unwrap();
         let dp = [m.total_cost * k, m.rate * k, m.mse * k];
+        let c = voip_coarse;
+        let change = [
+            (m.total_cost - c.total_cost).abs() * k,
+            (m.rate - c.rate).abs() * k,
+            (m.mse - c.mse).abs() * k,
+        ];
         let mc = simulate(&tp, theta, rule, 20_000, 5 + i as u64);
-        for ((what, d), (mean, se)) in ["cost", "sends", "mse"].iter().zip(dp).zip(mc) {
+        for (((what, d), (mean, se)), ch) in
+            ["cost", "sends", "mse"].iter().zip(dp).zip(mc).zip(change)
+        {
             eprintln!(
                 "{}: {what} DP {d:.4}, simulated {mean:.4} ± {se:.4}",
                 id.name()
             );
-            let slack = if id == PolicyId::Optimal {
-                0.0
-            } else {
-                voip_slack * mean.abs()
-            };
+            let slack = if id == PolicyId::Optimal { 0.0 } else { ch };
             assert!(
                 (d - mean).abs() <= 3.0 * se + slack,
                 "{}: {what} DP {d} against simulated {mean} ± {se} (+ {slack})",

@@ -5,7 +5,7 @@
 
 use proptest::prelude::*;
 use voi::linalg::{fro, min_eigenvalue, Matrix};
-use voi::lqg::{dare, dare_residual, riccati_map, Lqg};
+use voi::lqg::{dare, dare_residual, Lqg};
 use voi::model::SystemSpec;
 use voi::problem::TriggerSpec;
 use voi_solvers::{dp, SolveOptions};
@@ -58,6 +58,57 @@ fn system(n: usize, m: usize) -> impl Strategy<Value = voi::System> {
         })
 }
 
+type Rows = Vec<Vec<f64>>;
+fn mm(x: &[Vec<f64>], y: &[Vec<f64>]) -> Rows {
+    let m = y[0].len();
+    x.iter()
+        .map(|xr| {
+            (0..m)
+                .map(|j| xr.iter().zip(y).map(|(u, yr)| u * yr[j]).sum())
+                .collect()
+        })
+        .collect()
+}
+fn tr(x: &[Vec<f64>]) -> Rows {
+    (0..x[0].len())
+        .map(|j| x.iter().map(|r| r[j]).collect())
+        .collect()
+}
+fn add(x: &[Vec<f64>], y: &[Vec<f64>]) -> Rows {
+    x.iter()
+        .zip(y)
+        .map(|(u, v)| u.iter().zip(v).map(|(a, b)| a + b).collect())
+        .collect()
+}
+fn neg(x: &[Vec<f64>]) -> Rows {
+    x.iter().map(|r| r.iter().map(|v| -v).collect()).collect()
+}
+/// X = M⁻¹Y by Gauss–Jordan elimination with partial pivoting.
+fn solve(m: &[Vec<f64>], y: &[Vec<f64>]) -> Rows {
+    let n = m.len();
+    let mut a: Rows = m
+        .iter()
+        .zip(y)
+        .map(|(r, s)| [r.clone(), s.clone()].concat())
+        .collect();
+    for c in 0..n {
+        let piv = (c..n)
+            .max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))
+            .unwrap();
+        a.swap(c, piv);
+        let d = a[c][c];
+        a[c].iter_mut().for_each(|v| *v /= d);
+        for i in 0..n {
+            if i != c {
+                let f = a[i][c];
+                let rc = a[c].clone();
+                a[i].iter_mut().zip(&rc).for_each(|(v, w)| *v -= f * w);
+            }
+        }
+    }
+    a.into_iter().map(|r| r[n..].to_vec()).collect()
+}
+
 fn any_system() -> impl Strategy<Value = voi::System> {
     prop_oneof![system(1, 1), system(2, 1), system(2, 2), system(3, 2)]
 }
@@ -74,9 +125,30 @@ proptest! {
             let scale = fro(p).max(1.0);
             prop_assert!(fro(&(p - p.transpose())) <= 1e-12 * scale);
             prop_assert!(min_eigenvalue("P", p).unwrap() >= -1e-9 * scale);
-            // P_k = Q + A'P_{k+1}A − A'P_{k+1}B(R + B'P_{k+1}B)⁻¹B'P_{k+1}A.
-            let next = riccati_map(sys.a(), sys.b(), sys.q(), sys.r(), &l.p[k + 1]).unwrap();
-            prop_assert!(fro(&(p - &next)) <= 1e-9 * scale, "stage {k}");
+        }
+        // Against an independent computation: the Joseph form
+        // P_k = Q + L_k'RL_k + (A + BL_k)'P_{k+1}(A + BL_k), in plain
+        // row arithmetic with its own elimination (no code of the library).
+        let rows = voi::linalg::to_rows;
+        let (a, b, q, r) = (rows(sys.a()), rows(sys.b()), rows(sys.q()), rows(sys.r()));
+        let mut p = rows(sys.qf());
+        let close = |x: &[Vec<f64>], y: &Matrix| {
+            let y = rows(y);
+            let scale = x.iter().flatten().map(|v| v * v).sum::<f64>().sqrt().max(1.0);
+            let d = x.iter().flatten().zip(y.iter().flatten()).map(|(u, v)| (u - v) * (u - v));
+            d.sum::<f64>().sqrt() <= 1e-8 * scale
+        };
+        prop_assert!(close(&p, &l.p[t + 1]));
+        for k in (0..=t).rev() {
+            let pb = mm(&p, &b);
+            let lam = add(&r, &mm(&tr(&b), &pb));
+            let lk = neg(&solve(&lam, &mm(&tr(&pb), &a)));
+            let acl = add(&a, &mm(&b, &lk));
+            let gk = mm(&tr(&lk), &mm(&lam, &lk));
+            p = add(&add(&q, &mm(&tr(&lk), &mm(&r, &lk))), &mm(&tr(&acl), &mm(&p, &acl)));
+            prop_assert!(close(&lk, &l.l[k]), "L at stage {k}");
+            prop_assert!(close(&gk, &l.gamma[k]), "Γ at stage {k}");
+            prop_assert!(close(&p, &l.p[k]), "P at stage {k}");
         }
     }
 

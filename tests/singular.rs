@@ -191,8 +191,16 @@ fn the_result_converges_in_grid_and_box() {
     assert!((b - w).abs() <= d1, "box: {b} vs {w} (grid change {d1})");
 }
 
-/// M_ε = M + ε vv' (v spanning null(M)) tends to the singular result:
-/// the optimal cost changes by O(ε).
+/// M_ε = M + ε vv' (v spanning null(M)) tends to the singular result
+/// across the switch from the box rule to the strip (the whitened weight's
+/// condition number 1/ε against `STRIP_CONDITION`; ε from 0.1 to 1e-8, so
+/// both sides are solved, and each on the side its condition says), and every
+/// one lies in [v_0 − δ, v_0 + ε·N + δ]: M_ε ⪰ M, so V(ε) ≥ v_0, the
+/// singular optimum; and V(ε) is at most the cost under M_ε of the ε = 0
+/// optimum, v_0 + ε E Σ (1 − δ_k)(v'η_k)², which its mse part N (weight
+/// I ⪰ vv') bounds; δ is the grid's own error (|v_0 at 65 nodes − v_0 at
+/// 33|). A box rule that sized a wrong box near
+/// the switch, or a strip taken for definite, breaks it.
 #[test]
 fn an_almost_singular_weight_tends_to_the_singular_result() {
     let problem = |eps: f64| {
@@ -206,15 +214,41 @@ fn an_almost_singular_weight_tends_to_the_singular_result() {
         .check()
         .unwrap()
     };
-    let opts = SolveOptions::on_grid(65).unwrap();
-    let v = |eps: f64| dp::solve(&problem(eps), 2.0, &opts).unwrap().expected_cost;
-    let v0 = v(0.0);
-    let d: Vec<f64> = [1e-7, 1e-8, 1e-9]
-        .iter()
-        .map(|&e| (v(e) - v0).abs())
-        .collect();
-    assert!(d[0] < 1e-4 * v0, "ε = 1e-7: {} vs {v0}", d[0]);
-    assert!(d[1] <= d[0] && d[2] <= d[1], "not decreasing: {d:?}");
+    let theta = 2.0;
+    let solve = |eps: f64, grid: usize| {
+        dp::solve(&problem(eps), theta, &SolveOptions::on_grid(grid).unwrap()).unwrap()
+    };
+    let s0 = solve(0.0, 65);
+    let v0 = s0.expected_cost;
+    let delta = (v0 - solve(0.0, 33).expected_cost).abs();
+    // N ≥ E Σ (1 − δ_k)(v'η_k)² under the ε = 0 optimum: its mse part
+    // (the abstract problem's mse weight is I ⪰ vv').
+    let n_energy = s0
+        .evaluate(&SolveOptions::on_grid(65).unwrap())
+        .unwrap()
+        .mse_part;
+    let mut paths = [false; 2];
+    for eps in [1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8] {
+        // The whitened weight is diag(1, ε): definite iff ε > 1/condition.
+        let singular = eps <= 1.0 / voi_solvers::dp::STRIP_CONDITION;
+        paths[usize::from(singular)] = true;
+        let sol = solve(eps, 65);
+        assert_eq!(
+            sol.prep.singular.iter().any(|&x| x),
+            singular,
+            "ε = {eps}: solved as {} (the switch is at condition {})",
+            if singular { "definite" } else { "singular" },
+            voi_solvers::dp::STRIP_CONDITION
+        );
+        let v = sol.expected_cost;
+        assert!(
+            v >= v0 - delta && v <= v0 + eps * n_energy + delta,
+            "ε = {eps}: V {v} outside [{}, {}] (v_0 {v0}, N {n_energy}, δ {delta})",
+            v0 - delta,
+            v0 + eps * n_energy + delta
+        );
+    }
+    assert_eq!(paths, [true, true], "both sides of the switch are tried");
 }
 
 /// A plant with a mode that neither the input nor the cost reaches

@@ -23,8 +23,10 @@ def cli():
     they match the sources)."""
     bins = _bin_dir()
     if not all((bins / b).exists() for b in ("dp_solve", "simulate")):
+        # The parity tests are the point of this fixture: without the
+        # binaries they fail rather than pass by skipping.
         if shutil.which("cargo") is None:
-            pytest.skip("no cargo to build the release binaries")
+            pytest.fail("no cargo to build the release binaries (python/test.sh builds them)")
         subprocess.run(
             ["nice", "-n", "10", "cargo", "build", "--release", "--bin", "dp_solve", "--bin", "simulate"],
             cwd=ROOT,

@@ -229,16 +229,19 @@ def ctrl_c_stops(call):
 
     timer = threading.Timer(0.5, fire)
     start = time.perf_counter()
+    returned = None
     timer.start()
     with pytest.raises(KeyboardInterrupt):
         call(system)
-        # Not reached when interrupted; if the call ended before the timer,
-        # wait for the signal here so it cannot land elsewhere.
+        # Not reached when interrupted. If the call ended before the timer,
+        # wait for the signal here so it cannot land elsewhere, and fail
+        # below: the call was not interrupted.
+        returned = time.perf_counter()
         timer.join()
         time.sleep(0.2)
     end = time.perf_counter()
     timer.join()
     assert "at" in fired
+    assert returned is None, f"the call ended {returned - start:.3f} s in, before the SIGINT"
     assert end - fired["at"] < 1.0, f"returned {end - fired['at']:.3f} s after SIGINT"
-    # It was the call that was interrupted, well before it would have ended.
     assert fired["at"] - start < 1.0

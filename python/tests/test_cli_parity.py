@@ -200,8 +200,9 @@ def test_reduced_problem_equals_dp_solve(cli, tmp_path):
     out = tmp_path / "out"
     cli("dp_solve", "--config", path, "--grid", GRID, "--theta", 0.3, "--quiet", "--out", out)
     summary = json.loads((out / "summary.json").read_text())
-    if "reduction" not in summary:
-        pytest.skip("this dp_solve does not reduce the problem")
+    # The fixture is built so that a direction is seen by no stage weight:
+    # a dp_solve that does not reduce it has lost the reduction.
+    assert "reduction" in summary, "dp_solve did not reduce the problem"
     row = summary["results"][0]
     system = voi.System.from_toml(path)
     sol = voi.solve(system, 0.3, grid=GRID)

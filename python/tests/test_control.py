@@ -6,7 +6,9 @@ import pytest
 
 import voi
 
-control = pytest.importorskip("control")
+# python/test.sh installs python-control: a missing one is a failure of
+# the set-up, not a reason to pass.
+import control  # noqa: E402
 
 AC = np.array([[0.0, 1.0], [0.0, 0.0]])
 BC = np.array([[0.0], [1.0]])

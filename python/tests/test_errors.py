@@ -123,8 +123,9 @@ NOT_APPLICABLE = {
 
 
 def message(error_rows, cls):
-    if cls not in error_rows:
-        pytest.skip(f"docs/errors.md has no row `{cls}` any more")
+    # A class this test names must be documented: a row that went missing
+    # is a failure, not a skip.
+    assert cls in error_rows, f"docs/errors.md has no row `{cls}`"
     return error_rows[cls]
 
 
@@ -147,8 +148,7 @@ def test_construction(error_rows, bad_inputs, cls, name):
 @pytest.mark.parametrize("cls, name, theta", SOLVE_FILES, ids=[c for c, _, _ in SOLVE_FILES])
 def test_solve_refuses(error_rows, bad_inputs, cls, name, theta):
     expected = message(error_rows, cls)
-    if not config(bad_inputs, name).exists():
-        pytest.skip(f"no bad-input file {name}.toml")
+    assert config(bad_inputs, name).exists(), f"no bad-input file {name}.toml"
     system = voi.System.from_toml(config(bad_inputs, name))
     raises(lambda: voi.solve(system, theta), expected)
     raises(lambda: voi.compare(system, theta), expected)

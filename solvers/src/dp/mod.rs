@@ -37,7 +37,7 @@ pub use options::{
     DEFAULT_GRADE_4D, DEFAULT_GRID, DEFAULT_GRID_4D, DEFAULT_MAX_MEMORY, MIN_GRID,
 };
 pub use pilot::PILOT_TRIALS;
-pub use prepare::{expect_gaussian, Prepared, Tails};
+pub use prepare::{expect_gaussian, Prepared, Tails, STRIP_CONDITION};
 pub use reduce::UNSEEN_TOL;
 pub use solve::{
     solve_cost, solve_prepared, ExactVoi, Solution, StackedTables, StageTables, Tables,

@@ -435,10 +435,12 @@ fn strip_grade(sp: &super::pilot::Spread, i: usize, half: f64) -> f64 {
     (2.0 * (half / (2.0 * q)).max(1.0).acosh()).min(super::options::MAX_GRADE)
 }
 
-/// Condition number of a (whitened) stage weight above which its no-send
+/// Condition number of a (whitened) stage weight from which its no-send
 /// ellipsoid is treated as a strip (MODEL.md §5b): the box rule would size
-/// a box 10³ times longer than wide, far beyond where the error goes.
-pub const STRIP_CONDITION: f64 = 1e6;
+/// a box more than 30 times longer than wide, its cells too coarse across
+/// the short axis (at 10⁴ the optimum of M = diag(1, 1e-4) came out 1.8 %
+/// above its bound; docs/singular.md).
+pub const STRIP_CONDITION: f64 = 1e3;
 
 /// Whether a (whitened) stage weight is definite enough for the box rule
 /// of MODEL.md §7 (condition number below [`STRIP_CONDITION`]).
