@@ -39,7 +39,7 @@ ROWS = [
     ("singular stage weights, box worse than --box-tolerance", "dp_solve --preset cart_pole --grid 9 --grade 0 --theta 0.01 --quiet --box-tolerance 0.01 --out OUT", "experiments/tests/errors_doc.rs"),
     ("graded grid too coarse for a singular weight's boxes (negative optimal cost)", "dp_solve --preset cart_pole --grid 9 --theta 0.01 --quiet --out OUT", "experiments/tests/errors_doc.rs; solvers dp::tests::a_negative_value_is_refused"),
     ("--box-tolerance not positive", "dp_solve --preset double_integrator --box-tolerance -1 --out OUT", "experiments/tests/errors_doc.rs"),
-    ("singular stage weights, box not converged (warning, runs)", "dp_solve --preset dc_motor --grid 9 --theta 0.1 --quiet --out OUT", "tests/singular.rs (the box report); experiments/tests/errors_doc.rs"),
+    ("singular stage weights, box not converged (warning, runs)", "dp_solve --preset dc_motor --grid 9 --grade 0 --theta 0.1 --quiet --out OUT", "tests/singular.rs (the box report); experiments/tests/errors_doc.rs"),
     ("delay larger than the horizon (simulator: warning, runs)", f"simulate --config {BAD}/delay_gt_horizon.toml --policy always --trials 10", "tests/validation.rs: delay_and_horizon_rules (the flag)"),
     ("(A, B) not stabilisable where a DARE is needed", f"dp_solve --stationary --config {BAD}/unstabilisable.toml --out OUT", "tests/lqg.rs: unstabilisable_pair_is_refused"),
     ("every stage weight zero (nothing to decide)", f"dp_solve --config {BAD}/zero_weights.toml --out OUT", "tests/oracles.rs: bad_inputs_are_refused; tests/singular.rs: all_zero_weights_are_refused_with_the_reason"),

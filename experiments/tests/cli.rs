@@ -772,7 +772,9 @@ fn a_graded_singular_solve_reports_its_pilot() {
         .as_str()
         .unwrap_or_default();
     assert!(sizing.contains("pilot Monte Carlo of VoIP"), "{summary}");
-    let uniform = dp_summary("nopilot", &flags);
+    // --grade 0 explicitly: a singular 2-D grid is graded by default.
+    let uniform: Vec<&str> = flags.iter().copied().chain(["--grade", "0"]).collect();
+    let uniform = dp_summary("nopilot", &uniform);
     let report = &uniform["results"][0]["box"];
     assert!(
         report["mass_leaving"].is_number() && report.get("sizing").is_none(),

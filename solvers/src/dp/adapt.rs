@@ -109,7 +109,8 @@ pub fn check(problem: &TriggerProblem, theta: f64, opts: &SolveOptions) -> Resul
 
 /// The nodes per axis and the grade of a solve of `problem` at θ, each
 /// as given or else dp_solve's default for the grids' dimension (the state
-/// dimension less the directions no stage weight sees):
+/// dimension less the directions no stage weight sees) and whether a
+/// stage weight is singular:
 /// [`default_grid`](super::default_grid) and
 /// [`default_grade`](super::default_grade). The dimension needs no grid
 /// to find: [`check`] on the smallest grid, without a memory limit, with
@@ -132,12 +133,11 @@ pub fn grid_and_grade_for(
         ..params.clone()
     }
     .check()?;
-    let dim = check(problem, theta, &probe)?
-        .reduced_to
-        .unwrap_or(problem.n());
+    let checked = check(problem, theta, &probe)?;
+    let dim = checked.reduced_to.unwrap_or(problem.n());
     Ok((
         grid.unwrap_or(super::options::default_grid(dim)),
-        grade.unwrap_or(super::options::default_grade(dim)),
+        grade.unwrap_or(super::options::default_grade(dim, checked.singular)),
     ))
 }
 

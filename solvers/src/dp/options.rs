@@ -32,12 +32,23 @@ pub fn default_grid(dim: usize) -> usize {
 /// Monte Carlo (batch_reactor, θ = 0.5), the graded one 0.4 %.
 pub const DEFAULT_GRADE_4D: f64 = 3.0;
 
+/// Default grade of a two- or three-dimensional grid whose stage weights
+/// are singular (docs/validation.md): on `double_integrator` the uniform
+/// 65² grid values VoIP's Ψ 0.46 % low at θ = 0.05 (9 se), the graded one
+/// within 0.1 % at every θ of the benchmark spec; on `dc_motor` the
+/// 33³ grade-3 grid puts VoIP's rate 4.5 % off at θ = 0.03, 65³ graded
+/// 0.5 %.
+pub const DEFAULT_GRADE_SINGULAR: f64 = 3.0;
+
 /// The default grade of a grid of `dim` dimensions: [`DEFAULT_GRADE_4D`]
-/// from four on, 0 (uniform) below (the 1-D to 3-D defaults are resolved
-/// on uniform grids).
-pub fn default_grade(dim: usize) -> f64 {
+/// from four on; below, [`DEFAULT_GRADE_SINGULAR`] when some stage weight
+/// is singular (its no-send set a strip, `singular`), else 0 (uniform:
+/// definite weights are resolved on uniform grids).
+pub fn default_grade(dim: usize, singular: bool) -> f64 {
     if dim >= 4 {
         DEFAULT_GRADE_4D
+    } else if singular && dim >= 2 {
+        DEFAULT_GRADE_SINGULAR
     } else {
         0.0
     }
