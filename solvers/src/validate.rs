@@ -17,6 +17,7 @@ use crate::error::Result;
 use crate::evaluation::Evaluation;
 use std::sync::atomic::AtomicBool;
 use voi::montecarlo::{trigger, Entry, Estimate, McConfig};
+use voi::Metrics;
 
 /// One figure: the grid's value and the Monte Carlo's estimate of it.
 #[derive(Debug, Clone, Copy, serde::Serialize)]
@@ -166,26 +167,20 @@ pub fn validate(
                 dp: c.metrics.total_cost - cmp.results[0].metrics.total_cost,
                 mc: run.paired(i, 0, |t| metrics(t).total_cost),
             });
+            // One figure of the grid's metrics against the same figure
+            // of each trial's.
+            let agree = |f: fn(&Metrics) -> f64| Agreement {
+                dp: f(&c.metrics),
+                mc: run.estimate(i, |t| f(&metrics(t))),
+            };
             PolicyAgreement {
                 policy: c.policy,
                 name: c.rule.as_policy().name(),
                 on_grid: c.rule.as_policy().kind() == voi::policy::PolicyKind::StateFeedback,
-                total_cost: Agreement {
-                    dp: c.metrics.total_cost,
-                    mc: run.estimate(i, |t| metrics(t).total_cost),
-                },
-                rate: Agreement {
-                    dp: c.metrics.rate,
-                    mc: run.estimate(i, |t| metrics(t).rate),
-                },
-                mse: Agreement {
-                    dp: c.metrics.mse,
-                    mc: run.estimate(i, |t| metrics(t).mse),
-                },
-                lqg_cost: Agreement {
-                    dp: c.metrics.lqg_cost,
-                    mc: run.estimate(i, |t| metrics(t).lqg_cost),
-                },
+                total_cost: agree(|m| m.total_cost),
+                rate: agree(|m| m.rate),
+                mse: agree(|m| m.mse),
+                lqg_cost: agree(|m| m.lqg_cost),
                 gap,
             }
         })
