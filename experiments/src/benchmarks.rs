@@ -257,6 +257,39 @@ pub struct Row {
     pub tolerance: f64,
     #[serde(default)]
     pub mc: Option<McCheck>,
+    /// An "equal_rate" row: how the rule was matched to the optimum's
+    /// rate at θ (its figures are those of the matched rule or mixture).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub matched: Option<Matched>,
+}
+
+/// How an equal-rate row's rule meets the optimum's rate
+/// ([`voi_solvers::equal_rate::match_rate`]): the rule at θ′ = `theta_lo`
+/// with weight `weight_lo` and the rule at `theta_hi` with the rest (one
+/// rule when the weight is 0 or 1).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Matched {
+    pub theta_lo: f64,
+    pub theta_hi: f64,
+    pub weight_lo: f64,
+    /// |rate − the optimum's rate|.
+    pub residual: f64,
+    /// Valuations the search took (each one T_σ pass or schedule
+    /// recursion, never a solve).
+    pub evaluations: usize,
+}
+
+impl Matched {
+    /// θ′ of the single rule, or None for a mixture.
+    pub fn single_theta(&self) -> Option<f64> {
+        if self.weight_lo == 1.0 {
+            Some(self.theta_lo)
+        } else if self.weight_lo == 0.0 {
+            Some(self.theta_hi)
+        } else {
+            None
+        }
+    }
 }
 
 impl Study {
@@ -368,6 +401,7 @@ impl Study {
             discretisation_error: disc,
             tolerance,
             mc,
+            matched: None,
         };
         for (k, &id) in ids.iter().enumerate() {
             let m = cmp
@@ -377,6 +411,40 @@ impl Study {
             rows.push(row(id.name(), 0, m, mcp));
         }
         rows.push(row("periodic_best", best_p, best_m, None));
+        // Equal rate: VoIP, AoI and the age-optimal schedule at the
+        // optimum's rate, each search step one exact valuation
+        // (voi_solvers::equal_rate; VoIP on this comparison's grids).
+        for id in [PolicyId::Voip, PolicyId::Aoi, PolicyId::AgeOptimal] {
+            let Some(m) = voi_solvers::equal_rate::match_rate(&target, &cmp, id, opt.rate, &opts)?
+            else {
+                continue;
+            };
+            rows.push(Row {
+                plant: p.preset.clone(),
+                grid: p.grid,
+                kind: "equal_rate".into(),
+                theta,
+                policy: id.name().into(),
+                period: 0,
+                dp: DpPoint {
+                    rate: m.rate(),
+                    mse: m.mse(),
+                    lqg_cost: m.lqg_cost(),
+                    total_cost: m.lqg_cost() + theta * m.rate(),
+                },
+                gap: Some((m.lqg_cost() - opt.lqg_cost) / opt.lqg_cost),
+                discretisation_error: disc,
+                tolerance,
+                mc: None,
+                matched: Some(Matched {
+                    theta_lo: m.lo.theta,
+                    theta_hi: m.hi.theta,
+                    weight_lo: m.weight_lo,
+                    residual: m.residual(),
+                    evaluations: m.evaluations,
+                }),
+            });
+        }
         // The periodic curve (θ-free) once per plant, with its first θ.
         if j == 0 {
             for per in 1..=self.spec.max_period {
@@ -396,6 +464,7 @@ impl Study {
                     discretisation_error: 0.0,
                     tolerance: 0.0,
                     mc: None,
+                    matched: None,
                 });
             }
         }
@@ -422,11 +491,15 @@ pub struct EqualRateRow {
     /// The θ of the optimum whose rate this is.
     pub theta: f64,
     pub policy: String,
-    /// The policy's lqg cost J = Ψ − θ·rate per step at that rate: the
-    /// linear interpolation between its two sweep points (θ or period)
-    /// whose rates bracket it, which is the exact cost of the mixture of
-    /// those two policies (one drawn per run) with that rate.
+    /// The policy's lqg cost J = Ψ − θ′·rate per step at that rate: of
+    /// the rule at the θ′ whose exact rate meets it (VoIP), or of the
+    /// mixture (one rule drawn per run) of the two adjacent rules whose
+    /// rates bracket it (AoI and the age-optimal schedule at the step of
+    /// their rate in θ′; periodic: two adjacent periods), which is exact
+    /// for that mixture.
     pub lqg_cost: f64,
+    /// How: "θ′ = …" or "mixture of θ′ …" / "mixture of periods p, p+1".
+    pub how: String,
     /// The optimum's lqg cost at its own rate.
     pub optimal_lqg_cost: f64,
     /// (J − J_opt)/J_opt.
@@ -434,6 +507,9 @@ pub struct EqualRateRow {
     /// The optimum's tolerance at θ over J_opt: by Lagrangian duality no
     /// policy with the optimum's rate has J below J_opt − tolerance.
     pub tolerance_rel: f64,
+    /// The error of `gap`: tolerance_rel plus the relative rate residual
+    /// of the match (J changes with the rate by about as much, relatively).
+    pub gap_error: f64,
 }
 
 /// The shown θ policies: name, palette slot, label.
@@ -444,55 +520,69 @@ const THETA_POLICIES: [(&str, usize, &str); 4] = [
     ("age_optimal", 4, "age-optimal"),
 ];
 
-/// Linear interpolation of y at x on points sorted by x; None outside.
-fn interp(pts: &[(f64, f64)], x: f64) -> Option<f64> {
-    pts.windows(2)
-        .find(|w| (w[0].0 - x) * (w[1].0 - x) <= 0.0)
-        .map(|w| {
-            if w[1].0 == w[0].0 {
-                w[0].1.min(w[1].1)
-            } else {
-                let t = (x - w[0].0) / (w[1].0 - w[0].0);
-                w[0].1 + t * (w[1].1 - w[0].1)
-            }
-        })
-        .or_else(|| pts.iter().find(|p| p.0 == x).map(|p| p.1))
-}
-
-/// The equal-rate rows of the study's theta and period rows.
+/// The equal-rate rows of the study: VoIP, AoI and age-optimal from the
+/// cells' "equal_rate" rows, periodic from its curve (the mixture of the
+/// two adjacent periods whose rates bracket the optimum's).
 pub fn equal_rate(rows: &[Row], plants: &[String]) -> Vec<EqualRateRow> {
     let mut out = Vec::new();
     for plant in plants {
-        let of = |pol: &str, kind: &str| -> Vec<&Row> {
-            rows.iter()
-                .filter(|r| &r.plant == plant && r.policy == pol && r.kind == kind)
-                .collect()
-        };
-        let curve = |rs: Vec<&Row>| {
-            let mut v: Vec<(f64, f64)> = rs.iter().map(|r| (r.dp.rate, r.dp.lqg_cost)).collect();
-            v.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
-            v
-        };
-        let curves = [
-            ("voip", curve(of("voip", "theta"))),
-            ("aoi", curve(of("aoi", "theta"))),
-            ("periodic", curve(of("periodic", "period"))),
-            ("age_optimal", curve(of("age_optimal", "theta"))),
-        ];
-        for o in of("optimal", "theta") {
-            for (pol, c) in &curves {
-                if let Some(j) = interp(c, o.dp.rate) {
-                    out.push(EqualRateRow {
-                        plant: plant.clone(),
-                        rate: o.dp.rate,
-                        theta: o.theta,
-                        policy: pol.to_string(),
-                        lqg_cost: j,
-                        optimal_lqg_cost: o.dp.lqg_cost,
-                        gap: (j - o.dp.lqg_cost) / o.dp.lqg_cost,
-                        tolerance_rel: o.tolerance / o.dp.lqg_cost,
-                    });
-                }
+        let mut periodic: Vec<(f64, f64, usize)> = rows
+            .iter()
+            .filter(|r| &r.plant == plant && r.policy == "periodic" && r.kind == "period")
+            .map(|r| (r.dp.rate, r.dp.lqg_cost, r.period))
+            .collect();
+        periodic.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let opts = rows
+            .iter()
+            .filter(|r| &r.plant == plant && r.kind == "theta" && r.policy == "optimal");
+        for o in opts {
+            let tolerance_rel = o.tolerance / o.dp.lqg_cost;
+            let mut push = |policy: &str, j: f64, how: String, residual: f64| {
+                out.push(EqualRateRow {
+                    plant: plant.clone(),
+                    rate: o.dp.rate,
+                    theta: o.theta,
+                    policy: policy.to_string(),
+                    lqg_cost: j,
+                    how,
+                    optimal_lqg_cost: o.dp.lqg_cost,
+                    gap: (j - o.dp.lqg_cost) / o.dp.lqg_cost,
+                    tolerance_rel,
+                    gap_error: tolerance_rel + residual / o.dp.rate,
+                });
+            };
+            for pol in ["voip", "aoi", "age_optimal"] {
+                let Some(e) = rows.iter().find(|r| {
+                    &r.plant == plant
+                        && r.kind == "equal_rate"
+                        && r.policy == pol
+                        && r.theta == o.theta
+                }) else {
+                    continue;
+                };
+                let Some(m) = &e.matched else { continue };
+                let how = match m.single_theta() {
+                    Some(t) => format!("θ′ = {t:.6e}"),
+                    None => format!(
+                        "mixture of the rules either side of the step at θ′ = {:.6e} (weight {:.3} on the lower θ′)",
+                        0.5 * (m.theta_lo + m.theta_hi),
+                        m.weight_lo
+                    ),
+                };
+                push(pol, e.dp.lqg_cost, how, m.residual);
+            }
+            if let Some(w) = periodic
+                .windows(2)
+                .find(|w| (w[0].0 - o.dp.rate) * (w[1].0 - o.dp.rate) <= 0.0)
+            {
+                let t = if w[1].0 == w[0].0 {
+                    0.0
+                } else {
+                    (o.dp.rate - w[0].0) / (w[1].0 - w[0].0)
+                };
+                let j = w[0].1 + t * (w[1].1 - w[0].1);
+                let how = format!("mixture of periods {} and {}", w[0].2, w[1].2);
+                push("periodic", j, how, 0.0);
             }
         }
     }
@@ -626,6 +716,8 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
         "optimal_lqg_cost",
         "gap",
         "tolerance_rel",
+        "gap_error",
+        "how",
     ]);
     for r in &eq {
         csv.push(vec![
@@ -637,6 +729,8 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
             r.optimal_lqg_cost.to_string(),
             r.gap.to_string(),
             r.tolerance_rel.to_string(),
+            r.gap_error.to_string(),
+            r.how.clone(),
         ]);
     }
     write("equal_rate.csv", csv.text().as_bytes(), &mut files)?;
@@ -820,7 +914,7 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
         s.max_period
     );
     r.push_str(
-        "Definitions. Channel: each plant's preset channel, lossless with a constant delay τ (given per plant). Ψ = total cost per step (MODEL.md §2) at price θ per transmission; J = Ψ − θ·rate (lqg cost per step); rate = transmissions per step; mse = mean squared estimation error per step. Policies: `optimal` = the exact optimum of the grid DP (its evaluation on the grid); `voip` = the paper's VoI proxy, send iff η'M_kη > θ (ρ_k := 0); `aoi` = send iff tr(M_k C_k) > θ; `age_optimal` = the best schedule-only policy (DP over the age); `periodic_best` = the period p ≤ max_period of least Ψ at that θ. All DP figures are exact valuations on the plant's grid. Gap at θ = (Ψ − Ψ_opt)/Ψ_opt. Gap at equal rate = (J − J_opt)/J_opt at the optimum's DP rate, J of the other policy interpolated linearly between its two sweep points (θ or period) whose DP rates bracket that rate (the exact cost of a mixture of the two). Tolerance = discretisation error (|Ψ*| of the solve against a grid of half the resolution) + |Ψ_opt(evaluation) − Ψ*(solve)|.\n\n",
+        "Definitions. Channel: each plant's preset channel, lossless with a constant delay τ (given per plant). Ψ = total cost per step (MODEL.md §2) at price θ per transmission; J = Ψ − θ·rate (lqg cost per step); rate = transmissions per step; mse = mean squared estimation error per step. Policies: `optimal` = the exact optimum of the grid DP (its evaluation on the grid); `voip` = the paper's VoI proxy, send iff η'M_kη > θ (ρ_k := 0); `aoi` = send iff tr(M_k C_k) > θ; `age_optimal` = the best schedule-only policy (DP over the age); `periodic_best` = the period p ≤ max_period of least Ψ at that θ. All DP figures are exact valuations on the plant's grid. Gap at θ = (Ψ − Ψ_opt)/Ψ_opt. Gap at equal rate = (J − J_opt)/J_opt at the optimum's DP rate at θ: VoIP's J at the price θ′ whose exact DP rate meets that rate to 1e-4 (regula falsi, each step one valuation on the optimum's grids); AoI's and the age-optimal schedule's J of the mixture (one rule drawn per run) of the two adjacent rules on either side of the step where their rate crosses it (bisection on θ′), periodic's of the mixture of two adjacent periods: exact for that mixture. Its error (±) is the optimum's tolerance over J_opt plus the relative rate residual of the match (`equal_rate.csv`, `gap_error`, `how`). Tolerance = discretisation error (|Ψ*| of the solve against a grid of half the resolution) + |Ψ_opt(evaluation) − Ψ*(solve)|.\n\n",
     );
     r.push_str("## Verdict\n\n");
     let near: Vec<String> = verdicts
@@ -910,7 +1004,9 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
             let cell = |pol: &str| {
                 eq.iter()
                     .find(|e| &e.plant == plant && e.theta == o.theta && e.policy == pol)
-                    .map_or("outside its rates".into(), |e| pct(e.gap))
+                    .map_or("outside its rates".into(), |e| {
+                        format!("{} ± {:.3} %", pct(e.gap), 100.0 * e.gap_error)
+                    })
             };
             r.push_str(&format!(
                 "| {:.4} (θ = {}) | {:.6} | {} | {} | {} | {} |\n",

@@ -88,7 +88,13 @@ fn benchmarks_quick_outputs_and_invariants() {
         .iter()
         .map(|p| p["thetas"].as_array().unwrap().len())
         .sum();
-    assert_eq!(rows.len(), 5 * thetas + plants.len() * max_period);
+    let count = |kind: &str| rows.iter().filter(|r| r["kind"] == kind).count();
+    assert_eq!(count("theta"), 5 * thetas);
+    assert_eq!(count("period"), plants.len() * max_period);
+    // VoIP, AoI and age-optimal matched to the optimum's rate at every θ
+    // (each reaches it: its rate at θ′ = 0 is above the optimum's).
+    assert_eq!(count("equal_rate"), 3 * thetas);
+    assert_eq!(rows.len(), 8 * thetas + plants.len() * max_period);
 
     let theta_rows: Vec<&Value> = rows.iter().filter(|r| r["kind"] == "theta").collect();
     let opt = |r: &Value| -> &Value {
@@ -163,6 +169,30 @@ fn benchmarks_quick_outputs_and_invariants() {
             }
         }
     }
+    // Every equal-rate row meets the optimum's rate: VoIP by one θ′ to
+    // the search's tolerance, the stepped rules by a mixture exactly, the
+    // two rules on either side of the target.
+    for r in rows.iter().filter(|r| r["kind"] == "equal_rate") {
+        let o = opt(r);
+        let (rate, target) = (f(&r["dp"]["rate"]), f(&o["dp"]["rate"]));
+        let m = &r["matched"];
+        assert!(
+            (rate - target).abs() <= 1e-4 * target * 1.0001,
+            "{} {} θ = {}: rate {rate} against {target}",
+            r["plant"],
+            r["policy"],
+            r["theta"]
+        );
+        assert!(close(f(&m["residual"]), (rate - target).abs()) || f(&m["residual"]) < 1e-12);
+        assert!(f(&m["theta_lo"]) <= f(&m["theta_hi"]));
+        let w = f(&m["weight_lo"]);
+        assert!((0.0..=1.0).contains(&w));
+        if r["policy"] == "voip" {
+            assert_eq!(w, 1.0, "VoIP is matched by a single θ′");
+        }
+        // J_opt is the least lqg cost at its rate.
+        assert!(f(&r["dp"]["lqg_cost"]) >= f(&o["dp"]["lqg_cost"]) - f(&o["tolerance"]));
+    }
     // At equal rate (Lagrangian duality: the θ-optimum has the least lqg
     // cost among policies of its rate) every gap ≥ −tolerance.
     let eq = s["equal_rate"].as_array().unwrap();
@@ -180,7 +210,17 @@ fn benchmarks_quick_outputs_and_invariants() {
             g,
             (f(&e["lqg_cost"]) - f(&e["optimal_lqg_cost"])) / f(&e["optimal_lqg_cost"])
         ));
+        assert!(f(&e["gap_error"]) >= f(&e["tolerance_rel"]));
+        let how = e["how"].as_str().unwrap();
+        if e["policy"] == "periodic" {
+            assert!(how.starts_with("mixture of periods"), "{how}");
+        }
     }
+    // The three priced rules at every θ of every plant; periodic where a
+    // period of at most max_period has the optimum's rate.
+    let np = eq.iter().filter(|e| e["policy"] == "periodic").count();
+    assert_eq!(eq.len() - np, 3 * thetas);
+    assert!(np <= thetas);
     // The CSVs hold the summary's numbers, row by row.
     let c = csv(&out.join("benchmarks.csv"));
     assert_eq!(c.len(), rows.len());

@@ -55,6 +55,7 @@ pub mod age;
 mod bellman;
 pub mod compare;
 pub mod dp;
+pub mod equal_rate;
 pub mod error;
 pub mod evaluation;
 pub mod grid;

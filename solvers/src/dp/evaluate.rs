@@ -609,7 +609,7 @@ fn policy_evaluation(
     decisions: Decisions,
     opts: &SolveOptions,
 ) -> Result<Evaluation> {
-    let mut ev = backward_evaluation(prep, theta, &decisions, opts)?;
+    let mut ev = backward_evaluation(prep, theta, &decisions, opts, false)?;
     if let Some(u) = &prep.unseen {
         let s = to_row_major(&prep.whitening.s);
         let mut eta = vec![0.0; prep.state_dim()];
@@ -653,11 +653,26 @@ fn node_decisions(
     }
 }
 
+/// The expected number of sends alone of `policy` on prepared grids (the
+/// other two functionals of [`evaluate_prepared`] are not carried: a third
+/// of its work): what a search for the θ′ of a given rate needs.
+pub fn evaluate_sends(
+    prep: &Prepared,
+    theta: f64,
+    policy: &dyn Policy,
+    opts: &SolveOptions,
+) -> Result<f64> {
+    Ok(backward_evaluation(prep, theta, &Decisions::Policy(policy), opts, true)?.sends)
+}
+
+/// T_σ from stage K − 1 down to 0 for the three functionals, or (with
+/// `only_sends`) for the send count alone (the others are left NaN).
 fn backward_evaluation(
     prep: &Prepared,
     theta: f64,
     decisions: &Decisions,
     opts: &SolveOptions,
+    only_sends: bool,
 ) -> Result<Evaluation> {
     let policy = decisions.policy();
     let total = prep.grids[0].grid.total;
@@ -752,7 +767,19 @@ fn backward_evaluation(
             } else {
                 None
             };
-            policy_differences(&step, [qc, qe], [g0, g1, g2], far, sv, need, [d0, d1, d2]);
+            if only_sends {
+                // The send count's D alone (the interpolation is most of
+                // a stage on graded grids).
+                let (to, st) = (step.to, step.st);
+                crate::grid::fill_nodes(d1, |idx| {
+                    if need.is_some_and(|n| !n[idx]) {
+                        return 0.0;
+                    }
+                    st.apply(to, idx, g1, far[1]) - sv[1]
+                });
+            } else {
+                policy_differences(&step, [qc, qe], [g0, g1, g2], far, sv, need, [d0, d1, d2]);
+            }
         }
         if k == 0 {
             let c = sg.grid.centre();
@@ -770,6 +797,9 @@ fn backward_evaluation(
             crate::grid::Support::All
         };
         for f in 0..3 {
+            if only_sends && f != 1 {
+                continue;
+            }
             let offset = if loss > 0.0 {
                 tr1[f] + keep * sv[f] + loss * far[f]
             } else {
@@ -796,6 +826,10 @@ fn backward_evaluation(
             g[f].iter_mut().for_each(|x| *x += offset);
             far[f] = offset;
         }
+    }
+    if only_sends {
+        at0[0] = f64::NAN;
+        at0[2] = f64::NAN;
     }
     Ok(Evaluation {
         cost: at0[0],

@@ -30,7 +30,7 @@ pub use crate::evaluation::Evaluation;
 pub use crate::grid::StageGrid;
 pub use adapt::{check, grid_and_grade_for, Checked};
 pub use adapt::{prepare, solve, REACH_TAIL};
-pub use evaluate::{evaluate_prepared, policy_box_mass};
+pub use evaluate::{evaluate_prepared, evaluate_sends, policy_box_mass};
 pub use forward::BoxMass;
 pub use options::{
     default_grade, default_grid, memory_needed, Progress, SolveOptions, SolveParams,

@@ -236,7 +236,7 @@ impl SolveOptions {
     pub fn on_grid(grid: usize) -> Result<SolveOptions> {
         SolveOptions::default().with_grid(grid)
     }
-    pub(super) fn check_cancel(&self) -> Result<()> {
+    pub(crate) fn check_cancel(&self) -> Result<()> {
         match &self.p.cancel {
             Some(c) if c.load(Ordering::Relaxed) => Err(SolverError::Interrupted),
             _ => Ok(()),
