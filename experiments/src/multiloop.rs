@@ -34,12 +34,13 @@ use std::path::Path;
 use std::sync::Arc;
 use voi::model::SystemSpec;
 use voi::multiloop::{
-    calibrate_price, simulate, FamilySpec, LoopType, PriceCalibration, PriceOptions, RunSummary,
-    Scheduler,
+    calibrate_price, simulate_after_burn_in, FamilySpec, LoopType, PriceCalibration, PriceOptions,
+    RunSummary, Scheduler,
 };
 use voi_solvers::dp::SolveParams;
-use voi_solvers::lagrange::{lagrangian_bound, LagrangeBound, LoopClass};
+use voi_solvers::lagrange::{lagrangian_bound_near, LagrangeBound, LoopClass};
 use voi_solvers::stationary::{solve_stationary_tables, StationaryTables};
+use voi_solvers::SolverError;
 
 /// How far (relative) the price scheme's attempt rate may be from c/N
 /// before the study warns.
@@ -47,6 +48,8 @@ pub const PRICE_RATE_TOLERANCE: f64 = 0.01;
 
 /// Salt of the calibration runs' seed.
 const CALIBRATION_SALT: u64 = 0x7072_6963_6521;
+/// Seeds of the replications: the spec's seed xor r times this.
+const REPLICATION_SALT: u64 = 0x9e37_79b9_7f4a_7c15;
 
 /// The schedulers a spec can run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -147,12 +150,32 @@ pub struct MultiSpec {
     /// DP box margin in noise standard deviations.
     #[serde(default = "default_margin")]
     pub margin: f64,
-    /// Grid of the Lagrangian bound's stationary DPs and of the
-    /// `exact_lagrange` index (odd; default 129 for 1-D and 2-D loops,
+    /// First grid of the Lagrangian bound's refinement (its stationary
+    /// DPs; `exact_lagrange` runs on the converged one) (odd; default 129 for 1-D and 2-D loops,
     /// `grid` for 3-D ones: at 2-D, grid 33 misses g(λ) by up to 25 % at
     /// the prices of small capacities, 65 by 0.3 %, 129 by 0.02 %).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bound_grid: Option<usize>,
+    /// The bound's grid is refined (g → 2g − 1, from `bound_grid`) until
+    /// the bound moves by less than this, relative (default 10⁻³), or the
+    /// grid reaches `max_bound_grid`; the last move is reported as the
+    /// bound's error.
+    #[serde(default = "default_bound_tol")]
+    pub bound_tol: f64,
+    /// The finest grid of the bound's refinement (default 513 for 1-D and
+    /// 2-D loops, 65 for 3-D ones).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_bound_grid: Option<usize>,
+    /// Steps run before the averages start (default steps / 4): every loop
+    /// starts at η = 0, cheaper than the stationary regime the bound is
+    /// about.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub burn_in: Option<usize>,
+    /// Independent runs (seeds apart) of every scheduler at every c: the
+    /// standard error of its mean cost, and of its distance to the bound,
+    /// is theirs (default 3).
+    #[serde(default = "default_replications")]
+    pub replications: usize,
     /// Steps of each price-calibration run (default: `steps`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub calibration_steps: Option<usize>,
@@ -175,6 +198,12 @@ fn default_margin() -> f64 {
 }
 fn default_rate_tolerance() -> f64 {
     1e-3
+}
+fn default_bound_tol() -> f64 {
+    1e-3
+}
+fn default_replications() -> usize {
+    3
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -299,6 +328,31 @@ impl MultiSpec {
                 ));
             }
         }
+        if !(self.bound_tol > 0.0 && self.bound_tol < 1.0) {
+            return Err(bad(
+                "bound_tol",
+                format!("{}; must lie in (0, 1)", self.bound_tol),
+            ));
+        }
+        if let Some(g) = self.max_bound_grid {
+            if g.is_multiple_of(2) || g < self.bound_grid.unwrap_or(voi_solvers::dp::MIN_GRID) {
+                return Err(bad(
+                    "max_bound_grid",
+                    format!("{g}; must be odd and at least bound_grid"),
+                ));
+            }
+        }
+        if self.replications == 0 {
+            return Err(bad("replications", "0; must be at least 1"));
+        }
+        if let Some(b) = self.burn_in {
+            if b.saturating_add(self.steps) > u32::MAX as usize {
+                return Err(bad(
+                    "burn_in",
+                    format!("{b}; burn_in + steps must fit 2^32 − 1"),
+                ));
+            }
+        }
         if !(self.margin.is_finite() && self.margin > 0.0) {
             return Err(bad("margin", format!("{}; must be > 0", self.margin)));
         }
@@ -377,6 +431,14 @@ pub struct Row {
     pub price: Option<f64>,
     /// The Lagrangian lower bound of its capacity (MODEL.md §9).
     pub bound: f64,
+    /// Independent runs averaged into `mean_cost` (the other figures of
+    /// `run` are the first run's).
+    #[serde(default = "one")]
+    pub replications: usize,
+    /// The standard error of `mean_cost` over the replications (NaN, null
+    /// in JSON, with one; `cost_se` is the spread over loops of one run).
+    #[serde(default, with = "voi::multiloop::nan_as_null")]
+    pub replication_se: f64,
     /// Mean cost minus the Lagrangian lower bound of its capacity (NaN,
     /// null in JSON, when the mean is unbounded).
     #[serde(with = "voi::multiloop::nan_as_null")]
@@ -392,6 +454,10 @@ pub struct Row {
     /// more loops than its tail are.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub unbounded: Vec<String>,
+}
+
+fn one() -> usize {
+    1
 }
 
 /// The figures of a random-scheduler run with no finite long-run value
@@ -414,6 +480,44 @@ pub fn random_unbounded(radii: &[f64], capacity: usize) -> Vec<&'static str> {
         }
     }
     v
+}
+
+/// How the bound's grid was chosen at one capacity: the grids tried and
+/// their bounds, the last grid, its bound, its error (the last move) and
+/// whether that move is within `bound_tol`.
+#[derive(Debug, Clone, Serialize)]
+pub struct BoundRefinement {
+    pub capacity: usize,
+    /// (grid, bound) in the order tried; null where the grid did not
+    /// resolve the relaxed problem (no maximum over the price).
+    pub grids: Vec<(usize, Option<f64>)>,
+    pub grid: usize,
+    pub value: f64,
+    /// |bound(last grid) − bound(the one before)| (0 with one grid; NaN,
+    /// null in JSON, when the one before was unresolved).
+    pub error: f64,
+    pub converged: bool,
+}
+
+impl BoundRefinement {
+    fn of(capacity: usize, grids: &[(usize, Option<f64>)], tol: f64) -> BoundRefinement {
+        let nan = f64::NAN;
+        let (grid, value) = grids
+            .last()
+            .map_or((0, nan), |&(g, v)| (g, v.unwrap_or(nan)));
+        let error = match grids {
+            [.., (_, a), (_, b)] => (b.unwrap_or(nan) - a.unwrap_or(nan)).abs(),
+            _ => 0.0,
+        };
+        BoundRefinement {
+            capacity,
+            grids: grids.to_vec(),
+            grid,
+            value,
+            error,
+            converged: grids.len() > 1 && error <= tol * value.abs(),
+        }
+    }
 }
 
 /// One loop type, as recorded.
@@ -440,6 +544,9 @@ pub struct MultiSummary {
     /// Per capacity c, the Lagrangian lower bound (MODEL.md §9).
     #[serde(default)]
     pub bounds: Vec<(usize, LagrangeBound)>,
+    /// Per capacity c, the refinement of the bound's grid.
+    #[serde(default)]
+    pub bound_grids: Vec<BoundRefinement>,
     pub rows: Vec<Row>,
     /// Targets missed: a price-scheme run whose attempt rate is more than
     /// [`PRICE_RATE_TOLERANCE`] from c/N (a capacity c ≥ N has no price
@@ -489,9 +596,13 @@ fn exact_tables(
 pub struct Cell {
     pub capacity: usize,
     pub calibration: Option<PriceCalibration>,
-    /// The Lagrangian lower bound of MODEL.md §9 at this capacity.
+    /// The Lagrangian lower bound of MODEL.md §9 at this capacity, on the
+    /// finest grid of its refinement.
     #[serde(default)]
     pub bound: Option<LagrangeBound>,
+    /// The refinement: (grid, bound) per grid tried, coarsest first.
+    #[serde(default)]
+    pub bound_grids: Vec<(usize, Option<f64>)>,
     pub rows: Vec<Row>,
     pub costs: Option<Vec<(SchedulerName, Vec<f64>)>>,
 }
@@ -510,15 +621,79 @@ impl Study {
     fn mid(&self) -> usize {
         self.spec.capacities[self.spec.capacities.len() / 2]
     }
-    /// The grid of the bound's DPs and of the `exact_lagrange` index.
+    /// The first grid of the bound's refinement.
     pub fn bound_grid(&self) -> usize {
         let dim = self.pop.types.iter().map(|t| t.n).max().unwrap_or(1);
         self.spec
             .bound_grid
             .unwrap_or(if dim <= 2 { 129 } else { self.spec.grid })
     }
-    /// The Lagrangian lower bound (MODEL.md §9) at capacity c.
+    /// The finest grid of the bound's refinement.
+    pub fn max_bound_grid(&self) -> usize {
+        let dim = self.pop.types.iter().map(|t| t.n).max().unwrap_or(1);
+        self.spec
+            .max_bound_grid
+            .unwrap_or(if dim <= 2 { 513 } else { 65 })
+            .max(self.bound_grid())
+    }
+    /// The bound at capacity c on grids refined (g → 2g − 1) until it moves
+    /// by less than `bound_tol` (relative) or the grid reaches
+    /// `max_bound_grid`: the bound on the last grid, and every (grid,
+    /// value) tried.
+    pub fn converged_bound(
+        &self,
+        c: usize,
+    ) -> Result<(LagrangeBound, usize, Vec<(usize, Option<f64>)>), CliError> {
+        let mut g = self.bound_grid();
+        let mut tried = Vec::new();
+        // A grid too coarse for the prices of a small capacity has no
+        // maximum (PriceUnresolved): recorded as NaN, and refined.
+        let mut last: Option<LagrangeBound> = None;
+        loop {
+            match self.bound_near(c, g, last.as_ref().map(|b| b.lambda)) {
+                Ok(b) => {
+                    tried.push((g, Some(b.value)));
+                    let moved = last.as_ref().map(|l| (b.value - l.value).abs());
+                    last = Some(b);
+                    if moved.is_some_and(|m| {
+                        m <= self.spec.bound_tol * last.as_ref().unwrap().value.abs()
+                    }) {
+                        break;
+                    }
+                }
+                Err(SolverError::PriceUnresolved { .. }) if 2 * g - 1 <= self.max_bound_grid() => {
+                    tried.push((g, None));
+                    last = None;
+                }
+                Err(e) => return Err(e.into()),
+            }
+            if 2 * g - 1 > self.max_bound_grid() {
+                break;
+            }
+            g = 2 * g - 1;
+        }
+        match last {
+            Some(b) => Ok((b, g, tried)),
+            None => unreachable!("an unresolved last grid returns its error"),
+        }
+    }
+    /// The Lagrangian lower bound (MODEL.md §9) at capacity c on the first
+    /// grid of the refinement.
     pub fn bound(&self, c: usize) -> Result<LagrangeBound, CliError> {
+        self.bound_on(c, self.bound_grid())
+    }
+    /// The Lagrangian lower bound at capacity c on a grid of `grid` nodes.
+    pub fn bound_on(&self, c: usize, grid: usize) -> Result<LagrangeBound, CliError> {
+        Ok(self.bound_near(c, grid, None)?)
+    }
+    /// The bound on a grid of `grid` nodes, its price searched from
+    /// `guess` (λ* on a coarser grid) when there is one.
+    fn bound_near(
+        &self,
+        c: usize,
+        grid: usize,
+        guess: Option<f64>,
+    ) -> Result<LagrangeBound, SolverError> {
         let (types, assignment) = (&self.pop.types, &self.pop.assignment);
         let nl = assignment.len() as f64;
         let counts = self.pop.counts();
@@ -533,12 +708,12 @@ impl Study {
             })
             .collect();
         let opts = SolveParams {
-            grid: self.bound_grid(),
+            grid,
             margin: self.spec.margin,
             ..SolveParams::default()
         }
         .check()?;
-        Ok(lagrangian_bound(&classes, c as f64 / nl, &opts)?)
+        lagrangian_bound_near(&classes, c as f64 / nl, &opts, guess)
     }
     /// The cell of capacity number j.
     pub fn cell(&self, j: usize) -> Result<Cell, CliError> {
@@ -561,13 +736,16 @@ impl Study {
                     sample: spec.calibration_loops,
                     tolerance: spec.rate_tolerance,
                     max_iterations: 60,
+                    // The regime of the runs the price is for.
+                    burn_in: spec.burn_in.unwrap_or(spec.steps / 4),
                 },
             )?)
         } else {
             None
         };
         let price = calibration.map(|cal| cal.theta);
-        let bound = self.bound(c)?;
+        let (bound, bgrid, bound_grids) = self.converged_bound(c)?;
+        let burn = spec.burn_in.unwrap_or(spec.steps / 4);
         let mut rows = Vec::new();
         let mut costs = Vec::new();
         for &name in &spec.schedulers {
@@ -583,7 +761,7 @@ impl Study {
                     let (theta, grid) = if name == SchedulerName::Exact {
                         (price.unwrap_or(0.0), spec.grid)
                     } else {
-                        (bound.lambda, self.bound_grid())
+                        (bound.lambda, bgrid)
                     };
                     let tables = exact_tables(types, theta, grid, spec)?;
                     Scheduler::TopExactVoi(Arc::new(move |t, eta: &[f64]| {
@@ -591,11 +769,39 @@ impl Study {
                     }))
                 }
             };
-            let r = simulate(types, assignment, c, sched, spec.steps, spec.seed)?;
+            // Independent replications (replication 0 on the spec's seed),
+            // each after the burn-in.
+            let mut means = Vec::with_capacity(spec.replications);
+            let mut first = None;
+            for rep in 0..spec.replications {
+                let seed = spec.seed ^ (rep as u64).wrapping_mul(REPLICATION_SALT);
+                let r = simulate_after_burn_in(
+                    types,
+                    assignment,
+                    c,
+                    sched.clone(),
+                    burn,
+                    spec.steps,
+                    seed,
+                )?;
+                means.push(r.summary.mean_cost);
+                if first.is_none() {
+                    first = Some(r);
+                }
+            }
+            let r = first.expect("at least one replication");
             if c == self.mid() {
                 costs.push((name, r.costs.clone()));
             }
+            let nr = means.len() as f64;
+            let mean = means.iter().sum::<f64>() / nr;
+            let replication_se = if means.len() > 1 {
+                (means.iter().map(|m| (m - mean).powi(2)).sum::<f64>() / (nr - 1.0) / nr).sqrt()
+            } else {
+                f64::NAN
+            };
             let mut run = r.summary;
+            run.mean_cost = mean;
             run.scheduler = name.as_str().to_string();
             let unbounded: Vec<String> = if name == SchedulerName::Random {
                 let radii: Vec<f64> = assignment
@@ -628,6 +834,12 @@ impl Study {
                     _ => None,
                 },
                 bound: bound.value,
+                replications: spec.replications,
+                replication_se: if run.mean_cost.is_nan() {
+                    f64::NAN
+                } else {
+                    replication_se
+                },
                 above_bound: above,
                 above_bound_pct: 100.0 * above / bound.value,
                 run,
@@ -638,6 +850,7 @@ impl Study {
             capacity: c,
             calibration,
             bound: Some(bound),
+            bound_grids,
             rows,
             costs: (c == self.mid()).then_some(costs),
         })
@@ -678,6 +891,7 @@ pub fn render(study: &Study, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummar
     let mut rows = Vec::new();
     let mut calibrations = Vec::new();
     let mut bounds = Vec::new();
+    let mut bound_grids = Vec::new();
     let mut dists: Vec<(SchedulerName, Vec<f64>)> = Vec::new();
     for cell in cells {
         if let Some(cal) = cell.calibration {
@@ -685,6 +899,11 @@ pub fn render(study: &Study, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummar
         }
         if let Some(b) = cell.bound {
             bounds.push((cell.capacity, b));
+            bound_grids.push(BoundRefinement::of(
+                cell.capacity,
+                &cell.bound_grids,
+                spec.bound_tol,
+            ));
         }
         rows.extend(cell.rows);
         if let Some(c) = cell.costs {
@@ -716,6 +935,9 @@ pub fn render(study: &Study, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummar
         "bound",
         "above_bound",
         "above_bound_pct",
+        "replications",
+        "replication_se",
+        "above_bound_se_pct",
     ]);
     for r in &rows {
         let s = &r.run;
@@ -737,6 +959,9 @@ pub fn render(study: &Study, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummar
             num(r.bound),
             num(r.above_bound),
             num(r.above_bound_pct),
+            r.replications.to_string(),
+            num(r.replication_se),
+            num(100.0 * r.replication_se / r.bound),
         ]);
     }
     write("multiloop.csv", csv.text().as_bytes())?;
@@ -882,7 +1107,7 @@ pub fn render(study: &Study, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummar
     files.push("cost_distribution.png".into());
     files.push("cost_distribution.svg".into());
     let counts = study.pop.counts();
-    let warnings: Vec<String> = rows
+    let mut warnings: Vec<String> = rows
         .iter()
         .filter(|r| r.run.scheduler == SchedulerName::Price.as_str())
         .filter_map(|r| {
@@ -906,6 +1131,41 @@ pub fn render(study: &Study, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummar
             })
         })
         .collect();
+    // The bound's own resolution, and any scheduler below it by more than
+    // the comparison's error (3 replication se plus the bound's error).
+    for b in &bound_grids {
+        if !b.converged {
+            warnings.push(format!(
+                "bound at c = {}: still moving by {:.3} % at grid {} (bound_tol {} %): raise max_bound_grid",
+                b.capacity,
+                100.0 * b.error / b.value.abs(),
+                b.grid,
+                100.0 * spec.bound_tol
+            ));
+        }
+    }
+    for r in &rows {
+        let err = bound_grids
+            .iter()
+            .find(|b| b.capacity == r.run.capacity)
+            .map_or(0.0, |b| b.error);
+        let se = if r.replication_se.is_nan() {
+            0.0
+        } else {
+            r.replication_se
+        };
+        if r.above_bound < -(3.0 * se + err) {
+            warnings.push(format!(
+                "{} at c = {}: {:.4} below the bound {:.4}, beyond 3 replication se ({:.4}) plus the bound's error ({:.4})",
+                r.run.scheduler,
+                r.run.capacity,
+                -r.above_bound,
+                r.bound,
+                3.0 * se,
+                err
+            ));
+        }
+    }
     let mut summary = MultiSummary {
         name: spec.name.clone(),
         version: voi::VERSION.to_string(),
@@ -925,6 +1185,7 @@ pub fn render(study: &Study, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummar
             .collect(),
         calibrations,
         bounds,
+        bound_grids,
         warnings,
         rows,
         files,

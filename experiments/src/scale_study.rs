@@ -182,6 +182,7 @@ impl Cells for ScaleSpec {
                             sample: Some(20_000.min(n)),
                             tolerance: 2e-3,
                             max_iterations: 40,
+                            burn_in: 0,
                         },
                     )?;
                     Scheduler::Price { theta: cal.theta }

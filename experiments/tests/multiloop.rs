@@ -7,7 +7,7 @@ mod common;
 use common::{ok, scratch};
 use std::collections::HashMap;
 use std::path::PathBuf;
-use voi::multiloop::{simulate, Scheduler};
+use voi::multiloop::{simulate_after_burn_in, Scheduler};
 use voi_experiments::multiloop::{parse_multi_spec, run, SchedulerName, Study, MULTILOOP_SPEC};
 
 const QUICK: &str = include_str!("../specs/multiloop_quick.toml");
@@ -310,14 +310,15 @@ fn the_price_scheme_meets_its_rate_within_its_sampling_error() {
             .find(|(_, &s)| s == SchedulerName::Price)
             .map(|(r, _)| r)
             .unwrap();
+        let burn = spec.burn_in.unwrap_or(spec.steps / 4);
         let rate = |seed: u64| {
             let price = Scheduler::Price { theta: cal.theta };
-            simulate(types, assignment, c, price, spec.steps, seed)
+            simulate_after_burn_in(types, assignment, c, price, burn, spec.steps, seed)
                 .unwrap()
                 .summary
                 .attempt_rate
         };
-        // The study's row is this very run.
+        // The study's row is its first replication: this very run.
         assert_eq!(row.run.attempt_rate, rate(spec.seed), "c = {c}");
         let rates: Vec<f64> = (1..=reps).map(|r| rate(spec.seed + 1000 * r)).collect();
         let mean = rates.iter().sum::<f64>() / reps as f64;
@@ -402,14 +403,28 @@ fn the_lagrangian_bound_holds_and_the_lambda_priced_index_reaches_it() {
             assert!(r.above_bound.is_nan(), "{} c {}", s.scheduler, s.capacity);
             continue;
         }
+        // Against the error of the comparison: the replications' se of
+        // the mean, and the bound's own (the last move of its grid).
+        let b = summary
+            .bound_grids
+            .iter()
+            .find(|b| b.capacity == s.capacity)
+            .unwrap();
         assert!(
-            r.bound <= s.mean_cost + 3.0 * s.cost_se,
-            "c = {}, {}: bound {} above the mean cost {} ± {}",
+            b.converged,
+            "c = {}: bound not converged: {:?}",
+            s.capacity, b.grids
+        );
+        assert!(r.replications >= 2 && r.replication_se.is_finite());
+        assert!(
+            r.bound <= s.mean_cost + 3.0 * r.replication_se + b.error,
+            "c = {}, {}: bound {} above the mean cost {} ± {} (bound error {})",
             s.capacity,
             s.scheduler,
             r.bound,
             s.mean_cost,
-            s.cost_se
+            r.replication_se,
+            b.error
         );
         if s.scheduler == "exact_lagrange" && r.capacity_fraction >= 0.1 {
             assert!(
@@ -435,15 +450,16 @@ fn the_lagrangian_bound_holds_and_the_lambda_priced_index_reaches_it() {
     let pop = &study.pop;
     let nl = pop.assignment.len() as f64;
     let counts = pop.counts();
-    let opts = voi_solvers::SolveParams {
-        grid: study.bound_grid(),
-        margin: spec.margin,
-        ..Default::default()
-    }
-    .check()
-    .unwrap();
-    // LB(λ) recomputed here from its definition.
-    let lb = |lambda: f64, q: f64| -> f64 {
+    // LB(λ) recomputed here from its definition, on each bound's grid:
+    // that λ* maximises it.
+    let lb = |lambda: f64, q: f64, grid: usize| -> f64 {
+        let opts = voi_solvers::SolveParams {
+            grid,
+            margin: spec.margin,
+            ..Default::default()
+        }
+        .check()
+        .unwrap();
         let mut f = 0.0;
         for (t, &k) in pop.types.iter().zip(&counts) {
             let g = voi_solvers::stationary::solve_stationary(
@@ -467,17 +483,221 @@ fn the_lagrangian_bound_holds_and_the_lambda_priced_index_reaches_it() {
             b.relaxed_rate,
             b.lambda
         );
-        let at = lb(b.lambda, q);
-        assert!(
-            (at - b.value).abs() <= 1e-9 * at.abs(),
-            "c = {c}: {at} vs {}",
-            b.value
-        );
+        let grid = summary
+            .bound_grids
+            .iter()
+            .find(|r| r.capacity == *c)
+            .unwrap()
+            .grid;
         for f in [0.9, 1.1] {
             assert!(
-                lb(f * b.lambda, q) <= b.value,
+                lb(f * b.lambda, q, grid) <= b.value,
                 "c = {c}: LB({f}·λ*) above LB(λ*)"
             );
         }
+    }
+}
+
+/// Gauss–Legendre nodes and weights on [−1, 1] (Newton on P_n).
+fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
+    let (mut x, mut w) = (vec![0.0; n], vec![0.0; n]);
+    for i in 0..n {
+        let mut z = (std::f64::consts::PI * (i as f64 + 0.75) / (n as f64 + 0.5)).cos();
+        for _ in 0..100 {
+            let (mut p0, mut p1) = (1.0, z);
+            for k in 2..=n {
+                let p2 = ((2 * k - 1) as f64 * z * p1 - (k - 1) as f64 * p0) / k as f64;
+                p0 = p1;
+                p1 = p2;
+            }
+            let dp = n as f64 * (z * p1 - p0) / (z * z - 1.0);
+            let dz = p1 / dp;
+            z -= dz;
+            if dz.abs() < 1e-15 {
+                let (mut p0, mut p1) = (1.0, z);
+                for k in 2..=n {
+                    let p2 = ((2 * k - 1) as f64 * z * p1 - (k - 1) as f64 * p0) / k as f64;
+                    p0 = p1;
+                    p1 = p2;
+                }
+                let dp = n as f64 * (z * p1 - p0) / (z * z - 1.0);
+                x[i] = z;
+                w[i] = 2.0 / ((1.0 - z * z) * dp * dp);
+                break;
+            }
+        }
+    }
+    (x, w)
+}
+
+/// The optimal average cost of a scalar stationary triggering problem
+/// (η' = aη + w, w ~ N(0, v); a send costs θ and resets η to 0, a step
+/// without one costs mη²) by renewal theory, independent of the grid DP:
+/// the optimum sends iff |η| > t; a cycle runs from the state after a send
+/// (η ~ N(0, v)) to the next send, and with u_f the expected sum of f over
+/// its steps without a send, u_f(x) = f(x) + ∫_{−t}^{t} φ_v(y − ax) u_f(y) dy
+/// on [−t, t] (Nyström on Gauss–Legendre nodes, the kernel is smooth),
+/// g(t) = (θ + E u_{mη²})/(1 + E u_1); g minimised over t, with t = ∞
+/// (never send: m v/(1 − a²)) for a stable loop and t = 0 (always: θ).
+fn renewal_average_cost(a: f64, v: f64, m: f64, theta: f64) -> f64 {
+    let phi = |z: f64| (-0.5 * z * z / v).exp() / (2.0 * std::f64::consts::PI * v).sqrt();
+    let sigma = v.sqrt();
+    let t_max = 4.0 * (theta / m).sqrt().max(sigma);
+    let g_of = |t: f64| -> f64 {
+        // Nodes a third of σ apart (the kernel φ_v must be resolved), at
+        // least 64.
+        let n = ((3.0 * 2.0 * t / sigma).ceil() as usize).max(64);
+        if n > 900 {
+            // Beyond what this check resolves (t > 150 σ).
+            return f64::INFINITY;
+        }
+        let (gx, gw) = gauss_legendre(n);
+        let y: Vec<f64> = gx.iter().map(|&z| t * z).collect();
+        let w: Vec<f64> = gw.iter().map(|&z| t * z).collect();
+        // (I − K) u = [m y², 1], by Gaussian elimination with pivoting.
+        let mut mat = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                mat[i * n + j] = f64::from(i == j) - w[j] * phi(y[j] - a * y[i]);
+            }
+        }
+        let mut rhs: Vec<[f64; 2]> = y.iter().map(|&x| [m * x * x, 1.0]).collect();
+        for c in 0..n {
+            let p = (c..n)
+                .max_by(|&i, &j| mat[i * n + c].abs().total_cmp(&mat[j * n + c].abs()))
+                .unwrap();
+            for k in 0..n {
+                mat.swap(c * n + k, p * n + k);
+            }
+            rhs.swap(c, p);
+            for r in c + 1..n {
+                let f = mat[r * n + c] / mat[c * n + c];
+                for k in c..n {
+                    mat[r * n + k] -= f * mat[c * n + k];
+                }
+                let (rc, rr) = (rhs[c], &mut rhs[r]);
+                rr[0] -= f * rc[0];
+                rr[1] -= f * rc[1];
+            }
+        }
+        let mut u = vec![[0.0; 2]; n];
+        for r in (0..n).rev() {
+            let mut s = rhs[r];
+            for k in r + 1..n {
+                s[0] -= mat[r * n + k] * u[k][0];
+                s[1] -= mat[r * n + k] * u[k][1];
+            }
+            u[r] = [s[0] / mat[r * n + r], s[1] / mat[r * n + r]];
+        }
+        let (mut cost, mut steps) = (0.0, 0.0);
+        for j in 0..n {
+            cost += w[j] * phi(y[j]) * u[j][0];
+            steps += w[j] * phi(y[j]) * u[j][1];
+        }
+        if !(cost >= 0.0 && steps >= 0.0) {
+            return f64::INFINITY;
+        }
+        (theta + cost) / (1.0 + steps)
+    };
+    // A scan of t, then golden section about the best point.
+    // Log-spaced from σ/2 to t_max.
+    let t_min = 0.5 * sigma;
+    let ts: Vec<f64> = (0..40)
+        .map(|i| t_min * (t_max / t_min).powf(i as f64 / 39.0))
+        .collect();
+    let best = (0..ts.len())
+        .min_by(|&i, &j| g_of(ts[i]).total_cmp(&g_of(ts[j])))
+        .unwrap();
+    let (mut lo, mut hi) = (ts[best.saturating_sub(1)], ts[(best + 1).min(ts.len() - 1)]);
+    let r = (5f64.sqrt() - 1.0) / 2.0;
+    for _ in 0..40 {
+        let (x1, x2) = (hi - r * (hi - lo), lo + r * (hi - lo));
+        if g_of(x1) < g_of(x2) {
+            hi = x2;
+        } else {
+            lo = x1;
+        }
+    }
+    // t = ∞ (never send) for a stable loop: the stationary cost m v/(1 − a²),
+    // the limit of g(t).
+    let never = if a.abs() < 1.0 {
+        m * v / (1.0 - a * a)
+    } else {
+        f64::INFINITY
+    };
+    g_of(0.5 * (lo + hi)).min(never).min(theta)
+}
+
+/// The Lagrangian bound against an independent computation: on a family
+/// of scalar loops, each type's optimal average cost g_i(λ) by renewal
+/// theory ([`renewal_average_cost`]), and LB(λ*) from them, agree with the
+/// study's bound (relative value iteration on its converged grid) within
+/// the error the study reports for it; and the grid's g_i converge to the
+/// renewal value.
+#[test]
+fn the_bound_agrees_with_a_renewal_computation_on_scalar_loops() {
+    let spec = parse_multi_spec(
+        r#"
+[multiloop]
+name = "scalar"
+seed = 3
+steps = 100
+loops = 200
+capacities = [4, 20]
+schedulers = ["voip"]
+replications = 1
+[multiloop.family]
+types = 3
+seed = 5
+dim = 1
+delay = [0, 2]
+"#,
+    )
+    .unwrap();
+    let study = Study::new(spec.clone()).unwrap();
+    let pop = &study.pop;
+    let nl = pop.assignment.len() as f64;
+    let counts = pop.counts();
+    for &c in &spec.capacities {
+        let (b, grid, tried) = study.converged_bound(c).unwrap();
+        let q = c as f64 / nl;
+        let mut lb = -b.lambda * q;
+        for (t, &k) in pop.types.iter().zip(&counts) {
+            assert_eq!(t.n, 1);
+            let g = renewal_average_cost(t.a[0], t.w[0], t.m[0], b.lambda);
+            lb += k as f64 / nl * (t.constant + g);
+            // The grid's own g at that price, on the converged grid.
+            let opts = voi_solvers::SolveParams {
+                grid,
+                margin: spec.margin,
+                ..Default::default()
+            }
+            .check()
+            .unwrap();
+            let dp = voi_solvers::stationary::solve_stationary(
+                &t.trigger_problem(),
+                b.lambda,
+                &opts,
+                1e-9,
+                200_000,
+            )
+            .unwrap();
+            assert!(
+                (dp.lower - g).abs() <= 2e-3 * g,
+                "c = {c}, a = {}: grid {grid} g = {} against renewal {g}",
+                t.a[0],
+                dp.lower
+            );
+        }
+        // The study's error of its bound: the last move of its refinement.
+        let err = match tried.as_slice() {
+            [.., (_, Some(x)), (_, Some(y))] => (x - y).abs(),
+            _ => f64::INFINITY,
+        };
+        assert!(
+            (b.value - lb).abs() <= err.max(1e-4 * lb.abs()),
+            "c = {c}: bound {} against renewal {lb} (reported error {err}, grids {tried:?})",
+            b.value
+        );
     }
 }

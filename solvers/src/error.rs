@@ -40,6 +40,17 @@ pub enum SolverError {
         "the problem has no decision stages (delay exceeds the horizon): no policy can matter"
     )]
     NoStages,
+    /// The Lagrangian bound's search found no maximum: LB(λ) still rose
+    /// after 60 doublings of λ, or the search ended below LB(0) (the mean
+    /// of the loops' constants, itself a bound). The grid does not resolve
+    /// the relaxed problem at such prices.
+    #[error("the Lagrangian bound's price search failed on grid {grid} (LB = {value:e} at λ = {lambda:e}; LB still rising or below LB(0) = {floor:e}): the grid does not resolve the relaxed problem at these prices; refine the bound's grid")]
+    PriceUnresolved {
+        grid: usize,
+        lambda: f64,
+        value: f64,
+        floor: f64,
+    },
     /// Relative value iteration did not converge.
     #[error("relative value iteration did not converge in {iterations} iterations (span {span:e} > {tolerance:e})")]
     NotConverged {

@@ -19,7 +19,7 @@
 //! discretisation error the caller controls with the grid.
 
 use crate::dp::SolveOptions;
-use crate::error::Result;
+use crate::error::{Result, SolverError};
 use crate::stationary::solve_stationary;
 use rayon::prelude::*;
 use voi::problem::TriggerProblem;
@@ -51,8 +51,13 @@ pub struct LagrangeBound {
     pub evaluations: usize,
 }
 
-/// Relative tolerance of the golden-section search in λ.
-pub const LAMBDA_TOL: f64 = 1e-4;
+/// Relative tolerance of the golden-section search in λ. LB is flat at
+/// its maximum: LB'(λ) = r(λ) − q with the relaxed rate r(λ) ∝ λ^(−α),
+/// α ≤ 1, near λ*, so a relative miss δ of λ* costs LB at most
+/// q·λ*·δ²/2: at δ = 3·10⁻³, 4.5·10⁻⁶·q·λ*, which on the shipped multiloop
+/// spec (q·λ* = 124 against LB = 55 at c/N = 1/50) is 10⁻⁵ of LB, far
+/// below the grid's and the simulation's errors; any λ gives a valid bound.
+pub const LAMBDA_TOL: f64 = 3e-3;
 
 /// max_λ LB(λ) for capacity fraction `q` = c/N (q ≥ 1: every loop may
 /// send every step, λ* = 0 and LB = the mean of C).
@@ -60,6 +65,20 @@ pub fn lagrangian_bound(
     classes: &[LoopClass],
     q: f64,
     opts: &SolveOptions,
+) -> Result<LagrangeBound> {
+    lagrangian_bound_near(classes, q, opts, None)
+}
+
+/// [`lagrangian_bound`] with a guess of λ* (λ* on a coarser grid, say):
+/// the bracket is searched outwards from [guess/1.1, guess·1.1] (at most
+/// 40 widenings) instead of by doubling from the noise scale. The same
+/// maximum to [`LAMBDA_TOL`] where LB is unimodal; `None` is the plain
+/// search.
+pub fn lagrangian_bound_near(
+    classes: &[LoopClass],
+    q: f64,
+    opts: &SolveOptions,
+    guess: Option<f64>,
 ) -> Result<LagrangeBound> {
     let mean_c: f64 = classes.iter().map(|c| c.share * c.constant).sum();
     let mut evaluations = 0;
@@ -83,25 +102,61 @@ pub fn lagrangian_bound(
         .map(|c| c.share * voi::linalg::trace_prod(c.problem.m(0), c.problem.w()))
         .sum::<f64>()
         .max(1e-12);
-    let (mut a, mut fa) = (0.0, mean_c);
-    let mut b = scale;
-    let mut fb = f(b)?;
-    let mut c = 2.0 * b;
-    let mut fc = f(c)?;
-    let mut doublings = 0;
-    while lb(fc, c) > lb(fb, b) && doublings < 60 {
-        (a, fa) = (b, fb);
-        (b, fb) = (c, fc);
-        c *= 2.0;
-        fc = f(c)?;
-        doublings += 1;
-    }
-    if lb(fa, a) >= lb(fb, b) {
-        // LB falls from λ = 0 on: the maximum lies in [0, b].
-        c = b;
-        b = 0.5 * c;
-        fb = f(b)?;
-    }
+    let (a, b, fb, c) = match guess.filter(|g| g.is_finite() && *g > 0.0) {
+        Some(g) => {
+            // Widen a < b < c by 1.1 towards the higher side until
+            // LB(b) ≥ LB(a), LB(c).
+            let r = 1.1;
+            let (mut a, mut b, mut c) = (g / r, g, g * r);
+            let (mut fa, mut fb, mut fc) = (f(a)?, f(b)?, f(c)?);
+            for _ in 0..40 {
+                if lb(fc, c) > lb(fb, b) {
+                    (a, fa) = (b, fb);
+                    (b, fb) = (c, fc);
+                    c *= r;
+                    fc = f(c)?;
+                } else if lb(fa, a) > lb(fb, b) {
+                    (c, fc) = (b, fb);
+                    (b, fb) = (a, fa);
+                    a /= r;
+                    fa = f(a)?;
+                } else {
+                    break;
+                }
+            }
+            (a, b, fb, c)
+        }
+        None => {
+            let (mut a, mut fa) = (0.0, mean_c);
+            let mut b = scale;
+            let mut fb = f(b)?;
+            let mut c = 2.0 * b;
+            let mut fc = f(c)?;
+            let mut doublings = 0;
+            while lb(fc, c) > lb(fb, b) && doublings < 60 {
+                (a, fa) = (b, fb);
+                (b, fb) = (c, fc);
+                c *= 2.0;
+                fc = f(c)?;
+                doublings += 1;
+            }
+            if doublings == 60 {
+                return Err(SolverError::PriceUnresolved {
+                    grid: opts.grid(),
+                    lambda: c,
+                    value: lb(fc, c),
+                    floor: mean_c,
+                });
+            }
+            if lb(fa, a) >= lb(fb, b) {
+                // LB falls from λ = 0 on: the maximum lies in [0, b].
+                c = b;
+                b = 0.5 * c;
+                fb = f(b)?;
+            }
+            (a, b, fb, c)
+        }
+    };
     // Golden section on [a, c] around b.
     let phi = 0.5 * (5f64.sqrt() - 1.0);
     let (mut lo, mut hi) = (a, c);
@@ -131,6 +186,14 @@ pub fn lagrangian_bound(
     }
     // A wide difference: the grids' boxes follow λ on a 2 % ladder, so
     // g has discretisation steps on finer scales.
+    if lb(fv, lambda).is_nan() || lb(fv, lambda) < mean_c {
+        return Err(SolverError::PriceUnresolved {
+            grid: opts.grid(),
+            lambda,
+            value: lb(fv, lambda),
+            floor: mean_c,
+        });
+    }
     let h = 0.02 * lambda.max(1e-9);
     let slope = (f(lambda + h)? - f((lambda - h).max(0.0))?) / (lambda + h - (lambda - h).max(0.0));
     Ok(LagrangeBound {

@@ -17,6 +17,10 @@ pub struct PriceOptions {
     pub tolerance: f64,
     /// Bisection steps at most.
     pub max_iterations: usize,
+    /// Steps run before each calibration run's rate is counted (0: from
+    /// η = 0 on); set it to the burn-in of the runs the price is for.
+    #[serde(default)]
+    pub burn_in: usize,
 }
 
 impl Default for PriceOptions {
@@ -25,6 +29,7 @@ impl Default for PriceOptions {
             sample: None,
             tolerance: 1e-3,
             max_iterations: 60,
+            burn_in: 0,
         }
     }
 }
@@ -86,7 +91,15 @@ pub fn calibrate_price(
     let mut runs = 0;
     let mut rate_at = |theta: f64| -> Result<f64> {
         runs += 1;
-        let r = simulate(types, sub, c_sub, Scheduler::Price { theta }, steps, seed)?;
+        let r = simulate_after_burn_in(
+            types,
+            sub,
+            c_sub,
+            Scheduler::Price { theta },
+            opts.burn_in,
+            steps,
+            seed,
+        )?;
         Ok(r.summary.attempt_rate)
     };
     if capacity >= nl {

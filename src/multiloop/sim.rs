@@ -227,6 +227,8 @@ pub struct Simulation {
     capacity: usize,
     seed: u64,
     step: usize,
+    /// The step from which the averages run ([`Simulation::restart_averages`]).
+    start: usize,
     attempts_total: u64,
     delivered_total: u64,
     aoi: Vec<AoiTable>,
@@ -347,6 +349,7 @@ impl Simulation {
             capacity,
             seed,
             step: 0,
+            start: 0,
             attempts_total: 0,
             delivered_total: 0,
             aoi,
@@ -384,6 +387,21 @@ impl Simulation {
                 }
             });
         }
+    }
+
+    /// Forgets the costs, attempts and deliveries so far (the state, the
+    /// scores and the step count stay): the averages of [`Simulation::result`]
+    /// then run over the steps after this one, e.g. after a burn-in that
+    /// carries every loop from η = 0 into the stationary regime.
+    pub fn restart_averages(&mut self) {
+        self.start = self.step;
+        self.attempts_total = 0;
+        self.delivered_total = 0;
+        with_state!(&mut self.state, st => {
+            st.cost.iter_mut().for_each(|c| *c = 0.0);
+            st.attempts.iter_mut().for_each(|a| *a = 0);
+            st.delivered.iter_mut().for_each(|d| *d = 0);
+        });
     }
 
     /// Runs `steps` steps.
@@ -433,7 +451,7 @@ impl Simulation {
 
     /// The summary and the per-loop vectors after the steps run so far.
     pub fn result(&self) -> MultiResult {
-        let steps = self.step.max(1) as f64;
+        let steps = (self.step - self.start).max(1) as f64;
         let nl = self.loops();
         let (costs, attempt_rates, delivery_rates) = with_state!(&self.state, st => {
             let costs: Vec<f64> = (0..nl)
@@ -465,7 +483,7 @@ impl Simulation {
                 _ => None,
             },
             loops: nl,
-            steps: self.step,
+            steps: self.step - self.start,
             capacity: self.capacity,
             mean_cost: mean,
             cost_se: (var / nl as f64).sqrt(),
@@ -748,6 +766,26 @@ pub(super) fn update_chunk<const D: usize, const MODE: u8>(
             ch.keys[j] = (key_of(score), i as u32);
         }
     }
+}
+
+/// Runs `burn_in` steps, forgets their costs, runs `steps` more and
+/// returns the averages over those.
+pub fn simulate_after_burn_in(
+    types: &[LoopType],
+    assignment: &[u32],
+    capacity: usize,
+    scheduler: Scheduler,
+    burn_in: usize,
+    steps: usize,
+    seed: u64,
+) -> Result<MultiResult> {
+    check_steps(steps)?;
+    check_steps(burn_in.saturating_add(steps))?;
+    let mut sim = Simulation::new(types, assignment, capacity, scheduler, seed)?;
+    sim.run(burn_in);
+    sim.restart_averages();
+    sim.run(steps);
+    Ok(sim.result())
 }
 
 /// Runs `steps` steps and returns the result.

@@ -77,6 +77,7 @@ fn scale(a: Args) -> Result<(), CliError> {
                     sample: Some(20_000.min(a.loops)),
                     tolerance: 2e-3,
                     max_iterations: 40,
+                    burn_in: 0,
                 },
             )?;
             eprintln!(
