@@ -482,6 +482,10 @@ pub fn random_unbounded(radii: &[f64], capacity: usize) -> Vec<&'static str> {
     v
 }
 
+/// The (grid, bound) pairs of a refinement in the order tried (None: the
+/// grid did not resolve the relaxed problem).
+pub type BoundGrids = Vec<(usize, Option<f64>)>;
+
 /// How the bound's grid was chosen at one capacity: the grids tried and
 /// their bounds, the last grid, its bound, its error (the last move) and
 /// whether that move is within `bound_tol`.
@@ -643,7 +647,7 @@ impl Study {
     pub fn converged_bound(
         &self,
         c: usize,
-    ) -> Result<(LagrangeBound, usize, Vec<(usize, Option<f64>)>), CliError> {
+    ) -> Result<(LagrangeBound, usize, BoundGrids), CliError> {
         let mut g = self.bound_grid();
         let mut tried = Vec::new();
         // A grid too coarse for the prices of a small capacity has no
