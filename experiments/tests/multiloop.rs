@@ -692,7 +692,7 @@ delay = [0, 2]
         // The study's error of its bound: the last move of its refinement.
         let err = match tried.as_slice() {
             [.., (_, Some(x)), (_, Some(y))] => (x - y).abs(),
-            _ => f64::INFINITY,
+            _ => panic!("c = {c}: the bound's last two grids {tried:?} give no error"),
         };
         assert!(
             (b.value - lb).abs() <= err.max(1e-4 * lb.abs()),
