@@ -681,15 +681,6 @@ impl Study {
             None => unreachable!("an unresolved last grid returns its error"),
         }
     }
-    /// The Lagrangian lower bound (MODEL.md §9) at capacity c on the first
-    /// grid of the refinement.
-    pub fn bound(&self, c: usize) -> Result<LagrangeBound, CliError> {
-        self.bound_on(c, self.bound_grid())
-    }
-    /// The Lagrangian lower bound at capacity c on a grid of `grid` nodes.
-    pub fn bound_on(&self, c: usize, grid: usize) -> Result<LagrangeBound, CliError> {
-        Ok(self.bound_near(c, grid, None)?)
-    }
     /// The bound on a grid of `grid` nodes, its price searched from
     /// `guess` (λ* on a coarser grid) when there is one.
     fn bound_near(

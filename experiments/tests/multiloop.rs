@@ -453,13 +453,7 @@ fn the_lagrangian_bound_holds_and_the_lambda_priced_index_reaches_it() {
     // LB(λ) recomputed here from its definition, on each bound's grid:
     // that λ* maximises it.
     let lb = |lambda: f64, q: f64, grid: usize| -> f64 {
-        let opts = voi_solvers::SolveParams {
-            grid,
-            margin: spec.margin,
-            ..Default::default()
-        }
-        .check()
-        .unwrap();
+        let opts = solve_opts(grid, spec.margin);
         let mut f = 0.0;
         for (t, &k) in pop.types.iter().zip(&counts) {
             let g = voi_solvers::stationary::solve_stationary(
@@ -498,34 +492,43 @@ fn the_lagrangian_bound_holds_and_the_lambda_priced_index_reaches_it() {
     }
 }
 
+/// The options of the study's bound DPs on a grid of `grid` nodes.
+fn solve_opts(grid: usize, margin: f64) -> voi_solvers::SolveOptions {
+    voi_solvers::SolveParams {
+        grid,
+        margin,
+        ..Default::default()
+    }
+    .check()
+    .unwrap()
+}
+
 /// Gauss–Legendre nodes and weights on [−1, 1] (Newton on P_n).
 fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
+    // P_n(z) and P_n'(z) by the three-term recurrence.
+    let legendre = |z: f64| {
+        let (mut p0, mut p1) = (1.0, z);
+        for k in 2..=n {
+            let p2 = ((2 * k - 1) as f64 * z * p1 - (k - 1) as f64 * p0) / k as f64;
+            p0 = p1;
+            p1 = p2;
+        }
+        (p1, n as f64 * (z * p1 - p0) / (z * z - 1.0))
+    };
     let (mut x, mut w) = (vec![0.0; n], vec![0.0; n]);
     for i in 0..n {
         let mut z = (std::f64::consts::PI * (i as f64 + 0.75) / (n as f64 + 0.5)).cos();
         for _ in 0..100 {
-            let (mut p0, mut p1) = (1.0, z);
-            for k in 2..=n {
-                let p2 = ((2 * k - 1) as f64 * z * p1 - (k - 1) as f64 * p0) / k as f64;
-                p0 = p1;
-                p1 = p2;
-            }
-            let dp = n as f64 * (z * p1 - p0) / (z * z - 1.0);
-            let dz = p1 / dp;
+            let (p, dp) = legendre(z);
+            let dz = p / dp;
             z -= dz;
             if dz.abs() < 1e-15 {
-                let (mut p0, mut p1) = (1.0, z);
-                for k in 2..=n {
-                    let p2 = ((2 * k - 1) as f64 * z * p1 - (k - 1) as f64 * p0) / k as f64;
-                    p0 = p1;
-                    p1 = p2;
-                }
-                let dp = n as f64 * (z * p1 - p0) / (z * z - 1.0);
-                x[i] = z;
-                w[i] = 2.0 / ((1.0 - z * z) * dp * dp);
                 break;
             }
         }
+        let (_, dp) = legendre(z);
+        x[i] = z;
+        w[i] = 2.0 / ((1.0 - z * z) * dp * dp);
     }
     (x, w)
 }
@@ -667,13 +670,7 @@ delay = [0, 2]
             let g = renewal_average_cost(t.a[0], t.w[0], t.m[0], b.lambda);
             lb += k as f64 / nl * (t.constant + g);
             // The grid's own g at that price, on the converged grid.
-            let opts = voi_solvers::SolveParams {
-                grid,
-                margin: spec.margin,
-                ..Default::default()
-            }
-            .check()
-            .unwrap();
+            let opts = solve_opts(grid, spec.margin);
             let dp = voi_solvers::stationary::solve_stationary(
                 &t.trigger_problem(),
                 b.lambda,

@@ -109,6 +109,7 @@ pub fn lagrangian_bound_near(
             let r = 1.1;
             let (mut a, mut b, mut c) = (g / r, g, g * r);
             let (mut fa, mut fb, mut fc) = (f(a)?, f(b)?, f(c)?);
+            let mut bracketed = false;
             for _ in 0..40 {
                 if lb(fc, c) > lb(fb, b) {
                     (a, fa) = (b, fb);
@@ -121,8 +122,17 @@ pub fn lagrangian_bound_near(
                     a /= r;
                     fa = f(a)?;
                 } else {
+                    bracketed = true;
                     break;
                 }
+            }
+            if !bracketed {
+                return Err(SolverError::PriceUnresolved {
+                    grid: opts.grid(),
+                    lambda: b,
+                    value: lb(fb, b),
+                    floor: mean_c,
+                });
             }
             (a, b, fb, c)
         }
@@ -140,7 +150,8 @@ pub fn lagrangian_bound_near(
                 fc = f(c)?;
                 doublings += 1;
             }
-            if doublings == 60 {
+            if lb(fc, c) > lb(fb, b) {
+                // Still rising after 60 doublings.
                 return Err(SolverError::PriceUnresolved {
                     grid: opts.grid(),
                     lambda: c,
@@ -184,8 +195,6 @@ pub fn lagrangian_bound_near(
     if lb(fb, b) > lb(fv, lambda) {
         (lambda, fv) = (b, fb);
     }
-    // A wide difference: the grids' boxes follow λ on a 2 % ladder, so
-    // g has discretisation steps on finer scales.
     if lb(fv, lambda).is_nan() || lb(fv, lambda) < mean_c {
         return Err(SolverError::PriceUnresolved {
             grid: opts.grid(),
@@ -194,6 +203,8 @@ pub fn lagrangian_bound_near(
             floor: mean_c,
         });
     }
+    // A wide difference: the grids' boxes follow λ on a 2 % ladder, so
+    // g has discretisation steps on finer scales.
     let h = 0.02 * lambda.max(1e-9);
     let slope = (f(lambda + h)? - f((lambda - h).max(0.0))?) / (lambda + h - (lambda - h).max(0.0));
     Ok(LagrangeBound {

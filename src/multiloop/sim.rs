@@ -797,10 +797,7 @@ pub fn simulate(
     steps: usize,
     seed: u64,
 ) -> Result<MultiResult> {
-    check_steps(steps)?;
-    let mut sim = Simulation::new(types, assignment, capacity, scheduler, seed)?;
-    sim.run(steps);
-    Ok(sim.result())
+    simulate_after_burn_in(types, assignment, capacity, scheduler, 0, steps, seed)
 }
 
 pub(super) fn check_steps(steps: usize) -> Result<()> {
