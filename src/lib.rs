@@ -50,6 +50,7 @@ pub mod error;
 pub mod fixed;
 pub mod linalg;
 pub mod lqg;
+pub mod memory;
 pub mod model;
 pub mod montecarlo;
 pub mod multiloop;

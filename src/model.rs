@@ -374,6 +374,24 @@ pub fn cart_pole_spec() -> ContinuousSpec {
     }
 }
 
+/// The sampling period in seconds of a preset that is a sampled
+/// continuous-time plant (the double integrator's h = 0.1 s, the
+/// `h` of the continuous specs); `None` for the paper's example, which is
+/// discrete-time as published, and for an unknown name.
+pub fn preset_period(name: &str) -> Option<f64> {
+    match name {
+        "double_integrator" => Some(DOUBLE_INTEGRATOR_H),
+        "dc_motor" => Some(dc_motor_spec().h),
+        "batch_reactor" => Some(batch_reactor_spec().h),
+        "cart_pole" => Some(cart_pole_spec().h),
+        _ => None,
+    }
+}
+
+/// The double integrator's sampling period (its A and B are the exact
+/// zero-order hold with this h).
+pub const DOUBLE_INTEGRATOR_H: f64 = 0.1;
+
 /// A built-in preset by name.
 pub fn preset(name: &str) -> Result<System> {
     match name {
@@ -402,7 +420,7 @@ mod tests {
             &from_rows("A", &[vec![0.0, 1.0], vec![0.0, 0.0]]).unwrap(),
             &from_rows("B", &[vec![0.0], vec![1.0]]).unwrap(),
             &from_rows("W", &[vec![0.0, 0.0], vec![0.0, 0.0]]).unwrap(),
-            0.1,
+            preset_period("double_integrator").unwrap(),
         )
         .unwrap();
         for i in 0..2 {

@@ -16,7 +16,7 @@
 
 use crate::age::{self, FixedSchedule};
 use crate::dp::{self, ExactVoi, Prepared, Solution, SolveOptions};
-use crate::error::Result;
+use crate::error::{Result, SolverError};
 use crate::evaluation::Evaluation;
 use std::sync::Arc;
 use voi::policy::{Always, Aoi, Never, Periodic, Policy, PolicyKind, Voip};
@@ -76,6 +76,49 @@ impl PolicyId {
             PolicyId::Always => "always",
             PolicyId::Never => "never",
         }
+    }
+    /// The label that names this policy alone and that
+    /// [`PolicyId::from_label`] reads back: [`PolicyId::name`], and for a
+    /// periodic schedule `periodic:P` (`periodic:P:OFFSET` when the offset
+    /// is not 0).
+    pub fn label(&self) -> String {
+        match *self {
+            PolicyId::Periodic { period, offset: 0 } => format!("periodic:{period}"),
+            PolicyId::Periodic { period, offset } => format!("periodic:{period}:{offset}"),
+            _ => self.name().to_string(),
+        }
+    }
+    /// The policy of a label ([`PolicyId::label`]): a name, or
+    /// `periodic:P` / `periodic:P:OFFSET` (integers P ≥ 1, OFFSET ≥ 0).
+    pub fn from_label(s: &str) -> voi::Result<PolicyId> {
+        if let Some(rest) = s.strip_prefix("periodic:") {
+            let bad = || {
+                voi::Error::param(
+                    "policy",
+                    s,
+                    "give periodic:P or periodic:P:OFFSET with integers P ≥ 1 and OFFSET ≥ 0",
+                )
+            };
+            let mut it = rest.split(':');
+            let period: usize = it.next().and_then(|p| p.parse().ok()).ok_or_else(bad)?;
+            let offset: usize = match it.next() {
+                Some(o) => o.parse().map_err(|_| bad())?,
+                None => 0,
+            };
+            if it.next().is_some() {
+                return Err(bad());
+            }
+            voi::policy::Periodic::new(period, offset)?;
+            return Ok(PolicyId::Periodic { period, offset });
+        }
+        if s == "periodic" {
+            return Err(voi::Error::param(
+                "policy",
+                s,
+                "give the period, e.g. periodic:4 (send iff k ≡ 0 mod 4) or periodic:4:1 (offset 1)",
+            ));
+        }
+        PolicyId::parse(s, 1, 0)
     }
     /// Every policy, periodic with this period and offset, in the order
     /// help texts list them.
@@ -265,6 +308,8 @@ pub fn compare(
 ) -> Result<Comparison> {
     let tp = target.trigger();
     voi::policy::check_theta(theta)?;
+    // A θ queued behind a cancelled one stops before it prepares a grid.
+    opts.check_cancel()?;
     let wants_optimal = policies.contains(&PolicyId::Optimal);
     let prep: Option<Arc<Prepared>> = if policies.iter().any(PolicyId::needs_grid) {
         Some(Arc::new(dp::prepare(tp, theta, opts)?))
@@ -360,4 +405,74 @@ pub fn best_period(
         }
     }
     Ok(best)
+}
+
+/// The discretisation estimate of a solve: how far the optimal cost moves
+/// on a grid of half the resolution ((grid − 1)/2 + 1 nodes per axis, made
+/// odd, at least [`dp::MIN_GRID`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Discretisation {
+    /// |backward cost − the coarse grid's|, in the target's cost units;
+    /// NaN when the coarse grid is itself unstable for the problem's boxes
+    /// ([`SolverError::Unstable`]: a graded grid too coarse for them), so
+    /// that no estimate exists.
+    pub error: f64,
+    /// The coarse grid's nodes per axis.
+    pub coarse_grid: usize,
+}
+
+/// [`Discretisation`] of a solve at θ on `opts` whose backward pass gave
+/// `backward_cost` (in the target's units, [`Target::cost_of`]).
+pub fn discretisation_error(
+    target: &Target,
+    theta: f64,
+    opts: &SolveOptions,
+    backward_cost: f64,
+) -> Result<Discretisation> {
+    let c = (opts.grid() - 1) / 2 + 1;
+    let c = if c.is_multiple_of(2) { c + 1 } else { c };
+    let coarse = opts.with_grid(c.max(dp::MIN_GRID))?;
+    let error = match dp::solve(target.trigger(), theta, &coarse) {
+        Ok(sol) => (backward_cost - target.cost_of(sol.expected_cost)).abs(),
+        Err(SolverError::Unstable { .. }) => f64::NAN,
+        Err(e) => return Err(e),
+    };
+    Ok(Discretisation {
+        error,
+        coarse_grid: coarse.grid(),
+    })
+}
+
+/// The policies of a comparison whose valued cost lies below the optimum's
+/// by more than the discretisation estimate `error`: impossible for the
+/// true costs, so the grid does not resolve them (each with its shortfall,
+/// optimum − cost, in cost units).
+pub fn below_optimum(cmp: &Comparison, error: f64) -> Vec<(PolicyId, f64)> {
+    let Some(optimal) = cmp.optimal_cost() else {
+        return Vec::new();
+    };
+    cmp.results
+        .iter()
+        .filter(|c| c.policy != PolicyId::Optimal)
+        .map(|c| (c.policy, optimal - c.metrics.total_cost))
+        .filter(|&(_, short)| short > error)
+        .collect()
+}
+
+/// The warning of [`below_optimum`]'s policies, with the fix.
+pub fn resolution_warning(
+    theta: f64,
+    optimal: f64,
+    below: &[(PolicyId, f64)],
+    error: f64,
+) -> String {
+    let which: Vec<String> = below
+        .iter()
+        .map(|(id, short)| format!("{} by {:.3} %", id.label(), 100.0 * short / optimal))
+        .collect();
+    format!(
+        "θ = {theta}: valued below the optimum ({}), more than the solve's discretisation estimate ({:.3} %): the grid does not resolve these policies: use a graded grid (grade 3: --grade 3, grade=3) or a finer one (--grid, grid=)",
+        which.join(", "),
+        100.0 * error / optimal
+    )
 }

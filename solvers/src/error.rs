@@ -32,6 +32,31 @@ pub enum SolverError {
         needed_gib: f64,
         limit: u64,
     },
+    /// The tables would not fit the memory the machine has available now
+    /// (`MemAvailable` of /proc/meminfo), although within max_memory.
+    #[error("the value tables need {needed} bytes ({needed_gib:.2} GiB) but this machine has only {available} bytes ({available_gib:.2} GiB) of memory available; lower grid (or free memory)")]
+    MemoryUnavailable {
+        needed: u64,
+        needed_gib: f64,
+        available: u64,
+        available_gib: f64,
+    },
+    /// The allocator refused a table (a limit such as `ulimit -v`, or
+    /// memory taken since the check).
+    #[error("could not allocate {bytes} bytes ({gib:.2} GiB) for {what}: the system refused the memory; lower grid (or free memory, or raise the process's memory limit)")]
+    OutOfMemory {
+        bytes: u64,
+        gib: f64,
+        what: &'static str,
+    },
+    /// θ so large that the no-send region's box overflows the grid's
+    /// arithmetic.
+    #[error("θ = {theta:e}: beyond what this problem's scale resolves: its no-send region reaches beyond {max_half:e} noise standard deviations, where the grid's quadratic forms overflow{}; θ is a price per send on the scale of the stage costs η'M_kη", theta_max.map(|t| format!(" (the largest θ it resolves is about {t:.3e})")).unwrap_or_default())]
+    ThetaBeyondScale {
+        theta: f64,
+        max_half: f64,
+        theta_max: Option<f64>,
+    },
     /// A boundary node is a no-send node: the box is too small.
     #[error("stage {stage}: the grid box is too small (boundary node at whitened coordinates {point:?} is a no-send node); raise margin")]
     BoxTooSmall { stage: usize, point: Vec<f64> },
@@ -81,8 +106,27 @@ impl SolverError {
             SolverError::Core(e) => e.is_input_error(),
             SolverError::NotConverged { .. }
             | SolverError::Unstable { .. }
+            | SolverError::MemoryUnavailable { .. }
+            | SolverError::OutOfMemory { .. }
             | SolverError::Interrupted => false,
             _ => true,
+        }
+    }
+    /// True when memory ran short (the machine's, not a limit the caller
+    /// set): Python raises `MemoryError` for these.
+    pub fn is_out_of_memory(&self) -> bool {
+        matches!(
+            self,
+            SolverError::MemoryUnavailable { .. } | SolverError::OutOfMemory { .. }
+        )
+    }
+    /// [`SolverError::OutOfMemory`] for `len` values of `elem` bytes.
+    pub fn out_of_memory(len: usize, elem: usize, what: &'static str) -> SolverError {
+        let bytes = (len as u64).saturating_mul(elem as u64);
+        SolverError::OutOfMemory {
+            bytes,
+            gib: bytes as f64 / (1u64 << 30) as f64,
+            what,
         }
     }
 }

@@ -66,7 +66,8 @@ pub mod stationary;
 pub mod validate;
 
 pub use compare::{
-    best_period, build, compare, evaluate, Compared, Comparison, PolicyId, Rule, Target,
+    below_optimum, best_period, build, compare, discretisation_error, evaluate, resolution_warning,
+    Compared, Comparison, Discretisation, PolicyId, Rule, Target,
 };
 pub use dp::{solve, ExactVoi, Solution, SolveOptions, SolveParams};
 pub use error::SolverError;

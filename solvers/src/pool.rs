@@ -13,6 +13,7 @@
 //! binaries used to call: it changes no number, only where the memory comes
 //! from.
 
+use crate::SolverError;
 use std::ops::{Deref, DerefMut};
 use std::sync::Mutex;
 
@@ -41,6 +42,16 @@ impl Buffer {
         };
         Buffer { data }
     }
+    /// [`Buffer::reused`], or [`SolverError::OutOfMemory`] (for `what`)
+    /// when the allocator refuses a fresh block, instead of aborting: for
+    /// the large tables of a solve.
+    pub fn try_reused(len: usize, what: &'static str) -> Result<Buffer, SolverError> {
+        let data = match take_pooled(len) {
+            Some(v) => fit(v, len),
+            None => try_zeroed(len).ok_or_else(|| SolverError::out_of_memory(len, 8, what))?,
+        };
+        Ok(Buffer { data })
+    }
     /// `len` values for an array that is written before it is read: a
     /// pooled block keeps its old contents (only a part beyond its old
     /// length is zeroed), so taking it back costs no pass over memory; a
@@ -51,6 +62,26 @@ impl Buffer {
             None => vec![0.0; len],
         };
         Buffer { data }
+    }
+}
+
+/// `len` zeros from the allocator (zeroed pages, as `vec![0.0; len]`), or
+/// `None` when it refuses.
+pub fn try_zeroed(len: usize) -> Option<Vec<f64>> {
+    if len == 0 {
+        return Some(Vec::new());
+    }
+    let layout = std::alloc::Layout::array::<f64>(len).ok()?;
+    // SAFETY: the layout has non-zero size; a non-null block of it is
+    // `len` zero-initialised f64 (all-zero bits are 0.0) allocated by the
+    // global allocator with f64's alignment, which is what
+    // `Vec::from_raw_parts` requires for length and capacity `len`.
+    unsafe {
+        let ptr = std::alloc::alloc_zeroed(layout) as *mut f64;
+        if ptr.is_null() {
+            return None;
+        }
+        Some(Vec::from_raw_parts(ptr, len, len))
     }
 }
 

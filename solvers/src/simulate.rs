@@ -17,11 +17,52 @@ pub struct Simulated {
     pub built_for: &'static str,
 }
 
+/// How long a run may be estimated to take before [`simulate_policy`]
+/// refuses it, and what it says of a long one.
+#[derive(Debug, Clone, Copy)]
+pub struct TimeLimit {
+    /// Refuse a run estimated to take longer than this many seconds.
+    pub max_seconds: f64,
+    /// Hand the estimate, in words, to `say` when it is longer than this
+    /// many seconds (before the run starts).
+    pub say_above: f64,
+    pub say: fn(&str),
+}
+
+/// The trials of the pilot that times a long run: 1 % of the run (so it
+/// costs at most that), at least 1000, at most 10 000; runs of fewer than
+/// [`PILOT_FROM`] trials are not timed.
+fn pilot_trials(trials: usize) -> usize {
+    (trials / 100).clamp(1000, 10_000)
+}
+
+/// Runs with at least this many trials are timed by a pilot first.
+pub const PILOT_FROM: usize = 100_000;
+
+/// A duration in words: seconds, minutes, hours, days or years.
+pub fn human_duration(seconds: f64) -> String {
+    match seconds {
+        s if s < 120.0 => format!("{s:.0} s"),
+        s if s < 7200.0 => format!("{:.0} min", s / 60.0),
+        s if s < 172_800.0 => format!("{:.1} h", s / 3600.0),
+        s if s < 3.0e7 => format!("{:.0} days", s / 86_400.0),
+        s => format!("{:.2e} years", s / 3.156e7),
+    }
+}
+
 /// Simulates `id` at θ on `channel`. The optimum and the loss-aware proxy
 /// are rules of the channel: built on the DP's problem of the simulated
 /// channel (exact for acknowledged loss, the pmf-averaged weight for a
 /// random delay). The others are the paper's rules on the configured
 /// system.
+///
+/// With `limit`, a run of at least [`PILOT_FROM`] trials is timed first by
+/// a pilot of 1 % of its trials (the run's own first trials, so the
+/// numbers do not change) and refused, with the estimate, when it would
+/// take longer than `limit.max_seconds`.
+// The problem, the rule, the channel, the run and its control: each a
+// different thing, none a default of another.
+#[allow(clippy::too_many_arguments)]
 pub fn simulate_policy(
     ncs: &NcsProblem,
     id: PolicyId,
@@ -30,7 +71,10 @@ pub fn simulate_policy(
     cfg: &McConfig,
     opts: &SolveOptions,
     cancel: &AtomicBool,
+    limit: Option<TimeLimit>,
 ) -> Result<Simulated> {
+    // Before the rule's solve: trials whose results would not fit in memory.
+    voi::montecarlo::check_trials(cfg.trials, 1)?;
     let system = &ncs.system;
     let for_channel = matches!(id, PolicyId::Optimal | PolicyId::VoipLossAware)
         && *channel != Channel::constant(system.delay());
@@ -51,7 +95,39 @@ pub fn simulate_policy(
     };
     let rule = build(&built_on.trigger, id, theta, opts)?;
     let policy = rule.as_policy();
-    let res = run_with_channel(ncs, &[Entry { policy, theta }], cfg, channel, cancel)?;
+    let entries = [Entry { policy, theta }];
+    if let Some(limit) = limit.filter(|_| cfg.trials >= PILOT_FROM) {
+        let pilot = McConfig {
+            trials: pilot_trials(cfg.trials),
+            ..*cfg
+        };
+        let start = std::time::Instant::now();
+        run_with_channel(ncs, &entries, &pilot, channel, cancel)?;
+        let took = start.elapsed().as_secs_f64();
+        let estimate = took * cfg.trials as f64 / pilot.trials as f64;
+        if estimate > limit.max_seconds {
+            return Err(voi::Error::param(
+                "trials",
+                cfg.trials,
+                &format!(
+                    "the run would take about {} (a pilot of {} trials took {took:.3} s), more than the limit of {}; run fewer trials (or several runs with different seeds, pooled)",
+                    human_duration(estimate),
+                    pilot.trials,
+                    human_duration(limit.max_seconds)
+                ),
+            )
+            .into());
+        }
+        if estimate > limit.say_above {
+            (limit.say)(&format!(
+                "about {} for {} trials (a pilot of {} took {took:.3} s); Ctrl-C stops it",
+                human_duration(estimate),
+                cfg.trials,
+                pilot.trials
+            ));
+        }
+    }
+    let res = run_with_channel(ncs, &entries, cfg, channel, cancel)?;
     Ok(Simulated {
         report: res.reports[0].clone(),
         built_for,
@@ -69,8 +145,22 @@ impl Simulated {
         periodic: Option<(usize, usize)>,
     ) -> serde_json::Value {
         let r = &self.report;
+        // The label that names the policy alone: periodic with its period
+        // (and a non-zero offset), as `compare` and the studies label it.
+        let label = match periodic {
+            Some((p, 0)) => format!("periodic:{p}"),
+            Some((p, o)) => format!("periodic:{p}:{o}"),
+            None => r.policy.clone(),
+        };
+        // No loss is `null`, not the variant's name.
+        let mut channel_json = serde_json::to_value(channel).unwrap_or(serde_json::Value::Null);
+        if let Some(l) = channel_json.get_mut("loss") {
+            if l == "None" {
+                *l = serde_json::Value::Null;
+            }
+        }
         serde_json::json!({
-            "policy": r.policy,
+            "policy": label,
             "theta": r.theta,
             "period": periodic.map(|p| p.0),
             "offset": periodic.map(|p| p.1),
@@ -93,7 +183,7 @@ impl Simulated {
             "delay": system.delay(),
             "horizon": system.horizon(),
             "system": system.spec(),
-            "channel": channel,
+            "channel": channel_json,
             "rule_built_for": self.built_for,
             "version": voi::VERSION,
         })

@@ -40,7 +40,19 @@ pub struct Estimate {
 
 impl Estimate {
     /// Mean, standard error and 95 % CI of a sample (two-pass variance).
+    /// A sample of one value throughout (a deterministic quantity, such as
+    /// the rate of a periodic schedule) has that value as its mean and a
+    /// standard error of exactly 0, not the rounding of the two passes.
     pub fn of(xs: &[f64]) -> Estimate {
+        if xs.len() >= 2 && xs.iter().all(|&x| x == xs[0]) {
+            let mean = xs[0];
+            return Estimate {
+                mean,
+                se: 0.0,
+                ci_low: mean,
+                ci_high: mean,
+            };
+        }
         let n = xs.len() as f64;
         let mean = xs.iter().sum::<f64>() / n;
         if xs.len() < 2 {
@@ -325,6 +337,38 @@ impl Work {
 /// of the decomposition].
 type TrialSums = [f64; 6];
 
+/// Bytes a run keeps per trial while it runs, for `policies` policies: each
+/// trial's sums (a vector of one [`TrialSums`] a policy, with the
+/// allocator's header), and the per-trial columns the estimates are taken
+/// over (at most eight f64 columns of one policy at a time).
+pub fn bytes_per_trial(policies: usize) -> u64 {
+    let header = std::mem::size_of::<Vec<TrialSums>>() as u64 + 16;
+    header + (policies * std::mem::size_of::<TrialSums>()) as u64 + 8 * 8
+}
+
+/// Refuses a number of trials whose per-trial results ([`bytes_per_trial`])
+/// would not fit the memory this machine has available
+/// ([`crate::memory::available_memory`]), with the figures, before the run
+/// starts (instead of an abort, or a run that cannot end).
+pub fn check_trials(trials: usize, policies: usize) -> Result<()> {
+    let needed = (trials as u64).saturating_mul(bytes_per_trial(policies));
+    if let Some(available) = crate::memory::available_memory() {
+        if needed > available {
+            return Err(Error::param(
+                "trials",
+                trials,
+                &format!(
+                    "the run would keep {:.2} GiB of per-trial results ({} bytes a trial) but this machine has {:.2} GiB of memory available; run fewer trials (or several runs with different seeds, pooled)",
+                    crate::memory::gib(needed),
+                    bytes_per_trial(policies),
+                    crate::memory::gib(available)
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Simulates one trial of one policy; dispatches to a copy of the loop
 /// compiled for fixed (n, m) when both are dimensions of [`crate::fixed`], so every short vector
 /// loop is unrolled and bounds-checked once.
@@ -531,6 +575,7 @@ fn run_inner(
     if entries.is_empty() {
         return Err(Error::param("policies", 0, "give at least one policy"));
     }
+    check_trials(cfg.trials, entries.len())?;
     if let Some(tt) = cfg.trace_trial {
         if tt >= cfg.trials {
             return Err(Error::param(

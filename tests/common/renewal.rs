@@ -51,8 +51,10 @@ pub fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
     (x, w)
 }
 
-/// Solves A u = b in place (Gaussian elimination, partial pivoting).
-fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Vec<f64> {
+/// Solves A u = b for N right-hand sides at once (Gaussian elimination,
+/// partial pivoting: each column of b undergoes what a solve of it alone
+/// would).
+fn solve<const N: usize>(mut a: Vec<Vec<f64>>, mut b: Vec<[f64; N]>) -> Vec<[f64; N]> {
     let n = b.len();
     for c in 0..n {
         let p = (c..n)
@@ -65,13 +67,18 @@ fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Vec<f64> {
             for k in c..n {
                 a[r][k] -= f * a[c][k];
             }
-            b[r] -= f * b[c];
+            let bc = b[c];
+            for (x, y) in b[r].iter_mut().zip(bc) {
+                *x -= f * y;
+            }
         }
     }
-    let mut u = vec![0.0; n];
+    let mut u = vec![[0.0; N]; n];
     for r in (0..n).rev() {
-        let s: f64 = (r + 1..n).map(|k| a[r][k] * u[k]).sum();
-        u[r] = (b[r] - s) / a[r][r];
+        for q in 0..N {
+            let s: f64 = (r + 1..n).map(|k| a[r][k] * u[k][q]).sum();
+            u[r][q] = (b[r][q] - s) / a[r][r];
+        }
     }
     u
 }
@@ -90,10 +97,15 @@ pub struct Scalar {
 }
 
 impl Scalar {
-    /// g(β): the average cost per stage of "send iff |η| > β".
+    /// g(β): the average cost per stage of "send iff |η| > β" (on 96
+    /// Gauss–Legendre nodes).
     pub fn average_cost(&self, beta: f64) -> f64 {
+        self.average_cost_on(beta, 96)
+    }
+    /// g(β) on `nodes` Gauss–Legendre nodes of [−β, β].
+    pub fn average_cost_on(&self, beta: f64, nodes: usize) -> f64 {
         let sigma = self.w.sqrt();
-        let (z, wz) = gauss_legendre(96);
+        let (z, wz) = gauss_legendre(nodes);
         let y: Vec<f64> = z.iter().map(|z| beta * z).collect();
         let wy: Vec<f64> = wz.iter().map(|w| beta * w).collect();
         let n = y.len();
@@ -104,10 +116,55 @@ impl Scalar {
                     .collect()
             })
             .collect();
-        let c = solve(a.clone(), y.iter().map(|x| self.m * x * x).collect());
-        let steps = solve(a, vec![1.0; n]);
-        let start = |f: &[f64]| -> f64 { (0..n).map(|j| phi(y[j], sigma) * wy[j] * f[j]).sum() };
-        (self.theta + start(&c)) / (1.0 + start(&steps))
+        let u = solve(a, y.iter().map(|x| [self.m * x * x, 1.0]).collect());
+        let start = |q: usize| -> f64 { (0..n).map(|j| phi(y[j], sigma) * wy[j] * u[j][q]).sum() };
+        (self.theta + start(0)) / (1.0 + start(1))
+    }
+    /// The optimal average cost over every threshold, never and always
+    /// sending included, for any ratio of θ/m to σ² (the thresholds of a
+    /// high price reach many σ): g(β) with nodes a third of σ apart (at
+    /// least 64, at most 900: beyond, β > 150 σ, is not resolved here and
+    /// left out), scanned log-spaced from σ/2 to 4·max(√(θ/m), σ), then
+    /// golden section about the best scan point; against θ (send every
+    /// step) and, for a stable loop, m σ²/(1 − a²) (never send, the limit
+    /// of g as β → ∞).
+    pub fn optimal_average_cost(&self) -> f64 {
+        let sigma = self.w.sqrt();
+        let g = |beta: f64| -> f64 {
+            let nodes = ((6.0 * beta / sigma).ceil() as usize).max(64);
+            if nodes > 900 {
+                return f64::INFINITY;
+            }
+            let v = self.average_cost_on(beta, nodes);
+            if v.is_nan() || v < 0.0 {
+                f64::INFINITY
+            } else {
+                v
+            }
+        };
+        let (t_min, t_max) = (0.5 * sigma, 4.0 * (self.theta / self.m).sqrt().max(sigma));
+        let ts: Vec<f64> = (0..40)
+            .map(|i| t_min * (t_max / t_min).powf(i as f64 / 39.0))
+            .collect();
+        let best = (0..ts.len())
+            .min_by(|&i, &j| g(ts[i]).total_cmp(&g(ts[j])))
+            .unwrap();
+        let (mut lo, mut hi) = (ts[best.saturating_sub(1)], ts[(best + 1).min(ts.len() - 1)]);
+        let r = (5f64.sqrt() - 1.0) / 2.0;
+        for _ in 0..40 {
+            let (x1, x2) = (hi - r * (hi - lo), lo + r * (hi - lo));
+            if g(x1) < g(x2) {
+                hi = x2;
+            } else {
+                lo = x1;
+            }
+        }
+        let never = if self.a.abs() < 1.0 {
+            self.m * self.w / (1.0 - self.a * self.a)
+        } else {
+            f64::INFINITY
+        };
+        g(0.5 * (lo + hi)).min(never).min(self.theta)
     }
     /// min_β g(β) and its argmin: a scan over (0, β_max], then golden
     /// section around the best scan point.

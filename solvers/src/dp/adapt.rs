@@ -53,7 +53,7 @@ fn prepare_observable(
         problem.clone()
     } else {
         let long = problem.with_stages(stages)?;
-        prep = build(&long, &plan, opts);
+        prep = build(&long, &plan, opts)?;
         long
     };
     let mut tries = 0;
@@ -69,7 +69,7 @@ fn prepare_observable(
                 half.iter_mut().for_each(|h| *h *= 2.0);
             }
         }
-        prep = build(&probe, &plan, opts);
+        prep = build(&probe, &plan, opts)?;
     };
     for (half, &s) in plan.halves.iter_mut().zip(&plan.singular) {
         if s {
@@ -78,7 +78,7 @@ fn prepare_observable(
             }
         }
     }
-    Ok(build(problem, &plan, opts))
+    build(problem, &plan, opts)
 }
 
 /// Solves the optimal triggering problem for one θ by backward induction.

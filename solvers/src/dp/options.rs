@@ -244,6 +244,33 @@ impl SolveOptions {
     }
 }
 
+/// Refuses `needed` bytes of tables above the caller's `limit`
+/// ([`SolverError::MemoryLimit`]) or above the memory this machine has
+/// available now ([`SolverError::MemoryUnavailable`], where
+/// [`available_memory`] knows it; the blocks this crate's pool holds for
+/// reuse count as available).
+pub fn check_memory(needed: u64, limit: u64) -> Result<()> {
+    let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
+    if needed > limit {
+        return Err(SolverError::MemoryLimit {
+            needed,
+            needed_gib: gib(needed),
+            limit,
+        });
+    }
+    match available_memory().map(|a| a.saturating_add(crate::pool::pooled_bytes() as u64)) {
+        Some(available) if needed > available => Err(SolverError::MemoryUnavailable {
+            needed,
+            needed_gib: gib(needed),
+            available,
+            available_gib: gib(available),
+        }),
+        _ => Ok(()),
+    }
+}
+
+pub use voi::memory::available_memory;
+
 /// Bytes the tables of one solve need: G_k for k = 0..=K (8 bytes a node
 /// each), the interpolation stencil (a u32 base cell and n f64 local
 /// coordinates, 4 + 8n bytes a node: [`crate::grid::Stencil`]) and the

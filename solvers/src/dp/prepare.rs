@@ -195,14 +195,10 @@ pub(super) fn plan(
     if problem.stages() == 0 {
         return Err(SolverError::NoStages);
     }
-    let needed = memory_needed(n, opts.grid(), problem.stages());
-    if needed > opts.max_memory() {
-        return Err(SolverError::MemoryLimit {
-            needed,
-            needed_gib: needed as f64 / (1u64 << 30) as f64,
-            limit: opts.max_memory(),
-        });
-    }
+    check_memory(
+        memory_needed(n, opts.grid(), problem.stages()),
+        opts.max_memory(),
+    )?;
     let mut wh = Whitening::new(problem.w())?;
     let distinct = match problem.weights() {
         voi::problem::StageWeights::Constant(_) => 1,
@@ -296,6 +292,9 @@ pub(super) fn plan(
         s * (1.0 / distinct as f64)
     };
     let mut checked = false;
+    // The largest θ whose no-send box stays within MAX_HALF (where known:
+    // the definite stages').
+    let mut theta_max = f64::INFINITY;
     for (k, mk) in m_t.iter().enumerate() {
         let mut half = vec![opts.margin(); n];
         let pd = definite(mk);
@@ -304,6 +303,7 @@ pub(super) fn plan(
             let minv = spd_inverse("M_k", mk)?;
             for (i, h) in half.iter_mut().enumerate() {
                 *h += ladder((theta * minv[(i, i)]).sqrt());
+                theta_max = theta_max.min(MAX_HALF * MAX_HALF / 4.0 / minv[(i, i)]);
             }
         } else if !pd {
             if !checked {
@@ -334,6 +334,13 @@ pub(super) fn plan(
         }
         if opts.box_scale() != 1.0 {
             half.iter_mut().for_each(|h| *h *= opts.box_scale());
+        }
+        if half.iter().any(|h| h.is_nan() || h.abs() > MAX_HALF) {
+            return Err(SolverError::ThetaBeyondScale {
+                theta,
+                max_half: MAX_HALF,
+                theta_max: theta_max.is_finite().then_some(theta_max),
+            });
         }
         halves.push(half);
     }
@@ -491,11 +498,21 @@ pub(super) fn prepare_plan(
     opts: &SolveOptions,
 ) -> Result<(Prepared, Plan)> {
     let plan = plan(problem, theta, opts, true)?;
-    Ok((build(problem, &plan, opts), plan))
+    Ok((build(problem, &plan, opts)?, plan))
 }
 
-/// The grids of a plan.
-pub(super) fn build(problem: &TriggerProblem, plan: &Plan, opts: &SolveOptions) -> Prepared {
+/// The largest box half-width, in noise standard deviations, that a grid
+/// takes: beyond it the quadratic forms at its nodes (η'Mη, of order
+/// half²) would come near overflow, and no grid resolves the noise.
+pub const MAX_HALF: f64 = 1e150;
+
+/// The grids of a plan (the cancel flag is looked at before each stage's
+/// grid).
+pub(super) fn build(
+    problem: &TriggerProblem,
+    plan: &Plan,
+    opts: &SolveOptions,
+) -> Result<Prepared> {
     let Plan {
         wh,
         a_t,
@@ -511,6 +528,7 @@ pub(super) fn build(problem: &TriggerProblem, plan: &Plan, opts: &SolveOptions) 
     let distinct = *distinct;
     let mut grids: Vec<Arc<StageGrid>> = Vec::with_capacity(problem.stages() + 1);
     for k in 0..problem.stages() {
+        opts.check_cancel()?;
         let half = &halves[if distinct == 1 { 0 } else { k }];
         match grids.last() {
             Some(g) if &g.grid.half == half => grids.push(g.clone()),
@@ -537,7 +555,7 @@ pub(super) fn build(problem: &TriggerProblem, plan: &Plan, opts: &SolveOptions) 
     } else {
         Some(&wh.s_inv * problem.eta0_cov() * wh.s_inv.transpose())
     };
-    Prepared {
+    Ok(Prepared {
         s_inv: to_row_major(&wh.s_inv),
         whitening: wh.clone(),
         a_tilde: to_row_major(a_t),
@@ -557,7 +575,7 @@ pub(super) fn build(problem: &TriggerProblem, plan: &Plan, opts: &SolveOptions) 
         stencils: (0..pairs).map(|_| std::sync::OnceLock::new()).collect(),
         unseen: None,
         piloted: *piloted,
-    }
+    })
 }
 
 impl Prepared {
@@ -568,14 +586,10 @@ impl Prepared {
     /// memory limit is checked).
     pub fn with_larger_box(&self, scale: f64, opts: &SolveOptions) -> Result<Prepared> {
         let d = self.dim();
-        let needed = memory_needed(d, opts.grid(), self.stages);
-        if needed > opts.max_memory() {
-            return Err(SolverError::MemoryLimit {
-                needed,
-                needed_gib: needed as f64 / (1u64 << 30) as f64,
-                limit: opts.max_memory(),
-            });
-        }
+        check_memory(
+            memory_needed(d, opts.grid(), self.stages),
+            opts.max_memory(),
+        )?;
         let mut grids: Vec<Arc<StageGrid>> = Vec::with_capacity(self.grids.len());
         for (k, g) in self.grids.iter().enumerate() {
             if k > 0 && Arc::ptr_eq(g, &self.grids[k - 1]) {

@@ -45,15 +45,18 @@ impl Tables {
     /// slots if `rolling`): G_K ≡ 0 is zeroed; the others are written by
     /// the pass before they are read (every stage writes its whole table),
     /// so their pooled storage is taken as it is.
-    fn for_pass(count: usize, nodes: usize, rolling: bool) -> Tables {
+    fn for_pass(count: usize, nodes: usize, rolling: bool) -> Result<Tables> {
         let mut t = Tables {
-            data: Buffer::reused(if rolling { 2 } else { count } * nodes),
+            data: Buffer::try_reused(
+                if rolling { 2 } else { count } * nodes,
+                "the value tables G_0..G_K",
+            )?,
             nodes,
             rolling,
         };
         let last = t.slot(count - 1);
         t.data[last * nodes..(last + 1) * nodes].fill(0.0);
-        t
+        Ok(t)
     }
     fn slot(&self, k: usize) -> usize {
         if self.rolling {
@@ -97,7 +100,7 @@ impl std::ops::Index<usize> for Tables {
 /// [`solve`](crate::dp::solve) on prepared grids.
 pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> Result<Solution> {
     let total = prep.grids[0].grid.total;
-    let g = Tables::for_pass(prep.stages + 1, total, false);
+    let g = Tables::for_pass(prep.stages + 1, total, false)?;
     backward(prep, theta, opts, g)
 }
 
@@ -105,7 +108,7 @@ pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> R
 /// keeping only two stages' tables instead of K + 1: for a check that
 /// needs the value only (the box check, a coarse grid's estimate).
 pub fn solve_cost(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> Result<f64> {
-    let g = Tables::for_pass(prep.stages + 1, prep.grids[0].grid.total, true);
+    let g = Tables::for_pass(prep.stages + 1, prep.grids[0].grid.total, true)?;
     Ok(backward(prep, theta, opts, g)?.expected_cost)
 }
 
@@ -239,9 +242,24 @@ pub struct StackedTables {
     pub whitening: Vec<f64>,
 }
 
+impl StackedTables {
+    /// Bytes a node of a stage takes in the stacked tables: V and ρ (f64)
+    /// and the decision (u8).
+    pub const BYTES_PER_NODE: u64 = 8 + 8 + 1;
+    /// Bytes of the stacked tables of `stages` stages of `nodes_per_stage`
+    /// nodes.
+    pub fn bytes(stages: usize, nodes_per_stage: u64) -> u64 {
+        (stages as u64)
+            .saturating_mul(nodes_per_stage)
+            .saturating_mul(Self::BYTES_PER_NODE)
+    }
+}
+
 impl Solution {
     /// The tables of every stage, stacked ([`StackedTables`]).
-    pub fn stacked_tables(&self) -> StackedTables {
+    /// [`SolverError::OutOfMemory`] when the allocator refuses the stacked
+    /// arrays ([`StackedTables::BYTES_PER_NODE`] a node and stage).
+    pub fn stacked_tables(&self) -> Result<StackedTables> {
         let k_stages = self.stages();
         let p = &self.prep;
         let d = p.dim();
@@ -249,9 +267,13 @@ impl Solution {
         let mut shape = vec![k_stages];
         shape.extend(std::iter::repeat_n(nodes, d));
         let per = nodes.pow(d as u32);
-        let mut v = Vec::with_capacity(k_stages * per);
-        let mut rho = Vec::with_capacity(k_stages * per);
-        let mut decision = Vec::with_capacity(k_stages * per);
+        let len = k_stages * per;
+        let what = "the stacked tables V, rho and decision";
+        let oom = |_| SolverError::out_of_memory(len, StackedTables::BYTES_PER_NODE as usize, what);
+        let (mut v, mut rho, mut decision) = (Vec::new(), Vec::new(), Vec::<u8>::new());
+        v.try_reserve_exact(len).map_err(oom)?;
+        rho.try_reserve_exact(len).map_err(oom)?;
+        decision.try_reserve_exact(len).map_err(oom)?;
         for k in 0..k_stages {
             let t = self.stage_tables(k);
             v.extend_from_slice(&t.v);
@@ -268,7 +290,7 @@ impl Solution {
             })
             .collect();
         let s = &p.whitening.s;
-        StackedTables {
+        Ok(StackedTables {
             shape,
             v,
             rho,
@@ -276,7 +298,7 @@ impl Solution {
             axes,
             whitening_shape: (s.nrows(), s.ncols()),
             whitening: voi::linalg::to_row_major(s),
-        }
+        })
     }
     /// Number of stages K.
     pub fn stages(&self) -> usize {
