@@ -23,6 +23,8 @@ ROWS = [
     ("±inf in a matrix", f"simulate --config {BAD}/inf.toml --policy always", "tests/validation.rs: non_finite_entries"),
     ("NaN θ", "dp_solve --theta nan --out OUT", "cli.rs: dp_solve_bad_inputs_leave_no_output"),
     ("infinite θ", "simulate --policy voip --theta inf", "cli.rs: dp_solve_bad_inputs_leave_no_output (dp_solve --theta inf)"),
+    ("--max-hours not positive", "simulate --policy always --max-hours 0", "cli.rs: an_absurd_run_is_refused_with_its_estimate"),
+    ("θ beyond the problem's scale", "dp_solve --theta 1e308 --out OUT", "python/tests/test_errors.py"),
     ("NaN grid margin (box span)", "dp_solve --margin nan --out OUT", "—"),
     ("negative grid margin", "dp_solve --margin -1 --out OUT", "—"),
     ("grid grading above 8", "dp_solve --grade 9 --out OUT", "—"),
@@ -40,6 +42,7 @@ ROWS = [
     ("graded grid too coarse for a singular weight's boxes (negative optimal cost)", "dp_solve --preset cart_pole --grid 9 --theta 0.01 --quiet --out OUT", "experiments/tests/errors_doc.rs; solvers dp::tests::a_negative_value_is_refused"),
     ("--box-tolerance not positive", "dp_solve --preset double_integrator --box-tolerance -1 --out OUT", "experiments/tests/errors_doc.rs"),
     ("singular stage weights, box not converged (warning, runs)", "dp_solve --preset dc_motor --grid 9 --grade 0 --theta 0.1 --quiet --out OUT", "tests/singular.rs (the box report); experiments/tests/errors_doc.rs"),
+    ("a policy valued below the optimum beyond the resolution (warning, runs)", "dp_solve --preset dc_motor --grid 17 --grade 0 --theta 0.03 --quiet --out OUT", "python/tests/test_native.py: test_a_policy_valued_below_the_optimum_warns_with_the_fix"),
     ("delay larger than the horizon (simulator: warning, runs)", f"simulate --config {BAD}/delay_gt_horizon.toml --policy always --trials 10", "tests/validation.rs: delay_and_horizon_rules (the flag)"),
     ("(A, B) not stabilisable where a DARE is needed", f"dp_solve --stationary --config {BAD}/unstabilisable.toml --out OUT", "tests/lqg.rs: unstabilisable_pair_is_refused"),
     ("every stage weight zero (nothing to decide)", f"dp_solve --config {BAD}/zero_weights.toml --out OUT", "tests/oracles.rs: bad_inputs_are_refused; tests/singular.rs: all_zero_weights_are_refused_with_the_reason"),
@@ -117,8 +120,12 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for cls, cmd, tests in ROWS:
             code, err = run(cmd, str(pathlib.Path(tmp) / "out"))
-            if "\n" in err:
+            if "\n" in err and code != 0:
                 raise SystemExit(f"{cmd}: more than one line on stderr:\n{err}")
+            # A run that only warns may warn of several things: the row
+            # documents its first warning (errors_doc.rs compares the first
+            # line of such a run).
+            err = err.splitlines()[0] if err else err
             msg = err.replace("|", "\\|")
             lines.append(f"| {cls} | `{cmd}` | {code} | `` {msg} `` | {tests} |")
     (ROOT / "docs/errors.md").write_text("\n".join(lines) + "\n")

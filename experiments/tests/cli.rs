@@ -1182,3 +1182,69 @@ fn dp_solve_warns_when_the_proxys_error_leaves_a_singular_box() {
     assert!(out.status.success());
     assert!(!String::from_utf8_lossy(&out.stderr).contains("VoIP's error"));
 }
+
+/// A table the allocator refuses is an error, not an abort: under a 2 GiB
+/// address-space limit (`ulimit -v`), dp_solve on the double integrator
+/// at grid 2001 (about 3.3 GiB of value tables, within --max-memory) exits
+/// with status 1 and one line saying how many bytes it could not get, and
+/// leaves no output. (On a machine with less than that available, the
+/// check against the available memory refuses it first: status 1 too.)
+#[test]
+fn a_refused_allocation_is_exit_status_1_with_one_line() {
+    let dir = scratch("cli", "oom");
+    let _ = std::fs::remove_dir_all(&dir);
+    let exe = env!("CARGO_BIN_EXE_dp_solve");
+    let script = format!(
+        "ulimit -v 2097152 && exec '{exe}' --preset double_integrator --theta 1e-3 --grid 2001 --grade 0 --tables none --max-memory 1099511627776 --quiet --out '{}'",
+        dir.display()
+    );
+    let out = Command::new("sh").arg("-c").arg(&script).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "stderr: {err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "stderr: {err}");
+    assert!(
+        err.starts_with("error: could not allocate ") || err.contains("of memory available"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked") && !err.contains("memory allocation of"));
+    assert!(!dir.exists(), "output folder created");
+}
+
+/// A run that would take far longer than --max-hours is refused at once
+/// with the estimate of a pilot (10⁸ trials of the paper take minutes on
+/// any machine; the limit here is 0.36 s), and trials whose results would
+/// not fit in memory are refused before anything runs.
+#[test]
+fn an_absurd_run_is_refused_with_its_estimate() {
+    let out = bin("simulate")
+        .args([
+            "--policy",
+            "voip",
+            "--theta",
+            "0.3",
+            "--trials",
+            "100000000",
+            "--max-hours",
+            "0.0001",
+        ])
+        .output()
+        .unwrap();
+    assert_bad_input(&out);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("the run would take about") && err.contains("a pilot of"),
+        "{err}"
+    );
+    let out = bin("simulate")
+        .args(["--policy", "always", "--trials", "18446744073709551615"])
+        .output()
+        .unwrap();
+    assert_bad_input(&out);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("GiB of per-trial results"), "{err}");
+    let out = bin("simulate")
+        .args(["--policy", "always", "--max-hours", "0"])
+        .output()
+        .unwrap();
+    assert_bad_input(&out);
+}

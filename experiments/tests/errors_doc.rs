@@ -69,7 +69,14 @@ fn every_documented_error_is_the_actual_one() {
             "{}: `{cmd}`: {got}",
             r[0]
         );
-        assert_eq!(got.trim_end(), want, "{}: `{cmd}`", r[0]);
+        // A run that only warns documents its first warning (it may warn
+        // of more than one thing); a refusal is exactly one line.
+        let got = if want_code == 0 {
+            got.lines().next().unwrap_or_default().to_string()
+        } else {
+            got.trim_end().to_string()
+        };
+        assert_eq!(got, want, "{}: `{cmd}`", r[0]);
         if want_code != 0 {
             assert!(!out.exists(), "{}: output folder created", r[0]);
         }

@@ -4,6 +4,8 @@
 //! shipped default spec parses, and bad specs are refused with one line.
 
 mod common;
+#[path = "../../tests/common/renewal.rs"]
+mod renewal;
 use common::{ok, scratch};
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -384,40 +386,41 @@ fn unbounded_random_moments_are_said_not_printed() {
     }
     let text = std::fs::read_to_string(dir.join("summary.json")).unwrap();
     assert!(text.contains("\"mean_cost\": null"), "JSON says null");
+    // The same run in the default suite for the bound (the shipped study's
+    // test is --ignored): at every capacity the Lagrangian bound is not
+    // above any scheduler's mean cost beyond three standard errors of the
+    // replications and the bound's own error.
+    let checked = bound_below_every_mean(&summary, false);
+    assert!(checked >= spec.capacities.len(), "{checked} rows checked");
 }
 
-/// MODEL.md §9 on the shipped spec: at every capacity the Lagrangian
-/// lower bound is not above any scheduler's simulated mean cost (beyond
-/// three standard errors), it is a maximum over the price (the relaxed
-/// send rate there is c/N, and the bound falls at ±10 % of λ*), and the
-/// exact-VoI index priced at λ* is within 0.5 % of it at c/N ≥ 1/10.
-#[test]
-fn the_lagrangian_bound_holds_and_the_lambda_priced_index_reaches_it() {
-    let spec = parse_multi_spec(MULTILOOP_SPEC).unwrap();
-    let dir = scratch("multiloop", "bound");
-    let summary = run(&spec, &dir, true).unwrap();
-    assert_eq!(summary.bounds.len(), spec.capacities.len());
-    for r in &summary.rows {
+/// At every capacity of `summary`, the Lagrangian bound is not above any
+/// scheduler's mean cost beyond the error of the comparison: three
+/// standard errors of the replications' mean and the bound's own error
+/// (the last move of its grid; taken as 0 where the refinement left none,
+/// unless `converged` is required). The number of rows checked.
+fn bound_below_every_mean(
+    summary: &voi_experiments::multiloop::MultiSummary,
+    converged: bool,
+) -> usize {
+    let mut checked = 0;
+    for r in summary.rows.iter().filter(|r| !r.run.mean_cost.is_nan()) {
         let s = &r.run;
-        if s.mean_cost.is_nan() {
-            assert!(r.above_bound.is_nan(), "{} c {}", s.scheduler, s.capacity);
-            continue;
-        }
-        // Against the error of the comparison: the replications' se of
-        // the mean, and the bound's own (the last move of its grid).
         let b = summary
             .bound_grids
             .iter()
             .find(|b| b.capacity == s.capacity)
             .unwrap();
         assert!(
-            b.converged,
+            b.converged || !converged,
             "c = {}: bound not converged: {:?}",
-            s.capacity, b.grids
+            s.capacity,
+            b.grids
         );
         assert!(r.replications >= 2 && r.replication_se.is_finite());
+        let err = if b.error.is_finite() { b.error } else { 0.0 };
         assert!(
-            r.bound <= s.mean_cost + 3.0 * r.replication_se + b.error,
+            r.bound <= s.mean_cost + 3.0 * r.replication_se + err,
             "c = {}, {}: bound {} above the mean cost {} ± {} (bound error {})",
             s.capacity,
             s.scheduler,
@@ -426,6 +429,38 @@ fn the_lagrangian_bound_holds_and_the_lambda_priced_index_reaches_it() {
             r.replication_se,
             b.error
         );
+        checked += 1;
+    }
+    checked
+}
+
+/// MODEL.md §9 on the shipped spec: at every capacity the Lagrangian
+/// lower bound is not above any scheduler's simulated mean cost (beyond
+/// three standard errors), it is a maximum over the price (the relaxed
+/// send rate there is c/N, and the bound falls at ±10 % of λ*), and the
+/// exact-VoI index priced at λ* is within 0.5 % of it at c/N ≥ 1/10.
+///
+/// The whole shipped study, about 3½ minutes on two cores (its bound's
+/// stationary solves on grids up to 513 dominate, whatever the number of
+/// loops), so it is not in the default run, which keeps CI within its
+/// time: `cargo test --release -p voi-experiments --test multiloop --
+/// --ignored` runs it, and must pass whenever the spec or its numbers in
+/// docs/multiloop.md change. The default run checks the bound against the
+/// independent renewal computation (below) and on the quick spec.
+#[test]
+#[ignore = "the shipped multiloop study, 3-4 minutes: run with --ignored"]
+fn the_lagrangian_bound_holds_and_the_lambda_priced_index_reaches_it() {
+    let spec = parse_multi_spec(MULTILOOP_SPEC).unwrap();
+    let dir = scratch("multiloop", "bound");
+    let summary = run(&spec, &dir, true).unwrap();
+    assert_eq!(summary.bounds.len(), spec.capacities.len());
+    bound_below_every_mean(&summary, true);
+    for r in &summary.rows {
+        let s = &r.run;
+        if s.mean_cost.is_nan() {
+            assert!(r.above_bound.is_nan(), "{} c {}", s.scheduler, s.capacity);
+            continue;
+        }
         if s.scheduler == "exact_lagrange" && r.capacity_fraction >= 0.1 {
             assert!(
                 r.above_bound_pct.abs() <= 0.5,
@@ -503,137 +538,9 @@ fn solve_opts(grid: usize, margin: f64) -> voi_solvers::SolveOptions {
     .unwrap()
 }
 
-/// Gauss–Legendre nodes and weights on [−1, 1] (Newton on P_n).
-fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
-    // P_n(z) and P_n'(z) by the three-term recurrence.
-    let legendre = |z: f64| {
-        let (mut p0, mut p1) = (1.0, z);
-        for k in 2..=n {
-            let p2 = ((2 * k - 1) as f64 * z * p1 - (k - 1) as f64 * p0) / k as f64;
-            p0 = p1;
-            p1 = p2;
-        }
-        (p1, n as f64 * (z * p1 - p0) / (z * z - 1.0))
-    };
-    let (mut x, mut w) = (vec![0.0; n], vec![0.0; n]);
-    for i in 0..n {
-        let mut z = (std::f64::consts::PI * (i as f64 + 0.75) / (n as f64 + 0.5)).cos();
-        for _ in 0..100 {
-            let (p, dp) = legendre(z);
-            let dz = p / dp;
-            z -= dz;
-            if dz.abs() < 1e-15 {
-                break;
-            }
-        }
-        let (_, dp) = legendre(z);
-        x[i] = z;
-        w[i] = 2.0 / ((1.0 - z * z) * dp * dp);
-    }
-    (x, w)
-}
-
-/// The optimal average cost of a scalar stationary triggering problem
-/// (η' = aη + w, w ~ N(0, v); a send costs θ and resets η to 0, a step
-/// without one costs mη²) by renewal theory, independent of the grid DP:
-/// the optimum sends iff |η| > t; a cycle runs from the state after a send
-/// (η ~ N(0, v)) to the next send, and with u_f the expected sum of f over
-/// its steps without a send, u_f(x) = f(x) + ∫_{−t}^{t} φ_v(y − ax) u_f(y) dy
-/// on [−t, t] (Nyström on Gauss–Legendre nodes, the kernel is smooth),
-/// g(t) = (θ + E u_{mη²})/(1 + E u_1); g minimised over t, with t = ∞
-/// (never send: m v/(1 − a²)) for a stable loop and t = 0 (always: θ).
-fn renewal_average_cost(a: f64, v: f64, m: f64, theta: f64) -> f64 {
-    let phi = |z: f64| (-0.5 * z * z / v).exp() / (2.0 * std::f64::consts::PI * v).sqrt();
-    let sigma = v.sqrt();
-    let t_max = 4.0 * (theta / m).sqrt().max(sigma);
-    let g_of = |t: f64| -> f64 {
-        // Nodes a third of σ apart (the kernel φ_v must be resolved), at
-        // least 64.
-        let n = ((3.0 * 2.0 * t / sigma).ceil() as usize).max(64);
-        if n > 900 {
-            // Beyond what this check resolves (t > 150 σ).
-            return f64::INFINITY;
-        }
-        let (gx, gw) = gauss_legendre(n);
-        let y: Vec<f64> = gx.iter().map(|&z| t * z).collect();
-        let w: Vec<f64> = gw.iter().map(|&z| t * z).collect();
-        // (I − K) u = [m y², 1], by Gaussian elimination with pivoting.
-        let mut mat = vec![0.0; n * n];
-        for i in 0..n {
-            for j in 0..n {
-                mat[i * n + j] = f64::from(i == j) - w[j] * phi(y[j] - a * y[i]);
-            }
-        }
-        let mut rhs: Vec<[f64; 2]> = y.iter().map(|&x| [m * x * x, 1.0]).collect();
-        for c in 0..n {
-            let p = (c..n)
-                .max_by(|&i, &j| mat[i * n + c].abs().total_cmp(&mat[j * n + c].abs()))
-                .unwrap();
-            for k in 0..n {
-                mat.swap(c * n + k, p * n + k);
-            }
-            rhs.swap(c, p);
-            for r in c + 1..n {
-                let f = mat[r * n + c] / mat[c * n + c];
-                for k in c..n {
-                    mat[r * n + k] -= f * mat[c * n + k];
-                }
-                let (rc, rr) = (rhs[c], &mut rhs[r]);
-                rr[0] -= f * rc[0];
-                rr[1] -= f * rc[1];
-            }
-        }
-        let mut u = vec![[0.0; 2]; n];
-        for r in (0..n).rev() {
-            let mut s = rhs[r];
-            for k in r + 1..n {
-                s[0] -= mat[r * n + k] * u[k][0];
-                s[1] -= mat[r * n + k] * u[k][1];
-            }
-            u[r] = [s[0] / mat[r * n + r], s[1] / mat[r * n + r]];
-        }
-        let (mut cost, mut steps) = (0.0, 0.0);
-        for j in 0..n {
-            cost += w[j] * phi(y[j]) * u[j][0];
-            steps += w[j] * phi(y[j]) * u[j][1];
-        }
-        if !(cost >= 0.0 && steps >= 0.0) {
-            return f64::INFINITY;
-        }
-        (theta + cost) / (1.0 + steps)
-    };
-    // A scan of t, then golden section about the best point.
-    // Log-spaced from σ/2 to t_max.
-    let t_min = 0.5 * sigma;
-    let ts: Vec<f64> = (0..40)
-        .map(|i| t_min * (t_max / t_min).powf(i as f64 / 39.0))
-        .collect();
-    let best = (0..ts.len())
-        .min_by(|&i, &j| g_of(ts[i]).total_cmp(&g_of(ts[j])))
-        .unwrap();
-    let (mut lo, mut hi) = (ts[best.saturating_sub(1)], ts[(best + 1).min(ts.len() - 1)]);
-    let r = (5f64.sqrt() - 1.0) / 2.0;
-    for _ in 0..40 {
-        let (x1, x2) = (hi - r * (hi - lo), lo + r * (hi - lo));
-        if g_of(x1) < g_of(x2) {
-            hi = x2;
-        } else {
-            lo = x1;
-        }
-    }
-    // t = ∞ (never send) for a stable loop: the stationary cost m v/(1 − a²),
-    // the limit of g(t).
-    let never = if a.abs() < 1.0 {
-        m * v / (1.0 - a * a)
-    } else {
-        f64::INFINITY
-    };
-    g_of(0.5 * (lo + hi)).min(never).min(theta)
-}
-
 /// The Lagrangian bound against an independent computation: on a family
 /// of scalar loops, each type's optimal average cost g_i(λ) by renewal
-/// theory ([`renewal_average_cost`]), and LB(λ*) from them, agree with the
+/// theory (`renewal::Scalar::optimal_average_cost`, tests/common/renewal.rs), and LB(λ*) from them, agree with the
 /// study's bound (relative value iteration on its converged grid) within
 /// the error the study reports for it; and the grid's g_i converge to the
 /// renewal value.
@@ -667,7 +574,13 @@ delay = [0, 2]
         let mut lb = -b.lambda * q;
         for (t, &k) in pop.types.iter().zip(&counts) {
             assert_eq!(t.n, 1);
-            let g = renewal_average_cost(t.a[0], t.w[0], t.m[0], b.lambda);
+            let g = renewal::Scalar {
+                a: t.a[0],
+                w: t.w[0],
+                m: t.m[0],
+                theta: b.lambda,
+            }
+            .optimal_average_cost();
             lb += k as f64 / nl * (t.constant + g);
             // The grid's own g at that price, on the converged grid.
             let opts = solve_opts(grid, spec.margin);

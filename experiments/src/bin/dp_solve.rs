@@ -360,8 +360,16 @@ struct Row {
     table: [f64; 10],
 }
 
+/// `theta_<θ>`: θ as Rust prints it (shortest round trip), or in
+/// scientific notation when that is long (θ = 1e290 would be 291 digits,
+/// beyond a file name's length).
 fn theta_dir_name(theta: f64) -> String {
-    format!("theta_{theta}")
+    let plain = format!("{theta}");
+    if plain.len() <= 24 {
+        format!("theta_{plain}")
+    } else {
+        format!("theta_{theta:e}")
+    }
 }
 
 fn npy_err(path: &Path, e: impl std::fmt::Display) -> CliError {
@@ -672,20 +680,18 @@ fn solve_theta(
     let (best_p, best_m) = best_period(&t, theta, max_period)?
         .ok_or_else(|| CliError::internal("no period evaluated"))?;
     // Discretisation error: the change against a grid of half the resolution.
-    let coarse_nodes = {
-        let c = (opts.grid() - 1) / 2 + 1;
-        if c.is_multiple_of(2) {
-            c + 1
-        } else {
-            c
-        }
-    };
-    let coarse = opts.with_grid(coarse_nodes.max(dp::MIN_GRID))?;
-    let coarse_cost = t.cost_of(dp::solve(tp, theta, &coarse)?.expected_cost);
-    let disc = (backward_cost - coarse_cost).abs();
+    let d = voi_solvers::discretisation_error(&t, theta, opts, backward_cost)?;
+    let disc = d.error;
+    let disc_warning = disc.is_nan().then(|| {
+        format!(
+            "θ = {theta}: no discretisation estimate: the grid of half the resolution ({} nodes per axis, grade {}) is too coarse for this problem's boxes, so this result's resolution is unknown; compare it with a finer --grid",
+            d.coarse_grid,
+            opts.grade()
+        )
+    });
     let gap_of = |m: &voi::Metrics| (m.total_cost - optimal_cost) / optimal_cost;
     let gap = gap_of(&voip_m);
-    let (box_report, box_warnings) = box_check(
+    let (box_report, mut box_warnings) = box_check(
         target,
         theta,
         sol,
@@ -695,6 +701,20 @@ fn solve_theta(
         box_tolerance,
         voip_m.rate,
     )?;
+    box_warnings.extend(disc_warning);
+    // A policy valued below the optimum by more than the resolution.
+    let mut below = voi_solvers::below_optimum(&cmp, disc);
+    if optimal_cost - best_m.total_cost > disc {
+        below.push((PolicyId::periodic(best_p), optimal_cost - best_m.total_cost));
+    }
+    if !below.is_empty() {
+        box_warnings.push(voi_solvers::resolution_warning(
+            theta,
+            optimal_cost,
+            &below,
+            disc,
+        ));
+    }
     let tdir = dir.join(theta_dir_name(theta));
     std::fs::create_dir_all(&tdir).map_err(|e| npy_err(&tdir, e))?;
     write_tables(&tdir, sol, sweep.tables)?;
@@ -706,7 +726,7 @@ fn solve_theta(
         "stages": sol.stages(),
         "version": voi::VERSION,
         "discretisation_error": disc,
-        "coarse_grid": coarse.grid(),
+        "coarse_grid": d.coarse_grid,
         "coordinates": "whitened: eta = S xi with S = axes.npz['whitening']; axis_i[k] holds stage k's nodes",
         "arrays": {
             "V": "V_k at the nodes, shape K x grid^n",

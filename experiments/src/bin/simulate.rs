@@ -48,6 +48,11 @@ struct Args {
     /// Seed of the random streams.
     #[arg(long, default_value_t = 0, allow_hyphen_values = true)]
     seed: u64,
+    /// Refuse a run estimated to take longer than this many hours (runs of
+    /// 100 000 trials or more are timed first by a pilot of 1 % of their
+    /// trials; the estimate is printed when it is over a minute).
+    #[arg(long, default_value_t = 24.0, allow_hyphen_values = true)]
+    max_hours: f64,
     #[arg(
         long,
         allow_hyphen_values = true,
@@ -164,6 +169,12 @@ fn simulate(args: Args) -> Result<(), CliError> {
     if args.trials == 0 {
         return Err(CliError::input("trials = 0: must be at least 1"));
     }
+    if !(args.max_hours.is_finite() && args.max_hours > 0.0) {
+        return Err(CliError::input(format!(
+            "max-hours = {}: must be a positive finite number of hours",
+            args.max_hours
+        )));
+    }
     if let Some(t) = args.theta {
         voi::policy::check_theta(t)?;
     }
@@ -216,6 +227,11 @@ fn simulate(args: Args) -> Result<(), CliError> {
         &cfg,
         &opts,
         &voi_experiments::interrupt_flag(),
+        Some(voi_solvers::simulate::TimeLimit {
+            max_seconds: args.max_hours * 3600.0,
+            say_above: 60.0,
+            say: |m| eprintln!("simulate: {m}"),
+        }),
     )?;
     let r = &sim.report;
     if args.json {
