@@ -19,6 +19,7 @@
 
 use pyo3::prelude::*;
 
+mod args;
 mod convert;
 mod run;
 mod simulate;

@@ -9,11 +9,14 @@
 //! waits for the worker to stop, and raises the `KeyboardInterrupt`.
 //!
 //! The libraries' errors become `ValueError` (bad input, the library's own
-//! message), `RuntimeError` (a numerical or internal failure) or
-//! `KeyboardInterrupt`. A panic is caught ([`guard`]) and raised as a
+//! message), `MemoryError` (the machine has not the memory a table needs,
+//! or the allocator refused it), `RuntimeError` (a numerical or internal
+//! failure) or `KeyboardInterrupt`. A panic is caught ([`guard`]) and raised as a
 //! `RuntimeError`: it never crosses into Python.
 
-use pyo3::exceptions::{PyKeyboardInterrupt, PyRuntimeError, PyValueError};
+use pyo3::exceptions::{
+    PyKeyboardInterrupt, PyMemoryError, PyRuntimeError, PyTypeError, PyValueError,
+};
 use pyo3::prelude::*;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -31,6 +34,10 @@ pub enum Failure {
     Input(String),
     /// A numerical or internal failure: `RuntimeError`.
     Internal(String),
+    /// An argument of the wrong type: `TypeError`.
+    Type(String),
+    /// Memory ran short (the machine's, or a process limit): `MemoryError`.
+    Memory(String),
     /// Stopped by the cancel flag.
     Interrupted,
 }
@@ -45,6 +52,8 @@ impl Failure {
         match self {
             Failure::Input(m) => PyValueError::new_err(m),
             Failure::Internal(m) => PyRuntimeError::new_err(m),
+            Failure::Memory(m) => PyMemoryError::new_err(m),
+            Failure::Type(m) => PyTypeError::new_err(m),
             Failure::Interrupted => PyKeyboardInterrupt::new_err("interrupted"),
         }
     }
@@ -67,6 +76,7 @@ impl From<voi_solvers::SolverError> for Failure {
         match e {
             voi_solvers::SolverError::Interrupted => Failure::Interrupted,
             voi_solvers::SolverError::Core(c) => c.into(),
+            e if e.is_out_of_memory() => Failure::Memory(e.to_string()),
             e if e.is_input_error() => Failure::Input(e.to_string()),
             e => Failure::Internal(e.to_string()),
         }

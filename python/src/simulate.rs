@@ -3,6 +3,7 @@
 //! simulated channel, `voi::montecarlo::run_with_channel`), returned as the
 //! dict of its JSON object.
 
+use crate::args::Int;
 use crate::convert::to_py;
 use crate::run::{interruptible, Failure};
 use crate::system::System;
@@ -142,70 +143,99 @@ fn channel(obj: Option<&Bound<'_, PyAny>>, tau: usize) -> PyResult<Channel> {
     Ok(ch)
 }
 
-/// A count argument (≥ 1), with the CLI's message.
-fn count(name: &str, v: i64) -> Result<usize, Failure> {
-    if v < 1 {
-        return Err(Failure::input(format!("{name} = {v}: must be at least 1")));
-    }
-    Ok(v as usize)
-}
-
-/// Monte Carlo estimate of the rate, mse, LQG cost and total cost Ψ per
-/// step of one triggering policy (MODEL.md §2), with standard errors and
-/// 95 % confidence intervals: the same run and the same keys as
-/// `simulate --json` (bit-identical for the same arguments and any thread
-/// count).
+/// Monte Carlo of one triggering policy on the plant.
 ///
-/// Args:
-///     system: a voi.System (a plant).
-///     policy: optimal, voip, voip_loss_aware, aoi, age_optimal, periodic,
-///         always or never (voi.POLICIES); periodic also as "periodic:P".
-///     theta: the transmission cost θ; needed by optimal, voip,
-///         voip_loss_aware, aoi and age_optimal; default 0 for the others
-///         (where it only enters the total cost).
-///     trials: number of Monte Carlo trials (≥ 1, default 1000).
-///     seed: seed of the random streams (default 0).
-///     period, offset: of the periodic policy (send iff k ≡ offset mod
-///         period; default 1 and 0).
-///     grid: nodes per axis of the exact solve of policy optimal (default
-///         as dp_solve: 65, or 21 when the grids have four dimensions).
-///     grade: graded grids of that solve, as voi.solve's (default as
-///         dp_solve: 0, or 3 when the grids have four dimensions).
-///     channel: None (the system's constant delay, no loss) or a dict with
-///         any of delay_pmf ({delay: probability}, pairs, or "2=0.7,3=0.3"),
-///         loss (i.i.d. loss probability), gilbert_elliott ((p_gb, p_bg,
-///         loss_good, loss_bad) bursts) and acks (bool: the sensor learns
-///         of each loss at once). optimal and voip_loss_aware are then
-///         built for that channel, as simulate does.
+/// Estimates, per step, the send rate, the mse of the controller's
+/// estimate, the LQG cost and the total cost Ψ = LQG cost + θ · rate, with
+/// standard errors and 95 % confidence intervals, over independent trials
+/// of the whole horizon (common random numbers: the same seed gives every
+/// policy the same noise).
 ///
-/// Returns:
-///     a dict with the keys of simulate --json: policy, theta, period,
-///     offset, trials, seed, rate, rate_se, mse, mse_se, lqg_cost,
-///     lqg_cost_se, total_cost, total_cost_se, ci95, delay, horizon,
-///     system, channel, rule_built_for, version.
+/// Parameters
+/// ----------
+/// system : voi.System
+///     A plant (not an abstract problem).
+/// policy : str
+///     A label: optimal, voip, voip_loss_aware, aoi, age_optimal,
+///     periodic, always or never (``voi.POLICIES``); periodic also as
+///     ``"periodic:P"`` or ``"periodic:P:OFFSET"``.
+/// theta : float, optional
+///     The transmission cost θ; needed by optimal, voip, voip_loss_aware,
+///     aoi and age_optimal; default 0 for the others (where it only enters
+///     the total cost).
+/// trials : int, default 1000
+///     Number of trials (at least 1; their results must fit the memory the
+///     machine has available).
+/// seed : int, default 0
+///     Seed of the random streams, in [0, 2^64).
+/// period, offset : int, default 1 and 0
+///     The periodic schedule: send iff k ≡ offset (mod period).
+/// grid, grade : optional
+///     The exact solve behind policy optimal, as for ``voi.solve``.
+/// channel : dict, optional
+///     None: the system's constant delay, no loss. Else any of
+///     ``delay_pmf`` ({delay: probability}, pairs, or "2=0.7,3=0.3"),
+///     ``loss`` (i.i.d. loss probability), ``gilbert_elliott`` ((p_gb, p_bg,
+///     loss_good, loss_bad) bursts) and ``acks`` (bool: the sensor learns
+///     of each loss at once); optimal and voip_loss_aware are then built
+///     for that channel.
 ///
-/// Warns (UserWarning) when the delay exceeds the horizon. Runs without
-/// the GIL; Ctrl-C stops it within a trial.
+/// Returns
+/// -------
+/// dict
+///     ``policy`` (the label), ``theta``, ``period``, ``offset``,
+///     ``trials``, ``seed``, ``rate``, ``rate_se``, ``mse``, ``mse_se``,
+///     ``lqg_cost``, ``lqg_cost_se``, ``total_cost``, ``total_cost_se``,
+///     ``ci95`` (a dict of [low, high] per quantity), ``delay``,
+///     ``horizon``, ``system`` (its matrices), ``channel`` (``loss`` is None
+///     without loss), ``rule_built_for`` and ``version``. A quantity that is
+///     the same in every trial has a standard error of exactly 0.
+///
+/// Raises
+/// ------
+/// ValueError, TypeError, KeyboardInterrupt
+///     Bad input; a wrong type; Ctrl-C (the run stops within a trial).
+///
+/// Warns
+/// -----
+/// UserWarning
+///     When the delay exceeds the horizon (no packet arrives in time).
+///
+/// Notes
+/// -----
+/// The same run and the same numbers as the command-line simulator, bit
+/// for bit, for any thread count. Runs without the GIL.
 #[pyfunction]
-#[pyo3(signature = (system, policy, *, theta=None, trials=1000, seed=0, period=1, offset=0, grid=None, grade=None, channel=None))]
+#[pyo3(signature = (system, policy, *, theta=None, trials=Int::Value(1000), seed=Int::Value(0), period=Int::Value(1), offset=Int::Value(0), grid=None, grade=None, channel=None))]
+#[pyo3(
+    text_signature = "(system, policy, *, theta=None, trials=1000, seed=0, period=1, offset=0, grid=None, grade=None, channel=None)"
+)]
 pub fn simulate<'py>(
     py: Python<'py>,
     system: PyRef<'py, System>,
     policy: &str,
     theta: Option<f64>,
-    trials: i64,
-    seed: i128,
-    period: i64,
-    offset: i64,
-    grid: Option<usize>,
+    trials: Int,
+    seed: Int,
+    period: Int,
+    offset: Int,
+    grid: Option<Int>,
     grade: Option<f64>,
     channel: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let ncs = system.plant("simulate")?;
     let sys = &ncs.system;
-    let trials = count("trials", trials)?;
-    let seed = u64::try_from(seed)
-        .map_err(|_| Failure::input(format!("seed = {seed}: must be an integer in [0, 2^64)")))?;
+    let trials: usize = match trials {
+        Int::Value(v) if v < 1 => {
+            return Err(Failure::input(format!("trials = {v}: must be at least 1")).into())
+        }
+        t => t.size("trials", "a number of trials in [1, 2^64)")?,
+    };
+    let seed: u64 = seed.within("seed", 0, u64::MAX as i128, "an integer in [0, 2^64)")?;
+    let (period, offset) = (period.steps("period")?, offset.steps("offset")?);
+    let grid = grid
+        .map(|g| g.size("grid", "an odd number of nodes per axis, at least 9"))
+        .transpose()?;
     if let Some(t) = theta {
         voi::policy::check_theta(t).map_err(Failure::from)?;
     }
@@ -277,7 +307,8 @@ pub fn simulate<'py>(
             seed,
             trace_trial: None,
         };
-        let sim = voi_solvers::simulate::simulate_policy(ncs, id, theta, &ch, &cfg, &opts, cancel)?;
+        let sim =
+            voi_solvers::simulate::simulate_policy(ncs, id, theta, &ch, &cfg, &opts, cancel, None)?;
         let periodic = (name == "periodic").then_some((period, offset));
         Ok(sim.record(sys, &ch, seed, periodic))
     })?;

@@ -3,21 +3,29 @@
 //! `Solution::stage_tables` laid out as its `.npy` files), so the numbers
 //! are the same bits.
 
+use crate::args::{bytes, Int};
 use crate::run::{guard, interruptible, Failure};
 use crate::system::{Model, System};
 use numpy::ndarray::{Array2, ArrayD, IxDyn};
-use numpy::IntoPyArray;
+use numpy::{IntoPyArray, PyArrayMethods};
+use pyo3::exceptions::PyUserWarning;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList, PyString, PyTuple};
+use pyo3::types::{PyDict, PyList, PyString, PyTuple, PyType};
 use rayon::prelude::*;
 use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 use voi_solvers::dp::{self, SolveOptions, SolveParams, DEFAULT_GRID, DEFAULT_MAX_MEMORY};
 use voi_solvers::PolicyId;
 
 // The defaults of the signatures below are written out so that help()
 // shows them; they are the library's.
 const _: () = assert!(DEFAULT_GRID == 65 && DEFAULT_MAX_MEMORY == 4294967296);
+
+/// The nodes per axis of a `grid=` argument (None: the default).
+fn grid_arg(grid: Option<Int>) -> Result<Option<usize>, Failure> {
+    grid.map(|g| g.size("grid", "an odd number of nodes per axis, at least 9"))
+        .transpose()
+}
 
 /// Checked solver settings with the call's cancel flag.
 fn options(
@@ -83,19 +91,12 @@ fn solve_core(
     // The grids' dimension: n, less the directions no stage sees.
     let grid_dim = dp::check(tp, theta, opts)?.reduced_to.unwrap_or(tp.n());
     let table_bytes = if tables {
-        (tp.stages() as u64) * (opts.grid() as u64).pow(grid_dim as u32) * 17
+        dp::StackedTables::bytes(tp.stages(), (opts.grid() as u64).pow(grid_dim as u32))
     } else {
         0
     };
     let needed = dp::memory_needed(grid_dim, opts.grid(), tp.stages()) + table_bytes;
-    if needed > opts.max_memory() {
-        return Err(voi_solvers::SolverError::MemoryLimit {
-            needed,
-            needed_gib: needed as f64 / (1u64 << 30) as f64,
-            limit: opts.max_memory(),
-        }
-        .into());
-    }
+    dp::check_memory(needed, opts.max_memory())?;
     let t = model.target();
     let cmp = voi_solvers::compare(&t, theta, &[PolicyId::Optimal], opts)?;
     let metrics = cmp
@@ -106,7 +107,11 @@ fn solve_core(
         .ok_or_else(|| Failure::Internal("the optimum was not solved".into()))?;
     // One cost per policy: the optimum's Ψ, rate and mse from one evaluation.
     let optimal_cost = metrics.total_cost;
-    let tables = tables.then(|| solution.stacked_tables());
+    let tables = if tables {
+        Some(solution.stacked_tables()?)
+    } else {
+        None
+    };
     Ok(SolveOut {
         theta,
         optimal_cost,
@@ -120,32 +125,59 @@ fn solve_core(
     })
 }
 
-/// The exact optimum of one θ: its costs, and its value tables with the
-/// shapes and meaning of dp_solve's files (made by voi.solve).
+/// The exact optimum at one transmission cost θ: its cost, rate and mse,
+/// and (with ``tables=True``) the value tables at the grid's nodes.
 ///
-/// Attributes:
-///     theta: the transmission cost θ.
-///     optimal_cost: the optimal total cost Ψ per step (a plant) or V_0/K
-///         (an abstract problem): summary.json's optimal_cost.
-///     optimal_rate, optimal_mse: its transmission rate and mse per step.
-///         All three come from one exact evaluation of the optimal policy
-///         on the solve's grid (one cost per policy).
-///     optimal_lqg_cost: optimal_cost − θ · optimal_rate.
-///     expected_cost: E V_0 of the triggering problem from the backward
-///         pass itself (before the constant and the normalisation); it
-///         agrees with optimal_cost to the grid's resolution.
-///     grid, margin, loss, stages: the settings and K.
-///     grid_dim: the grids' dimension d: n, or fewer when some directions
-///         of the error are seen by no stage weight (MODEL.md §5b's exact
-///         reduction; dp_solve's summary.json "reduction").
-///     units: what the costs are.
-///     V: V_k at the nodes, float64, shape K × grid^d (V.npy).
-///     rho: ρ_k = G_{k+1}(Aη) − G_{k+1}(0), same shape (rho.npy).
-///     decision: 1 = send (VoI_k > 0), uint8, same shape (decision.npy).
-///     axes: tuple of n arrays K × grid, axes[i][k] the nodes of stage k
-///         along axis i in whitened coordinates (axes.npz's axis_i).
-///     whitening: S (n × d), η = S ξ (axes.npz's whitening).
-///     V, rho, decision, axes and whitening are None with tables=False.
+/// Made by ``voi.solve``. Pickles and deep-copies (the arrays are copied;
+/// the solver's internal state behind ``voi()`` is rebuilt, by the same
+/// solve, the first time ``voi()`` is called on a copy).
+///
+/// Attributes
+/// ----------
+/// theta : float
+///     The transmission cost θ charged per send.
+/// optimal_cost : float
+///     The optimal total cost: for a plant Ψ, the expected LQG cost plus
+///     θ times the expected number of sends, per step; for an abstract
+///     problem V_0/K, per stage.
+/// optimal_rate, optimal_mse : float
+///     The optimum's expected sends per step and mean squared estimation
+///     error per step. All three figures come from one exact evaluation of
+///     the optimal policy on the solve's grid.
+/// optimal_lqg_cost : float
+///     ``optimal_cost - theta * optimal_rate``.
+/// expected_cost : float
+///     E V_0 of the triggering problem from the backward induction itself
+///     (before the cost's constant and normalisation); it agrees with
+///     ``optimal_cost`` to the grid's resolution.
+/// grid : int
+///     Nodes per axis of every stage's grid.
+/// margin, grade, loss : float
+///     The box margin (noise standard deviations), the grading of the
+///     grids (0 = uniform) and the packet-loss probability solved for.
+/// stages : int
+///     K, the number of decision stages (T − τ + 1 for a plant).
+/// grid_dim : int
+///     d, the grids' dimension: n, or fewer when some directions of the
+///     sensor error are seen by no stage weight (they are reduced away
+///     exactly).
+/// units : str
+///     What the costs are.
+/// V : numpy.ndarray of float64, shape (K, grid, …, grid) (d grid axes)
+///     V[k, i, j, …]: the optimal cost-to-go at stage k at the node
+///     (axes[0][k, i], axes[1][k, j], …) of the whitened sensor error.
+/// rho : numpy.ndarray of float64, same shape
+///     ρ_k at the nodes: the value of the future of sending minus not
+///     sending, G_{k+1}(Aη) − G_{k+1}(0).
+/// decision : numpy.ndarray of uint8, same shape
+///     1 where the optimum sends (its value of information is positive).
+/// axes : tuple of d numpy.ndarray of float64, each of shape (K, grid)
+///     axes[i][k]: the nodes of stage k along whitened axis i.
+/// whitening : numpy.ndarray of float64, shape (n, d)
+///     S, the map from whitened coordinates ξ to the sensor error η = S ξ.
+///
+/// V, rho, decision, axes and whitening raise ValueError on a Solution
+/// made with ``tables=False``.
 #[pyclass(module = "voi", name = "Solution", frozen)]
 pub struct Solution {
     #[pyo3(get)]
@@ -165,6 +197,8 @@ pub struct Solution {
     #[pyo3(get)]
     margin: f64,
     #[pyo3(get)]
+    grade: f64,
+    #[pyo3(get)]
     loss: f64,
     #[pyo3(get)]
     stages: usize,
@@ -172,31 +206,39 @@ pub struct Solution {
     grid_dim: usize,
     #[pyo3(get)]
     units: &'static str,
-    #[pyo3(get, name = "V")]
-    v: Py<PyAny>,
-    #[pyo3(get)]
-    rho: Py<PyAny>,
-    #[pyo3(get)]
-    decision: Py<PyAny>,
-    #[pyo3(get)]
-    axes: Py<PyAny>,
-    #[pyo3(get)]
-    whitening: Py<PyAny>,
-    solution: dp::Solution,
+    /// V, rho, decision, axes, whitening (None with tables=False).
+    tables: Option<[Py<PyAny>; 5]>,
+    /// The system solved, for the rebuild of a copy's solver state.
+    system: Py<System>,
+    max_memory: u64,
+    /// The solver's state behind `voi()`: set by the solve, or rebuilt by
+    /// the same solve on a copy.
+    solution: OnceLock<dp::Solution>,
 }
+
+const PLANT_UNITS: &str = "Psi: total cost per step (LQG cost + theta * sends, per step)";
+const ABSTRACT_UNITS: &str = "V_0(0)/K: cost per stage";
 
 fn units(model: &Model) -> &'static str {
     match model {
-        Model::Plant(_) => "Psi: total cost per step (MODEL.md section 2)",
-        Model::Abstract(_) => "V_0(0)/K: cost per stage",
+        Model::Plant(_) => PLANT_UNITS,
+        Model::Abstract(_) => ABSTRACT_UNITS,
     }
 }
 
+/// The names of the table attributes, in the order of `Solution::tables`.
+const TABLE_NAMES: [&str; 5] = ["V", "rho", "decision", "axes", "whitening"];
+
 impl Solution {
-    fn new(py: Python<'_>, out: SolveOut, units: &'static str) -> PyResult<Solution> {
-        let none = || py.None();
+    fn new(
+        py: Python<'_>,
+        out: SolveOut,
+        system: Py<System>,
+        grade: f64,
+        max_memory: u64,
+    ) -> PyResult<Solution> {
         let internal = |e: numpy::ndarray::ShapeError| Failure::Internal(e.to_string());
-        let (v, rho, decision, axes, whitening) = match out.tables {
+        let tables = match out.tables {
             Some(t) => {
                 let shape = IxDyn(&t.shape);
                 let v = ArrayD::from_shape_vec(shape.clone(), t.v).map_err(internal)?;
@@ -215,16 +257,19 @@ impl Solution {
                     .map_err(internal)?;
                 let whitening =
                     Array2::from_shape_vec(t.whitening_shape, t.whitening).map_err(internal)?;
-                (
+                Some([
                     v.into_pyarray(py).into_any().unbind(),
                     rho.into_pyarray(py).into_any().unbind(),
                     dec.into_pyarray(py).into_any().unbind(),
                     PyTuple::new(py, axes)?.into_any().unbind(),
                     whitening.into_pyarray(py).into_any().unbind(),
-                )
+                ])
             }
-            None => (none(), none(), none(), none(), none()),
+            None => None,
         };
+        let solution = OnceLock::new();
+        let (stages, grid_dim) = (out.solution.stages(), out.solution.prep.dim());
+        let _ = solution.set(out.solution);
         Ok(Solution {
             theta: out.theta,
             optimal_cost: out.optimal_cost,
@@ -234,45 +279,167 @@ impl Solution {
             expected_cost: out.expected_cost,
             grid: out.grid,
             margin: out.margin,
+            grade,
             loss: out.loss,
-            stages: out.solution.stages(),
-            grid_dim: out.solution.prep.dim(),
-            units,
-            v,
-            rho,
-            decision,
-            axes,
-            whitening,
-            solution: out.solution,
+            stages,
+            grid_dim,
+            units: units(&system.bind(py).get().model),
+            tables,
+            system,
+            max_memory,
+            solution,
         })
+    }
+
+    fn table(&self, py: Python<'_>, i: usize) -> PyResult<Py<PyAny>> {
+        match &self.tables {
+            Some(t) => Ok(t[i].clone_ref(py)),
+            None => Err(Failure::input(format!(
+                "Solution.{}: this solution was made with tables=False and keeps no tables; solve with tables=True",
+                TABLE_NAMES[i]
+            ))
+            .into_pyerr()),
+        }
+    }
+
+    /// The solver's state, rebuilt by the same solve when this Solution
+    /// is a copy.
+    fn state(&self, py: Python<'_>) -> PyResult<&dp::Solution> {
+        if let Some(s) = self.solution.get() {
+            return Ok(s);
+        }
+        let system = self.system.bind(py).get();
+        let (theta, grid, margin, grade, loss, max_memory) = (
+            self.theta,
+            self.grid,
+            self.margin,
+            self.grade,
+            self.loss,
+            self.max_memory,
+        );
+        let out = interruptible(py, |cancel| {
+            let model = system.model.with_loss(loss)?;
+            let opts = options(grid, margin, grade, max_memory, cancel)?;
+            solve_core(&model, theta, &opts, false)
+        })?;
+        let _ = self.solution.set(out.solution);
+        self.solution
+            .get()
+            .ok_or_else(|| Failure::Internal("the solver state was not kept".into()).into_pyerr())
     }
 }
 
 #[pymethods]
 impl Solution {
-    /// The exact value of information VoI_k(η) = −θ + η'M_kη + ρ_k(η) at
-    /// stage k (0 ≤ k < K) and sensor error η (length n), off the grid
-    /// too (exact quadratic, interpolated G); the optimal policy sends iff
-    /// it is positive.
-    fn voi(&self, k: usize, eta: Vec<f64>) -> PyResult<f64> {
-        let n = self.solution.prep.state_dim();
-        if k >= self.stages {
+    /// V_k at the nodes, float64 of shape (K, grid, …, grid).
+    #[getter(V)]
+    fn v(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        self.table(py, 0)
+    }
+    /// ρ_k = G_{k+1}(Aη) − G_{k+1}(0) at the nodes, the shape of V.
+    #[getter]
+    fn rho(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        self.table(py, 1)
+    }
+    /// 1 where the optimum sends, uint8, the shape of V.
+    #[getter]
+    fn decision(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        self.table(py, 2)
+    }
+    /// The grid's nodes: d arrays of shape (K, grid), axes[i][k] along
+    /// whitened axis i at stage k.
+    #[getter]
+    fn axes(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        self.table(py, 3)
+    }
+    /// S (n × d): the sensor error is η = S ξ for whitened coordinates ξ.
+    #[getter]
+    fn whitening(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        self.table(py, 4)
+    }
+    /// Whether the tables (V, rho, decision, axes, whitening) are kept.
+    #[getter]
+    fn has_tables(&self) -> bool {
+        self.tables.is_some()
+    }
+
+    /// The exact value of information at stage k.
+    ///
+    /// VoI_k(η) = −θ + η'M_kη + ρ_k(η): the optimal policy sends iff it is
+    /// positive. Exact in its quadratic term, interpolated between the
+    /// grid's nodes in ρ_k; defined off the grid too.
+    ///
+    /// Parameters
+    /// ----------
+    /// k : int
+    ///     The stage, 0 ≤ k < K.
+    /// eta : array_like of float, shape (n,) or (..., n)
+    ///     One sensor error η (the plant's estimation error at the
+    ///     sensor, length n), or many along the leading axes.
+    ///
+    /// Returns
+    /// -------
+    /// float, or numpy.ndarray of float64 of shape (...)
+    ///     VoI_k at each point.
+    ///
+    /// Raises
+    /// ------
+    /// ValueError
+    ///     k outside [0, K), a last axis not of length n, or a point that
+    ///     is not finite.
+    fn voi<'py>(&self, py: Python<'py>, k: Int, eta: &Bound<'py, PyAny>) -> PyResult<Py<PyAny>> {
+        let stages = self.stages;
+        let k: usize = k
+            .within(
+                "k",
+                0,
+                stages as i128 - 1,
+                &format!("a stage in [0, {stages})"),
+            )
+            .map_err(Failure::into_pyerr)?;
+        let np = py.import("numpy")?;
+        let arr = np
+            .call_method1("asarray", (eta, np.getattr("float64")?))
+            .map_err(|e| {
+                Failure::input(format!("eta: expected real numbers ({e})")).into_pyerr()
+            })?;
+        let arr = arr
+            .cast_into::<numpy::PyArrayDyn<f64>>()
+            .map_err(|_| Failure::input("eta: expected an array of real numbers").into_pyerr())?;
+        let ro = arr.readonly();
+        let a = ro.as_array();
+        let sol = self.state(py)?;
+        let n = sol.prep.state_dim();
+        let shape = a.shape().to_vec();
+        match shape.last() {
+            Some(&len) if len == n => {}
+            _ => {
+                let got = shape
+                    .last()
+                    .map_or("a scalar".to_string(), |l| format!("{l} entries"));
+                return Err(Failure::input(format!(
+                    "eta: expected {n} entries along its last axis, got {got}"
+                ))
+                .into_pyerr());
+            }
+        }
+        if let Some(bad) = a.iter().find(|x| !x.is_finite()) {
             return Err(Failure::input(format!(
-                "k = {k}: must be a stage below K = {}",
-                self.stages
+                "eta: has an entry {bad}: every point must be finite"
             ))
             .into_pyerr());
         }
-        if eta.len() != n {
-            return Err(
-                Failure::input(format!("eta: expected {n} entries, got {}", eta.len()))
-                    .into_pyerr(),
-            );
+        let flat: Vec<f64> = a.iter().copied().collect();
+        let values: Vec<f64> = guard(|| Ok(flat.chunks(n).map(|p| sol.voi(k, p)).collect()))?;
+        if shape.len() == 1 {
+            return Ok(values[0].into_pyobject(py)?.into_any().unbind());
         }
-        Ok(guard(|| Ok(self.solution.voi(k, &eta)))?)
+        let out = ArrayD::from_shape_vec(IxDyn(&shape[..shape.len() - 1]), values)
+            .map_err(|e| Failure::Internal(e.to_string()).into_pyerr())?;
+        Ok(out.into_pyarray(py).into_any().unbind())
     }
 
-    /// The attributes as a dict (numbers and arrays).
+    /// The attributes as a dict (numbers, and the arrays when kept).
     fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         d.set_item("theta", self.theta)?;
@@ -283,16 +450,72 @@ impl Solution {
         d.set_item("expected_cost", self.expected_cost)?;
         d.set_item("grid", self.grid)?;
         d.set_item("margin", self.margin)?;
+        d.set_item("grade", self.grade)?;
         d.set_item("loss", self.loss)?;
         d.set_item("stages", self.stages)?;
         d.set_item("grid_dim", self.grid_dim)?;
         d.set_item("units", self.units)?;
-        d.set_item("V", self.v.clone_ref(py))?;
-        d.set_item("rho", self.rho.clone_ref(py))?;
-        d.set_item("decision", self.decision.clone_ref(py))?;
-        d.set_item("axes", self.axes.clone_ref(py))?;
-        d.set_item("whitening", self.whitening.clone_ref(py))?;
+        if let Some(t) = &self.tables {
+            for (name, a) in TABLE_NAMES.iter().zip(t) {
+                d.set_item(name, a.clone_ref(py))?;
+            }
+        }
         Ok(d)
+    }
+
+    /// Pickling and copying: the figures, the arrays and the system; the
+    /// solver's state is rebuilt when voi() needs it.
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyTuple>> {
+        let py = slf.py();
+        let this = slf.get();
+        let state = this.to_dict(py)?;
+        state.set_item("system", this.system.clone_ref(py))?;
+        state.set_item("max_memory", this.max_memory)?;
+        let ctor = slf.get_type().getattr("_from_state")?;
+        PyTuple::new(py, [ctor, PyTuple::new(py, [state])?.into_any()])
+    }
+
+    /// The inverse of __reduce__ (not for direct use).
+    #[classmethod]
+    fn _from_state(_cls: &Bound<'_, PyType>, state: &Bound<'_, PyDict>) -> PyResult<Solution> {
+        let py = state.py();
+        let get = |k: &str| -> PyResult<Bound<'_, PyAny>> {
+            state
+                .get_item(k)?
+                .ok_or_else(|| Failure::input(format!("Solution state: no `{k}`")).into_pyerr())
+        };
+        let system: Py<System> = get("system")?.extract()?;
+        let units = units(&system.bind(py).get().model);
+        let tables = if state.contains("V")? {
+            Some([
+                get("V")?.unbind(),
+                get("rho")?.unbind(),
+                get("decision")?.unbind(),
+                get("axes")?.unbind(),
+                get("whitening")?.unbind(),
+            ])
+        } else {
+            None
+        };
+        Ok(Solution {
+            theta: get("theta")?.extract()?,
+            optimal_cost: get("optimal_cost")?.extract()?,
+            optimal_rate: get("optimal_rate")?.extract()?,
+            optimal_mse: get("optimal_mse")?.extract()?,
+            optimal_lqg_cost: get("optimal_lqg_cost")?.extract()?,
+            expected_cost: get("expected_cost")?.extract()?,
+            grid: get("grid")?.extract()?,
+            margin: get("margin")?.extract()?,
+            grade: get("grade")?.extract()?,
+            loss: get("loss")?.extract()?,
+            stages: get("stages")?.extract()?,
+            grid_dim: get("grid_dim")?.extract()?,
+            units,
+            tables,
+            system,
+            max_memory: get("max_memory")?.extract()?,
+            solution: OnceLock::new(),
+        })
     }
 
     fn __repr__(&self) -> String {
@@ -303,53 +526,85 @@ impl Solution {
     }
 }
 
-/// The exact optimal triggering policy at transmission cost θ, by backward
-/// induction on a whitened grid (MODEL.md §5): the same library call and
-/// the same numbers as `dp_solve --theta θ --grid grid` (summary.json's
-/// optimal_cost, optimal_rate, optimal_mse and the theta_<θ>/ tables).
+/// The exact optimal triggering policy at transmission cost θ.
 ///
-/// Args:
-///     system: a voi.System.
-///     theta: the transmission cost θ (finite).
-///     grid: nodes per axis (odd, ≥ 9; default as dp_solve: 65, or 21
-///         when the grids have four dimensions, voi.DEFAULT_GRID and
-///         voi.DEFAULT_GRID_4D).
-///     margin: box margin beyond the no-send ellipsoid, in noise standard
-///         deviations (default 4).
-///     grade: graded grids, 0 (uniform) to 8: nodes finer where the
-///         policy switches (dp_solve --grade; docs/graded.md); default as
-///         dp_solve: 0, or 3 when the grids have four dimensions
-///         (voi.DEFAULT_GRADE_4D).
-///     loss: probability that a sent packet is lost (i.i.d., acknowledged),
-///         in [0, 1) (dp_solve --loss).
-///     max_memory: refuse tables larger than this many bytes (default
-///         4 GiB; the solve's tables plus, with tables=True, V, rho and
-///         decision).
-///     tables: return V, rho, decision, axes and whitening (default True).
+/// Backward induction over the sensor error η (the noise accumulated at the
+/// sensor since the last delivered send), on a grid in whitened
+/// coordinates (noise standard deviations), one grid per stage. The
+/// optimum sends at stage k iff its value of information
+/// VoI_k(η) = −θ + η'M_kη + ρ_k(η) is positive.
 ///
-/// Returns:
-///     a voi.Solution.
+/// Parameters
+/// ----------
+/// system : voi.System
+///     The plant (costs per step, Ψ) or abstract problem (costs per stage).
+/// theta : float
+///     The transmission cost θ charged per send (finite).
+/// grid : int, optional
+///     Nodes per axis, odd, at least 9. Default ``voi.DEFAULT_GRID`` (65),
+///     or ``voi.DEFAULT_GRID_4D`` (21) when the grids have four dimensions.
+/// margin : float, default 4
+///     How far the grid's box reaches beyond the no-send region, in noise
+///     standard deviations.
+/// grade : float, optional
+///     Grading of the grids, 0 (uniform) to 8: nodes finer where the policy
+///     switches. Default 0, or ``voi.DEFAULT_GRADE_4D`` (3) when the grids
+///     have four dimensions, and 3 for singular stage weights in two or
+///     three.
+/// loss : float, default 0
+///     Probability that a sent packet is lost (i.i.d., acknowledged at
+///     once), in [0, 1).
+/// max_memory : int, default 4294967296 (4 GiB)
+///     Refuse a solve whose tables need more bytes (the solve's own, plus V,
+///     rho and decision with ``tables=True``).
+/// tables : bool, default True
+///     Keep V, rho, decision, axes and whitening in the Solution.
 ///
-/// Raises:
-///     ValueError: bad input, with the library's message.
-///     KeyboardInterrupt: on Ctrl-C (the solve stops within a stage).
+/// Returns
+/// -------
+/// voi.Solution
+///     The optimum's cost, rate and mse (one exact evaluation of the
+///     optimal policy on the solve's grids) and its tables.
 ///
-/// The solve runs without the GIL.
+/// Raises
+/// ------
+/// ValueError
+///     Bad input, with the rule it breaks (an integer out of range names the
+///     argument and the range).
+/// TypeError
+///     An argument of the wrong type.
+/// MemoryError
+///     The tables need more memory than the machine has available, or the
+///     allocator refused them.
+/// RuntimeError
+///     A numerical failure (a grid too coarse for the problem's boxes).
+/// KeyboardInterrupt
+///     Ctrl-C: the solve stops within a stage.
+///
+/// Notes
+/// -----
+/// The same numbers, bit for bit, as the command-line solver with the same
+/// settings. The solve runs without the GIL.
 #[pyfunction]
-#[pyo3(signature = (system, theta, *, grid=None, margin=4.0, grade=None, loss=0.0, max_memory=4294967296, tables=true))]
+#[pyo3(signature = (system, theta, *, grid=None, margin=4.0, grade=None, loss=0.0, max_memory=None, tables=true))]
+#[pyo3(
+    text_signature = "(system, theta, *, grid=None, margin=4.0, grade=None, loss=0.0, max_memory=4294967296, tables=True)"
+)]
 pub fn solve(
     py: Python<'_>,
-    system: PyRef<'_, System>,
+    system: Bound<'_, System>,
     theta: f64,
-    grid: Option<usize>,
+    grid: Option<Int>,
     margin: f64,
     grade: Option<f64>,
     loss: f64,
-    max_memory: u64,
+    max_memory: Option<Int>,
     tables: bool,
 ) -> PyResult<Solution> {
-    let model = &system.model;
-    let out = interruptible(py, |cancel| {
+    let grid = grid_arg(grid)?;
+    let max_memory = bytes("max_memory", max_memory, DEFAULT_MAX_MEMORY)?;
+    let model = &system.get().model;
+    let (out, grade) = interruptible(py, |cancel| {
         let model = model.with_loss(loss)?;
         if grid.is_none() || grade.is_none() {
             model.check_solvable()?;
@@ -357,38 +612,15 @@ pub fn solve(
         }
         let (grid, grade) = grid_and_grade_for(model.trigger(), theta, margin, grid, grade)?;
         let opts = options(grid, margin, grade, max_memory, cancel)?;
-        solve_core(&model, theta, &opts, tables)
+        Ok((solve_core(&model, theta, &opts, tables)?, grade))
     })?;
-    Solution::new(py, out, units(model))
+    Solution::new(py, out, system.unbind(), grade, max_memory)
 }
 
-/// A policy by its name: the names of voi.POLICIES, and periodic as
-/// `periodic:P` or `periodic:P:OFFSET`.
+/// A policy by its label: the names of voi.POLICIES, and periodic as
+/// `periodic:P` or `periodic:P:OFFSET` (what the records' "policy" holds).
 fn parse_policy(s: &str) -> Result<PolicyId, Failure> {
-    if let Some(rest) = s.strip_prefix("periodic:") {
-        let bad = || {
-            Failure::input(format!(
-                "policy = {s}: give periodic:P or periodic:P:OFFSET with integers P ≥ 1 and OFFSET ≥ 0"
-            ))
-        };
-        let mut it = rest.split(':');
-        let period: usize = it.next().and_then(|p| p.parse().ok()).ok_or_else(bad)?;
-        let offset: usize = match it.next() {
-            Some(o) => o.parse().map_err(|_| bad())?,
-            None => 0,
-        };
-        if it.next().is_some() {
-            return Err(bad());
-        }
-        voi::policy::Periodic::new(period, offset)?;
-        return Ok(PolicyId::Periodic { period, offset });
-    }
-    if s == "periodic" {
-        return Err(Failure::input(
-            "policy = periodic: give the period, e.g. periodic:4 (send iff k ≡ 0 mod 4) or periodic:4:1 (offset 1)",
-        ));
-    }
-    Ok(PolicyId::parse(s, 1, 0)?)
+    Ok(PolicyId::from_label(s)?)
 }
 
 /// A float or a sequence of floats.
@@ -431,41 +663,72 @@ struct Record {
     gap: Option<f64>,
 }
 
-/// Values every policy at every θ exactly, on the same grids and by the
-/// same recursion as the optimum (voi_solvers::compare, what dp_solve
-/// reports in summary.json): one record per (θ, policy), ready for
-/// pandas.DataFrame(records).
+/// Values policies at one or many transmission costs θ, exactly.
 ///
-/// Args:
-///     system: a voi.System.
-///     thetas: a θ or a sequence of θ (finite; at least one).
-///     policies: names (voi.POLICIES), periodic as "periodic:P" or
-///         "periodic:P:OFFSET"; default optimal, voip, aoi, age_optimal
-///         (and voip_loss_aware when loss > 0), as dp_solve.
-///     grid, margin, grade, loss, max_memory: as for voi.solve.
+/// Every policy whose rule depends on the sensor error (optimal, voip,
+/// voip_loss_aware) is valued on the same grids and by the same recursion
+/// as the optimum; schedule-only rules (aoi, age_optimal, periodic, always,
+/// never) by the exact recursion over their schedule.
 ///
-/// Returns:
-///     a list of dicts with keys theta, policy, period, offset (None
-///     unless periodic), total_cost (Ψ per step, or V_0/K), rate, mse,
-///     lqg_cost and gap = (total_cost − optimal)/optimal (None unless
-///     "optimal" is compared). The optimal record's total_cost is the
-///     backward pass's (summary.json's optimal_cost), its gap 0; the
-///     others are summary.json's <policy>_cost, _rate, _mse and gap_<policy>.
+/// Parameters
+/// ----------
+/// system : voi.System
+/// thetas : float or sequence of float
+///     The transmission costs θ (finite; at least one).
+/// policies : str or sequence of str, optional
+///     Labels: the names of ``voi.POLICIES``, periodic as ``"periodic:P"``
+///     or ``"periodic:P:OFFSET"``. Default optimal, voip, aoi, age_optimal
+///     (and voip_loss_aware when loss > 0).
+/// grid, margin, grade, loss, max_memory
+///     As for ``voi.solve``.
 ///
-/// The θ run in parallel, without the GIL; Ctrl-C stops them.
+/// Returns
+/// -------
+/// voi.Records
+///     A list with one dict per (θ, policy), in θ order, with keys
+///     ``theta``; ``policy`` (its label, which ``policies=`` reads back);
+///     ``period`` and ``offset`` (None unless periodic); ``total_cost``
+///     (Ψ per step for a plant, V_0/K per stage for an abstract problem);
+///     ``rate`` (sends per step); ``mse`` (per step); ``lqg_cost``; and
+///     ``gap`` = (total_cost − optimal)/optimal (None unless "optimal" is
+///     compared; 0 for the optimum). ``.to_pandas()`` makes a DataFrame.
+///
+/// Raises
+/// ------
+/// ValueError, TypeError, MemoryError, RuntimeError, KeyboardInterrupt
+///     As for ``voi.solve``.
+///
+/// Warns
+/// -----
+/// UserWarning
+///     When a policy is valued below the optimum by more than the solve's
+///     discretisation estimate (the change of the optimum on a grid of half
+///     the resolution): the grid does not resolve these policies; the
+///     warning names them and the fix (``grade=3`` or a finer ``grid=``).
+///
+/// Notes
+/// -----
+/// The θ run in parallel, without the GIL. Ctrl-C stops them within a
+/// second, however many are queued (a queued θ stops before it prepares
+/// its grids).
 #[pyfunction]
-#[pyo3(signature = (system, thetas, *, policies=None, grid=None, margin=4.0, grade=None, loss=0.0, max_memory=4294967296))]
+#[pyo3(signature = (system, thetas, *, policies=None, grid=None, margin=4.0, grade=None, loss=0.0, max_memory=None))]
+#[pyo3(
+    text_signature = "(system, thetas, *, policies=None, grid=None, margin=4.0, grade=None, loss=0.0, max_memory=4294967296)"
+)]
 pub fn compare<'py>(
     py: Python<'py>,
     system: PyRef<'py, System>,
     thetas: &Bound<'py, PyAny>,
     policies: Option<&Bound<'py, PyAny>>,
-    grid: Option<usize>,
+    grid: Option<Int>,
     margin: f64,
     grade: Option<f64>,
     loss: f64,
-    max_memory: u64,
+    max_memory: Option<Int>,
 ) -> PyResult<Bound<'py, PyList>> {
+    let grid = grid_arg(grid)?;
+    let max_memory = bytes("max_memory", max_memory, DEFAULT_MAX_MEMORY)?;
     let thetas = floats("thetas", thetas)?;
     let names = match policies {
         Some(p) if !p.is_none() => Some(strings("policies", p)?),
@@ -516,13 +779,28 @@ pub fn compare<'py>(
             }
         }
         let t = model.target();
-        let per_theta: Vec<Result<Vec<Record>, Failure>> = thetas
+        type PerTheta = (Vec<Record>, Option<String>);
+        let per_theta: Vec<Result<PerTheta, Failure>> = thetas
             .par_iter()
             .map(|&theta| {
                 guard(|| {
                     let cmp = voi_solvers::compare(&t, theta, &ids, &opts)?;
                     let optimal = cmp.optimal_cost();
-                    Ok(cmp
+                    // A policy valued below the optimum: is it beyond the
+                    // solve's resolution (a solve on half the grid)?
+                    let mut warning = None;
+                    if let (Some(o), Some(b)) = (optimal, cmp.backward_cost(&t)) {
+                        if !voi_solvers::below_optimum(&cmp, 0.0).is_empty() {
+                            let d = voi_solvers::discretisation_error(&t, theta, &opts, b)?;
+                            let below = voi_solvers::below_optimum(&cmp, d.error);
+                            if !below.is_empty() {
+                                warning = Some(voi_solvers::resolution_warning(
+                                    theta, o, &below, d.error,
+                                ));
+                            }
+                        }
+                    }
+                    let records = cmp
                         .results
                         .iter()
                         .map(|c| {
@@ -535,21 +813,30 @@ pub fn compare<'py>(
                                 gap,
                             }
                         })
-                        .collect())
+                        .collect();
+                    Ok((records, warning))
                 })
             })
             .collect();
         let mut out = Vec::new();
+        let mut warnings = Vec::new();
         for r in per_theta {
-            out.extend(r?);
+            let (records, warning) = r?;
+            out.extend(records);
+            warnings.extend(warning);
         }
-        Ok(out)
+        Ok((out, warnings))
     })?;
+    let (records, warnings) = records;
+    for w in warnings {
+        let msg = std::ffi::CString::new(w).unwrap_or_default();
+        PyErr::warn(py, &py.get_type::<PyUserWarning>(), &msg, 1)?;
+    }
     let list = PyList::empty(py);
     for r in records {
         let d = PyDict::new(py);
         d.set_item("theta", r.theta)?;
-        d.set_item("policy", r.policy.name())?;
+        d.set_item("policy", r.policy.label())?;
         let (period, offset) = match r.policy {
             PolicyId::Periodic { period, offset } => (Some(period), Some(offset)),
             _ => (None, None),
@@ -566,27 +853,37 @@ pub fn compare<'py>(
     Ok(list)
 }
 
-/// The periodic policy (send iff k ≡ 0 mod p, p = 1..max_period) of least
-/// total cost at θ, valued exactly over the schedule (dp_solve's
-/// periodic_best_*; the first such p on ties).
+/// The best periodic schedule at θ.
 ///
-/// Args:
-///     system: a voi.System.
-///     theta: the transmission cost θ.
-///     max_period: the largest period searched (≥ 1, default 20).
-///     loss: acknowledged i.i.d. loss probability, in [0, 1).
+/// Among the schedules "send iff k ≡ 0 mod p", p = 1 … max_period, the one
+/// of least total cost, each valued exactly over its schedule (the first
+/// such p on ties).
 ///
-/// Returns:
-///     a dict with keys period, total_cost, rate, mse, lqg_cost.
+/// Parameters
+/// ----------
+/// system : voi.System
+/// theta : float
+///     The transmission cost θ charged per send.
+/// max_period : int, default 20
+///     The largest period searched (at least 1).
+/// loss : float, default 0
+///     Probability that a sent packet is lost (i.i.d., acknowledged).
+///
+/// Returns
+/// -------
+/// dict
+///     Keys ``period``, ``total_cost``, ``rate``, ``mse``, ``lqg_cost``.
 #[pyfunction]
-#[pyo3(signature = (system, theta, *, max_period=20, loss=0.0))]
+#[pyo3(signature = (system, theta, *, max_period=Int::Value(20), loss=0.0))]
+#[pyo3(text_signature = "(system, theta, *, max_period=20, loss=0.0)")]
 pub fn best_period<'py>(
     py: Python<'py>,
     system: PyRef<'py, System>,
     theta: f64,
-    max_period: usize,
+    max_period: Int,
     loss: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let max_period = max_period.size("max_period", "an integer number of steps, at least 1")?;
     let model = &system.model;
     let (p, m) = interruptible(py, |_| {
         let model = model.with_loss(loss)?;

@@ -6,6 +6,7 @@
 //! triggering problem (`NcsProblem::new`) at once, so that a bad plant is
 //! refused where it is made, with the library's message.
 
+use crate::args::Int;
 use crate::convert::matrix;
 use crate::run::{guard, Failure};
 use numpy::{PyArray3, PyArrayMethods, PyUntypedArrayMethods};
@@ -128,6 +129,11 @@ fn rows(field: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<Vec<f64>>> {
             .into_pyerr()
         })
     };
+    if obj.is_none() {
+        return Err(PyTypeError::new_err(format!(
+            "{field}: expected a matrix (a 2-D array or a list of rows), got None"
+        )));
+    }
     if obj.is_instance_of::<PyList>() || obj.is_instance_of::<PyTuple>() {
         let mut out = Vec::new();
         for (i, row) in obj.try_iter()?.enumerate() {
@@ -202,6 +208,11 @@ impl System {
             }),
         }
     }
+    /// What equality and hashing compare: the config text (every number
+    /// written so that it reads back bit for bit) and dt's bits.
+    fn key(&self) -> PyResult<(String, Option<u64>)> {
+        Ok((self.to_toml()?, self.dt.map(f64::to_bits)))
+    }
     /// The plant, or the error of a method that needs one.
     pub fn plant(&self, what: &str) -> PyResult<&NcsProblem> {
         match &self.model {
@@ -230,11 +241,12 @@ fn plant_spec(
     w: &Bound<'_, PyAny>,
     q: &Bound<'_, PyAny>,
     r: &Bound<'_, PyAny>,
-    delay: i64,
-    horizon: i64,
+    delay: Int,
+    horizon: Int,
     qf: Option<&Bound<'_, PyAny>>,
     r0: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<SystemSpec> {
+    let (delay, horizon) = (delay.steps("delay")?, horizon.steps("horizon")?);
     Ok(SystemSpec {
         a: rows("A", a)?,
         b: rows("B", b)?,
@@ -259,8 +271,8 @@ impl System {
         W: &Bound<'_, PyAny>,
         Q: &Bound<'_, PyAny>,
         R: &Bound<'_, PyAny>,
-        delay: i64,
-        horizon: i64,
+        delay: Int,
+        horizon: Int,
         Qf: Option<&Bound<'_, PyAny>>,
         R0: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<System> {
@@ -269,25 +281,50 @@ impl System {
         System::of_plant(&s, None, "arrays".into())
     }
 
-    /// A built-in preset by name: "paper" (the paper's Section IV example),
-    /// "double_integrator" or "dc_motor" (docs/presets.md); voi.PRESETS
-    /// lists them. The same presets as the binaries' --preset.
+    /// A built-in preset by name (voi.PRESETS lists them; the same presets
+    /// as the binaries' --preset):
+    ///
+    /// - "paper": the paper's Section IV example (2 states, discrete-time
+    ///   as published, dt None);
+    /// - "double_integrator": ẍ = u sampled with h = 0.1 s (2 states,
+    ///   singular stage weights);
+    /// - "dc_motor": a DC motor's angle, speed and current, h = 0.05 s;
+    /// - "batch_reactor": the unstable batch reactor of Rosenbrock,
+    ///   4 states, 2 inputs, h = 0.05 s;
+    /// - "cart_pole": a cart-pole linearised about upright, 4 states,
+    ///   h = 0.02 s.
+    ///
+    /// dt is the sampling period of the sampled ones.
     #[classmethod]
     fn preset(_cls: &Bound<'_, PyType>, name: &str) -> PyResult<System> {
         let s = guard(|| Ok(voi::preset(name)?))?;
-        // The sampling period of the preset sampled from continuous time.
-        let dt = (name == "dc_motor").then(|| voi::model::dc_motor_spec().h);
-        System::of_plant(&s, dt, format!("preset {name}"))
+        System::of_plant(
+            &s,
+            voi::model::preset_period(name),
+            format!("preset {name}"),
+        )
     }
 
     /// A TOML config file, read by the binaries' parser (--config): a
     /// [system] table (a plant), a [continuous] table (a continuous-time
     /// plant, sampled by the exact zero-order hold) or a [trigger] table (an
     /// abstract triggering problem). Unknown keys, wrong types and syntax
-    /// errors raise ValueError with the line and column.
+    /// errors raise ValueError with the line and column; a file that
+    /// cannot be read raises the OSError of its kind (FileNotFoundError,
+    /// PermissionError, IsADirectoryError).
     #[classmethod]
     fn from_toml(_cls: &Bound<'_, PyType>, path: std::path::PathBuf) -> PyResult<System> {
-        let c = guard(|| Ok(voi::config::load_config(&path)?))?;
+        // A file that cannot be read is the OSError of its kind
+        // (FileNotFoundError, PermissionError, IsADirectoryError, …).
+        let text = std::fs::read_to_string(&path).map_err(|e| {
+            let err = PyErr::from(e);
+            let py = _cls.py();
+            // The CLI's message (docs/errors.md), as the OSError's text.
+            let msg = format!("cannot read config {}: {}", path.display(), err.value(py));
+            let kind = err.get_type(py);
+            kind.call1((msg,)).map(PyErr::from_value).unwrap_or(err)
+        })?;
+        let c = guard(|| Ok(voi::config::parse_config(&text)?))?;
         System::of_config(c, format!("config {}", path.display()))
     }
 
@@ -319,11 +356,12 @@ impl System {
         Q: &Bound<'_, PyAny>,
         R: &Bound<'_, PyAny>,
         h: f64,
-        delay: i64,
-        horizon: i64,
+        delay: Int,
+        horizon: Int,
         Qf: Option<&Bound<'_, PyAny>>,
         R0: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<System> {
+        let (delay, horizon) = (delay.steps("delay")?, horizon.steps("horizon")?);
         let spec = ContinuousSpec {
             a: rows("A", A)?,
             b: rows("B", B)?,
@@ -340,18 +378,28 @@ impl System {
         System::of_plant(&s, Some(h), format!("continuous, h = {h}"))
     }
 
-    /// A python-control StateSpace: its A and B (C and D are not used: the
-    /// sensor sees the state) with the noise and weights given here.
+    /// A python-control StateSpace: its A and B, with the noise and weights
+    /// given here. The sensor sees the whole state, so sys must have
+    /// C = I (n × n) and D = 0, as System.to_statespace() writes it;
+    /// another C or D is refused (ValueError), not ignored.
     ///
-    /// A discrete-time sys (dt > 0 or dt=True) is taken as it is. A
-    /// continuous-time one (dt = 0) is sampled with period h by the exact
-    /// zero-order hold, as System.continuous does (W is then the noise
-    /// intensity); without h it is refused. A TransferFunction is converted
-    /// by control.ss first. python-control is imported only here.
+    /// What W is depends on the time base of sys:
+    ///
+    /// - a discrete-time sys (dt > 0 or dt=True) is taken as it is, and W
+    ///   is the covariance of the noise added at each step (as System());
+    /// - a continuous-time sys (dt = 0) is sampled with period h by the
+    ///   exact zero-order hold, as System.continuous does, and W is the
+    ///   noise intensity W_c (E dβ dβ' = W_c dt), whose per-step
+    ///   covariance is Van Loan's integral; without h it is refused.
+    ///
+    /// The same W thus means different noise in the two cases. python-control
+    /// is imported only here.
     ///
     /// Args:
-    ///     sys: a control.StateSpace (or anything with A, B and dt).
-    ///     W, Q, R, Qf, R0, delay, horizon: as for System().
+    ///     sys: a control.StateSpace (or anything with A, B, C, D and dt).
+    ///     W: per-step noise covariance (discrete sys) or noise intensity
+    ///         (continuous sys), n×n PSD.
+    ///     Q, R, Qf, R0, delay, horizon: as for System().
     ///     h: sampling period for a continuous-time sys.
     #[classmethod]
     #[pyo3(signature = (sys, W, Q, R, *, delay, horizon, Qf=None, R0=None, h=None))]
@@ -362,8 +410,8 @@ impl System {
         W: &Bound<'_, PyAny>,
         Q: &Bound<'_, PyAny>,
         R: &Bound<'_, PyAny>,
-        delay: i64,
-        horizon: i64,
+        delay: Int,
+        horizon: Int,
         Qf: Option<&Bound<'_, PyAny>>,
         R0: Option<&Bound<'_, PyAny>>,
         h: Option<f64>,
@@ -386,6 +434,38 @@ impl System {
             }
         }
         let (a, b) = (sys.getattr("A")?, sys.getattr("B")?);
+        // C = I and D = 0: what the toolkit models (a sensor that sees the
+        // state). Anything else would be silently dropped: refuse it.
+        let np = py.import("numpy")?;
+        let n = rows("A", &a)?.len();
+        for (name, want) in [("C", "the identity"), ("D", "zero")] {
+            if !sys.hasattr(name)? {
+                continue;
+            }
+            let m = sys.getattr(name)?;
+            let target = if name == "C" {
+                np.call_method1("eye", (n,))?
+            } else {
+                np.call_method1(
+                    "zeros_like",
+                    (np.call_method1("asarray", (&m, np.getattr("float64")?))?,),
+                )?
+            };
+            let same_shape = np
+                .call_method1("shape", (&m,))?
+                .eq(np.call_method1("shape", (&target,))?)?;
+            let equal = same_shape
+                && np
+                    .call_method1("array_equal", (&m, &target))?
+                    .extract::<bool>()?;
+            if !equal {
+                return Err(Failure::input(format!(
+                    "sys.{name}: must be {want} ({name} = {}): the sensor sees the whole state, so an output map is not modelled; give ss(A, B, eye(n), 0) (System.to_statespace() writes one)",
+                    m.repr().map(|r| r.to_string().replace('\n', " ")).unwrap_or_default()
+                ))
+                .into_pyerr());
+            }
+        }
         let dt = sys.getattr("dt")?;
         // dt: True = discrete with an unspecified period, a positive
         // number = discrete with that period, 0 = continuous, None =
@@ -436,8 +516,9 @@ impl System {
         }
     }
 
-    /// An abstract triggering problem (the [trigger] table of a config,
-    /// MODEL.md §5): error dynamics A, noise W, a constant stage weight M,
+    /// An abstract triggering problem (the [trigger] table of a config):
+    /// error dynamics η_{k+1} = A η_k + w_k (reset by a send), noise
+    /// covariance W, a constant stage weight M (stage cost η'Mη),
     /// K stages and the covariance of η_0 (default 0). Costs are then per
     /// stage (V_0/K) and simulate() is not available.
     #[classmethod]
@@ -448,9 +529,10 @@ impl System {
         A: &Bound<'_, PyAny>,
         W: &Bound<'_, PyAny>,
         M: &Bound<'_, PyAny>,
-        stages: i64,
+        stages: Int,
         eta0_cov: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<System> {
+        let stages = stages.steps("stages")?;
         let spec = TriggerSpec {
             a: rows("A", A)?,
             w: rows("W", W)?,
@@ -514,7 +596,8 @@ impl System {
     }
 
     /// The stage weights M_k = (A^τ)'Γ_{k+τ}A^τ of the triggering problem
-    /// (MODEL.md §4), k = 0..K−1, as a K×n×n array.
+    /// (the weight of the sensor error in stage k's cost, η'M_kη), k = 0..K−1,
+    /// as a K×n×n array.
     fn stage_weights<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
         let t = self.model.trigger();
         let n = t.n();
@@ -622,6 +705,43 @@ impl System {
     fn dt(&self) -> Option<f64> {
         self.dt
     }
+    /// Value equality: the same plant (or abstract problem), bit for bit,
+    /// and the same sampling period dt; where it came from does not count.
+    fn __eq__(&self, other: &Bound<'_, PyAny>) -> PyResult<bool> {
+        match other.cast::<System>() {
+            Ok(o) => Ok(self.key()? == o.get().key()?),
+            Err(_) => Ok(false),
+        }
+    }
+    fn __hash__(&self) -> PyResult<u64> {
+        use std::hash::{Hash, Hasher};
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        self.key()?.hash(&mut h);
+        Ok(h.finish())
+    }
+    /// Pickling and copying: the config text (which rebuilds the system bit
+    /// for bit), the sampling period and the origin.
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyTuple>> {
+        let py = slf.py();
+        let this = slf.get();
+        let ctor = slf.get_type().getattr("_from_state")?;
+        let args = (this.to_toml()?, this.dt, this.source.clone()).into_pyobject(py)?;
+        PyTuple::new(py, [ctor, args.into_any()])
+    }
+    /// The inverse of __reduce__ (not for direct use).
+    #[classmethod]
+    fn _from_state(
+        _cls: &Bound<'_, PyType>,
+        toml: &str,
+        dt: Option<f64>,
+        source: String,
+    ) -> PyResult<System> {
+        let c = guard(|| Ok(voi::config::parse_config(toml)?))?;
+        let mut s = System::of_config(c, source)?;
+        s.dt = dt;
+        Ok(s)
+    }
+
     fn __repr__(&self) -> String {
         match &self.model {
             Model::Plant(n) => format!(

@@ -99,7 +99,7 @@ def test_optimum_is_below_every_policy_and_solution_shapes(plant):
         for r in rows[1:]:
             assert r["total_cost"] >= opt["total_cost"] * (1 - 1e-3), r
     per = recs[-1]
-    assert (per["policy"], per["period"], per["offset"]) == ("periodic", 3, 1)
+    assert (per["policy"], per["period"], per["offset"]) == ("periodic:3:1", 3, 1)
     sol = voi.solve(plant, 0.2, grid=33)
     K = T - TAU + 1
     assert sol.V.shape == sol.rho.shape == sol.decision.shape == (K, 33, 33)
@@ -120,7 +120,8 @@ def test_optimum_is_below_every_policy_and_solution_shapes(plant):
     assert sol.decision[0][c, c] == 0
     d = sol.to_dict()
     assert d["optimal_cost"] == sol.optimal_cost and d["V"] is sol.V
-    assert voi.solve(plant, 0.2, grid=33, tables=False).V is None
+    with pytest.raises(ValueError, match="tables=False"):
+        voi.solve(plant, 0.2, grid=33, tables=False).V
 
 
 def test_four_state_plants_default_to_dp_solves_4d_grid():
@@ -204,8 +205,13 @@ def test_solve_releases_the_gil():
         lambda s: voi.solve(s, 0.3, tables=False),
         lambda s: voi.compare(s, [0.2, 0.3], policies=["optimal", "voip"]),
         lambda s: voi.simulate(voi.System.preset("paper"), "voip", theta=0.3, trials=3_000_000),
+        # Many θ on a fine grid: the queued θ must stop before they prepare
+        # their grids (the 400 would take minutes).
+        lambda s: voi.compare(
+            voi.System.preset("paper"), np.linspace(0.01, 1.0, 400), grid=257, policies=["optimal", "voip"]
+        ),
     ],
-    ids=["solve", "compare", "simulate"],
+    ids=["solve", "compare", "simulate", "compare_400_theta_grid_257"],
 )
 def test_ctrl_c_stops_a_long_call_within_a_second(call):
     # Python turns SIGINT into KeyboardInterrupt only if the process

@@ -80,7 +80,7 @@ def test_compare_equals_dp_solve_summary(paper, dp_run):
             assert r["mse"] == row["optimal_mse"]
             assert r["lqg_cost"] == row["optimal_lqg_cost"]
             assert r["gap"] == 0.0
-        elif p == "periodic":
+        elif p.startswith("periodic"):
             named = row["periodic"][0]
             assert (r["period"], r["offset"]) == (named["period"], 0)
             assert r["total_cost"] == named["cost"]

@@ -88,7 +88,6 @@ CALLS = [
     ("grid too large for the memory limit", lambda: voi.solve(PAPER, 0.1, grid=100001), None),
     ("memory limit below the tables", lambda: voi.solve(PAPER, 0.1, max_memory=1000), None),
     ("unknown preset", lambda: voi.System.preset("nope"), None),
-    ("config file missing", lambda: voi.System.from_toml("no/such/file.toml"), None),
     ("policy needs θ", lambda: voi.simulate(PAPER, "voip"), "policy `voip` needs a transmission cost"),
     ("delay pmf not summing to 1", lambda: voi.simulate(PAPER, "always", channel={"delay_pmf": {2: 0.7, 3: 0.2}}), None),
     ("malformed delay pmf", lambda: voi.simulate(PAPER, "always", channel={"delay_pmf": "2:0.7"}), "`2:0.7` is not DELAY=PROBABILITY (e.g. 2=0.7,3=0.3)"),
@@ -98,11 +97,13 @@ CALLS = [
     ("best-period search over no period", lambda: voi.best_period(PAPER, 0.1, max_period=0), None),
     ("DP loss probability of 1", lambda: voi.solve(PAPER, 0.1, loss=1), None),
     ("DP loss probability of 1", lambda: voi.compare(PAPER, 0.1, loss=1), None),
+    ("θ beyond the problem's scale", lambda: voi.solve(PAPER, 1e308), None),
 ]
 
 NOT_APPLICABLE = {
     "singular stage weights, box worse than --box-tolerance": "voi.solve makes no box-convergence report (dp_solve only)",
     "--box-tolerance not positive": "dp_solve option",
+    "--max-hours not positive": "simulate option (Python's simulate has no time limit; Ctrl-C stops it)",
     "unknown --tables value": "dp_solve option",
     "--float32 with no float table written": "dp_solve option",
     "value-table options with the stationary solver": "dp_solve option",
@@ -119,6 +120,7 @@ NOT_APPLICABLE = {
     "reproduce --merge of a folder that is not a shard": "reproduce option",
     "channel study with a delay beyond the horizon": "reproduce specs",
     "delay larger than the horizon (simulator: warning, runs)": "a warning, tested in test_delay_beyond_horizon_warns",
+    "a policy valued below the optimum beyond the resolution (warning, runs)": "a warning, tested in test_native.py: test_a_policy_valued_below_the_optimum_warns_with_the_fix",
 }
 
 
@@ -178,6 +180,12 @@ def test_calls(error_rows, cls, call, fragment):
         raises(call, fragment, exact=False)
 
 
+def test_missing_config_is_file_not_found_with_the_cli_message(error_rows):
+    with pytest.raises(FileNotFoundError) as e:
+        voi.System.from_toml("no/such/file.toml")
+    assert str(e.value) == message(error_rows, "config file missing")
+
+
 def test_delay_beyond_horizon_warns(error_rows, bad_inputs):
     expected = message(error_rows, "delay larger than the horizon (simulator: warning, runs)")
     system = voi.System.from_toml(config(bad_inputs, "delay_gt_horizon"))
@@ -208,7 +216,7 @@ def test_numerical_failures(error_rows, cls, call):
 def test_every_row_is_decided(error_rows):
     covered = {c for c, _ in CONSTRUCTION} | {c for c, _, _ in SOLVE_FILES}
     covered |= {c for c, _ in TOML_ONLY} | {c for c, _, _ in CALLS}
-    covered |= {c for c, _ in NUMERICAL}
+    covered |= {c for c, _ in NUMERICAL} | {"config file missing"}
     undecided = set(error_rows) - covered - set(NOT_APPLICABLE)
     assert not undecided, f"rows of docs/errors.md neither tested nor marked not applicable: {undecided}"
 
@@ -235,7 +243,7 @@ MORE = [
     (lambda: voi.simulate(PAPER, "always", channel={"delay_pmf": {-1: 1.0}}), "is not a (delay, probability) pair"),
     (lambda: voi.simulate(voi.System.abstract(np.eye(2), np.eye(2), np.eye(2), stages=3), "always"), "simulate needs a plant"),
     (lambda: voi.simulate(PAPER, "optimal", theta=0.1, channel={"loss": 0.1}), "has no DP model"),
-    (lambda: voi.solve(PAPER, 0.1).voi(10**6, [0.0, 0.0]), "must be a stage below"),
+    (lambda: voi.solve(PAPER, 0.1).voi(10**6, [0.0, 0.0]), "k = 1000000: must be a stage in [0, "),
     (lambda: voi.solve(PAPER, 0.1).voi(0, [0.0]), "eta: expected 2 entries"),
 ]
 

@@ -1,7 +1,7 @@
 """voi — Value-of-Information scheduling in networked control with delay.
 
 Python bindings of the Rust toolkit (the same library calls as its
-binaries, so the same numbers, bit for bit):
+command-line tools, so the same numbers, bit for bit):
 
 - ``voi.System``: a plant (A, B, W, Q, R, delay, horizon) from numpy arrays,
   a preset (``System.preset("paper")``), a TOML config
@@ -9,12 +9,12 @@ binaries, so the same numbers, bit for bit):
   (``System.continuous``) or a python-control ``StateSpace``
   (``System.from_statespace``);
 - ``voi.solve(system, theta)``: the exact optimal triggering policy and its
-  value tables (``dp_solve``);
+  value tables (a ``voi.Solution``);
 - ``voi.compare(system, thetas, policies=...)``: every policy valued exactly,
-  one record per (θ, policy), ready for ``pandas.DataFrame``;
+  one record per (θ, policy), as a ``voi.Records`` (a list of dicts;
+  ``.to_pandas()`` makes a ``pandas.DataFrame``);
 - ``voi.best_period(system, theta)``: the best periodic schedule;
-- ``voi.simulate(system, policy, theta=...)``: Monte Carlo
-  (``simulate --json``).
+- ``voi.simulate(system, policy, theta=...)``: Monte Carlo.
 
 Bad input raises ``ValueError`` with the library's message; long calls
 release the GIL and stop on Ctrl-C (``KeyboardInterrupt``).
@@ -26,9 +26,14 @@ Example::
     print(sol.optimal_cost, sol.optimal_rate, sol.V.shape)
 """
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any, Iterable, Optional, Union
+
+from . import _voi
 from ._voi import (
-    DEFAULT_GRID,
     DEFAULT_GRADE_4D,
+    DEFAULT_GRID,
     DEFAULT_GRID_4D,
     DEFAULT_MAX_MEMORY,
     POLICIES,
@@ -37,10 +42,12 @@ from ._voi import (
     System,
     __version__,
     best_period,
-    compare,
     simulate,
     solve,
 )
+
+if TYPE_CHECKING:
+    import pandas
 
 __all__ = [
     "DEFAULT_GRID",
@@ -49,6 +56,7 @@ __all__ = [
     "DEFAULT_MAX_MEMORY",
     "POLICIES",
     "PRESETS",
+    "Records",
     "Solution",
     "System",
     "__version__",
@@ -57,3 +65,65 @@ __all__ = [
     "simulate",
     "solve",
 ]
+
+
+class Records(list[dict[str, Any]]):
+    """The records of ``voi.compare``: a list of dicts, one per (θ, policy).
+
+    Each record has the keys ``theta``, ``policy``, ``period``, ``offset``,
+    ``total_cost``, ``rate``, ``mse``, ``lqg_cost`` and ``gap``. A
+    ``Records`` is a ``list`` in every way (indexing, iteration, ``len``,
+    ``pickle``); ``to_pandas`` makes a table of it.
+    """
+
+    __slots__ = ()
+
+    def to_pandas(self) -> pandas.DataFrame:
+        """The records as a table.
+
+        Returns
+        -------
+        pandas.DataFrame
+            One row per record, one column per key.
+
+        Raises
+        ------
+        ImportError
+            When pandas is not installed.
+        """
+        try:
+            import pandas
+        except ImportError as e:
+            raise ImportError(
+                "voi.Records.to_pandas needs pandas, which is not installed: "
+                "pip install pandas (or use the records as the list of dicts they are)"
+            ) from e
+        return pandas.DataFrame(list(self))
+
+
+def compare(
+    system: System,
+    thetas: Union[float, Iterable[float]],
+    *,
+    policies: Optional[Union[str, Iterable[str]]] = None,
+    grid: Optional[int] = None,
+    margin: float = 4.0,
+    grade: Optional[float] = None,
+    loss: float = 0.0,
+    max_memory: int = DEFAULT_MAX_MEMORY,
+) -> Records:
+    return Records(
+        _voi.compare(
+            system,
+            thetas,
+            policies=policies,
+            grid=grid,
+            margin=margin,
+            grade=grade,
+            loss=loss,
+            max_memory=max_memory,
+        )
+    )
+
+
+compare.__doc__ = _voi.compare.__doc__

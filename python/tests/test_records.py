@@ -1,0 +1,56 @@
+"""voi.compare returns a voi.Records: a list of dicts that pickles and
+makes a pandas table; the wrapper keeps the native call's signature and
+docstring."""
+
+import inspect
+import pickle
+import sys
+
+import pytest
+
+import voi
+from voi import _voi
+
+
+@pytest.fixture(scope="module")
+def records() -> voi.Records:
+    return voi.compare(voi.System.preset("paper"), [0.1, 0.3], policies=["optimal", "voip", "periodic:3"], grid=33)
+
+
+def test_compare_returns_records_a_list_of_dicts(records: voi.Records) -> None:
+    assert type(records) is voi.Records and isinstance(records, list)
+    assert "Records" in voi.__all__
+    assert len(records) == 6
+    assert all(isinstance(r, dict) for r in records)
+    assert records == _voi.compare(voi.System.preset("paper"), [0.1, 0.3], policies=["optimal", "voip", "periodic:3"], grid=33)
+    assert [r["theta"] for r in records] == [0.1, 0.1, 0.1, 0.3, 0.3, 0.3]
+
+
+@pytest.mark.parametrize("protocol", range(pickle.HIGHEST_PROTOCOL + 1))
+def test_records_pickle(records: voi.Records, protocol: int) -> None:
+    back = pickle.loads(pickle.dumps(records, protocol))
+    assert type(back) is voi.Records
+    assert back == records
+
+
+def test_to_pandas_is_the_table_of_the_records(records: voi.Records) -> None:
+    pd = pytest.importorskip("pandas")
+    frame = records.to_pandas()
+    assert isinstance(frame, pd.DataFrame)
+    pd.testing.assert_frame_equal(frame, pd.DataFrame(list(records)))
+    assert list(frame.columns) == list(records[0])
+    assert len(frame) == len(records)
+
+
+def test_to_pandas_without_pandas_says_what_to_install(records: voi.Records, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "pandas", None)  # import pandas raises ImportError
+    with pytest.raises(ImportError, match="pip install pandas"):
+        records.to_pandas()
+
+
+def test_compare_has_the_native_signature_and_docstring() -> None:
+    def params(f: object) -> list[tuple[str, object, object]]:
+        return [(p.name, p.kind, p.default) for p in inspect.signature(f).parameters.values()]  # type: ignore[arg-type]
+
+    assert params(voi.compare) == params(_voi.compare)
+    assert voi.compare.__doc__ == _voi.compare.__doc__ and voi.compare.__doc__
