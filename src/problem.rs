@@ -202,8 +202,7 @@ impl NcsProblem {
                 Ok((NcsProblem::new(&system.with_delay(*tau))?, DpModel::Exact))
             }
             ([(tau, _)], Loss::Bernoulli(p), true) => {
-                let mut ncs = NcsProblem::new(&system.with_delay(*tau))?;
-                ncs.trigger = ncs.trigger.with_loss(p)?;
+                let ncs = NcsProblem::new(&system.with_delay(*tau))?.with_loss(p)?;
                 Ok((ncs, DpModel::Exact))
             }
             (_, Loss::Bernoulli(_), false) => refuse(
@@ -248,6 +247,16 @@ impl NcsProblem {
         out.constant = c;
         out.mse_constant = mc;
         Ok(out)
+    }
+
+    /// The same plant on a channel that loses each sent packet with
+    /// probability p, acknowledged: the triggering problem's loss
+    /// ([`TriggerProblem::with_loss`]); the constants do not depend on it.
+    pub fn with_loss(&self, p: f64) -> Result<NcsProblem> {
+        Ok(NcsProblem {
+            trigger: self.trigger.with_loss(p)?,
+            ..self.clone()
+        })
     }
 
     /// Stationary stage weight M = (A^τ)'Γ A^τ with the DARE's Γ.

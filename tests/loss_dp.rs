@@ -13,9 +13,7 @@ use voi::{NcsProblem, TriggerProblem};
 use voi_solvers::{age, dp, SolveOptions};
 
 fn lossy(ncs: &NcsProblem, p: f64) -> NcsProblem {
-    let mut out = ncs.clone();
-    out.trigger = ncs.trigger.with_loss(p).unwrap();
-    out
+    ncs.with_loss(p).unwrap()
 }
 
 /// Always sending (θ < 0) under loss p, by a forward covariance recursion

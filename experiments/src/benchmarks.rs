@@ -334,13 +334,7 @@ impl Study {
             .ok_or_else(|| CliError::internal("no period evaluated"))?;
         // Discretisation error as dp_solve estimates it: the optimum's
         // value against a grid of half the resolution.
-        let coarse = {
-            let c = (p.grid - 1) / 2 + 1;
-            let c = if c.is_multiple_of(2) { c + 1 } else { c };
-            opts.with_grid(c.max(dp::MIN_GRID))?
-        };
-        let coarse_cost = target.cost_of(dp::solve(&ncs.trigger, theta, &coarse)?.expected_cost);
-        let disc = (solve_cost - coarse_cost).abs();
+        let disc = voi_solvers::discretisation_error(&target, theta, &opts, solve_cost)?.error;
         let opt = cmp
             .metrics(PolicyId::Optimal)
             .ok_or_else(|| CliError::internal("optimal not compared"))?;

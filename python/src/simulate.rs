@@ -285,22 +285,12 @@ pub fn simulate<'py>(
             )));
         }
         let theta_or_0 = theta.unwrap_or(0.0);
-        let (grid, grade) = if id == PolicyId::Optimal {
-            let margin = SolveParams::default().margin;
-            crate::solve::grid_and_grade_for(&ncs.trigger, theta_or_0, margin, grid, grade)?
-        } else {
-            (
-                grid.unwrap_or(voi_solvers::dp::DEFAULT_GRID),
-                grade.unwrap_or(0.0),
-            )
-        };
-        let opts = SolveParams {
-            grid,
-            grade,
+        let params = SolveParams {
             cancel: Some(cancel.clone()),
             ..SolveParams::default()
-        }
-        .check()?;
+        };
+        let opts =
+            voi_solvers::simulate::rule_options(&ncs.trigger, id, theta_or_0, params, grid, grade)?;
         let theta = theta.unwrap_or(0.0);
         let cfg = McConfig {
             trials,

@@ -15,6 +15,7 @@ use rayon::prelude::*;
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, OnceLock};
 use voi_solvers::dp::{self, SolveOptions, SolveParams, DEFAULT_GRID, DEFAULT_MAX_MEMORY};
+use voi_solvers::report::Mode;
 use voi_solvers::PolicyId;
 
 // The defaults of the signatures below are written out so that help()
@@ -27,39 +28,16 @@ fn grid_arg(grid: Option<Int>) -> Result<Option<usize>, Failure> {
         .transpose()
 }
 
-/// Checked solver settings with the call's cancel flag.
-fn options(
-    grid: usize,
-    margin: f64,
-    grade: f64,
-    max_memory: u64,
-    cancel: &Arc<AtomicBool>,
-) -> Result<SolveOptions, Failure> {
-    Ok(SolveParams {
-        grid,
+/// Solver settings with the call's cancel flag, unchecked:
+/// [`voi_solvers::plan`] checks them (with the grid and grade, defaulted
+/// by the grids' dimension where not given).
+fn params(margin: f64, max_memory: u64, cancel: &Arc<AtomicBool>) -> SolveParams {
+    SolveParams {
         margin,
-        grade,
         max_memory,
         cancel: Some(cancel.clone()),
         ..SolveParams::default()
     }
-    .check()?)
-}
-
-/// dp_solve's defaults for the grids' dimension, where not given
-/// ([`dp::grid_and_grade_for`], with this margin).
-pub(crate) fn grid_and_grade_for(
-    tp: &voi::problem::TriggerProblem,
-    theta: f64,
-    margin: f64,
-    grid: Option<usize>,
-    grade: Option<f64>,
-) -> Result<(usize, f64), Failure> {
-    let params = SolveParams {
-        margin,
-        ..SolveParams::default()
-    };
-    Ok(dp::grid_and_grade_for(tp, theta, &params, grid, grade)?)
 }
 
 /// What one solve computes.
@@ -70,33 +48,40 @@ struct SolveOut {
     expected_cost: f64,
     grid: usize,
     margin: f64,
+    grade: f64,
     loss: f64,
     solution: dp::Solution,
     tables: Option<dp::StackedTables>,
 }
 
-/// `dp_solve`'s checks (the delay, θ, every rule of a solve, the memory of
-/// the solve and of the tables), then the optimum as `dp_solve` computes
-/// it: `compare` with the optimum, its backward-pass cost, its exact
-/// rate and mse, and its tables.
+/// `dp_solve`'s checks ([`voi_solvers::plan`]: the delay, θ, the grid
+/// and grade where not given, every rule of a solve; the memory of the
+/// solve and of the stacked tables), then the optimum as `dp_solve`
+/// computes it: `compare` with the optimum, its backward-pass cost, its
+/// exact rate and mse, and its tables.
 fn solve_core(
     model: &Model,
     theta: f64,
-    opts: &SolveOptions,
+    params: SolveParams,
+    (grid, grade): (Option<usize>, Option<f64>),
     tables: bool,
 ) -> Result<SolveOut, Failure> {
-    model.check_solvable()?;
-    voi::policy::check_theta(theta)?;
+    let plan = voi_solvers::plan(
+        model,
+        &[theta],
+        params,
+        grid,
+        grade,
+        Mode::FiniteHorizon { box_check: false },
+    )?;
     let tp = model.trigger();
-    // The grids' dimension: n, less the directions no stage sees.
-    let grid_dim = dp::check(tp, theta, opts)?.reduced_to.unwrap_or(tp.n());
     let table_bytes = if tables {
-        dp::StackedTables::bytes(tp.stages(), (opts.grid() as u64).pow(grid_dim as u32))
+        dp::StackedTables::bytes(tp.stages(), plan.nodes())
     } else {
         0
     };
-    let needed = dp::memory_needed(grid_dim, opts.grid(), tp.stages()) + table_bytes;
-    dp::check_memory(needed, opts.max_memory())?;
+    plan.check_memory(table_bytes)?;
+    let opts = &plan.opts;
     let t = model.target();
     let cmp = voi_solvers::compare(&t, theta, &[PolicyId::Optimal], opts)?;
     let metrics = cmp
@@ -119,6 +104,7 @@ fn solve_core(
         expected_cost: solution.expected_cost,
         grid: opts.grid(),
         margin: opts.margin(),
+        grade: opts.grade(),
         loss: tp.loss(),
         solution,
         tables,
@@ -234,7 +220,6 @@ impl Solution {
         py: Python<'_>,
         out: SolveOut,
         system: Py<System>,
-        grade: f64,
         max_memory: u64,
     ) -> PyResult<Solution> {
         let internal = |e: numpy::ndarray::ShapeError| Failure::Internal(e.to_string());
@@ -279,7 +264,7 @@ impl Solution {
             expected_cost: out.expected_cost,
             grid: out.grid,
             margin: out.margin,
-            grade,
+            grade: out.grade,
             loss: out.loss,
             stages,
             grid_dim,
@@ -319,8 +304,8 @@ impl Solution {
         );
         let out = interruptible(py, |cancel| {
             let model = system.model.with_loss(loss)?;
-            let opts = options(grid, margin, grade, max_memory, cancel)?;
-            solve_core(&model, theta, &opts, false)
+            let params = params(margin, max_memory, cancel);
+            solve_core(&model, theta, params, (Some(grid), Some(grade)), false)
         })?;
         let _ = self.solution.set(out.solution);
         self.solution
@@ -604,17 +589,12 @@ pub fn solve(
     let grid = grid_arg(grid)?;
     let max_memory = bytes("max_memory", max_memory, DEFAULT_MAX_MEMORY)?;
     let model = &system.get().model;
-    let (out, grade) = interruptible(py, |cancel| {
+    let out = interruptible(py, |cancel| {
         let model = model.with_loss(loss)?;
-        if grid.is_none() || grade.is_none() {
-            model.check_solvable()?;
-            voi::policy::check_theta(theta)?;
-        }
-        let (grid, grade) = grid_and_grade_for(model.trigger(), theta, margin, grid, grade)?;
-        let opts = options(grid, margin, grade, max_memory, cancel)?;
-        Ok((solve_core(&model, theta, &opts, tables)?, grade))
+        let params = params(margin, max_memory, cancel);
+        solve_core(&model, theta, params, (grid, grade), tables)
     })?;
-    Solution::new(py, out, system.unbind(), grade, max_memory)
+    Solution::new(py, out, system.unbind(), max_memory)
 }
 
 /// A policy by its label: the names of voi.POLICIES, and periodic as
@@ -745,39 +725,37 @@ pub fn compare<'py>(
                 .iter()
                 .map(|s| parse_policy(s))
                 .collect::<Result<_, _>>()?,
-            None => {
-                let mut v = PolicyId::STATE_AND_AGE.to_vec();
-                if model.trigger().loss() > 0.0 {
-                    v.push(PolicyId::VoipLossAware);
-                }
-                v
-            }
+            // dp_solve's policies (without its extra periods).
+            None => voi_solvers::ReportOptions::default().policies(model.trigger()),
         };
         if ids.is_empty() {
             return Err(Failure::input("policies: give at least one policy"));
         }
-        model.check_solvable()?;
-        for &t in &thetas {
-            voi::policy::check_theta(t)?;
-        }
-        let grid_policy = ids.iter().any(|id| {
-            matches!(
-                id,
-                PolicyId::Optimal | PolicyId::Voip | PolicyId::VoipLossAware
-            )
-        });
-        let (grid, grade) = if grid_policy {
-            grid_and_grade_for(model.trigger(), thetas[0], margin, grid, grade)?
+        // dp_solve's checks of a sweep (the delay, θ, the grid and grade
+        // where not given, every rule of a solve at the first and largest
+        // θ) when a policy needs the grid; else only the delay and θ.
+        let opts = if ids.iter().any(PolicyId::needs_grid) {
+            let plan = voi_solvers::plan(
+                &model,
+                &thetas,
+                params(margin, max_memory, cancel),
+                grid,
+                grade,
+                Mode::FiniteHorizon { box_check: false },
+            )?;
+            plan.opts
         } else {
-            (grid.unwrap_or(DEFAULT_GRID), grade.unwrap_or(0.0))
-        };
-        let opts = options(grid, margin, grade, max_memory, cancel)?;
-        if grid_policy {
-            let top = thetas.iter().cloned().fold(thetas[0], f64::max);
-            for theta in [thetas[0], top] {
-                dp::check(model.trigger(), theta, &opts)?;
+            model.check_solvable()?;
+            for &t in &thetas {
+                voi::policy::check_theta(t)?;
             }
-        }
+            SolveParams {
+                grid: grid.unwrap_or(DEFAULT_GRID),
+                grade: grade.unwrap_or(0.0),
+                ..params(margin, max_memory, cancel)
+            }
+            .check()?
+        };
         let t = model.target();
         type PerTheta = (Vec<Record>, Option<String>);
         let per_theta: Vec<Result<PerTheta, Failure>> = thetas
@@ -786,20 +764,7 @@ pub fn compare<'py>(
                 guard(|| {
                     let cmp = voi_solvers::compare(&t, theta, &ids, &opts)?;
                     let optimal = cmp.optimal_cost();
-                    // A policy valued below the optimum: is it beyond the
-                    // solve's resolution (a solve on half the grid)?
-                    let mut warning = None;
-                    if let (Some(o), Some(b)) = (optimal, cmp.backward_cost(&t)) {
-                        if !voi_solvers::below_optimum(&cmp, 0.0).is_empty() {
-                            let d = voi_solvers::discretisation_error(&t, theta, &opts, b)?;
-                            let below = voi_solvers::below_optimum(&cmp, d.error);
-                            if !below.is_empty() {
-                                warning = Some(voi_solvers::resolution_warning(
-                                    theta, o, &below, d.error,
-                                ));
-                            }
-                        }
-                    }
+                    let warning = voi_solvers::compare::resolution_check(&t, &cmp, &opts)?;
                     let records = cmp
                         .results
                         .iter()
@@ -925,9 +890,8 @@ pub fn _bench_library_solve(
             let mut times = Vec::with_capacity(reps);
             for _ in 0..reps {
                 let start = std::time::Instant::now();
-                let model = model.with_loss(0.0)?;
-                let opts = options(grid, 4.0, 0.0, DEFAULT_MAX_MEMORY, &cancel)?;
-                let out = solve_core(&model, theta, &opts, tables)?;
+                let params = params(4.0, DEFAULT_MAX_MEMORY, &cancel);
+                let out = solve_core(model, theta, params, (Some(grid), Some(0.0)), tables)?;
                 times.push(start.elapsed().as_secs_f64());
                 drop(std::hint::black_box(out));
             }

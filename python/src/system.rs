@@ -13,66 +13,14 @@ use numpy::{PyArray3, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use pyo3::types::{PyList, PyTuple, PyType};
-use std::borrow::Cow;
 use voi::continuous::ContinuousSpec;
 use voi::model::SystemSpec;
 use voi::problem::{TriggerProblem, TriggerSpec};
 use voi::NcsProblem;
 
-/// What a `voi.System` holds.
-#[derive(Debug, Clone)]
-#[allow(clippy::large_enum_variant)]
-pub enum Model {
-    /// A plant, with its reduction (costs are Ψ per step).
-    Plant(NcsProblem),
-    /// An abstract triggering problem (costs are V_0/K per stage).
-    Abstract(TriggerProblem),
-}
-
-impl Model {
-    /// The library's view of what is solved and how totals are reported.
-    pub fn target(&self) -> voi_solvers::Target<'_> {
-        match self {
-            Model::Plant(n) => voi_solvers::Target::Plant(n),
-            Model::Abstract(t) => voi_solvers::Target::Abstract(t),
-        }
-    }
-    /// The triggering problem.
-    pub fn trigger(&self) -> &TriggerProblem {
-        self.target().trigger()
-    }
-    /// The same problem on a channel that loses each packet with
-    /// probability `p`, with acknowledgements (as `dp_solve --loss`).
-    pub fn with_loss(&self, p: f64) -> Result<Cow<'_, Model>, Failure> {
-        voi::problem::check_loss(p)?;
-        if p == 0.0 {
-            return Ok(Cow::Borrowed(self));
-        }
-        Ok(Cow::Owned(match self {
-            Model::Plant(n) => {
-                let mut n = n.clone();
-                n.trigger = n.trigger.with_loss(p)?;
-                Model::Plant(n)
-            }
-            Model::Abstract(t) => Model::Abstract(t.with_loss(p)?),
-        }))
-    }
-    /// The refusal of `dp_solve` for a plant whose delay exceeds its
-    /// horizon.
-    pub fn check_solvable(&self) -> Result<(), Failure> {
-        if let Model::Plant(n) = self {
-            let s = &n.system;
-            if s.delay_exceeds_horizon() {
-                return Err(Failure::input(format!(
-                    "delay {} exceeds horizon {}: no packet arrives within the horizon, so no policy can matter",
-                    s.delay(),
-                    s.horizon()
-                )));
-            }
-        }
-        Ok(())
-    }
-}
+/// What a `voi.System` holds: the library's owned plant or abstract
+/// problem, the same type `dp_solve` solves.
+pub use voi_solvers::Model;
 
 /// A networked control system: the plant x_{k+1} = A x_k + B u_k + w_k,
 /// w_k ~ N(0, W), x_0 ~ N(0, R0), its LQG weights Q, R, Qf, a constant

@@ -173,7 +173,7 @@ impl PolicyId {
         PolicyId::Periodic { period, offset: 0 }
     }
     /// True when the policy needs the grid (a (k, η)-feedback rule).
-    fn needs_grid(&self) -> bool {
+    pub fn needs_grid(&self) -> bool {
         matches!(
             self,
             PolicyId::Optimal | PolicyId::Voip | PolicyId::VoipLossAware
@@ -457,6 +457,27 @@ pub fn below_optimum(cmp: &Comparison, error: f64) -> Vec<(PolicyId, f64)> {
         .map(|c| (c.policy, optimal - c.metrics.total_cost))
         .filter(|&(_, short)| short > error)
         .collect()
+}
+
+/// The resolution warning of a comparison, if it needs one: when some
+/// policy is valued below the optimum at all, the discretisation estimate
+/// is computed (a solve on half the grid, [`discretisation_error`]) and
+/// the policies below the optimum by more than it are named
+/// ([`resolution_warning`]). None when the optimum was not compared.
+pub fn resolution_check(
+    target: &Target,
+    cmp: &Comparison,
+    opts: &SolveOptions,
+) -> Result<Option<String>> {
+    let (Some(optimal), Some(backward)) = (cmp.optimal_cost(), cmp.backward_cost(target)) else {
+        return Ok(None);
+    };
+    if below_optimum(cmp, 0.0).is_empty() {
+        return Ok(None);
+    }
+    let d = discretisation_error(target, cmp.theta, opts, backward)?;
+    let below = below_optimum(cmp, d.error);
+    Ok((!below.is_empty()).then(|| resolution_warning(cmp.theta, optimal, &below, d.error)))
 }
 
 /// The warning of [`below_optimum`]'s policies, with the fix.

@@ -94,6 +94,18 @@ pub enum SolverError {
         grid: usize,
         grade: f64,
     },
+    /// A plant whose delay exceeds its horizon.
+    #[error("delay {delay} exceeds horizon {horizon}: no packet arrives within the horizon, so no policy can matter")]
+    DelayExceedsHorizon { delay: usize, horizon: usize },
+    /// The boxes move the optimal cost by more than the caller's tolerance
+    /// (`--box-tolerance`, a share of the cost).
+    #[error("θ = {theta}: the box moves the optimal cost by up to {worst:.3e}, more than --box-tolerance {tolerance} of it ({limit:.3e}): raise --margin or --grid")]
+    BoxTolerance {
+        theta: f64,
+        worst: f64,
+        tolerance: f64,
+        limit: f64,
+    },
     /// The run was interrupted.
     #[error("interrupted")]
     Interrupted,

@@ -61,6 +61,7 @@ pub mod evaluation;
 pub mod grid;
 pub mod lagrange;
 pub mod pool;
+pub mod report;
 pub mod simulate;
 pub mod stationary;
 pub mod validate;
@@ -72,4 +73,5 @@ pub use compare::{
 pub use dp::{solve, ExactVoi, Solution, SolveOptions, SolveParams};
 pub use error::SolverError;
 pub use evaluation::Evaluation;
+pub use report::{plan, report, Model, Plan, ReportOptions, ThetaReport};
 pub use validate::{validate, Validation};

@@ -3,10 +3,11 @@
 //! built for, and the JSON record of `simulate --json`.
 
 use crate::compare::{build, PolicyId};
-use crate::dp::SolveOptions;
+use crate::dp::{self, SolveOptions, SolveParams};
 use crate::error::Result;
 use std::sync::atomic::AtomicBool;
 use voi::montecarlo::{run_with_channel, Channel, Entry, McConfig, PolicyReport};
+use voi::problem::TriggerProblem;
 use voi::{NcsProblem, System};
 
 /// A simulated policy: its report and the problem its rule was built on.
@@ -34,6 +35,32 @@ pub struct TimeLimit {
 /// [`PILOT_FROM`] trials are not timed.
 fn pilot_trials(trials: usize) -> usize {
     (trials / 100).clamp(1000, 10_000)
+}
+
+/// The solver settings of `policy`'s rule at θ (only the optimum's rule
+/// needs a grid): for the optimum, `dp_solve`'s grid and grade for the
+/// grids' dimension where not given ([`dp::grid_and_grade_for`]); for the
+/// others the given ones or the defaults ([`dp::DEFAULT_GRID`], uniform),
+/// checked all the same.
+pub fn rule_options(
+    problem: &TriggerProblem,
+    policy: PolicyId,
+    theta: f64,
+    params: SolveParams,
+    grid: Option<usize>,
+    grade: Option<f64>,
+) -> Result<SolveOptions> {
+    let (grid, grade) = if policy == PolicyId::Optimal {
+        dp::grid_and_grade_for(problem, theta, &params, grid, grade)?
+    } else {
+        (grid.unwrap_or(dp::DEFAULT_GRID), grade.unwrap_or(0.0))
+    };
+    SolveParams {
+        grid,
+        grade,
+        ..params
+    }
+    .check()
 }
 
 /// Runs with at least this many trials are timed by a pilot first.

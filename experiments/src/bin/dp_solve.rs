@@ -12,7 +12,6 @@ use std::process::ExitCode;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 use voi::config::Config;
-use voi::problem::TriggerProblem;
 use voi::NcsProblem;
 use voi_experiments::shard::parse_shard;
 use voi_experiments::{
@@ -23,7 +22,8 @@ use voi_solvers::dp::{
     self, SolveOptions, SolveParams, DEFAULT_GRADE_4D, DEFAULT_GRID, DEFAULT_GRID_4D,
     DEFAULT_MAX_MEMORY, MIN_GRID,
 };
-use voi_solvers::{best_period, compare, stationary, PolicyId};
+use voi_solvers::report::Mode;
+use voi_solvers::{Model, Plan, PolicyId, ReportOptions};
 
 /// Exact Value-of-Information triggering by backward induction (MODEL.md §5).
 ///
@@ -313,51 +313,37 @@ fn default_thetas() -> Vec<f64> {
     (0..=10).map(|i| (3 * i) as f64 / 100.0).collect()
 }
 
-/// What is being solved: a plant (costs are Ψ) or an abstract problem
-/// (costs are V_0/K).
-#[allow(clippy::large_enum_variant)]
-enum Target {
-    Plant(NcsProblem),
-    Abstract(TriggerProblem),
-}
-
-impl Target {
-    fn trigger(&self) -> &TriggerProblem {
-        self.target().trigger()
+/// The config record of summary.json and meta.json: the plant's or the
+/// abstract problem's spec, and the channel when it loses packets.
+fn config_json(model: &Model) -> serde_json::Value {
+    let mut c = match model {
+        Model::Plant(n) => json!({ "system": n.system.spec() }),
+        Model::Abstract(t) => json!({ "trigger": t.spec() }),
+    };
+    let loss = model.trigger().loss();
+    if loss > 0.0 {
+        c["channel"] = json!({ "loss": loss, "acknowledgements": true });
     }
-    /// The library's view: how totals become reported figures.
-    fn target(&self) -> voi_solvers::Target<'_> {
-        match self {
-            Target::Plant(n) => voi_solvers::Target::Plant(n),
-            Target::Abstract(t) => voi_solvers::Target::Abstract(t),
-        }
-    }
-    fn config_json(&self) -> serde_json::Value {
-        let mut c = match self {
-            Target::Plant(n) => json!({ "system": n.system.spec() }),
-            Target::Abstract(t) => json!({ "trigger": t.spec() }),
-        };
-        let loss = self.trigger().loss();
-        if loss > 0.0 {
-            c["channel"] = json!({ "loss": loss, "acknowledgements": true });
-        }
-        c
-    }
-    fn with_loss(self, p: f64) -> Result<Target, CliError> {
-        Ok(match self {
-            Target::Plant(mut n) => {
-                n.trigger = n.trigger.with_loss(p)?;
-                Target::Plant(n)
-            }
-            Target::Abstract(t) => Target::Abstract(t.with_loss(p)?),
-        })
-    }
+    c
 }
 
 /// One θ's results.
 struct Row {
     summary: serde_json::Value,
-    table: [f64; 10],
+    line: Line,
+}
+
+/// One θ's line of the printed table.
+struct Line {
+    theta: f64,
+    optimal: voi::Metrics,
+    voip: voi::Metrics,
+    /// VoIP's gap, a fraction.
+    gap: f64,
+    aoi_cost: f64,
+    age_optimal_cost: f64,
+    /// The best period and its cost.
+    periodic: (usize, f64),
 }
 
 /// `theta_<θ>`: θ as Rust prints it (shortest round trip), or in
@@ -483,123 +469,9 @@ fn write_tables(dir: &Path, sol: &dp::Solution, choice: TableChoice) -> Result<(
     Ok(())
 }
 
-/// The factor of the box-convergence solve's boxes.
-const LARGER_BOX: f64 = 1.5;
-
-/// VoIP's mass near a singular box's edge per stage, as a share of its
-/// send rate, beyond which its grid valuation is flagged (measured: 7.9 % on
-/// cart_pole at grid 17, whose VoIP rate the grid puts at 3.5 times the
-/// simulated one; 1.6 % on the double integrator at grid 65, whose VoIP
-/// cost agrees with Monte Carlo within 1.4 se).
-const VOIP_MASS_SHARE: f64 = 0.05;
-
-/// What the boxes of a solve are worth (docs/singular.md): exact when every
-/// stage weight is definite (every boundary node sends, checked); for
-/// singular weights the mass that leaves the box under the optimal policy,
-/// the bound on V_0 it implies, and the result with boxes 1.5 times as wide
-/// at the same spacing. Warnings when the box is not good enough.
-#[allow(clippy::too_many_arguments)]
-fn box_check(
-    target: &Target,
-    theta: f64,
-    sol: &voi_solvers::Solution,
-    optimal_cost: f64,
-    disc: f64,
-    opts: &SolveOptions,
-    box_tolerance: Option<f64>,
-    voip_rate: f64,
-) -> Result<(serde_json::Value, Vec<String>), CliError> {
-    let singular = sol.prep.singular.iter().filter(|&&s| s).count();
-    if theta <= 0.0 {
-        return Ok((
-            json!({
-                "model": "exact: with θ ≤ 0 sending is optimal everywhere, the box does not matter",
-            }),
-            Vec::new(),
-        ));
-    }
-    if singular == 0 {
-        return Ok((
-            json!({
-                "model": "exact: every stage weight is definite and every boundary node of every box sends (checked)",
-            }),
-            Vec::new(),
-        ));
-    }
-    let t = target.target();
-    let mass = sol.box_mass()?;
-    // In the units of the costs (a difference of expected totals).
-    let bound = t.cost_of(mass.value_bound) - t.cost_of(0.0);
-    let scale = LARGER_BOX;
-    let bigger = opts.with_larger_box(scale)?;
-    // The solve's own boxes widened (not sized again): the same problem
-    // on boxes `scale` times as wide at about the same spacing.
-    let wide = std::sync::Arc::new(sol.prep.with_larger_box(scale, &bigger)?);
-    let big_cost = t.cost_of(dp::solve_cost(wide, theta, &bigger)?);
-    let change = (big_cost - optimal_cost).abs();
-    let tolerance = (2.0 * disc).max(1e-3 * optimal_cost.abs());
-    let converged = change <= tolerance;
-    if let Some(rel) = box_tolerance {
-        let worst = change.max(bound);
-        if worst > rel * optimal_cost.abs() {
-            return Err(CliError::input(format!(
-                "θ = {theta}: the box moves the optimal cost by up to {worst:.3e}, more than --box-tolerance {rel} of it ({:.3e}): raise --margin or --grid",
-                rel * optimal_cost.abs()
-            )));
-        }
-    }
-    let mut warnings = Vec::new();
-    if !converged {
-        warnings.push(format!(
-            "θ = {theta}: the optimal cost changes by {change:.3e} (more than {tolerance:.3e}, twice the discretisation error or 0.1 %) with boxes {scale} times as wide: raise --margin or --grid"
-        ));
-    }
-    // The proxy's error may go where the optimum's does not: the grid
-    // values it as sending near and beyond a singular box's edge, which
-    // the proxy does not do.
-    let voip = voi::policy::Voip::new(target.trigger(), theta)?;
-    let voip_mass = dp::policy_box_mass(&sol.prep, &voip)?;
-    let per_step = voip_mass / sol.stages() as f64;
-    if per_step > VOIP_MASS_SHARE * voip_rate {
-        warnings.push(format!(
-            "θ = {theta}: VoIP's error comes near the box edge {voip_mass:.3e} stage-visits ({:.1} % of its send rate {voip_rate:.4}), where the grid's valuation sends and VoIP does not: its grid numbers may be far off; simulate it (simulate --policy voip)",
-            100.0 * per_step / voip_rate
-        ));
-    }
-    if bound > tolerance {
-        warnings.push(format!(
-            "θ = {theta}: {:.3e} of the error's mass leaves the box under the optimal policy, which can move its cost by up to {bound:.3e}: raise --margin",
-            mass.total
-        ));
-    }
-    let mut report = json!({
-            "model": "singular stage weights: the grid's value is that of sending outside each box (docs/singular.md)",
-            "singular_stages": singular,
-            "mass_leaving": mass.total,
-            "voip_mass_leaving": voip_mass,
-            "value_bound": bound,
-            "larger_box": {
-                "scale": scale,
-                "grid": bigger.grid(),
-                "optimal_cost": big_cost,
-                "change": change,
-            },
-            "converged": converged,
-    });
-    if sol.prep.piloted {
-        report["sizing"] = json!(format!(
-            "boxes, strip axes and strip grading from a pilot Monte Carlo of VoIP ({} trials; docs/graded.md)",
-            dp::PILOT_TRIALS
-        ));
-    }
-    Ok((report, warnings))
-}
-
 /// The settings of one θ's solves besides the options.
-struct Sweep<'a> {
-    periods: &'a [usize],
-    max_period: usize,
-    box_tolerance: Option<f64>,
+struct Sweep {
+    report: ReportOptions,
     tables: TableChoice,
 }
 
@@ -638,89 +510,33 @@ fn short_duration(d: Duration) -> String {
 }
 
 fn solve_theta(
-    target: &Target,
+    model: &Model,
     theta: f64,
     sweep: &Sweep,
     opts: &SolveOptions,
     progress: Option<dp::Progress>,
     dir: &Path,
 ) -> Result<Row, CliError> {
-    let (periods, max_period, box_tolerance) =
-        (sweep.periods, sweep.max_period, sweep.box_tolerance);
-    let tp = target.trigger();
-    let t = target.target();
-    let mut ids = PolicyId::STATE_AND_AGE.to_vec();
-    let lossy = tp.loss() > 0.0;
-    if lossy {
-        ids.push(PolicyId::VoipLossAware);
-    }
-    ids.extend(periods.iter().map(|&p| PolicyId::periodic(p)));
-    // The progress callback only on the optimum's solve (not on the
-    // coarse-grid and box-convergence solves).
-    let cmp = compare(&t, theta, &ids, &opts.with_progress(progress))?;
-    let sol = cmp
-        .solution
-        .as_ref()
-        .ok_or_else(|| CliError::internal("the optimum was not solved"))?;
-    // The solve's own E V_0: what the convergence checks (coarse grid,
-    // larger box) compare against solves of theirs. Every printed figure
-    // of the optimum (cost, rate, mse) is the one evaluation below.
-    let backward_cost = t.cost_of(sol.expected_cost);
-    let metrics = |id: PolicyId| {
-        cmp.metrics(id)
-            .ok_or_else(|| CliError::internal(format!("{} was not compared", id.name())))
-    };
+    let periods = &sweep.report.periods;
+    let r = voi_solvers::report(model, theta, &sweep.report, opts, progress)?;
+    let sol = r.solution();
     let (opt, voip_m, aoi_m, age_m) = (
-        metrics(PolicyId::Optimal)?,
-        metrics(PolicyId::Voip)?,
-        metrics(PolicyId::Aoi)?,
-        metrics(PolicyId::AgeOptimal)?,
+        r.metrics(PolicyId::Optimal)?,
+        r.metrics(PolicyId::Voip)?,
+        r.metrics(PolicyId::Aoi)?,
+        r.metrics(PolicyId::AgeOptimal)?,
     );
     let optimal_cost = opt.total_cost;
-    let (best_p, best_m) = best_period(&t, theta, max_period)?
-        .ok_or_else(|| CliError::internal("no period evaluated"))?;
-    // Discretisation error: the change against a grid of half the resolution.
-    let d = voi_solvers::discretisation_error(&t, theta, opts, backward_cost)?;
-    let disc = d.error;
-    let disc_warning = disc.is_nan().then(|| {
-        format!(
-            "θ = {theta}: no discretisation estimate: the grid of half the resolution ({} nodes per axis, grade {}) is too coarse for this problem's boxes, so this result's resolution is unknown; compare it with a finer --grid",
-            d.coarse_grid,
-            opts.grade()
-        )
-    });
-    let gap_of = |m: &voi::Metrics| (m.total_cost - optimal_cost) / optimal_cost;
+    let (best_p, best_m) = r.best_period;
+    let (d, disc) = (r.discretisation, r.discretisation.error);
+    let gap_of = |m: &voi::Metrics| r.gap(m);
     let gap = gap_of(&voip_m);
-    let (box_report, mut box_warnings) = box_check(
-        target,
-        theta,
-        sol,
-        backward_cost,
-        disc,
-        opts,
-        box_tolerance,
-        voip_m.rate,
-    )?;
-    box_warnings.extend(disc_warning);
-    // A policy valued below the optimum by more than the resolution.
-    let mut below = voi_solvers::below_optimum(&cmp, disc);
-    if optimal_cost - best_m.total_cost > disc {
-        below.push((PolicyId::periodic(best_p), optimal_cost - best_m.total_cost));
-    }
-    if !below.is_empty() {
-        box_warnings.push(voi_solvers::resolution_warning(
-            theta,
-            optimal_cost,
-            &below,
-            disc,
-        ));
-    }
     let tdir = dir.join(theta_dir_name(theta));
     std::fs::create_dir_all(&tdir).map_err(|e| npy_err(&tdir, e))?;
     write_tables(&tdir, sol, sweep.tables)?;
     let mut meta = json!({
         "theta": theta,
-        "config": target.config_json(),
+        "config": config_json(model),
         "grid": opts.grid(),
         "margin": opts.margin(),
         "stages": sol.stages(),
@@ -784,13 +600,13 @@ fn solve_theta(
         "gap_periodic_best": gap_of(&best_m),
         "grid": opts.grid(),
         "discretisation_error": disc,
-        "box": box_report,
+        "box": r.boxes,
     });
-    if !box_warnings.is_empty() {
-        summary["warnings"] = json!(box_warnings);
+    if !r.warnings.is_empty() {
+        summary["warnings"] = json!(r.warnings);
     }
-    if lossy {
-        let m = metrics(PolicyId::VoipLossAware)?;
+    if model.trigger().loss() > 0.0 {
+        let m = r.metrics(PolicyId::VoipLossAware)?;
         summary["voip_loss_aware_cost"] = json!(m.total_cost);
         summary["voip_loss_aware_rate"] = json!(m.rate);
         summary["voip_loss_aware_mse"] = json!(m.mse);
@@ -800,7 +616,7 @@ fn solve_theta(
         let named: Vec<serde_json::Value> = periods
             .iter()
             .map(|&p| {
-                let m = metrics(PolicyId::periodic(p))?;
+                let m = r.metrics(PolicyId::periodic(p))?;
                 Ok(json!({
                     "period": p,
                     "cost": m.total_cost,
@@ -814,48 +630,31 @@ fn solve_theta(
     }
     Ok(Row {
         summary,
-        table: [
+        line: Line {
             theta,
-            optimal_cost,
-            voip_m.total_cost,
-            100.0 * gap,
-            aoi_m.total_cost,
-            age_m.total_cost,
-            best_m.total_cost,
-            best_p as f64,
-            opt.rate,
-            voip_m.rate,
-        ],
-    })
-}
-
-/// The average-cost problem of a target (a plant's through its DARE) and
-/// the constant its per-step cost adds.
-fn stationary_problem(target: &Target) -> Result<(TriggerProblem, f64), CliError> {
-    Ok(match target {
-        Target::Plant(n) => {
-            // Per-step cost: tr(P W) + tr(Γ Σ_τ) + g.
-            let r = voi::problem::stationary_reduction(&n.system)?;
-            (n.trigger.with_constant_weight(r.weight), r.constant)
-        }
-        Target::Abstract(t) => ((*t).clone(), 0.0),
+            optimal: opt,
+            voip: voip_m,
+            gap,
+            aoi_cost: aoi_m.total_cost,
+            age_optimal_cost: age_m.total_cost,
+            periodic: (best_p, best_m.total_cost),
+        },
     })
 }
 
 fn stationary_theta(
-    target: &Target,
+    model: &Model,
     theta: f64,
     opts: &SolveOptions,
 ) -> Result<serde_json::Value, CliError> {
-    let (tp, offset) = stationary_problem(target)?;
-    let r = stationary::solve_stationary(&tp, theta, opts, 1e-9, 200_000)?;
+    let r = model.solve_stationary(theta, opts)?;
     Ok(json!({
         "theta": theta,
-        "average_cost": r.average_cost + offset,
+        "average_cost": r.average_cost,
         "relative_value_iteration": {
             "iterations": r.iterations,
-            "lower": r.lower + offset,
-            "upper": r.upper + offset,
+            "lower": r.lower,
+            "upper": r.upper,
             "tolerance": r.tolerance,
         },
         "threshold": r.threshold,
@@ -867,25 +666,18 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
     if !args.merge.is_empty() {
         return merge(&args);
     }
-    let target = match load_config(args.preset.as_deref(), args.config.as_deref())? {
-        Config::System(s) => {
-            if s.delay_exceeds_horizon() {
-                return Err(CliError::input(format!(
-                    "delay {} exceeds horizon {}: no packet arrives within the horizon, so no policy can matter",
-                    s.delay(), s.horizon()
-                )));
-            }
-            Target::Plant(NcsProblem::new(&s)?)
-        }
-        Config::Trigger(t) => Target::Abstract(t),
+    let model = match load_config(args.preset.as_deref(), args.config.as_deref())? {
+        Config::System(s) => Model::Plant(NcsProblem::new(&s)?),
+        Config::Trigger(t) => Model::Abstract(t),
     };
+    model.check_solvable()?;
     voi::problem::check_loss(args.loss)?;
     if args.stationary && args.loss > 0.0 {
         return Err(CliError::input(
             "--loss with --stationary: the average-cost solver is for the lossless channel; solve a long horizon instead",
         ));
     }
-    let target = target.with_loss(args.loss)?;
+    let model = model.with_loss(args.loss)?.into_owned();
     let thetas = if args.theta.is_empty() {
         default_thetas()
     } else {
@@ -959,70 +751,23 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
         cancel: Some(voi_experiments::interrupt_flag()),
         ..SolveParams::default()
     };
-    // The default grid and grade follow the grids' dimension (after the
-    // exact reduction; the stationary solver has none and is uniform).
-    let (grid, grade) = if args.stationary {
-        params.clone().check()?;
-        let grid = args.grid.unwrap_or(dp::default_grid(target.trigger().n()));
-        (grid, args.grade.unwrap_or(0.0))
+    // Every rule of the sweep's solves, and their memory, before anything
+    // is written; the default grid and grade follow the grids' dimension.
+    let mode = if args.stationary {
+        Mode::Stationary
     } else {
-        dp::grid_and_grade_for(target.trigger(), thetas[0], &params, args.grid, args.grade)?
+        Mode::FiniteHorizon { box_check: true }
     };
-    let opts = SolveParams {
-        grid,
-        grade,
-        ..params
-    }
-    .check()?;
-    // Validate dimension and memory before anything is written.
-    let stages = if args.stationary {
-        1
-    } else {
-        target.trigger().stages()
-    };
-    // The largest θ too: a θ > 0 also checks that every M_k is definite.
-    let top = thetas.iter().cloned().fold(thetas[0], f64::max);
-    // The grids' dimension: n, less the directions no stage sees.
-    let mut grid_dim = target.trigger().n();
-    let mut reduced_to = None;
-    for theta in [thetas[0], top] {
-        if args.stationary {
-            stationary::check(&stationary_problem(&target)?.0, theta, &opts)?;
-            continue;
-        }
-        let checked = dp::check(target.trigger(), theta, &opts)?;
-        reduced_to = checked.reduced_to;
-        grid_dim = reduced_to.unwrap_or(grid_dim);
-        if checked.singular && theta > 0.0 {
-            // The box-convergence solve of singular weights, too.
-            dp::check(target.trigger(), theta, &opts.with_larger_box(LARGER_BOX)?)?;
-        }
-    }
+    let plan = voi_solvers::plan(&model, &thetas, params, args.grid, args.grade, mode)?;
     // The tables are written stage by stage: one stage's worth.
     let table_bytes = if args.stationary {
         0
     } else {
-        (grid as u64).pow(grid_dim as u32) * tables.bytes_per_node()
+        plan.nodes() * tables.bytes_per_node()
     };
-    let needed = dp::memory_needed(grid_dim, grid, stages) + table_bytes;
-    if needed > args.max_memory {
-        return Err(voi_solvers::SolverError::MemoryLimit {
-            needed,
-            needed_gib: needed as f64 / (1u64 << 30) as f64,
-            limit: args.max_memory,
-        }
-        .into());
-    }
+    plan.check_memory(table_bytes)?;
     let dir = OutputDir::begin(&args.out, "--out")?;
-    let result = run_sweep(
-        &args,
-        &target,
-        &thetas,
-        &opts,
-        (grid_dim, reduced_to),
-        tables,
-        dir.path(),
-    );
+    let result = run_sweep(&args, &model, &thetas, &plan, tables, dir.path());
     let mut summary = result?;
     if let Some((i, n)) = shard {
         summary["shard"] = json!({ "index": i, "count": n, "thetas": all_thetas });
@@ -1036,13 +781,13 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
 
 fn run_sweep(
     args: &Args,
-    target: &Target,
+    model: &Model,
     thetas: &[f64],
-    opts: &SolveOptions,
-    (grid_dim, reduced_to): (usize, Option<usize>),
+    plan: &Plan,
     tables: TableChoice,
     tmp: &Path,
 ) -> Result<serde_json::Value, CliError> {
+    let opts = &plan.opts;
     let bar = voi_experiments::progress_bar(
         thetas.len() as u64,
         args.quiet,
@@ -1050,19 +795,19 @@ fn run_sweep(
     );
     let mut header = json!({
         "version": voi::VERSION,
-        "config": target.config_json(),
+        "config": config_json(model),
         "grid": opts.grid(),
         "margin": opts.margin(),
-        "cost_units": match target {
-            Target::Plant(_) => "Psi: total cost per step (MODEL.md section 2)",
-            Target::Abstract(_) => "V_0(0)/K: cost per stage",
+        "cost_units": match model {
+            Model::Plant(_) => "Psi: total cost per step (MODEL.md section 2)",
+            Model::Abstract(_) => "V_0(0)/K: cost per stage",
         },
     });
     if opts.grade() > 0.0 {
         header["grade"] = json!(opts.grade());
     }
     if args.stationary {
-        let results = par_map_ordered(thetas, &bar, |&t| stationary_theta(target, t, opts))?;
+        let results = par_map_ordered(thetas, &bar, |&t| stationary_theta(model, t, opts))?;
         if !args.quiet {
             println!(
                 "{:>8} {:>14} {:>10} {:>12}",
@@ -1086,18 +831,19 @@ fn run_sweep(
         return Ok(s);
     }
     let sweep = Sweep {
-        periods: &args.period,
-        max_period: args.max_period,
-        box_tolerance: args.box_tolerance,
+        report: ReportOptions {
+            periods: args.period.clone(),
+            max_period: args.max_period,
+            box_tolerance: args.box_tolerance,
+        },
         tables,
     };
     // Per-stage progress on large grids, in the θ bar's message.
-    let stage_bars = !args.quiet
-        && std::io::stderr().is_terminal()
-        && (opts.grid() as u64).saturating_pow(grid_dim as u32) >= STAGE_PROGRESS_NODES;
+    let stage_bars =
+        !args.quiet && std::io::stderr().is_terminal() && plan.nodes() >= STAGE_PROGRESS_NODES;
     let rows = par_map_ordered(thetas, &bar, |&t| {
         let progress = stage_bars.then(|| stage_progress(&bar, t));
-        let row = solve_theta(target, t, &sweep, opts, progress, tmp);
+        let row = solve_theta(model, t, &sweep, opts, progress, tmp);
         if stage_bars {
             bar.set_message("");
         }
@@ -1118,19 +864,28 @@ fn run_sweep(
             "voip rate"
         );
         for r in &rows {
-            let t = &r.table;
+            let l = &r.line;
             println!(
                 "{:>7.3} {:>12.6} {:>12.6} {:>8.2} {:>12.6} {:>12.6} {:>12.6} {:>4} {:>9.4} {:>9.4}",
-                t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8], t[9]
+                l.theta,
+                l.optimal.total_cost,
+                l.voip.total_cost,
+                100.0 * l.gap,
+                l.aoi_cost,
+                l.age_optimal_cost,
+                l.periodic.1,
+                l.periodic.0,
+                l.optimal.rate,
+                l.voip.rate
             );
         }
         println!(
             "(costs: {}; voip = the paper's proxy, send iff η'M_kη > θ, on every channel{}; periodic = the best period p ≤ {})",
-            match target {
-                Target::Plant(_) => "total cost Ψ per step",
-                Target::Abstract(_) => "V_0(0)/K per stage",
+            match model {
+                Model::Plant(_) => "total cost Ψ per step",
+                Model::Abstract(_) => "V_0(0)/K per stage",
             },
-            if target.trigger().loss() > 0.0 {
+            if model.trigger().loss() > 0.0 {
                 "; the loss-aware variant (1 − p)·η'M_kη > θ is in summary.json as voip_loss_aware"
             } else {
                 ""
@@ -1153,8 +908,8 @@ fn run_sweep(
     }
     s["mode"] = json!("finite-horizon");
     s["max_period"] = json!(args.max_period);
-    if let Some(r) = reduced_to {
-        let n = target.trigger().n();
+    if let Some(r) = plan.reduced_to {
+        let n = model.trigger().n();
         s["reduction"] = json!({
             "state_dim": n,
             "grid_dim": r,

@@ -5,9 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use voi::montecarlo::{Channel, Loss, McConfig};
 use voi_experiments::{load_config, parse_args, run_main, CliError};
-use voi_solvers::dp::{
-    self, SolveParams, DEFAULT_GRADE_4D, DEFAULT_GRID, DEFAULT_GRID_4D, MIN_GRID,
-};
+use voi_solvers::dp::{SolveParams, DEFAULT_GRADE_4D, DEFAULT_GRID, DEFAULT_GRID_4D, MIN_GRID};
 use voi_solvers::PolicyId;
 
 /// Monte Carlo estimate of rate, mse, LQG cost and total cost Ψ of one
@@ -196,24 +194,18 @@ fn simulate(args: Args) -> Result<(), CliError> {
     }
     let theta = args.theta.unwrap_or(0.0);
     let params = SolveParams {
-        grid: args.grid.unwrap_or(DEFAULT_GRID),
         margin: args.margin,
-        grade: args.grade.unwrap_or(0.0),
         ..SolveParams::default()
     };
     // dp_solve's defaults: the grid and grade follow the grids' dimension.
-    let opts = if id == PolicyId::Optimal {
-        let (grid, grade) =
-            dp::grid_and_grade_for(&ncs.trigger, theta, &params, args.grid, args.grade)?;
-        SolveParams {
-            grid,
-            grade,
-            ..params
-        }
-        .check()?
-    } else {
-        params.check()?
-    };
+    let opts = voi_solvers::simulate::rule_options(
+        &ncs.trigger,
+        id,
+        theta,
+        params,
+        args.grid,
+        args.grade,
+    )?;
     let cfg = McConfig {
         trials: args.trials,
         seed: args.seed,
