@@ -209,3 +209,66 @@ fn stationary_report_adds_the_plants_constant() {
     assert_eq!(r.average_cost, direct.average_cost + c);
     assert!(c > 0.0);
 }
+
+#[test]
+fn the_observer_is_told_of_every_stage_with_its_decision_tables_share() {
+    use std::sync::{Arc, Mutex};
+    // A 2-D definite problem: one backward pass of K stages.
+    let model = Model::Abstract(
+        TriggerSpec {
+            a: vec![vec![1.0, 0.1], vec![0.0, 0.9]],
+            w: vec![vec![1.0, 0.0], vec![0.0, 0.5]],
+            m: vec![vec![1.0, 0.2], vec![0.2, 0.6]],
+            stages: 8,
+            eta0_cov: None,
+        }
+        .check()
+        .unwrap(),
+    );
+    let seen: Arc<Mutex<Vec<dp::StageEvent>>> = Arc::default();
+    let s = seen.clone();
+    let observer = dp::Observer::new(move |e| s.lock().unwrap().push(*e));
+    let opts = params(33).check().unwrap();
+    let r = report(
+        &model,
+        1.5,
+        &ReportOptions {
+            max_period: 2,
+            ..Default::default()
+        },
+        &opts,
+        Some(observer),
+    )
+    .unwrap();
+    let events = seen.lock().unwrap().clone();
+    // Only the optimum's solve is observed (not the coarse-grid estimate).
+    let sol = r.solution();
+    let k = sol.stages();
+    assert_eq!(events.len(), k);
+    for (i, e) in events.iter().enumerate() {
+        assert_eq!((e.stage, e.done, e.total), (k - 1 - i, i + 1, k));
+        let t = sol.stage_tables(e.stage);
+        assert_eq!(e.nodes, t.decision.len());
+        let sends = t.decision.iter().filter(|&&d| d == 1).count();
+        assert_eq!(
+            e.send_share,
+            sends as f64 / e.nodes as f64,
+            "stage {}",
+            e.stage
+        );
+    }
+    assert!(events.windows(2).all(|w| w[0].elapsed <= w[1].elapsed));
+    // Observing does not change a number.
+    let plain = report(
+        &model,
+        1.5,
+        &ReportOptions {
+            max_period: 2,
+            ..Default::default()
+        },
+        &opts,
+        None,
+    )
+    .unwrap();
+    assert_eq!(plain.optimal_cost(), r.optimal_cost());
+}

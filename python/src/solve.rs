@@ -12,9 +12,9 @@ use pyo3::exceptions::PyUserWarning;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyString, PyTuple, PyType};
 use rayon::prelude::*;
-use std::sync::atomic::AtomicBool;
-use std::sync::{Arc, OnceLock};
-use voi_solvers::dp::{self, SolveOptions, SolveParams, DEFAULT_GRID, DEFAULT_MAX_MEMORY};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, OnceLock};
+use voi_solvers::dp::{self, SolveParams, DEFAULT_GRID, DEFAULT_MAX_MEMORY};
 use voi_solvers::report::Mode;
 use voi_solvers::PolicyId;
 
@@ -38,6 +38,41 @@ fn params(margin: f64, max_memory: u64, cancel: &Arc<AtomicBool>) -> SolveParams
         cancel: Some(cancel.clone()),
         ..SolveParams::default()
     }
+}
+
+/// The observer of `observer=`: the callable gets one dict per stage of
+/// every backward pass (keys of `dp::StageEvent`), under the GIL, from the
+/// solve's thread. An exception it raises is kept in `failed` and stops
+/// the solve (through the cancel flag); the call then raises it.
+fn py_observer(
+    callback: Py<PyAny>,
+    cancel: Arc<AtomicBool>,
+    failed: Arc<Mutex<Option<PyErr>>>,
+) -> dp::Observer {
+    dp::Observer::new(move |e: &dp::StageEvent| {
+        if cancel.load(Ordering::SeqCst) {
+            return;
+        }
+        Python::attach(|py| {
+            let call = || -> PyResult<()> {
+                let d = PyDict::new(py);
+                d.set_item("stage", e.stage)?;
+                d.set_item("done", e.done)?;
+                d.set_item("total", e.total)?;
+                d.set_item("nodes", e.nodes)?;
+                d.set_item("send_share", e.send_share)?;
+                d.set_item("elapsed", e.elapsed)?;
+                callback.call1(py, (d,))?;
+                Ok(())
+            };
+            if let Err(err) = call() {
+                if let Ok(mut f) = failed.lock() {
+                    f.get_or_insert(err);
+                }
+                cancel.store(true, Ordering::SeqCst);
+            }
+        });
+    })
 }
 
 /// What one solve computes.
@@ -544,6 +579,15 @@ impl Solution {
 ///     rho and decision with ``tables=True``).
 /// tables : bool, default True
 ///     Keep V, rho, decision, axes and whitening in the Solution.
+/// observer : callable, optional
+///     Called with one dict per stage of every backward pass (the
+///     optimum's, and those by which a singular problem's boxes are
+///     sized): ``stage`` (k, from K − 1 down to 0), ``done`` and ``total``
+///     (stages of this pass), ``nodes`` (of the stage's grid),
+///     ``send_share`` (the share of those nodes at which sending is
+///     optimal: the mean of the stage's ``decision`` table) and
+///     ``elapsed`` (seconds since the pass began). An exception it raises
+///     stops the solve and is raised by ``solve``.
 ///
 /// Returns
 /// -------
@@ -571,9 +615,9 @@ impl Solution {
 /// The same numbers, bit for bit, as the command-line solver with the same
 /// settings. The solve runs without the GIL.
 #[pyfunction]
-#[pyo3(signature = (system, theta, *, grid=None, margin=4.0, grade=None, loss=0.0, max_memory=None, tables=true))]
+#[pyo3(signature = (system, theta, *, grid=None, margin=4.0, grade=None, loss=0.0, max_memory=None, tables=true, observer=None))]
 #[pyo3(
-    text_signature = "(system, theta, *, grid=None, margin=4.0, grade=None, loss=0.0, max_memory=4294967296, tables=True)"
+    text_signature = "(system, theta, *, grid=None, margin=4.0, grade=None, loss=0.0, max_memory=4294967296, tables=True, observer=None)"
 )]
 pub fn solve(
     py: Python<'_>,
@@ -585,15 +629,34 @@ pub fn solve(
     loss: f64,
     max_memory: Option<Int>,
     tables: bool,
+    observer: Option<Py<PyAny>>,
 ) -> PyResult<Solution> {
     let grid = grid_arg(grid)?;
     let max_memory = bytes("max_memory", max_memory, DEFAULT_MAX_MEMORY)?;
+    let observer = observer.filter(|o| !o.is_none(py));
+    if let Some(o) = &observer {
+        if !o.bind(py).is_callable() {
+            return Err(Failure::Type(
+                "observer: must be a callable that takes one dict per stage (or None)".into(),
+            )
+            .into_pyerr());
+        }
+    }
     let model = &system.get().model;
+    let failed: Arc<Mutex<Option<PyErr>>> = Arc::new(Mutex::new(None));
     let out = interruptible(py, |cancel| {
         let model = model.with_loss(loss)?;
-        let params = params(margin, max_memory, cancel);
+        let params = SolveParams {
+            observer: observer.map(|o| py_observer(o, cancel.clone(), failed.clone())),
+            ..params(margin, max_memory, cancel)
+        };
         solve_core(&model, theta, params, (grid, grade), tables)
-    })?;
+    });
+    // The observer's own exception, not the cancellation it caused.
+    if let Some(e) = failed.lock().ok().and_then(|mut f| f.take()) {
+        return Err(e);
+    }
+    let out = out?;
     Solution::new(py, out, system.unbind(), max_memory)
 }
 

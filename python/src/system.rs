@@ -15,7 +15,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyList, PyTuple, PyType};
 use voi::continuous::ContinuousSpec;
 use voi::model::SystemSpec;
-use voi::problem::{TriggerProblem, TriggerSpec};
+use voi::problem::TriggerSpec;
 use voi::NcsProblem;
 
 /// What a `voi.System` holds: the library's owned plant or abstract

@@ -251,3 +251,38 @@ def ctrl_c_stops(call):
     assert returned is None, f"the call ended {returned - start:.3f} s in, before the SIGINT"
     assert end - fired["at"] < 1.0, f"returned {end - fired['at']:.3f} s after SIGINT"
     assert fired["at"] - start < 1.0
+
+
+def test_observer_sees_every_stage_with_the_decision_tables_share():
+    # A scalar abstract problem (A = W = M = 1, definite: one backward
+    # pass). At the last stage G_K = 0, so sending is optimal exactly where
+    # η² > θ: a closed form for that stage's share.
+    K, theta = 6, 2.0
+    ab = voi.System.abstract([[1.0]], [[1.0]], [[1.0]], stages=K)
+    events = []
+    sol = voi.solve(ab, theta, grid=33, observer=events.append)
+    assert [e["stage"] for e in events] == list(range(K - 1, -1, -1))
+    assert [e["done"] for e in events] == list(range(1, K + 1))
+    assert all(e["total"] == K and e["nodes"] == 33 for e in events)
+    elapsed = [e["elapsed"] for e in events]
+    assert elapsed == sorted(elapsed) and elapsed[0] >= 0.0
+    for e in events:
+        assert e["send_share"] == sol.decision[e["stage"]].mean()
+    eta = sol.whitening[0, 0] * sol.axes[0][K - 1]
+    assert events[0]["send_share"] == np.mean(eta**2 > theta)
+    assert 0.0 < events[0]["send_share"] < 1.0
+
+
+def test_an_observers_exception_stops_the_solve_and_is_raised():
+    ab = voi.System.abstract([[1.0]], [[1.0]], [[1.0]], stages=50)
+    calls = []
+
+    def stop(e):
+        calls.append(e)
+        raise ValueError("stop here")
+
+    with pytest.raises(ValueError, match="stop here"):
+        voi.solve(ab, 2.0, grid=33, observer=stop)
+    assert len(calls) == 1
+    with pytest.raises(TypeError, match="observer"):
+        voi.solve(ab, 2.0, grid=33, observer=3)

@@ -15,7 +15,7 @@ use crate::compare::{
     below_optimum, best_period, compare, discretisation_error, resolution_warning, Comparison,
     Discretisation, PolicyId, Target,
 };
-use crate::dp::{self, Progress, Solution, SolveOptions, SolveParams};
+use crate::dp::{self, Observer, Solution, SolveOptions, SolveParams};
 use crate::error::{Result, SolverError};
 use crate::stationary;
 use serde::Serialize;
@@ -202,7 +202,7 @@ pub fn plan(
     let tp = model.trigger();
     let stationary = mode == Mode::Stationary;
     let (grid, grade) = if stationary {
-        params.clone().check()?;
+        // Uniform grids, no reduction: the default is the state dimension's.
         (
             grid.unwrap_or(dp::default_grid(tp.n())),
             grade.unwrap_or(0.0),
@@ -381,7 +381,7 @@ impl ThetaReport {
 }
 
 /// Solves `model` at θ and reports: the policies of `ropts` valued exactly
-/// on the optimum's grids (`progress` on the optimum's solve only), the
+/// on the optimum's grids (`observer` told of the optimum's solve only), the
 /// best period, the discretisation estimate (a grid of half the
 /// resolution), what the boxes are worth ([`BoxReport`]; refused beyond
 /// `ropts.box_tolerance`), and the warnings.
@@ -390,11 +390,11 @@ pub fn report(
     theta: f64,
     ropts: &ReportOptions,
     opts: &SolveOptions,
-    progress: Option<Progress>,
+    observer: Option<Observer>,
 ) -> Result<ThetaReport> {
     let t = model.target();
     let ids = ropts.policies(t.trigger());
-    let comparison = compare(&t, theta, &ids, &opts.with_progress(progress))?;
+    let comparison = compare(&t, theta, &ids, &opts.with_observer(observer))?;
     let sol = comparison
         .solution
         .as_ref()

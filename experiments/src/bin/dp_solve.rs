@@ -9,7 +9,6 @@ use serde_json::json;
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::Mutex;
 use std::time::{Duration, Instant};
 use voi::config::Config;
 use voi::NcsProblem;
@@ -475,25 +474,22 @@ struct Sweep {
     tables: TableChoice,
 }
 
-/// A progress callback that shows "θ: stage k of K, elapsed, remaining"
-/// as the message of `bar` (hidden with --quiet or without a terminal).
-/// The clock of the estimate restarts with every backward pass (a singular
-/// problem's box search solves more than once).
-fn stage_progress(bar: &indicatif::ProgressBar, theta: f64) -> dp::Progress {
+/// An observer that shows "θ: stage k of K, the share of nodes that
+/// send, elapsed, remaining" as the message of `bar` (hidden with --quiet
+/// or without a terminal). The estimate of what is left is the pass's own
+/// (a singular problem's box search solves more than once).
+fn stage_progress(bar: &indicatif::ProgressBar, theta: f64) -> dp::Observer {
     let bar = bar.clone();
     let start = Instant::now();
-    let pass = Mutex::new((start, start, 0usize));
-    dp::Progress::new(move |done, total| {
-        let now = Instant::now();
-        let Ok(mut p) = pass.lock() else { return };
-        let (pass_start, last, last_done) = *p;
-        let pass_start = if done <= last_done { last } else { pass_start };
-        *p = (pass_start, now, done);
-        let per = now.duration_since(pass_start).as_secs_f64() / done.max(1) as f64;
-        let left = Duration::from_secs_f64(per * total.saturating_sub(done) as f64);
+    dp::Observer::new(move |e: &dp::StageEvent| {
+        let per = e.elapsed / e.done.max(1) as f64;
+        let left = Duration::from_secs_f64(per * e.total.saturating_sub(e.done) as f64);
         bar.set_message(format!(
-            "θ={theta} stage {done} of {total}, {} elapsed, ~{} left",
-            short_duration(now.duration_since(start)),
+            "θ={theta} stage {} of {} (sending at {:.0} % of its nodes), {} elapsed, ~{} left",
+            e.done,
+            e.total,
+            100.0 * e.send_share,
+            short_duration(start.elapsed()),
             short_duration(left)
         ));
     })
@@ -514,7 +510,7 @@ fn solve_theta(
     theta: f64,
     sweep: &Sweep,
     opts: &SolveOptions,
-    progress: Option<dp::Progress>,
+    progress: Option<dp::Observer>,
     dir: &Path,
 ) -> Result<Row, CliError> {
     let periods = &sweep.report.periods;

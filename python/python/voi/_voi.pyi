@@ -12,7 +12,7 @@ plus ``θ`` times its transmission rate.
 """
 
 from os import PathLike
-from typing import Any, Iterable, Mapping, Optional, Sequence, Tuple, Union, final, overload
+from typing import Any, Callable, Iterable, Mapping, Optional, Sequence, Tuple, Union, final, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -621,6 +621,7 @@ def solve(
     loss: float = 0.0,
     max_memory: int = 4294967296,
     tables: bool = True,
+    observer: Optional[Callable[[dict[str, Any]], object]] = None,
 ) -> Solution:
     """The exact optimal triggering policy at transmission cost ``θ``.
 
@@ -650,6 +651,15 @@ def solve(
         Refuse a solve whose tables would take more bytes than this.
     tables : bool, default True
         Keep ``V``, ``rho``, ``decision``, ``axes`` and ``whitening``.
+    observer : callable, optional
+        Called with one dict per stage of every backward pass (the
+        optimum's, and those by which a singular problem's boxes are
+        sized): ``stage`` (k, from K − 1 down to 0), ``done`` and ``total``
+        (stages of this pass), ``nodes`` (of the stage's grid),
+        ``send_share`` (the share of those nodes at which sending is
+        optimal: the mean of the stage's ``decision`` table) and
+        ``elapsed`` (seconds since the pass began). An exception it raises
+        stops the solve and is raised by ``solve``.
 
     Returns
     -------

@@ -33,8 +33,8 @@ pub use adapt::{prepare, solve, REACH_TAIL};
 pub use evaluate::{evaluate_prepared, evaluate_sends, policy_box_mass};
 pub use forward::BoxMass;
 pub use options::{
-    available_memory, check_memory, default_grade, default_grid, memory_needed, Progress,
-    SolveOptions, SolveParams, DEFAULT_GRADE_4D, DEFAULT_GRADE_SINGULAR, DEFAULT_GRID,
+    available_memory, check_memory, default_grade, default_grid, memory_needed, Observer,
+    SolveOptions, SolveParams, StageEvent, DEFAULT_GRADE_4D, DEFAULT_GRADE_SINGULAR, DEFAULT_GRID,
     DEFAULT_GRID_4D, DEFAULT_MAX_MEMORY, MIN_GRID,
 };
 pub use pilot::PILOT_TRIALS;

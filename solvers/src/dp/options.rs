@@ -81,30 +81,50 @@ pub struct SolveParams {
     pub grade: f64,
     /// Set to stop a long solve early (checked once per stage).
     pub cancel: Option<Arc<AtomicBool>>,
-    /// Called once per stage of every backward pass of the optimum
-    /// ([`crate::dp::solve_prepared`]) with (stages done, stages total).
-    pub progress: Option<Progress>,
+    /// Told of every stage of every backward pass of the optimum
+    /// ([`crate::dp::solve_prepared`]): a [`StageEvent`].
+    pub observer: Option<Observer>,
 }
 
-/// A per-stage progress callback: (stages done, stages total), called
-/// after each stage of a backward pass, from the thread of the solve.
+/// What a backward pass tells its [`Observer`] after each stage: progress
+/// and the stage's figures, as data.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub struct StageEvent {
+    /// The stage k just solved (K − 1 first, 0 last).
+    pub stage: usize,
+    /// Stages done in this pass (1 first), of `total`.
+    pub done: usize,
+    pub total: usize,
+    /// Nodes of the stage's grid.
+    pub nodes: usize,
+    /// The share of those nodes at which sending is optimal (VoI_k > 0):
+    /// the mean of the stage's decision table.
+    pub send_share: f64,
+    /// Seconds since the pass began.
+    pub elapsed: f64,
+}
+
+/// An observer of a solve: called with a [`StageEvent`] after each stage
+/// of a backward pass, from the thread of the solve (the CLI's progress
+/// bars, Python's `observer=` callback).
 #[derive(Clone)]
-pub struct Progress(pub Arc<dyn Fn(usize, usize) + Send + Sync>);
+pub struct Observer(pub Arc<dyn Fn(&StageEvent) + Send + Sync>);
 
-impl Progress {
-    /// The callback `f` as a [`Progress`].
-    pub fn new(f: impl Fn(usize, usize) + Send + Sync + 'static) -> Progress {
-        Progress(Arc::new(f))
+impl Observer {
+    /// The callback `f` as an [`Observer`].
+    pub fn new(f: impl Fn(&StageEvent) + Send + Sync + 'static) -> Observer {
+        Observer(Arc::new(f))
     }
-    /// Reports `done` of `total` stages.
-    pub fn report(&self, done: usize, total: usize) {
-        (self.0)(done, total)
+    /// Tells the observer of a stage.
+    pub fn stage(&self, event: &StageEvent) {
+        (self.0)(event)
     }
 }
 
-impl std::fmt::Debug for Progress {
+impl std::fmt::Debug for Observer {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str("Progress(..)")
+        f.write_str("Observer(..)")
     }
 }
 
@@ -117,7 +137,7 @@ impl Default for SolveParams {
             box_scale: 1.0,
             grade: 0.0,
             cancel: None,
-            progress: None,
+            observer: None,
         }
     }
 }
@@ -206,16 +226,16 @@ impl SolveOptions {
     pub fn cancel(&self) -> Option<&Arc<AtomicBool>> {
         self.p.cancel.as_ref()
     }
-    /// The progress callback, if any.
-    pub fn progress(&self) -> Option<&Progress> {
-        self.p.progress.as_ref()
+    /// The observer, if any.
+    pub fn observer(&self) -> Option<&Observer> {
+        self.p.observer.as_ref()
     }
-    /// The same settings with the progress callback `progress` (`None`:
-    /// without one).
-    pub fn with_progress(&self, progress: Option<Progress>) -> SolveOptions {
+    /// The same settings with the observer `observer` (`None`: without
+    /// one).
+    pub fn with_observer(&self, observer: Option<Observer>) -> SolveOptions {
         SolveOptions {
             p: SolveParams {
-                progress,
+                observer,
                 ..self.params()
             },
         }

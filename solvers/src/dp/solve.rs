@@ -126,6 +126,7 @@ fn backward(
     let mut v0_centre = 0.0;
     // A lower bound on the interpolated G_{k+1} (G_K ≡ 0).
     let mut g_floor = 0.0;
+    let start = opts.observer().map(|_| std::time::Instant::now());
     for k in (0..k_stages).rev() {
         opts.check_cancel()?;
         let st = prep.stencil(k);
@@ -170,8 +171,17 @@ fn backward(
             step.sg.grid.curvature_ratio(),
         );
         g_far[k] = offset;
-        if let Some(p) = opts.progress() {
-            p.report(k_stages - k, k_stages);
+        if let (Some(o), Some(start)) = (opts.observer(), start) {
+            let nodes = step.sg.grid.total;
+            let sends = w.send[..nodes].iter().filter(|&&s| s).count();
+            o.stage(&StageEvent {
+                stage: k,
+                done: k_stages - k,
+                total: k_stages,
+                nodes,
+                send_share: sends as f64 / nodes as f64,
+                elapsed: start.elapsed().as_secs_f64(),
+            });
         }
     }
     let expected_cost = match &prep.xi0_cov {
