@@ -19,6 +19,8 @@ pub const PRESETS: &[&str] = &[
     "dc_motor",
     "batch_reactor",
     "cart_pole",
+    "mass_chain_3",
+    "mass_chain_6",
 ];
 
 /// The `[system]` table of a config, as written (unchecked).
@@ -374,6 +376,56 @@ pub fn cart_pole_spec() -> ContinuousSpec {
     }
 }
 
+/// The oscillating masses of Wang and Boyd (2010, Section V-A): `masses`
+/// unit masses in a line, joined to each other and to a wall at either end
+/// by unit springs, no damping; the inputs are tensions between the pairs
+/// of masses (1, 2), (3, 4), …; states (positions, velocities), n =
+/// 2·`masses`. A white force disturbance of intensity 1/12 (the variance
+/// of their uniform disturbance on [−0.5, 0.5]) on every mass; sampled
+/// with their h = 0.5 s; Q = I, R = I (theirs), τ = 2, T = 100
+/// (docs/presets.md).
+pub fn mass_chain_spec(masses: usize) -> ContinuousSpec {
+    let n = 2 * masses;
+    let inputs = masses / 2;
+    let mut a = vec![vec![0.0; n]; n];
+    let mut b = vec![vec![0.0; inputs]; n];
+    let mut w = vec![vec![0.0; n]; n];
+    for i in 0..masses {
+        // ẋ_i = v_i; v̇_i = −2x_i + x_{i−1} + x_{i+1} + forces.
+        a[i][masses + i] = 1.0;
+        a[masses + i][i] = -2.0;
+        if i > 0 {
+            a[masses + i][i - 1] = 1.0;
+        }
+        if i + 1 < masses {
+            a[masses + i][i + 1] = 1.0;
+        }
+        w[masses + i][masses + i] = 1.0 / 12.0;
+    }
+    // A tension u_j pulls masses 2j and 2j + 1 towards each other.
+    for j in 0..inputs {
+        b[masses + 2 * j][j] = 1.0;
+        b[masses + 2 * j + 1][j] = -1.0;
+    }
+    let eye = |n: usize| -> Vec<Vec<f64>> {
+        (0..n)
+            .map(|i| (0..n).map(|j| if i == j { 1.0 } else { 0.0 }).collect())
+            .collect()
+    };
+    ContinuousSpec {
+        a,
+        b,
+        w,
+        q: eye(n),
+        r: eye(inputs),
+        qf: None,
+        r0: None,
+        h: 0.5,
+        delay: 2,
+        horizon: 100,
+    }
+}
+
 /// The sampling period in seconds of a preset that is a sampled
 /// continuous-time plant (the double integrator's h = 0.1 s, the
 /// `h` of the continuous specs); `None` for the paper's example, which is
@@ -384,6 +436,8 @@ pub fn preset_period(name: &str) -> Option<f64> {
         "dc_motor" => Some(dc_motor_spec().h),
         "batch_reactor" => Some(batch_reactor_spec().h),
         "cart_pole" => Some(cart_pole_spec().h),
+        "mass_chain_3" => Some(mass_chain_spec(3).h),
+        "mass_chain_6" => Some(mass_chain_spec(6).h),
         _ => None,
     }
 }
@@ -400,6 +454,8 @@ pub fn preset(name: &str) -> Result<System> {
         "dc_motor" => dc_motor_spec().check(),
         "batch_reactor" => batch_reactor_spec().check(),
         "cart_pole" => cart_pole_spec().check(),
+        "mass_chain_3" => mass_chain_spec(3).check(),
+        "mass_chain_6" => mass_chain_spec(6).check(),
         _ => Err(Error::UnknownPreset {
             name: name.into(),
             allowed: PRESETS.join(", "),
@@ -463,6 +519,59 @@ mod tests {
         for name in ["batch_reactor", "cart_pole"] {
             let s = preset(name).unwrap();
             assert_eq!(s.n(), 4, "{name}");
+        }
+    }
+
+    /// The mass chains: the continuous A has the undamped modes of N unit
+    /// masses between walls, ±i·2 sin(jπ/(2(N + 1))), j = 1..N (the
+    /// eigenvalues 2 − 2cos(jπ/(N + 1)) of the stiffness matrix), and the
+    /// sampled plant is controllable through the tensions alone.
+    #[test]
+    fn mass_chains_have_the_modes_of_the_chain_and_are_controllable() {
+        for (name, masses) in [("mass_chain_3", 3usize), ("mass_chain_6", 6)] {
+            let spec = mass_chain_spec(masses);
+            let mut im: Vec<f64> = from_rows("A", &spec.a)
+                .unwrap()
+                .eigenvalues()
+                .unwrap()
+                .iter()
+                .map(|z| {
+                    assert!(z.re.abs() < 1e-9, "undamped: {z:?}");
+                    z.im
+                })
+                .filter(|&x| x > 0.0)
+                .collect();
+            im.sort_by(f64::total_cmp);
+            let want: Vec<f64> = (1..=masses)
+                .map(|j| {
+                    2.0 * (j as f64 * std::f64::consts::PI / (2.0 * (masses as f64 + 1.0))).sin()
+                })
+                .collect();
+            assert_eq!(im.len(), masses, "{name}");
+            for (x, w) in im.iter().zip(&want) {
+                assert!((x - w).abs() < 1e-9, "{name}: {im:?} against {want:?}");
+            }
+            let s = preset(name).unwrap();
+            assert_eq!((s.n(), s.m()), (2 * masses, masses / 2), "{name}");
+            // rank [B, AB, …, A^{n−1}B] = n.
+            let n = s.n();
+            let mut blocks = Vec::new();
+            let mut ab = s.b.clone();
+            for _ in 0..n {
+                blocks.push(ab.clone());
+                ab = &s.a * &ab;
+            }
+            let mut c = Matrix::zeros(n, n * s.m());
+            for (k, blk) in blocks.iter().enumerate() {
+                for i in 0..n {
+                    for j in 0..s.m() {
+                        c[(i, k * s.m() + j)] = blk[(i, j)];
+                    }
+                }
+            }
+            let sv = c.singular_values().unwrap();
+            let (hi, lo) = (sv[0], sv[n - 1]);
+            assert!(lo > 1e-9 * hi, "{name}: singular values {sv:?}");
         }
     }
 

@@ -240,7 +240,11 @@ impl System {
     /// - "batch_reactor": the unstable batch reactor of Rosenbrock,
     ///   4 states, 2 inputs, h = 0.05 s;
     /// - "cart_pole": a cart-pole linearised about upright, 4 states,
-    ///   h = 0.02 s.
+    ///   h = 0.02 s;
+    /// - "mass_chain_3", "mass_chain_6": the oscillating masses of Wang and
+    ///   Boyd (2010), 3 or 6 unit masses between walls (6 or 12 states),
+    ///   h = 0.5 s; beyond the grid solver's four states (simulate, and
+    ///   the schedule-only policies of compare).
     ///
     /// dt is the sampling period of the sampled ones.
     #[classmethod]

@@ -157,8 +157,10 @@ class System:
         name : str
             One of ``voi.PRESETS``: ``"paper"`` (the two-state example of
             the VoI-scheduling paper, delay 2, horizon 150),
-            ``"double_integrator"``, ``"dc_motor"``, ``"batch_reactor"``
-            or ``"cart_pole"``.
+            ``"double_integrator"``, ``"dc_motor"``, ``"batch_reactor"``,
+            ``"cart_pole"``, or beyond the grid solver's four states (for
+            ``simulate`` and the schedule-only policies of ``compare``)
+            ``"mass_chain_3"`` (6 states) and ``"mass_chain_6"`` (12).
 
         Returns
         -------
