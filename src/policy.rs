@@ -140,6 +140,8 @@ pub struct Voip {
     /// 1 for the paper's rule; 1 − p for the loss-aware variant.
     delivery: f64,
     loss_aware: bool,
+    /// The tuned proxy: the threshold is its own θ′, not the price.
+    tuned: bool,
 }
 impl Voip {
     /// The paper's rule: send iff η_k'M_kη_k > θ (whatever the channel).
@@ -150,6 +152,7 @@ impl Voip {
             m: weights_row_major(problem),
             delivery: 1.0,
             loss_aware: false,
+            tuned: false,
         })
     }
     /// The loss-aware variant under acknowledged loss p: send iff
@@ -163,12 +166,24 @@ impl Voip {
             m: weights_row_major(problem),
             delivery: 1.0 - problem.loss,
             loss_aware: true,
+            tuned: false,
+        })
+    }
+    /// The tuned proxy (MODEL.md §10): the paper's rule with its own
+    /// threshold θ′ (send iff η_k'M_kη_k > θ′; the price θ charged per send
+    /// is the caller's), named `voip_tuned`.
+    pub fn tuned(problem: &TriggerProblem, threshold: f64) -> Result<Voip> {
+        Ok(Voip {
+            tuned: true,
+            ..Voip::new(problem, threshold)?
         })
     }
 }
 impl Policy for Voip {
     fn name(&self) -> String {
-        if self.loss_aware {
+        if self.tuned {
+            "voip_tuned".into()
+        } else if self.loss_aware {
             "voip_loss_aware".into()
         } else {
             "voip".into()

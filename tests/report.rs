@@ -117,6 +117,7 @@ fn report_returns_the_pipelines_numbers_with_an_exact_box_on_a_definite_problem(
         periods: vec![3],
         max_period: 8,
         box_tolerance: None,
+        tuned: false,
     };
     let r = report(&model, theta, &ropts, &p.opts, None).unwrap();
     let t = model.target();
@@ -166,6 +167,7 @@ fn report_measures_singular_boxes_and_refuses_beyond_the_box_tolerance() {
         periods: vec![],
         max_period: 4,
         box_tolerance: None,
+        tuned: false,
     };
     let r = report(&model, theta, &ropts, &p.opts, None).unwrap();
     let b = &r.boxes;

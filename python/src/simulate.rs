@@ -156,13 +156,15 @@ fn channel(obj: Option<&Bound<'_, PyAny>>, tau: usize) -> PyResult<Channel> {
 /// system : voi.System
 ///     A plant (not an abstract problem).
 /// policy : str
-///     A label: optimal, voip, voip_loss_aware, aoi, age_optimal,
-///     periodic, always or never (``voi.POLICIES``); periodic also as
-///     ``"periodic:P"`` or ``"periodic:P:OFFSET"``.
+///     A label: optimal, voip, voip_loss_aware, voip_tuned, aoi,
+///     age_optimal, periodic, always or never (``voi.POLICIES``); periodic
+///     also as ``"periodic:P"`` or ``"periodic:P:OFFSET"``. voip_tuned is
+///     the proxy with its own threshold θ′ ≤ θ, found by a search on the
+///     grid first (MODEL.md §10; the record's ``threshold``).
 /// theta : float, optional
-///     The transmission cost θ; needed by optimal, voip, voip_loss_aware,
-///     aoi and age_optimal; default 0 for the others (where it only enters
-///     the total cost).
+///     The transmission cost θ; needed by optimal, the voip rules, aoi and
+///     age_optimal; default 0 for the others (where it only enters the
+///     total cost).
 /// trials : int, default 1000
 ///     Number of trials (at least 1; their results must fit the memory the
 ///     machine has available).

@@ -286,3 +286,18 @@ def test_an_observers_exception_stops_the_solve_and_is_raised():
     assert len(calls) == 1
     with pytest.raises(TypeError, match="observer"):
         voi.solve(ab, 2.0, grid=33, observer=3)
+
+
+def test_tuned_proxy_in_compare_and_simulate():
+    # MODEL.md §10: the same rule with its own threshold θ′ ≤ θ; its exact
+    # cost lies between the optimum's and VoIP's, and a Monte Carlo of the
+    # rule simulate builds agrees with the grid's valuation.
+    paper = voi.System.preset("paper")
+    recs = voi.compare(paper, 0.3, policies=["optimal", "voip", "voip_tuned"])
+    cost = {r["policy"]: r["total_cost"] for r in recs}
+    assert cost["optimal"] <= cost["voip_tuned"] <= cost["voip"]
+    assert "voip_tuned" in voi.POLICIES
+    sim = voi.simulate(paper, "voip_tuned", theta=0.3, trials=20000, seed=4)
+    assert sim["policy"] == "voip_tuned" and 0.0 < sim["threshold"] < 0.3
+    z = (sim["total_cost"] - cost["voip_tuned"]) / sim["total_cost_se"]
+    assert abs(z) < 3.0, z

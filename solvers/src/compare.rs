@@ -51,6 +51,9 @@ pub enum PolicyId {
     /// The loss-aware proxy: send iff (1 − p)·η'M_kη > θ under acknowledged
     /// loss p (the paper's rule when p = 0).
     VoipLossAware,
+    /// The tuned proxy (MODEL.md §10): send iff η'M_kη > θ′, charged θ,
+    /// θ′ ≤ θ the minimiser of its own exact cost ([`crate::tuned`]).
+    VoipTuned,
     /// The AoI-based rule: send iff tr(M_k C_k) > θ.
     Aoi,
     /// The best schedule-only policy (a DP over the age).
@@ -70,6 +73,7 @@ impl PolicyId {
             PolicyId::Optimal => "optimal",
             PolicyId::Voip => "voip",
             PolicyId::VoipLossAware => "voip_loss_aware",
+            PolicyId::VoipTuned => "voip_tuned",
             PolicyId::Aoi => "aoi",
             PolicyId::AgeOptimal => "age_optimal",
             PolicyId::Periodic { .. } => "periodic",
@@ -122,11 +126,12 @@ impl PolicyId {
     }
     /// Every policy, periodic with this period and offset, in the order
     /// help texts list them.
-    pub fn all(period: usize, offset: usize) -> [PolicyId; 8] {
+    pub fn all(period: usize, offset: usize) -> [PolicyId; 9] {
         [
             PolicyId::Optimal,
             PolicyId::Voip,
             PolicyId::VoipLossAware,
+            PolicyId::VoipTuned,
             PolicyId::Aoi,
             PolicyId::AgeOptimal,
             PolicyId::Periodic { period, offset },
@@ -157,6 +162,7 @@ impl PolicyId {
             PolicyId::Optimal
                 | PolicyId::Voip
                 | PolicyId::VoipLossAware
+                | PolicyId::VoipTuned
                 | PolicyId::Aoi
                 | PolicyId::AgeOptimal
         )
@@ -176,7 +182,7 @@ impl PolicyId {
     pub fn needs_grid(&self) -> bool {
         matches!(
             self,
-            PolicyId::Optimal | PolicyId::Voip | PolicyId::VoipLossAware
+            PolicyId::Optimal | PolicyId::Voip | PolicyId::VoipLossAware | PolicyId::VoipTuned
         )
     }
 }
@@ -259,6 +265,9 @@ pub struct Compared {
     pub metrics: Metrics,
     /// The built rule, for a Monte Carlo of the same policy.
     pub rule: Rule,
+    /// The tuned proxy's search ([`PolicyId::VoipTuned`] only): θ′, its
+    /// bracket and the valuations it took.
+    pub tuned: Option<crate::tuned::Search>,
 }
 
 /// The policies of one (problem, θ), valued exactly.
@@ -322,6 +331,7 @@ pub fn compare(
     };
     let mut results = Vec::with_capacity(policies.len());
     for &id in policies {
+        let mut search = None;
         let (evaluation, rule) = match id {
             // The optimum of this very grid, and the age-optimal rule with
             // the value its own DP gives.
@@ -332,6 +342,18 @@ pub fn compare(
             PolicyId::AgeOptimal => {
                 let (ev, rule) = age::age_optimal(tp, theta)?;
                 (ev, Rule::AgeOptimal(rule))
+            }
+            // The search on the shared grids, VoIP's own valuation reused
+            // when it was compared first.
+            PolicyId::VoipTuned => {
+                let p = prep.as_ref().expect("prepared for a grid policy");
+                let voip = results
+                    .iter()
+                    .find(|c: &&Compared| c.policy == PolicyId::Voip)
+                    .map(|c| c.evaluation);
+                let t = crate::tuned::tune(tp, p, theta, voip, opts)?;
+                search = Some(t.search);
+                (t.evaluation, Rule::Voip(t.rule))
             }
             // The others are built as for a simulation and valued by the
             // recursion of their kind, on the shared grid when it is one.
@@ -354,6 +376,7 @@ pub fn compare(
             metrics: target.metrics(theta, &evaluation),
             evaluation,
             rule,
+            tuned: search,
         });
     }
     Ok(Comparison {
@@ -376,6 +399,10 @@ pub fn build(
         PolicyId::Optimal => Rule::Optimal(dp::solve(problem, theta, opts)?.policy()),
         PolicyId::Voip => Rule::Voip(Voip::new(problem, theta)?),
         PolicyId::VoipLossAware => Rule::Voip(Voip::loss_aware(problem, theta)?),
+        PolicyId::VoipTuned => {
+            let prep = dp::prepare(problem, theta, opts)?;
+            Rule::Voip(crate::tuned::tune(problem, &prep, theta, None, opts)?.rule)
+        }
         PolicyId::Aoi => Rule::Aoi(Aoi::new(problem, theta)?),
         PolicyId::AgeOptimal => Rule::AgeOptimal(age::age_optimal(problem, theta)?.1),
         PolicyId::Periodic { period, offset } => Rule::Periodic(Periodic::new(period, offset)?),

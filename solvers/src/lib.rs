@@ -64,6 +64,7 @@ pub mod pool;
 pub mod report;
 pub mod simulate;
 pub mod stationary;
+pub mod tuned;
 pub mod validate;
 
 pub use compare::{

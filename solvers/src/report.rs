@@ -253,13 +253,20 @@ pub struct ReportOptions {
     /// Refuse a θ whose boxes move the optimal cost by more than this
     /// share of it ([`SolverError::BoxTolerance`]).
     pub box_tolerance: Option<f64>,
+    /// Value the tuned proxy too ([`PolicyId::VoipTuned`]: a search of
+    /// about 15 valuations on the optimum's grids).
+    pub tuned: bool,
 }
 
 impl ReportOptions {
     /// The policies a report values on `problem`: [`PolicyId::STATE_AND_AGE`],
-    /// the loss-aware proxy on a lossy channel, and the periods asked for.
+    /// the loss-aware proxy on a lossy channel, the tuned proxy when asked
+    /// for, and the periods asked for.
     pub fn policies(&self, problem: &TriggerProblem) -> Vec<PolicyId> {
         let mut ids = PolicyId::STATE_AND_AGE.to_vec();
+        if self.tuned {
+            ids.push(PolicyId::VoipTuned);
+        }
         if problem.loss() > 0.0 {
             ids.push(PolicyId::VoipLossAware);
         }

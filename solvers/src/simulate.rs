@@ -16,6 +16,9 @@ pub struct Simulated {
     pub report: PolicyReport,
     /// `rule_built_for` of the JSON record.
     pub built_for: &'static str,
+    /// The tuned proxy's θ′ (`threshold` of the record), for
+    /// [`PolicyId::VoipTuned`].
+    pub threshold: Option<f64>,
 }
 
 /// How long a run may be estimated to take before [`simulate_policy`]
@@ -50,7 +53,7 @@ pub fn rule_options(
     grid: Option<usize>,
     grade: Option<f64>,
 ) -> Result<SolveOptions> {
-    let (grid, grade) = if policy == PolicyId::Optimal {
+    let (grid, grade) = if matches!(policy, PolicyId::Optimal | PolicyId::VoipTuned) {
         dp::grid_and_grade_for(problem, theta, &params, grid, grade)?
     } else {
         (grid.unwrap_or(dp::DEFAULT_GRID), grade.unwrap_or(0.0))
@@ -103,8 +106,10 @@ pub fn simulate_policy(
     // Before the rule's solve: trials whose results would not fit in memory.
     voi::montecarlo::check_trials(cfg.trials, 1)?;
     let system = &ncs.system;
-    let for_channel = matches!(id, PolicyId::Optimal | PolicyId::VoipLossAware)
-        && *channel != Channel::constant(system.delay());
+    let for_channel = matches!(
+        id,
+        PolicyId::Optimal | PolicyId::VoipLossAware | PolicyId::VoipTuned
+    ) && *channel != Channel::constant(system.delay());
     let (built_on, built_for) = if for_channel {
         let (c, model) = NcsProblem::on_channel(system, channel)?;
         let what = match model {
@@ -155,9 +160,14 @@ pub fn simulate_policy(
         }
     }
     let res = run_with_channel(ncs, &entries, cfg, channel, cancel)?;
+    let threshold = match (&rule, id) {
+        (crate::compare::Rule::Voip(v), PolicyId::VoipTuned) => Some(v.theta),
+        _ => None,
+    };
     Ok(Simulated {
         report: res.reports[0].clone(),
         built_for,
+        threshold,
     })
 }
 
@@ -186,7 +196,7 @@ impl Simulated {
                 *l = serde_json::Value::Null;
             }
         }
-        serde_json::json!({
+        let mut record = serde_json::json!({
             "policy": label,
             "theta": r.theta,
             "period": periodic.map(|p| p.0),
@@ -213,6 +223,10 @@ impl Simulated {
             "channel": channel_json,
             "rule_built_for": self.built_for,
             "version": voi::VERSION,
-        })
+        });
+        if let Some(t) = self.threshold {
+            record["threshold"] = serde_json::json!(t);
+        }
+        record
     }
 }

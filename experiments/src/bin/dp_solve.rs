@@ -111,6 +111,13 @@ struct Args {
     /// boxes, or the bound from the mass near the box edge).
     #[arg(long, value_name = "REL", allow_hyphen_values = true)]
     box_tolerance: Option<f64>,
+    /// Also value the tuned proxy (MODEL.md §10): send iff η'M_kη > θ′,
+    /// charged θ, θ′ ≤ θ minimising its own exact cost (a search of about
+    /// 13 valuations on the optimum's grids, so a θ takes 3-4 times as
+    /// long); summary.json gains voip_tuned_cost, _rate, _mse,
+    /// _threshold, gap_voip_tuned and voip_tuned_search.
+    #[arg(long)]
+    tuned: bool,
     /// No table, no progress bar.
     #[arg(long)]
     quiet: bool,
@@ -343,6 +350,8 @@ struct Line {
     age_optimal_cost: f64,
     /// The best period and its cost.
     periodic: (usize, f64),
+    /// The tuned proxy's cost, gap and θ′ (with --tuned).
+    tuned: Option<(f64, f64, f64)>,
 }
 
 /// `theta_<θ>`: θ as Rust prints it (shortest round trip), or in
@@ -601,6 +610,28 @@ fn solve_theta(
     if !r.warnings.is_empty() {
         summary["warnings"] = json!(r.warnings);
     }
+    let mut tuned = None;
+    if sweep.report.tuned {
+        // The tuned proxy: its θ′ and the search's bracket (MODEL.md §10).
+        let c = r
+            .comparison
+            .get(PolicyId::VoipTuned)
+            .ok_or_else(|| CliError::internal("voip_tuned was not compared"))?;
+        let m = c.metrics;
+        summary["voip_tuned_cost"] = json!(m.total_cost);
+        summary["voip_tuned_rate"] = json!(m.rate);
+        summary["voip_tuned_mse"] = json!(m.mse);
+        summary["gap_voip_tuned"] = json!(gap_of(&m));
+        if let Some(s) = c.tuned {
+            tuned = Some((m.total_cost, gap_of(&m), s.threshold));
+            summary["voip_tuned_threshold"] = json!(s.threshold);
+            summary["voip_tuned_search"] = json!({
+                "bracket": [s.bracket.0, s.bracket.1],
+                "valuations": s.evaluations,
+                "what": "send iff eta'M_k eta > theta' (charged theta per send), theta' <= theta minimising its own exact cost on the optimum's grids: a scan of theta'/theta = 1, 1/2, ..., 1/64 and a golden-section search in log theta' to the bracket (MODEL.md section 10)",
+            });
+        }
+    }
     if model.trigger().loss() > 0.0 {
         let m = r.metrics(PolicyId::VoipLossAware)?;
         summary["voip_loss_aware_cost"] = json!(m.total_cost);
@@ -634,6 +665,7 @@ fn solve_theta(
             aoi_cost: aoi_m.total_cost,
             age_optimal_cost: age_m.total_cost,
             periodic: (best_p, best_m.total_cost),
+            tuned,
         },
     })
 }
@@ -720,6 +752,11 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
         set: args.tables.unwrap_or(TableSet::All),
         float32: args.float32,
     };
+    if args.stationary && args.tuned {
+        return Err(CliError::input(
+            "--tuned with --stationary: the average-cost solver values no policy but the optimum",
+        ));
+    }
     if args.stationary && (args.tables.is_some() || args.float32) {
         return Err(CliError::input(format!(
             "{} with --stationary: the average-cost solver writes no value tables",
@@ -831,6 +868,7 @@ fn run_sweep(
             periods: args.period.clone(),
             max_period: args.max_period,
             box_tolerance: args.box_tolerance,
+            tuned: args.tuned,
         },
         tables,
     };
@@ -888,6 +926,24 @@ fn run_sweep(
             },
             args.max_period
         );
+        if args.tuned {
+            println!(
+                "{:>7} {:>12} {:>8} {:>10}",
+                "theta", "voip_tuned", "gap %", "theta'"
+            );
+            for l in rows.iter().map(|r| &r.line) {
+                if let Some((cost, gap, threshold)) = l.tuned {
+                    println!(
+                        "{:>7.3} {:>12.6} {:>8.2} {:>10.4}",
+                        l.theta,
+                        cost,
+                        100.0 * gap,
+                        threshold
+                    );
+                }
+            }
+            println!("(voip_tuned = the proxy with its own threshold: send iff η'M_kη > θ', charged θ, θ' ≤ θ minimising its exact cost; MODEL.md §10)");
+        }
     }
     // Warnings go to stderr even with --quiet: a box that is not good
     // enough must not pass unseen.

@@ -11,9 +11,12 @@ use voi_solvers::PolicyId;
 /// Monte Carlo estimate of rate, mse, LQG cost and total cost Ψ of one
 /// triggering policy (MODEL.md §2), with standard errors and 95 % CIs.
 ///
-/// Policies: always, never, periodic (--period, --offset), voip, aoi and
-/// age_optimal (need --theta), optimal (the exact-VoI policy, solved by
-/// backward induction first; needs --theta).
+/// Policies: always, never, periodic (--period, --offset), voip,
+/// voip_loss_aware, aoi and age_optimal (need --theta), optimal (the
+/// exact-VoI policy, solved by backward induction first; needs --theta),
+/// voip_tuned (the proxy with its own threshold θ′, found by a search on
+/// the grid first, MODEL.md §10; needs --theta; the record gives θ′ as
+/// `threshold`).
 #[derive(Parser, Debug)]
 #[command(name = "simulate", version)]
 struct Args {
@@ -26,11 +29,12 @@ struct Args {
     /// TOML config with a `[system]` or `[continuous]` table.
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
-    /// Triggering policy: optimal, voip, aoi, age_optimal, periodic,
-    /// always, never.
+    /// Triggering policy: optimal, voip, voip_loss_aware, voip_tuned, aoi,
+    /// age_optimal, periodic, always, never.
     #[arg(long)]
     policy: String,
-    /// Transmission cost θ (required by voip, aoi and optimal; default 0
+    /// Transmission cost θ (required by the voip rules, aoi, age_optimal
+    /// and optimal; default 0
     /// for the others, where it only enters the total cost).
     #[arg(long, allow_hyphen_values = true)]
     theta: Option<f64>,

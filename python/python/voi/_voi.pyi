@@ -791,9 +791,11 @@ def simulate(
         A plant (not an abstract problem).
     policy : str
         ``optimal``, ``voip`` (send iff ``η'M_kη > θ``),
-        ``voip_loss_aware``, ``aoi``, ``age_optimal``, ``periodic``,
-        ``always`` or ``never`` (``voi.POLICIES``); periodic also as
-        ``"periodic:P"``.
+        ``voip_loss_aware``, ``voip_tuned`` (send iff ``η'M_kη > θ′``,
+        ``θ′ ≤ θ`` minimising its own exact cost, found on the grid first;
+        the record's ``threshold``), ``aoi``, ``age_optimal``,
+        ``periodic``, ``always`` or ``never`` (``voi.POLICIES``); periodic
+        also as ``"periodic:P"``.
     theta : float, optional
         The transmission cost ``θ``; needed by optimal, voip,
         voip_loss_aware, aoi and age_optimal; default 0 for the others

@@ -1,0 +1,143 @@
+//! The tuned proxy (MODEL.md §10): the paper's rule with its own
+//! threshold, send iff η'M_kη > θ′, charged θ per send, θ′ chosen to
+//! minimise its own exact cost Ψ(θ′; θ).
+//!
+//! Most of VoIP's gap is its threshold: the rule's no-send region is
+//! sized for a price θ as if no later stage paid for the error, so it
+//! sends too rarely. Lowering θ′ trades sends for a smaller error. The
+//! search runs on r = θ′/θ ∈ [[`MIN_RATIO`], 1]: a scan at r = 1, ½, ¼, …
+//! (r = 1 is VoIP itself, so the tuned rule never costs more than VoIP on
+//! the same grid), then a golden-section refinement in log r around the
+//! best scanned point until the bracket is narrower than
+//! [`RESOLUTION`] (a factor in θ′). Every probe is one exact valuation
+//! ([`dp::evaluate_prepared`]) on the comparison's own grids: θ′ ≤ θ
+//! shrinks the no-send region, so the boxes sized for θ hold it.
+
+use crate::dp::{self, Prepared, SolveOptions};
+use crate::error::Result;
+use crate::evaluation::Evaluation;
+use voi::policy::Voip;
+use voi::problem::TriggerProblem;
+
+/// The smallest θ′/θ searched.
+pub const MIN_RATIO: f64 = 1.0 / 64.0;
+
+/// The search ends when its bracket on θ′ spans less than this factor.
+pub const RESOLUTION: f64 = 1.1;
+
+/// What the search for θ′ found.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Search {
+    /// θ′, the rule's threshold.
+    pub threshold: f64,
+    /// The bracket [θ′_lo, θ′_hi] of the last step around the minimiser
+    /// (its width, at most a factor [`RESOLUTION`], is the search's
+    /// resolution).
+    pub bracket: (f64, f64),
+    /// Valuations the search took.
+    pub evaluations: usize,
+}
+
+/// The tuned proxy at a price θ.
+#[derive(Debug, Clone)]
+pub struct Tuned {
+    pub search: Search,
+    /// The exact valuation of the rule at θ′, charged θ.
+    pub evaluation: Evaluation,
+    /// The rule.
+    pub rule: Voip,
+}
+
+/// Searches θ′ for the tuned proxy at price θ > 0 on prepared grids
+/// (`voip`: VoIP's own valuation at θ on them, if known, spares a probe).
+/// At θ ≤ 0 every rule sends at every node worth it and θ′ = θ.
+pub fn tune(
+    problem: &TriggerProblem,
+    prep: &Prepared,
+    theta: f64,
+    voip: Option<Evaluation>,
+    opts: &SolveOptions,
+) -> Result<Tuned> {
+    let count = std::cell::Cell::new(0usize);
+    let value = |ratio: f64| -> Result<(Evaluation, Voip)> {
+        opts.check_cancel()?;
+        let rule = Voip::tuned(problem, theta * ratio)?;
+        if ratio == 1.0 {
+            if let Some(ev) = voip {
+                return Ok((ev, rule));
+            }
+        }
+        count.set(count.get() + 1);
+        Ok((dp::evaluate_prepared(prep, theta, &rule, opts)?, rule))
+    };
+    let (ev1, rule1) = value(1.0)?;
+    if theta <= 0.0 {
+        return Ok(Tuned {
+            search: Search {
+                threshold: theta,
+                bracket: (theta, theta),
+                evaluations: count.get(),
+            },
+            evaluation: ev1,
+            rule: rule1,
+        });
+    }
+    // The scan: r = 1, 1/2, …, MIN_RATIO; the best, with its neighbours.
+    let mut scan: Vec<(f64, Evaluation, Voip)> = vec![(1.0, ev1, rule1)];
+    let mut r = 0.5;
+    while r >= MIN_RATIO {
+        let (ev, rule) = value(r)?;
+        scan.push((r, ev, rule));
+        r *= 0.5;
+    }
+    let best = (0..scan.len())
+        .min_by(|&a, &b| scan[a].1.cost.total_cmp(&scan[b].1.cost))
+        .expect("the scan has points");
+    let (r_best, ev_best, rule_best) = scan[best].clone();
+    // Golden section in x = ln r between the neighbours of the best.
+    let mut lo = scan.get(best + 1).map_or(r_best, |p| p.0).ln();
+    let mut hi = if best == 0 {
+        0.0
+    } else {
+        scan[best - 1].0.ln()
+    };
+    let mut best = (r_best, ev_best, rule_best);
+    let phi = 0.5 * (5f64.sqrt() - 1.0);
+    let mut a = hi - phi * (hi - lo);
+    let mut b = lo + phi * (hi - lo);
+    let (mut fa, mut fb) = (value(a.exp())?, value(b.exp())?);
+    while hi - lo > RESOLUTION.ln() {
+        if fa.0.cost <= fb.0.cost {
+            hi = b;
+            b = a;
+            fb = fa;
+            a = hi - phi * (hi - lo);
+            fa = value(a.exp())?;
+        } else {
+            lo = a;
+            a = b;
+            fa = fb;
+            b = lo + phi * (hi - lo);
+            fb = value(b.exp())?;
+        }
+        for (x, f) in [(a, &fa), (b, &fb)] {
+            if f.0.cost < best.1.cost {
+                best = (x.exp(), f.0, f.1.clone());
+            }
+        }
+    }
+    for (x, f) in [(a, &fa), (b, &fb)] {
+        if f.0.cost < best.1.cost {
+            best = (x.exp(), f.0, f.1.clone());
+        }
+    }
+    Ok(Tuned {
+        search: Search {
+            threshold: theta * best.0,
+            bracket: (theta * lo.exp(), theta * hi.exp()),
+            evaluations: count.get(),
+        },
+        evaluation: best.1,
+        rule: best.2,
+    })
+}

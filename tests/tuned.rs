@@ -1,0 +1,105 @@
+//! The tuned proxy (MODEL.md §10, `PolicyId::VoipTuned`): on the grid
+//! presets of up to three states at every θ of the benchmark spec, its
+//! exact cost lies between the optimum's (less the solve's discretisation
+//! estimate) and VoIP's; its search reports a θ′ ≤ θ inside a bracket of
+//! the stated resolution; and its grid valuation, charged θ with its own
+//! threshold θ′, agrees with a Monte Carlo of the same rule within three
+//! standard errors.
+
+mod common;
+use common::{assert_dp_matches_mc, entries};
+use voi::montecarlo::{run, McConfig};
+use voi::NcsProblem;
+use voi_solvers::{compare, discretisation_error, tuned, PolicyId, SolveParams, Target};
+
+fn check(preset: &str, grid: usize, grade: f64, thetas: &[f64]) {
+    let ncs = NcsProblem::new(&voi::preset(preset).unwrap()).unwrap();
+    let t = Target::Plant(&ncs);
+    let opts = SolveParams {
+        grid,
+        grade,
+        ..SolveParams::default()
+    }
+    .check()
+    .unwrap();
+    let ids = [PolicyId::Optimal, PolicyId::Voip, PolicyId::VoipTuned];
+    for &theta in thetas {
+        let cmp = compare(&t, theta, &ids, &opts).unwrap();
+        let opt = cmp.metrics(PolicyId::Optimal).unwrap().total_cost;
+        let voip = cmp.metrics(PolicyId::Voip).unwrap().total_cost;
+        let c = cmp.get(PolicyId::VoipTuned).unwrap();
+        let tuned = c.metrics.total_cost;
+        let d = discretisation_error(&t, theta, &opts, cmp.backward_cost(&t).unwrap())
+            .unwrap()
+            .error;
+        // No estimate (the half-resolution grid is too coarse for the
+        // boxes): the tuned cost must then not fall below the optimum's.
+        let d = if d.is_nan() { 0.0 } else { d };
+        eprintln!(
+            "{preset} θ = {theta}: optimal {opt:.6} tuned {tuned:.6} voip {voip:.6} (disc {d:.2e}), θ′/θ = {:.3}",
+            c.tuned.unwrap().threshold / theta
+        );
+        assert!(tuned <= voip, "{preset} θ = {theta}: {tuned} > VoIP {voip}");
+        assert!(
+            tuned >= opt - d,
+            "{preset} θ = {theta}: {tuned} below the optimum {opt} by more than {d}"
+        );
+        let s = c.tuned.unwrap();
+        assert!(s.threshold > 0.0 && s.threshold <= theta);
+        let (lo, hi) = s.bracket;
+        assert!(lo <= s.threshold * (1.0 + 1e-12) && s.threshold <= hi * (1.0 + 1e-12));
+        assert!(
+            hi / lo <= tuned::RESOLUTION * (1.0 + 1e-9),
+            "bracket {lo}..{hi}"
+        );
+        assert!(s.evaluations > 0);
+    }
+}
+
+#[test]
+fn tuned_proxy_lies_between_the_optimum_and_voip_on_paper() {
+    check("paper", 65, 0.0, &[0.01, 0.03, 0.06, 0.1, 0.15, 0.2, 0.3]);
+}
+
+#[test]
+fn tuned_proxy_lies_between_the_optimum_and_voip_on_the_double_integrator() {
+    check(
+        "double_integrator",
+        65,
+        3.0,
+        &[0.001, 0.002, 0.005, 0.01, 0.02, 0.03, 0.05],
+    );
+}
+
+#[test]
+fn tuned_proxy_lies_between_the_optimum_and_voip_on_the_dc_motor() {
+    check("dc_motor", 17, 3.0, &[0.001, 0.003, 0.01, 0.03, 0.1]);
+}
+
+#[test]
+fn tuned_valuation_agrees_with_monte_carlo() {
+    // Charged θ = 0.3 with its own threshold θ′ < θ: the path of the
+    // valuation the other proxies do not take.
+    let ncs = NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
+    let opts = SolveParams::default().check().unwrap();
+    let cmp = compare(
+        &Target::Plant(&ncs),
+        0.3,
+        &[PolicyId::Voip, PolicyId::VoipTuned],
+        &opts,
+    )
+    .unwrap();
+    let s = cmp.get(PolicyId::VoipTuned).unwrap().tuned.unwrap();
+    assert!(s.threshold < 0.3, "the tuned rule is not VoIP here: {s:?}");
+    let mc = run(
+        &ncs,
+        &entries(&cmp),
+        &McConfig {
+            trials: 40_000,
+            seed: 12,
+            trace_trial: None,
+        },
+    )
+    .unwrap();
+    assert_dp_matches_mc(&cmp, &mc.reports, "tuned");
+}
