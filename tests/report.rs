@@ -274,3 +274,57 @@ fn the_observer_is_told_of_every_stage_with_its_decision_tables_share() {
     .unwrap();
     assert_eq!(plain.optimal_cost(), r.optimal_cost());
 }
+
+#[test]
+fn summary_keys_derive_from_every_policys_name() {
+    // A lossy scalar problem with the tuned proxy: every policy of the
+    // report appears under keys made from its name, with its own figures.
+    let model = scalar(30).with_loss(0.2).unwrap().into_owned();
+    let ropts = ReportOptions {
+        periods: vec![2],
+        max_period: 6,
+        box_tolerance: None,
+        tuned: true,
+    };
+    let opts = params(33).check().unwrap();
+    let r = report(&model, 1.0, &ropts, &opts, None).unwrap();
+    let f = r.keyed_figures();
+    let num = |k: &str| {
+        f.get(k)
+            .and_then(|v| v.as_f64())
+            .unwrap_or_else(|| panic!("{k}"))
+    };
+    let o = r.optimal_cost();
+    let mut named = 0;
+    for c in &r.comparison.results {
+        if matches!(c.policy, PolicyId::Periodic { .. }) {
+            assert!(!f.contains_key("periodic_cost"));
+            continue;
+        }
+        let n = c.policy.name();
+        assert_eq!(num(&format!("{n}_cost")), c.metrics.total_cost, "{n}");
+        assert_eq!(num(&format!("{n}_rate")), c.metrics.rate, "{n}");
+        assert_eq!(num(&format!("{n}_mse")), c.metrics.mse, "{n}");
+        if c.policy != PolicyId::Optimal {
+            assert_eq!(
+                num(&format!("gap_{n}")),
+                (c.metrics.total_cost - o) / o,
+                "{n}"
+            );
+        }
+        named += 1;
+    }
+    // optimal, voip, aoi, age_optimal, voip_tuned, voip_loss_aware.
+    assert_eq!(named, 6);
+    assert!(!f.contains_key("gap_optimal"));
+    assert_eq!(num("periodic_best_cost"), r.best_period.1.total_cost);
+    assert_eq!(num("periodic_best_period"), r.best_period.0 as f64);
+    let t = r
+        .comparison
+        .get(PolicyId::VoipTuned)
+        .unwrap()
+        .tuned
+        .unwrap();
+    assert_eq!(num("voip_tuned_threshold"), t.threshold);
+    assert!(f["voip_tuned_search"]["valuations"].as_u64().unwrap() > 0);
+}

@@ -385,6 +385,53 @@ impl ThetaReport {
         let o = self.optimal_cost();
         (m.total_cost - o) / o
     }
+    /// Every valued policy's figures under keys derived from its name, as
+    /// `dp_solve`'s summary.json writes them: `{name}_cost`, `{name}_rate`,
+    /// `{name}_mse` and `gap_{name}`; for the optimum `optimal_lqg_cost`
+    /// and no gap; for a policy with a search (the tuned proxy)
+    /// `{name}_threshold` and `{name}_search`; the best period as
+    /// `periodic_best` with `periodic_best_period`. The named periods of
+    /// [`ReportOptions::periods`] are left to the caller (a list).
+    pub fn keyed_figures(&self) -> serde_json::Map<String, serde_json::Value> {
+        use serde_json::json;
+        let mut out = serde_json::Map::new();
+        let mut put = |name: &str, m: &Metrics, gap: Option<f64>| {
+            out.insert(format!("{name}_cost"), json!(m.total_cost));
+            out.insert(format!("{name}_rate"), json!(m.rate));
+            out.insert(format!("{name}_mse"), json!(m.mse));
+            if let Some(g) = gap {
+                out.insert(format!("gap_{name}"), json!(g));
+            }
+        };
+        for c in &self.comparison.results {
+            match c.policy {
+                PolicyId::Periodic { .. } => {}
+                PolicyId::Optimal => put(c.policy.name(), &c.metrics, None),
+                id => put(id.name(), &c.metrics, Some(self.gap(&c.metrics))),
+            }
+        }
+        let (p, m) = self.best_period;
+        put("periodic_best", &m, Some(self.gap(&m)));
+        out.insert("periodic_best_period".into(), json!(p));
+        if let Some(o) = self.comparison.metrics(PolicyId::Optimal) {
+            out.insert("optimal_lqg_cost".into(), json!(o.lqg_cost));
+        }
+        for c in &self.comparison.results {
+            if let Some(s) = c.tuned {
+                let name = c.policy.name();
+                out.insert(format!("{name}_threshold"), json!(s.threshold));
+                out.insert(
+                    format!("{name}_search"),
+                    json!({
+                        "bracket": [s.bracket.0, s.bracket.1],
+                        "valuations": s.evaluations,
+                        "what": crate::tuned::WHAT,
+                    }),
+                );
+            }
+        }
+        out
+    }
 }
 
 /// Solves `model` at θ and reports: the policies of `ropts` valued exactly

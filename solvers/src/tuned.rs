@@ -25,6 +25,9 @@ pub const MIN_RATIO: f64 = 1.0 / 64.0;
 /// The search ends when its bracket on θ′ spans less than this factor.
 pub const RESOLUTION: f64 = 1.1;
 
+/// What the tuned proxy is and how θ′ was found, in words (for records).
+pub const WHAT: &str = "send iff eta'M_k eta > theta' (charged theta per send), theta' <= theta minimising its own exact cost on the optimum's grids: a scan of theta'/theta = 1, 1/2, ..., 1/64 and a golden-section search in log theta' to the bracket (MODEL.md section 10)";
+
 /// What the search for θ′ found.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct Search {

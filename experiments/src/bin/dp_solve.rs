@@ -531,7 +531,6 @@ fn solve_theta(
         r.metrics(PolicyId::Aoi)?,
         r.metrics(PolicyId::AgeOptimal)?,
     );
-    let optimal_cost = opt.total_cost;
     let (best_p, best_m) = r.best_period;
     let (d, disc) = (r.discretisation, r.discretisation.error);
     let gap_of = |m: &voi::Metrics| r.gap(m);
@@ -580,65 +579,24 @@ fn solve_theta(
         meta["tables"] = sweep.tables.json();
     }
     write_json(&tdir.join("meta.json"), &meta)?;
+    // Every policy's figures under keys derived from its name
+    // (`ThetaReport::keyed_figures`).
     let mut summary = json!({
         "theta": theta,
-        "optimal_cost": optimal_cost,
-        "optimal_rate": opt.rate,
-        "optimal_mse": opt.mse,
-        "optimal_lqg_cost": opt.lqg_cost,
-        "voip_cost": voip_m.total_cost,
-        "voip_rate": voip_m.rate,
-        "voip_mse": voip_m.mse,
-        "aoi_cost": aoi_m.total_cost,
-        "aoi_rate": aoi_m.rate,
-        "aoi_mse": aoi_m.mse,
-        "age_optimal_cost": age_m.total_cost,
-        "age_optimal_rate": age_m.rate,
-        "age_optimal_mse": age_m.mse,
-        "periodic_best_period": best_p,
-        "periodic_best_cost": best_m.total_cost,
-        "periodic_best_rate": best_m.rate,
-        "periodic_best_mse": best_m.mse,
-        "gap_voip": gap,
-        "gap_aoi": gap_of(&aoi_m),
-        "gap_age_optimal": gap_of(&age_m),
-        "gap_periodic_best": gap_of(&best_m),
         "grid": opts.grid(),
         "discretisation_error": disc,
         "box": r.boxes,
     });
+    if let Some(fields) = summary.as_object_mut() {
+        fields.extend(r.keyed_figures());
+    }
     if !r.warnings.is_empty() {
         summary["warnings"] = json!(r.warnings);
     }
-    let mut tuned = None;
-    if sweep.report.tuned {
-        // The tuned proxy: its θ′ and the search's bracket (MODEL.md §10).
-        let c = r
-            .comparison
-            .get(PolicyId::VoipTuned)
-            .ok_or_else(|| CliError::internal("voip_tuned was not compared"))?;
-        let m = c.metrics;
-        summary["voip_tuned_cost"] = json!(m.total_cost);
-        summary["voip_tuned_rate"] = json!(m.rate);
-        summary["voip_tuned_mse"] = json!(m.mse);
-        summary["gap_voip_tuned"] = json!(gap_of(&m));
-        if let Some(s) = c.tuned {
-            tuned = Some((m.total_cost, gap_of(&m), s.threshold));
-            summary["voip_tuned_threshold"] = json!(s.threshold);
-            summary["voip_tuned_search"] = json!({
-                "bracket": [s.bracket.0, s.bracket.1],
-                "valuations": s.evaluations,
-                "what": "send iff eta'M_k eta > theta' (charged theta per send), theta' <= theta minimising its own exact cost on the optimum's grids: a scan of theta'/theta = 1, 1/2, ..., 1/64 and a golden-section search in log theta' to the bracket (MODEL.md section 10)",
-            });
-        }
-    }
-    if model.trigger().loss() > 0.0 {
-        let m = r.metrics(PolicyId::VoipLossAware)?;
-        summary["voip_loss_aware_cost"] = json!(m.total_cost);
-        summary["voip_loss_aware_rate"] = json!(m.rate);
-        summary["voip_loss_aware_mse"] = json!(m.mse);
-        summary["gap_voip_loss_aware"] = json!(gap_of(&m));
-    }
+    let tuned = r.comparison.get(PolicyId::VoipTuned).and_then(|c| {
+        c.tuned
+            .map(|s| (c.metrics.total_cost, gap_of(&c.metrics), s.threshold))
+    });
     if !periods.is_empty() {
         let named: Vec<serde_json::Value> = periods
             .iter()
