@@ -103,3 +103,74 @@ fn tuned_valuation_agrees_with_monte_carlo() {
     .unwrap();
     assert_dp_matches_mc(&cmp, &mc.reports, "tuned");
 }
+
+#[test]
+fn the_monte_carlo_search_finds_a_threshold_the_grid_values_near_the_grids() {
+    // The search beyond the grid (paired Monte Carlo over θ′), run where a
+    // grid exists: the θ′ it finds, valued exactly on the grid, removes
+    // most of VoIP's gap, as the grid's own search does (paper, θ = 0.3:
+    // VoIP 18.4 % above the optimum, the grid-tuned rule 0.16 %).
+    let ncs = NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
+    let t = Target::Plant(&ncs);
+    let theta = 0.3;
+    let opts = SolveParams::default().check().unwrap();
+    let cmp = compare(&t, theta, &[PolicyId::Optimal, PolicyId::Voip], &opts).unwrap();
+    let opt = cmp.metrics(PolicyId::Optimal).unwrap().total_cost;
+    let voip = cmp.metrics(PolicyId::Voip).unwrap().total_cost;
+    let cfg = McConfig {
+        trials: 4000,
+        seed: 3,
+        trace_trial: None,
+    };
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let channel = voi::montecarlo::Channel::constant(ncs.system.delay());
+    let found = tuned::tune_mc(&ncs, theta, &channel, &cfg, &stop).unwrap();
+    let ev = voi_solvers::evaluate(&ncs.trigger, theta, &found.rule, &opts).unwrap();
+    let exact = t.metrics(theta, &ev).total_cost;
+    eprintln!(
+        "θ′ = {:.4} by Monte Carlo: exact cost {exact:.6} (optimum {opt:.6}, VoIP {voip:.6})",
+        found.search.threshold
+    );
+    assert!(found.search.threshold < theta);
+    assert!(
+        exact - opt <= 0.1 * (voip - opt),
+        "removes only {:.0} % of VoIP's gap",
+        100.0 * (voip - exact) / (voip - opt)
+    );
+}
+
+#[test]
+fn beyond_the_grid_simulate_tunes_by_monte_carlo_and_beats_voip() {
+    // mass_chain_3 (n = 6): the same trials for both rules (paired).
+    let ncs = NcsProblem::new(&voi::preset("mass_chain_3").unwrap()).unwrap();
+    let channel = voi::montecarlo::Channel::constant(ncs.system.delay());
+    let cfg = McConfig {
+        trials: 10_000,
+        seed: 9,
+        trace_trial: None,
+    };
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let run = |id: PolicyId| {
+        let opts = voi_solvers::simulate::rule_options(
+            &ncs.trigger,
+            id,
+            1.0,
+            SolveParams::default(),
+            None,
+            None,
+        )
+        .unwrap();
+        voi_solvers::simulate::simulate_policy(&ncs, id, 1.0, &channel, &cfg, &opts, &stop, None)
+            .unwrap()
+    };
+    let (v, tu) = (run(PolicyId::Voip), run(PolicyId::VoipTuned));
+    let th = tu.threshold.unwrap();
+    assert!(th > 0.0 && th < 1.0, "θ′ = {th}");
+    assert_eq!(tu.report.policy, "voip_tuned");
+    assert!(
+        tu.report.total_cost.mean < v.report.total_cost.mean,
+        "tuned {:?} against VoIP {:?}",
+        tu.report.total_cost,
+        v.report.total_cost
+    );
+}

@@ -160,7 +160,8 @@ fn channel(obj: Option<&Bound<'_, PyAny>>, tau: usize) -> PyResult<Channel> {
 ///     age_optimal, periodic, always or never (``voi.POLICIES``); periodic
 ///     also as ``"periodic:P"`` or ``"periodic:P:OFFSET"``. voip_tuned is
 ///     the proxy with its own threshold θ′ ≤ θ, found by a search on the
-///     grid first (MODEL.md §10; the record's ``threshold``).
+///     grid first, or beyond four states by paired Monte Carlo (MODEL.md
+///     §10; the record's ``threshold``).
 /// theta : float, optional
 ///     The transmission cost θ; needed by optimal, the voip rules, aoi and
 ///     age_optimal; default 0 for the others (where it only enters the

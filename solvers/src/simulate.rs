@@ -42,9 +42,10 @@ fn pilot_trials(trials: usize) -> usize {
 
 /// The solver settings of `policy`'s rule at θ (only the optimum's rule
 /// needs a grid): for the optimum, `dp_solve`'s grid and grade for the
-/// grids' dimension where not given ([`dp::grid_and_grade_for`]); for the
-/// others the given ones or the defaults ([`dp::DEFAULT_GRID`], uniform),
-/// checked all the same.
+/// grids' dimension where not given ([`dp::grid_and_grade_for`]), and so
+/// for the tuned proxy where a grid holds the problem; for the others the
+/// given ones or the defaults ([`dp::DEFAULT_GRID`], uniform), checked all
+/// the same.
 pub fn rule_options(
     problem: &TriggerProblem,
     policy: PolicyId,
@@ -53,10 +54,15 @@ pub fn rule_options(
     grid: Option<usize>,
     grade: Option<f64>,
 ) -> Result<SolveOptions> {
-    let (grid, grade) = if matches!(policy, PolicyId::Optimal | PolicyId::VoipTuned) {
-        dp::grid_and_grade_for(problem, theta, &params, grid, grade)?
-    } else {
-        (grid.unwrap_or(dp::DEFAULT_GRID), grade.unwrap_or(0.0))
+    let given = (grid.unwrap_or(dp::DEFAULT_GRID), grade.unwrap_or(0.0));
+    let (grid, grade) = match policy {
+        PolicyId::Optimal => dp::grid_and_grade_for(problem, theta, &params, grid, grade)?,
+        // Beyond the grid the tuned proxy is tuned by Monte Carlo.
+        PolicyId::VoipTuned => match dp::grid_and_grade_for(problem, theta, &params, grid, grade) {
+            Err(crate::SolverError::DimensionTooLarge { .. }) => given,
+            r => r?,
+        },
+        _ => given,
     };
     SolveParams {
         grid,
@@ -65,6 +71,14 @@ pub fn rule_options(
     }
     .check()
 }
+
+/// The trials of each probe of the tuned proxy's Monte Carlo search
+/// beyond the grid ([`crate::tuned::tune_mc`]).
+pub const TUNE_TRIALS: usize = 4000;
+
+/// The search's seed is the run's with these bits flipped, so that the run
+/// values the rule on other noise paths than those it was chosen on.
+pub const TUNE_SEED: u64 = 0x9E37_79B9_7F4A_7C15;
 
 /// Runs with at least this many trials are timed by a pilot first.
 pub const PILOT_FROM: usize = 100_000;
@@ -125,7 +139,20 @@ pub fn simulate_policy(
             "the configured system (constant delay, no loss)",
         )
     };
-    let rule = build(&built_on.trigger, id, theta, opts)?;
+    let rule = match build(&built_on.trigger, id, theta, opts) {
+        // Beyond the grid the tuned proxy's θ′ is found by Monte Carlo
+        // (paired over θ′, on other noise paths than the run's).
+        Err(crate::SolverError::DimensionTooLarge { .. }) if id == PolicyId::VoipTuned => {
+            let tune = McConfig {
+                trials: TUNE_TRIALS,
+                seed: cfg.seed ^ TUNE_SEED,
+                trace_trial: None,
+            };
+            let t = crate::tuned::tune_mc(ncs, theta, channel, &tune, cancel)?;
+            crate::compare::Rule::Voip(t.rule)
+        }
+        r => r?,
+    };
     let policy = rule.as_policy();
     let entries = [Entry { policy, theta }];
     if let Some(limit) = limit.filter(|_| cfg.trials >= PILOT_FROM) {

@@ -61,42 +61,114 @@ pub fn tune(
     voip: Option<Evaluation>,
     opts: &SolveOptions,
 ) -> Result<Tuned> {
-    let count = std::cell::Cell::new(0usize);
-    let value = |ratio: f64| -> Result<(Evaluation, Voip)> {
+    let mut count = 0usize;
+    let value = |ratio: f64| -> Result<(f64, (Evaluation, Voip))> {
         opts.check_cancel()?;
         let rule = Voip::tuned(problem, theta * ratio)?;
-        if ratio == 1.0 {
-            if let Some(ev) = voip {
-                return Ok((ev, rule));
+        let ev = match voip {
+            Some(ev) if ratio == 1.0 => ev,
+            _ => {
+                count += 1;
+                dp::evaluate_prepared(prep, theta, &rule, opts)?
             }
-        }
-        count.set(count.get() + 1);
-        Ok((dp::evaluate_prepared(prep, theta, &rule, opts)?, rule))
+        };
+        Ok((ev.cost, (ev, rule)))
     };
-    let (ev1, rule1) = value(1.0)?;
+    let m = minimise(theta, value)?;
+    let (evaluation, rule) = m.best;
+    Ok(Tuned {
+        search: Search {
+            threshold: theta * m.ratio,
+            bracket: (theta * m.bracket.0, theta * m.bracket.1),
+            evaluations: count,
+        },
+        evaluation,
+        rule,
+    })
+}
+
+/// The tuned proxy of a plant found by Monte Carlo, for plants beyond the
+/// grid: each probe the rule's mean total cost over the same `cfg.trials`
+/// trials (common random numbers: one seed for every θ′, so the search
+/// compares θ′ on the same noise paths and sees a smooth objective).
+#[derive(Debug, Clone)]
+pub struct TunedMc {
+    pub search: Search,
+    /// The Monte Carlo of the rule found (the search's own trials: its
+    /// mean is biased low by the selection; value the rule afresh, with
+    /// another seed, to report its cost).
+    pub report: voi::montecarlo::PolicyReport,
+    pub rule: Voip,
+}
+
+/// [`TunedMc`] at price θ on `ncs` over `channel`.
+pub fn tune_mc(
+    ncs: &voi::NcsProblem,
+    theta: f64,
+    channel: &voi::montecarlo::Channel,
+    cfg: &voi::montecarlo::McConfig,
+    cancel: &std::sync::atomic::AtomicBool,
+) -> Result<TunedMc> {
+    let mut count = 0usize;
+    let value = |ratio: f64| -> Result<(f64, (voi::montecarlo::PolicyReport, Voip))> {
+        let rule = Voip::tuned(&ncs.trigger, theta * ratio)?;
+        count += 1;
+        let entries = [voi::montecarlo::Entry {
+            policy: &rule,
+            theta,
+        }];
+        let res = voi::montecarlo::run_with_channel(ncs, &entries, cfg, channel, cancel)?;
+        let rep = res.reports[0].clone();
+        Ok((rep.total_cost.mean, (rep, rule)))
+    };
+    let m = minimise(theta, value)?;
+    let (report, rule) = m.best;
+    Ok(TunedMc {
+        search: Search {
+            threshold: theta * m.ratio,
+            bracket: (theta * m.bracket.0, theta * m.bracket.1),
+            evaluations: count,
+        },
+        report,
+        rule,
+    })
+}
+
+/// What [`minimise`] found: the best ratio r = θ′/θ, what its probe
+/// returned, and the last bracket on r.
+struct Minimum<T> {
+    ratio: f64,
+    best: T,
+    bracket: (f64, f64),
+}
+
+/// The search of the module's doc on r = θ′/θ: `value(r)` returns the
+/// cost of the rule at θ′ = rθ and what to keep of it. At θ ≤ 0 only
+/// r = 1 is probed.
+fn minimise<T: Clone>(
+    theta: f64,
+    mut value: impl FnMut(f64) -> Result<(f64, T)>,
+) -> Result<Minimum<T>> {
+    let (c1, t1) = value(1.0)?;
     if theta <= 0.0 {
-        return Ok(Tuned {
-            search: Search {
-                threshold: theta,
-                bracket: (theta, theta),
-                evaluations: count.get(),
-            },
-            evaluation: ev1,
-            rule: rule1,
+        return Ok(Minimum {
+            ratio: 1.0,
+            best: t1,
+            bracket: (1.0, 1.0),
         });
     }
     // The scan: r = 1, 1/2, …, MIN_RATIO; the best, with its neighbours.
-    let mut scan: Vec<(f64, Evaluation, Voip)> = vec![(1.0, ev1, rule1)];
+    let mut scan: Vec<(f64, f64, T)> = vec![(1.0, c1, t1)];
     let mut r = 0.5;
     while r >= MIN_RATIO {
-        let (ev, rule) = value(r)?;
-        scan.push((r, ev, rule));
+        let (c, t) = value(r)?;
+        scan.push((r, c, t));
         r *= 0.5;
     }
     let best = (0..scan.len())
-        .min_by(|&a, &b| scan[a].1.cost.total_cmp(&scan[b].1.cost))
+        .min_by(|&a, &b| scan[a].1.total_cmp(&scan[b].1))
         .expect("the scan has points");
-    let (r_best, ev_best, rule_best) = scan[best].clone();
+    let (r_best, c_best, t_best) = scan[best].clone();
     // Golden section in x = ln r between the neighbours of the best.
     let mut lo = scan.get(best + 1).map_or(r_best, |p| p.0).ln();
     let mut hi = if best == 0 {
@@ -104,13 +176,18 @@ pub fn tune(
     } else {
         scan[best - 1].0.ln()
     };
-    let mut best = (r_best, ev_best, rule_best);
+    let mut best = (r_best, c_best, t_best);
     let phi = 0.5 * (5f64.sqrt() - 1.0);
     let mut a = hi - phi * (hi - lo);
     let mut b = lo + phi * (hi - lo);
     let (mut fa, mut fb) = (value(a.exp())?, value(b.exp())?);
+    let keep = |best: &mut (f64, f64, T), x: f64, f: &(f64, T)| {
+        if f.0 < best.1 {
+            *best = (x.exp(), f.0, f.1.clone());
+        }
+    };
     while hi - lo > RESOLUTION.ln() {
-        if fa.0.cost <= fb.0.cost {
+        if fa.0 <= fb.0 {
             hi = b;
             b = a;
             fb = fa;
@@ -123,24 +200,14 @@ pub fn tune(
             b = lo + phi * (hi - lo);
             fb = value(b.exp())?;
         }
-        for (x, f) in [(a, &fa), (b, &fb)] {
-            if f.0.cost < best.1.cost {
-                best = (x.exp(), f.0, f.1.clone());
-            }
-        }
+        keep(&mut best, a, &fa);
+        keep(&mut best, b, &fb);
     }
-    for (x, f) in [(a, &fa), (b, &fb)] {
-        if f.0.cost < best.1.cost {
-            best = (x.exp(), f.0, f.1.clone());
-        }
-    }
-    Ok(Tuned {
-        search: Search {
-            threshold: theta * best.0,
-            bracket: (theta * lo.exp(), theta * hi.exp()),
-            evaluations: count.get(),
-        },
-        evaluation: best.1,
-        rule: best.2,
+    keep(&mut best, a, &fa);
+    keep(&mut best, b, &fb);
+    Ok(Minimum {
+        ratio: best.0,
+        best: best.2,
+        bracket: (lo.exp(), hi.exp()),
     })
 }

@@ -15,7 +15,8 @@ use voi_solvers::PolicyId;
 /// voip_loss_aware, aoi and age_optimal (need --theta), optimal (the
 /// exact-VoI policy, solved by backward induction first; needs --theta),
 /// voip_tuned (the proxy with its own threshold θ′, found by a search on
-/// the grid first, MODEL.md §10; needs --theta; the record gives θ′ as
+/// the grid first, or beyond four states by paired Monte Carlo, MODEL.md
+/// §10 and docs/tuned.md; needs --theta; the record gives θ′ as
 /// `threshold`).
 #[derive(Parser, Debug)]
 #[command(name = "simulate", version)]

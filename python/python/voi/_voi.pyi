@@ -792,8 +792,9 @@ def simulate(
     policy : str
         ``optimal``, ``voip`` (send iff ``η'M_kη > θ``),
         ``voip_loss_aware``, ``voip_tuned`` (send iff ``η'M_kη > θ′``,
-        ``θ′ ≤ θ`` minimising its own exact cost, found on the grid first;
-        the record's ``threshold``), ``aoi``, ``age_optimal``,
+        ``θ′ ≤ θ`` minimising its own cost, found on the grid first, or
+        beyond four states by paired Monte Carlo; the record's
+        ``threshold``), ``aoi``, ``age_optimal``,
         ``periodic``, ``always`` or ``never`` (``voi.POLICIES``); periodic
         also as ``"periodic:P"``.
     theta : float, optional
