@@ -41,11 +41,13 @@ fn params(margin: f64, max_memory: u64, cancel: &Arc<AtomicBool>) -> SolveParams
 }
 
 /// The observer of `observer=`: the callable gets one dict per stage of
-/// every backward pass (keys of `dp::StageEvent`), under the GIL, from the
-/// solve's thread. An exception it raises is kept in `failed` and stops
-/// the solve (through the cancel flag); the call then raises it.
+/// every backward pass (keys of `dp::StageEvent`, and `theta` when given),
+/// under the GIL, from the solve's thread. An exception it raises is kept
+/// in `failed` and stops the call (through the cancel flag); the call then
+/// raises it.
 fn py_observer(
-    callback: Py<PyAny>,
+    callback: Arc<Py<PyAny>>,
+    theta: Option<f64>,
     cancel: Arc<AtomicBool>,
     failed: Arc<Mutex<Option<PyErr>>>,
 ) -> dp::Observer {
@@ -56,6 +58,9 @@ fn py_observer(
         Python::attach(|py| {
             let call = || -> PyResult<()> {
                 let d = PyDict::new(py);
+                if let Some(t) = theta {
+                    d.set_item("theta", t)?;
+                }
                 d.set_item("stage", e.stage)?;
                 d.set_item("done", e.done)?;
                 d.set_item("total", e.total)?;
@@ -73,6 +78,20 @@ fn py_observer(
             }
         });
     })
+}
+
+/// `observer=` as given: None, or a callable (else TypeError).
+fn checked_observer(py: Python<'_>, observer: Option<Py<PyAny>>) -> PyResult<Option<Py<PyAny>>> {
+    let observer = observer.filter(|o| !o.is_none(py));
+    if let Some(o) = &observer {
+        if !o.bind(py).is_callable() {
+            return Err(Failure::Type(
+                "observer: must be a callable that takes one dict per stage (or None)".into(),
+            )
+            .into_pyerr());
+        }
+    }
+    Ok(observer)
 }
 
 /// What one solve computes.
@@ -633,21 +652,14 @@ pub fn solve(
 ) -> PyResult<Solution> {
     let grid = grid_arg(grid)?;
     let max_memory = bytes("max_memory", max_memory, DEFAULT_MAX_MEMORY)?;
-    let observer = observer.filter(|o| !o.is_none(py));
-    if let Some(o) = &observer {
-        if !o.bind(py).is_callable() {
-            return Err(Failure::Type(
-                "observer: must be a callable that takes one dict per stage (or None)".into(),
-            )
-            .into_pyerr());
-        }
-    }
+    let observer = checked_observer(py, observer)?;
     let model = &system.get().model;
     let failed: Arc<Mutex<Option<PyErr>>> = Arc::new(Mutex::new(None));
     let out = interruptible(py, |cancel| {
         let model = model.with_loss(loss)?;
         let params = SolveParams {
-            observer: observer.map(|o| py_observer(o, cancel.clone(), failed.clone())),
+            observer: observer
+                .map(|o| py_observer(Arc::new(o), None, cancel.clone(), failed.clone())),
             ..params(margin, max_memory, cancel)
         };
         solve_core(&model, theta, params, (grid, grade), tables)
@@ -724,6 +736,10 @@ struct Record {
 ///     (and voip_loss_aware when loss > 0).
 /// grid, margin, grade, loss, max_memory
 ///     As for ``voi.solve``.
+/// observer : callable, optional
+///     As for ``voi.solve``, told of every stage of each θ's optimum, the
+///     dict with ``theta`` too (the θ run in parallel: their events
+///     interleave, from several threads, one call at a time under the GIL).
 ///
 /// Returns
 /// -------
@@ -755,9 +771,9 @@ struct Record {
 /// second, however many are queued (a queued θ stops before it prepares
 /// its grids).
 #[pyfunction]
-#[pyo3(signature = (system, thetas, *, policies=None, grid=None, margin=4.0, grade=None, loss=0.0, max_memory=None))]
+#[pyo3(signature = (system, thetas, *, policies=None, grid=None, margin=4.0, grade=None, loss=0.0, max_memory=None, observer=None))]
 #[pyo3(
-    text_signature = "(system, thetas, *, policies=None, grid=None, margin=4.0, grade=None, loss=0.0, max_memory=4294967296)"
+    text_signature = "(system, thetas, *, policies=None, grid=None, margin=4.0, grade=None, loss=0.0, max_memory=4294967296, observer=None)"
 )]
 pub fn compare<'py>(
     py: Python<'py>,
@@ -769,10 +785,13 @@ pub fn compare<'py>(
     grade: Option<f64>,
     loss: f64,
     max_memory: Option<Int>,
+    observer: Option<Py<PyAny>>,
 ) -> PyResult<Bound<'py, PyList>> {
     let grid = grid_arg(grid)?;
     let max_memory = bytes("max_memory", max_memory, DEFAULT_MAX_MEMORY)?;
     let thetas = floats("thetas", thetas)?;
+    let observer = checked_observer(py, observer)?.map(Arc::new);
+    let failed: Arc<Mutex<Option<PyErr>>> = Arc::new(Mutex::new(None));
     let names = match policies {
         Some(p) if !p.is_none() => Some(strings("policies", p)?),
         _ => None,
@@ -825,7 +844,10 @@ pub fn compare<'py>(
             .par_iter()
             .map(|&theta| {
                 guard(|| {
-                    let cmp = voi_solvers::compare(&t, theta, &ids, &opts)?;
+                    let observed = observer.as_ref().map(|o| {
+                        py_observer(o.clone(), Some(theta), cancel.clone(), failed.clone())
+                    });
+                    let cmp = voi_solvers::compare(&t, theta, &ids, &opts.with_observer(observed))?;
                     let optimal = cmp.optimal_cost();
                     let warning = voi_solvers::compare::resolution_check(&t, &cmp, &opts)?;
                     let records = cmp
@@ -854,8 +876,12 @@ pub fn compare<'py>(
             warnings.extend(warning);
         }
         Ok((out, warnings))
-    })?;
-    let (records, warnings) = records;
+    });
+    // The observer's own exception, not the cancellation it caused.
+    if let Some(e) = failed.lock().ok().and_then(|mut f| f.take()) {
+        return Err(e);
+    }
+    let (records, warnings) = records?;
     for w in warnings {
         let msg = std::ffi::CString::new(w).unwrap_or_default();
         PyErr::warn(py, &py.get_type::<PyUserWarning>(), &msg, 1)?;

@@ -301,3 +301,20 @@ def test_tuned_proxy_in_compare_and_simulate():
     assert sim["policy"] == "voip_tuned" and 0.0 < sim["threshold"] < 0.3
     z = (sim["total_cost"] - cost["voip_tuned"]) / sim["total_cost_se"]
     assert abs(z) < 3.0, z
+
+
+def test_compare_tells_its_observer_of_each_thetas_stages():
+    ab = voi.System.abstract([[1.0]], [[1.0]], [[1.0]], stages=5)
+    events = []
+    recs = voi.compare(ab, [1.0, 2.0], policies=["optimal", "voip"], grid=33, observer=events.append)
+    assert len(recs) == 4
+    for theta in (1.0, 2.0):
+        mine = [e for e in events if e["theta"] == theta]
+        assert sorted(e["stage"] for e in mine) == list(range(5))
+        assert all(e["total"] == 5 and 0.0 <= e["send_share"] <= 1.0 for e in mine)
+
+    def stop(e):
+        raise RuntimeError("enough")
+
+    with pytest.raises(RuntimeError, match="enough"):
+        voi.compare(ab, [1.0, 2.0], grid=33, observer=stop)

@@ -28,7 +28,7 @@ Example::
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, Iterable, Optional, Union
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Optional, Union
 
 from . import _voi
 from ._voi import (
@@ -111,6 +111,7 @@ def compare(
     grade: Optional[float] = None,
     loss: float = 0.0,
     max_memory: int = DEFAULT_MAX_MEMORY,
+    observer: Optional[Callable[[dict[str, Any]], object]] = None,
 ) -> Records:
     return Records(
         _voi.compare(
@@ -122,6 +123,7 @@ def compare(
             grade=grade,
             loss=loss,
             max_memory=max_memory,
+            observer=observer,
         )
     )
 

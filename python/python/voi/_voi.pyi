@@ -690,6 +690,7 @@ def compare(
     grade: Optional[float] = None,
     loss: float = 0.0,
     max_memory: int = 4294967296,
+    observer: Optional[Callable[[dict[str, Any]], object]] = None,
 ) -> list[dict[str, Any]]:
     """Every policy valued exactly at every ``θ`` (the native list; the
     package's ``voi.compare`` wraps it in a ``voi.Records``).
@@ -707,6 +708,10 @@ def compare(
         ``loss > 0``).
     grid, margin, grade, loss, max_memory
         As for ``solve``.
+    observer : callable, optional
+        As for ``solve``, told of every stage of each θ's optimum, the dict
+        with ``theta`` too (the θ run in parallel: their events interleave,
+        from several threads, one call at a time under the GIL).
 
     Returns
     -------
