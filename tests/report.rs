@@ -231,17 +231,11 @@ fn the_observer_is_told_of_every_stage_with_its_decision_tables_share() {
     let s = seen.clone();
     let observer = dp::Observer::new(move |e| s.lock().unwrap().push(*e));
     let opts = params(33).check().unwrap();
-    let r = report(
-        &model,
-        1.5,
-        &ReportOptions {
-            max_period: 2,
-            ..Default::default()
-        },
-        &opts,
-        Some(observer),
-    )
-    .unwrap();
+    let ropts = ReportOptions {
+        max_period: 2,
+        ..Default::default()
+    };
+    let r = report(&model, 1.5, &ropts, &opts, Some(observer)).unwrap();
     let events = seen.lock().unwrap().clone();
     // Only the optimum's solve is observed (not the coarse-grid estimate).
     let sol = r.solution();
@@ -261,17 +255,7 @@ fn the_observer_is_told_of_every_stage_with_its_decision_tables_share() {
     }
     assert!(events.windows(2).all(|w| w[0].elapsed <= w[1].elapsed));
     // Observing does not change a number.
-    let plain = report(
-        &model,
-        1.5,
-        &ReportOptions {
-            max_period: 2,
-            ..Default::default()
-        },
-        &opts,
-        None,
-    )
-    .unwrap();
+    let plain = report(&model, 1.5, &ropts, &opts, None).unwrap();
     assert_eq!(plain.optimal_cost(), r.optimal_cost());
 }
 

@@ -75,13 +75,10 @@ pub fn tune(
         Ok((ev.cost, (ev, rule)))
     };
     let m = minimise(theta, value)?;
+    let search = m.search(theta, count);
     let (evaluation, rule) = m.best;
     Ok(Tuned {
-        search: Search {
-            threshold: theta * m.ratio,
-            bracket: (theta * m.bracket.0, theta * m.bracket.1),
-            evaluations: count,
-        },
+        search,
         evaluation,
         rule,
     })
@@ -122,13 +119,10 @@ pub fn tune_mc(
         Ok((rep.total_cost.mean, (rep, rule)))
     };
     let m = minimise(theta, value)?;
+    let search = m.search(theta, count);
     let (report, rule) = m.best;
     Ok(TunedMc {
-        search: Search {
-            threshold: theta * m.ratio,
-            bracket: (theta * m.bracket.0, theta * m.bracket.1),
-            evaluations: count,
-        },
+        search,
         report,
         rule,
     })
@@ -140,6 +134,17 @@ struct Minimum<T> {
     ratio: f64,
     best: T,
     bracket: (f64, f64),
+}
+
+impl<T> Minimum<T> {
+    /// The [`Search`] at price θ, after `evaluations` valuations.
+    fn search(&self, theta: f64, evaluations: usize) -> Search {
+        Search {
+            threshold: theta * self.ratio,
+            bracket: (theta * self.bracket.0, theta * self.bracket.1),
+            evaluations,
+        }
+    }
 }
 
 /// The search of the module's doc on r = θ′/θ: `value(r)` returns the
