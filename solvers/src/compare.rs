@@ -54,6 +54,9 @@ pub enum PolicyId {
     /// The tuned proxy (MODEL.md §10): send iff η'M_kη > θ′, charged θ,
     /// θ′ ≤ θ the minimiser of its own exact cost ([`crate::tuned`]).
     VoipTuned,
+    /// The fitted VoI trigger (MODEL.md §10): the greedy rule of a fitted
+    /// value function ([`crate::fitted`]), any dimension.
+    VoiFitted,
     /// The AoI-based rule: send iff tr(M_k C_k) > θ.
     Aoi,
     /// The best schedule-only policy (a DP over the age).
@@ -74,6 +77,7 @@ impl PolicyId {
             PolicyId::Voip => "voip",
             PolicyId::VoipLossAware => "voip_loss_aware",
             PolicyId::VoipTuned => "voip_tuned",
+            PolicyId::VoiFitted => "voi_fitted",
             PolicyId::Aoi => "aoi",
             PolicyId::AgeOptimal => "age_optimal",
             PolicyId::Periodic { .. } => "periodic",
@@ -126,12 +130,13 @@ impl PolicyId {
     }
     /// Every policy, periodic with this period and offset, in the order
     /// help texts list them.
-    pub fn all(period: usize, offset: usize) -> [PolicyId; 9] {
+    pub fn all(period: usize, offset: usize) -> [PolicyId; 10] {
         [
             PolicyId::Optimal,
             PolicyId::Voip,
             PolicyId::VoipLossAware,
             PolicyId::VoipTuned,
+            PolicyId::VoiFitted,
             PolicyId::Aoi,
             PolicyId::AgeOptimal,
             PolicyId::Periodic { period, offset },
@@ -163,6 +168,7 @@ impl PolicyId {
                 | PolicyId::Voip
                 | PolicyId::VoipLossAware
                 | PolicyId::VoipTuned
+                | PolicyId::VoiFitted
                 | PolicyId::Aoi
                 | PolicyId::AgeOptimal
         )
@@ -182,7 +188,11 @@ impl PolicyId {
     pub fn needs_grid(&self) -> bool {
         matches!(
             self,
-            PolicyId::Optimal | PolicyId::Voip | PolicyId::VoipLossAware | PolicyId::VoipTuned
+            PolicyId::Optimal
+                | PolicyId::Voip
+                | PolicyId::VoipLossAware
+                | PolicyId::VoipTuned
+                | PolicyId::VoiFitted
         )
     }
 }
@@ -192,6 +202,7 @@ impl PolicyId {
 pub enum Rule {
     Optimal(ExactVoi),
     Voip(Voip),
+    Fitted(crate::fitted::Fitted),
     Aoi(Aoi),
     AgeOptimal(FixedSchedule),
     Periodic(Periodic),
@@ -205,6 +216,7 @@ impl Rule {
         match self {
             Rule::Optimal(p) => p,
             Rule::Voip(p) => p,
+            Rule::Fitted(p) => p,
             Rule::Aoi(p) => p,
             Rule::AgeOptimal(p) => p,
             Rule::Periodic(p) => p,
@@ -402,6 +414,12 @@ pub fn build(
         PolicyId::VoipTuned => {
             let prep = dp::prepare(problem, theta, opts)?;
             Rule::Voip(crate::tuned::tune(problem, &prep, theta, None, opts)?.rule)
+        }
+        PolicyId::VoiFitted => {
+            let idle = std::sync::atomic::AtomicBool::new(false);
+            let cancel = opts.cancel().map_or(&idle, |c| c.as_ref());
+            let values = crate::fitted::fit(problem, theta, &Default::default(), cancel)?;
+            Rule::Fitted(Arc::new(values).policy())
         }
         PolicyId::Aoi => Rule::Aoi(Aoi::new(problem, theta)?),
         PolicyId::AgeOptimal => Rule::AgeOptimal(age::age_optimal(problem, theta)?.1),

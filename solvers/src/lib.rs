@@ -53,11 +53,13 @@
 
 pub mod age;
 mod bellman;
+pub mod certify;
 pub mod compare;
 pub mod dp;
 pub mod equal_rate;
 pub mod error;
 pub mod evaluation;
+pub mod fitted;
 pub mod grid;
 pub mod lagrange;
 pub mod pool;

@@ -128,6 +128,41 @@ pub fn tune_mc(
     })
 }
 
+/// [`TunedMc`]'s search on the triggering problem itself (the
+/// Rao–Blackwellised Monte Carlo of [`voi::montecarlo::trigger`], lossless
+/// or acknowledged loss): each probe the rule's mean total over the same
+/// `cfg.trials` trials. Returns the search and the rule.
+pub fn tune_trigger_mc(
+    problem: &TriggerProblem,
+    theta: f64,
+    cfg: &voi::montecarlo::McConfig,
+    cancel: &std::sync::atomic::AtomicBool,
+) -> Result<TunedRule> {
+    let mut count = 0usize;
+    let value = |ratio: f64| -> Result<(f64, Voip)> {
+        let rule = Voip::tuned(problem, theta * ratio)?;
+        count += 1;
+        let entries = [voi::montecarlo::Entry {
+            policy: &rule,
+            theta,
+        }];
+        let run = voi::montecarlo::trigger::run(problem, &entries, cfg, cancel)?;
+        Ok((run.estimate(0, |t| t[0]).mean, rule))
+    };
+    let m = minimise(theta, value)?;
+    Ok(TunedRule {
+        search: m.search(theta, count),
+        rule: m.best,
+    })
+}
+
+/// A tuned rule and its search (the rule's cost is valued elsewhere).
+#[derive(Debug, Clone)]
+pub struct TunedRule {
+    pub search: Search,
+    pub rule: Voip,
+}
+
 /// What [`minimise`] found: the best ratio r = θ′/θ, what its probe
 /// returned, and the last bracket on r.
 struct Minimum<T> {

@@ -60,6 +60,55 @@ impl TriggerRun {
     }
 }
 
+/// The random draws of a trial: η_0, then w_0..w_{K−2} (each n numbers),
+/// then whether each stage's packet would be lost. Every user of a seed's
+/// trial (the policies' run, the information-relaxation bound of the
+/// solver crate) sees the same numbers: common random numbers.
+#[derive(Debug, Clone)]
+pub struct NoiseSource {
+    n: usize,
+    stages: usize,
+    loss: f64,
+    s_0: Vec<f64>,
+    s_w: Vec<f64>,
+}
+
+impl NoiseSource {
+    /// The draws of `problem`'s trials (factors of Cov(η_0) and W).
+    pub fn new(problem: &TriggerProblem) -> Result<NoiseSource> {
+        Ok(NoiseSource {
+            n: problem.n(),
+            stages: problem.stages(),
+            loss: problem.loss(),
+            s_w: to_row_major(&psd_factor("W", problem.w())?),
+            s_0: to_row_major(&psd_factor("eta0_cov", problem.eta0_cov())?),
+        })
+    }
+    /// Fills `noise` (K·n: η_0, w_0, …, w_{K−2}) and `lost` (K) with trial
+    /// `trial` of `seed`; `z` (n) is scratch.
+    pub fn draw(
+        &self,
+        seed: u64,
+        trial: usize,
+        noise: &mut [f64],
+        lost: &mut [bool],
+        z: &mut [f64],
+    ) {
+        let n = self.n;
+        let mut rng = trial_rng(seed, trial as u64);
+        for j in 0..self.stages {
+            for z in z.iter_mut() {
+                *z = StandardNormal.sample(&mut rng);
+            }
+            let f = if j == 0 { &self.s_0 } else { &self.s_w };
+            mat_vec(f, z, &mut noise[j * n..(j + 1) * n]);
+        }
+        for l in lost.iter_mut() {
+            *l = self.loss > 0.0 && rng.random::<f64>() < self.loss;
+        }
+    }
+}
+
 /// Runs every entry (each with the θ charged for its sends) on the same
 /// `cfg.trials` draws of η_0, w_0..w_{K−2} and the acknowledged losses of
 /// the problem's channel; stops with [`Error::Interrupted`] soon after
@@ -81,10 +130,8 @@ pub fn run(
     }
     let n = problem.n();
     let stages = problem.stages();
-    let loss = problem.loss();
     let a = to_row_major(problem.a());
-    let s_w = to_row_major(&psd_factor("W", problem.w())?);
-    let s_0 = to_row_major(&psd_factor("eta0_cov", problem.eta0_cov())?);
+    let source = NoiseSource::new(problem)?;
     let m: Vec<Vec<f64>> = (0..stages).map(|k| to_row_major(problem.m(k))).collect();
     let e_w = to_row_major(problem.mse_weight());
     struct Work {
@@ -108,17 +155,7 @@ pub fn run(
             if cancel.load(Ordering::Relaxed) {
                 return Err(Error::Interrupted);
             }
-            let mut rng = trial_rng(cfg.seed, trial as u64);
-            for j in 0..stages {
-                for z in ws.z.iter_mut() {
-                    *z = StandardNormal.sample(&mut rng);
-                }
-                let f = if j == 0 { &s_0 } else { &s_w };
-                mat_vec(f, &ws.z, &mut ws.noise[j * n..(j + 1) * n]);
-            }
-            for l in ws.lost.iter_mut() {
-                *l = loss > 0.0 && rng.random::<f64>() < loss;
-            }
+            source.draw(cfg.seed, trial, &mut ws.noise, &mut ws.lost, &mut ws.z);
             Ok(entries
                 .iter()
                 .map(|e| {

@@ -390,6 +390,14 @@ impl Solution {
         let xi = self.whiten(eta);
         self.voi_whitened(k, &xi[..self.prep.dim()])
     }
+    /// G_k(0) = E V_k(w), the expected value after a send at stage k − 1
+    /// (k = 1..=K; 0 at K).
+    pub fn g_at_zero(&self, k: usize) -> f64 {
+        if k >= self.stages() {
+            return 0.0;
+        }
+        self.g[k][self.prep.grid(k).grid.centre()]
+    }
     /// ξ = S^{−1}η.
     fn whiten(&self, eta: &[f64]) -> [f64; MAX_DIM] {
         let d = self.prep.dim();
