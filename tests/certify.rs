@@ -26,7 +26,8 @@ fn options(grid: usize, grade: f64) -> voi_solvers::SolveOptions {
 
 /// At every θ: the bound at or below the optimum and within 2 % of it;
 /// the fitted trigger, valued exactly on the optimum's grids, within
-/// 0.5 % of it; the certified interval [bound, best] holds the optimum.
+/// 0.5 % of it; the certified interval [bound, best] holds the optimum;
+/// the tuned proxy lies between the optimum and VoIP.
 fn check(preset: &str, grid: usize, grade: f64, thetas: &[f64]) {
     let ncs = NcsProblem::new(&voi::preset(preset).unwrap()).unwrap();
     let t = Target::Plant(&ncs);
@@ -76,6 +77,23 @@ fn check(preset: &str, grid: usize, grade: f64, thetas: &[f64]) {
         }
         let best = c.policies.iter().find(|p| p.label == c.best).unwrap();
         assert!(best.cost >= opt - 3.0 * best.cost_se - d);
+        // The tuned proxy (its θ′ by Monte Carlo here, valued on the
+        // bound's trials) between the optimum and VoIP: each within 3 se
+        // (of its own cost; of the two gaps, taken as independent, which
+        // only widens the test for these paired figures).
+        let of = |name: &str| c.policies.iter().find(|p| p.name == name).unwrap();
+        let (tuned, voip) = (of("voip_tuned"), of("voip"));
+        assert!(
+            tuned.cost >= opt - 3.0 * tuned.cost_se - d,
+            "{preset} θ = {theta}: tuned {} below the optimum {opt}",
+            tuned.cost
+        );
+        assert!(
+            tuned.gap <= voip.gap + 3.0 * tuned.gap_se.hypot(voip.gap_se),
+            "{preset} θ = {theta}: tuned {} above VoIP {}",
+            tuned.cost,
+            voip.cost
+        );
     }
 }
 

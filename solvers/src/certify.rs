@@ -254,6 +254,8 @@ pub struct CertifiedPolicy {
     pub method: &'static str,
     /// Sends per step (per stage of an abstract problem).
     pub rate: f64,
+    /// The mean squared estimation error per step (MODEL.md §2).
+    pub mse: f64,
     /// cost − bound, with the standard error of the paired differences.
     pub gap: f64,
     pub gap_se: f64,
@@ -336,7 +338,12 @@ pub fn certify(
     let mut policies = Vec::new();
     for (e, (id, _, threshold)) in rules.iter().enumerate() {
         let cost = run.estimate(e, |t| t[0]);
-        let rate = run.estimate(e, |t| t[1]);
+        let means = crate::Evaluation {
+            cost: cost.mean,
+            sends: run.estimate(e, |t| t[1]).mean,
+            mse_part: run.estimate(e, |t| t[2]).mean,
+        };
+        let m = target.metrics(theta, &means);
         let diffs: Vec<f64> = run.totals[e]
             .iter()
             .zip(&bound)
@@ -349,7 +356,8 @@ pub fn certify(
             cost: target.cost_of(cost.mean),
             cost_se: cost.se / steps,
             method: "monte_carlo",
-            rate: rate.mean / steps_of_rate(target),
+            rate: m.rate,
+            mse: m.mse,
             gap: gap.mean / steps,
             gap_se: gap.se / steps,
             gap_relative: gap.mean / steps / lower_bound,
@@ -367,6 +375,7 @@ pub fn certify(
             cost_se: 0.0,
             method: "exact",
             rate: m.rate,
+            mse: m.mse,
             gap: m.total_cost - lower_bound,
             gap_se: lb.se / steps,
             gap_relative: (m.total_cost - lower_bound) / lower_bound,
@@ -405,13 +414,4 @@ pub fn certify(
         seconds: start.elapsed().as_secs_f64(),
         values: Some(values),
     })
-}
-
-/// What a rate is per: a plant's steps (T + 1), an abstract problem's
-/// stages.
-fn steps_of_rate(target: &Target) -> f64 {
-    match target {
-        Target::Plant(n) => n.steps(),
-        Target::Abstract(t) => t.stages() as f64,
-    }
 }

@@ -539,18 +539,28 @@ fn model_and_gradient(p: &Params, y: &[f64], n: usize, grad: &mut [f64], u: &mut
     p.b - p.beta * e
 }
 
+/// States per block of the fit's sums: blocks are summed in parallel and
+/// their partial sums added in block order, so the fit is the same to the
+/// bit on any number of threads.
+const BLOCK: usize = 256;
+
 /// Sum of squared residuals of `p` on the states.
 fn sse(p: &Params, ys: &[f64], t: &[f64], n: usize) -> f64 {
-    ys.par_chunks(n)
-        .zip(t.par_iter())
-        .map_init(
-            || (vec![0.0; Params::len(n)], vec![0.0; n]),
-            |(g, u), (y, &ti)| {
-                let r = model_and_gradient(p, y, n, g, u) - ti;
-                r * r
-            },
-        )
-        .sum()
+    let parts: Vec<f64> = ys
+        .par_chunks(BLOCK * n)
+        .zip(t.par_chunks(BLOCK))
+        .map(|(yb, tb)| {
+            let (mut g, mut u) = (vec![0.0; Params::len(n)], vec![0.0; n]);
+            yb.chunks(n)
+                .zip(tb)
+                .map(|(y, &ti)| {
+                    let r = model_and_gradient(p, y, n, &mut g, &mut u) - ti;
+                    r * r
+                })
+                .sum::<f64>()
+        })
+        .collect();
+    parts.iter().sum()
 }
 
 /// Damped Gauss–Newton from `start`; returns the parameters and the rms
@@ -569,19 +579,13 @@ fn levenberg_marquardt(
     let mut mu = 1e-3;
     for _ in 0..iterations {
         // Normal equations J'J δ = −J'r, accumulated over the states.
-        let (jtj, jtr) = ys
-            .par_chunks(n)
-            .zip(t.par_iter())
-            .fold(
-                || {
-                    (
-                        vec![0.0; np * np],
-                        vec![0.0; np],
-                        vec![0.0; np],
-                        vec![0.0; n],
-                    )
-                },
-                |(mut a, mut b, mut g, mut u), (y, &ti)| {
+        let parts: Vec<(Vec<f64>, Vec<f64>)> = ys
+            .par_chunks(BLOCK * n)
+            .zip(t.par_chunks(BLOCK))
+            .map(|(yb, tb)| {
+                let (mut a, mut b) = (vec![0.0; np * np], vec![0.0; np]);
+                let (mut g, mut u) = (vec![0.0; np], vec![0.0; n]);
+                for (y, &ti) in yb.chunks(n).zip(tb) {
                     let r = model_and_gradient(&p, y, n, &mut g, &mut u) - ti;
                     for i in 0..np {
                         let gi = g[i];
@@ -594,18 +598,15 @@ fn levenberg_marquardt(
                             *x += gi * gj;
                         }
                     }
-                    (a, b, g, u)
-                },
-            )
-            .map(|(a, b, _, _)| (a, b))
-            .reduce(
-                || (vec![0.0; np * np], vec![0.0; np]),
-                |(mut a, mut b), (x, y)| {
-                    a.iter_mut().zip(&x).for_each(|(p, q)| *p += q);
-                    b.iter_mut().zip(&y).for_each(|(p, q)| *p += q);
-                    (a, b)
-                },
-            );
+                }
+                (a, b)
+            })
+            .collect();
+        let (mut jtj, mut jtr) = (vec![0.0; np * np], vec![0.0; np]);
+        for (a, b) in &parts {
+            jtj.iter_mut().zip(a).for_each(|(p, q)| *p += q);
+            jtr.iter_mut().zip(b).for_each(|(p, q)| *p += q);
+        }
         let mut full = jtj.clone();
         for i in 0..np {
             for j in 0..i {
