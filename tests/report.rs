@@ -118,6 +118,7 @@ fn report_returns_the_pipelines_numbers_with_an_exact_box_on_a_definite_problem(
         max_period: 8,
         box_tolerance: None,
         tuned: false,
+        fitted: false,
     };
     let r = report(&model, theta, &ropts, &p.opts, None).unwrap();
     let t = model.target();
@@ -168,6 +169,7 @@ fn report_measures_singular_boxes_and_refuses_beyond_the_box_tolerance() {
         max_period: 4,
         box_tolerance: None,
         tuned: false,
+        fitted: false,
     };
     let r = report(&model, theta, &ropts, &p.opts, None).unwrap();
     let b = &r.boxes;
@@ -269,6 +271,7 @@ fn summary_keys_derive_from_every_policys_name() {
         max_period: 6,
         box_tolerance: None,
         tuned: true,
+        fitted: false,
     };
     let opts = params(33).check().unwrap();
     let r = report(&model, 1.0, &ropts, &opts, None).unwrap();

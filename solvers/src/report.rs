@@ -256,6 +256,9 @@ pub struct ReportOptions {
     /// Value the tuned proxy too ([`PolicyId::VoipTuned`]: a search of
     /// about 15 valuations on the optimum's grids).
     pub tuned: bool,
+    /// Value the fitted VoI trigger too ([`PolicyId::VoiFitted`]: a fit
+    /// by fitted value iteration, then one valuation on the grids).
+    pub fitted: bool,
 }
 
 impl ReportOptions {
@@ -266,6 +269,9 @@ impl ReportOptions {
         let mut ids = PolicyId::STATE_AND_AGE.to_vec();
         if self.tuned {
             ids.push(PolicyId::VoipTuned);
+        }
+        if self.fitted {
+            ids.push(PolicyId::VoiFitted);
         }
         if problem.loss() > 0.0 {
             ids.push(PolicyId::VoipLossAware);

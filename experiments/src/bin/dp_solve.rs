@@ -118,6 +118,13 @@ struct Args {
     /// _threshold, gap_voip_tuned and voip_tuned_search.
     #[arg(long)]
     tuned: bool,
+    /// Also value the fitted VoI trigger (MODEL.md §10, docs/certify.md):
+    /// the greedy rule of a value function fitted by fitted value
+    /// iteration, valued exactly on the optimum's grids; summary.json
+    /// gains voi_fitted_cost, _rate, _mse and gap_voi_fitted. Lossless
+    /// channel only.
+    #[arg(long)]
+    fitted: bool,
     /// No table, no progress bar.
     #[arg(long)]
     quiet: bool,
@@ -352,6 +359,8 @@ struct Line {
     periodic: (usize, f64),
     /// The tuned proxy's cost, gap and θ′ (with --tuned).
     tuned: Option<(f64, f64, f64)>,
+    /// The fitted trigger's cost and gap (with --fitted).
+    fitted: Option<(f64, f64)>,
 }
 
 /// `theta_<θ>`: θ as Rust prints it (shortest round trip), or in
@@ -593,6 +602,10 @@ fn solve_theta(
     if !r.warnings.is_empty() {
         summary["warnings"] = json!(r.warnings);
     }
+    let fitted = r
+        .metrics(PolicyId::VoiFitted)
+        .ok()
+        .map(|m| (m.total_cost, gap_of(&m)));
     let tuned = r.comparison.get(PolicyId::VoipTuned).and_then(|c| {
         c.tuned
             .map(|s| (c.metrics.total_cost, gap_of(&c.metrics), s.threshold))
@@ -624,6 +637,7 @@ fn solve_theta(
             age_optimal_cost: age_m.total_cost,
             periodic: (best_p, best_m.total_cost),
             tuned,
+            fitted,
         },
     })
 }
@@ -710,6 +724,11 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
         set: args.tables.unwrap_or(TableSet::All),
         float32: args.float32,
     };
+    if args.fitted && (args.stationary || args.loss > 0.0) {
+        return Err(CliError::input(
+            "--fitted with --stationary or --loss: the fitted trigger is fitted for the finite-horizon lossless problem",
+        ));
+    }
     if args.stationary && args.tuned {
         return Err(CliError::input(
             "--tuned with --stationary: the average-cost solver values no policy but the optimum",
@@ -827,6 +846,7 @@ fn run_sweep(
             max_period: args.max_period,
             box_tolerance: args.box_tolerance,
             tuned: args.tuned,
+            fitted: args.fitted,
         },
         tables,
     };
@@ -901,6 +921,15 @@ fn run_sweep(
                 }
             }
             println!("(voip_tuned = the proxy with its own threshold: send iff η'M_kη > θ', charged θ, θ' ≤ θ minimising its exact cost; MODEL.md §10)");
+        }
+        if args.fitted {
+            println!("{:>7} {:>12} {:>8}", "theta", "voi_fitted", "gap %");
+            for l in rows.iter().map(|r| &r.line) {
+                if let Some((cost, gap)) = l.fitted {
+                    println!("{:>7.3} {:>12.6} {:>8.3}", l.theta, cost, 100.0 * gap);
+                }
+            }
+            println!("(voi_fitted = the greedy rule of a fitted value function b_k − β_k exp(−y'Λ_k y/2), valued exactly on the grid; MODEL.md §10, docs/certify.md)");
         }
     }
     // Warnings go to stderr even with --quiet: a box that is not good

@@ -17,7 +17,9 @@ use voi_solvers::PolicyId;
 /// voip_tuned (the proxy with its own threshold θ′, found by a search on
 /// the grid first, or beyond four states by paired Monte Carlo, MODEL.md
 /// §10 and docs/tuned.md; needs --theta; the record gives θ′ as
-/// `threshold`).
+/// `threshold`), voi_fitted (the greedy rule of a fitted value function,
+/// fitted first, any dimension; MODEL.md §10 and docs/certify.md; needs
+/// --theta > 0 and the lossless channel it is fitted for).
 #[derive(Parser, Debug)]
 #[command(name = "simulate", version)]
 struct Args {
@@ -30,8 +32,8 @@ struct Args {
     /// TOML config with a `[system]` or `[continuous]` table.
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
-    /// Triggering policy: optimal, voip, voip_loss_aware, voip_tuned, aoi,
-    /// age_optimal, periodic, always, never.
+    /// Triggering policy: optimal, voip, voip_loss_aware, voip_tuned,
+    /// voi_fitted, aoi, age_optimal, periodic, always, never.
     #[arg(long)]
     policy: String,
     /// Transmission cost θ (required by the voip rules, aoi, age_optimal
