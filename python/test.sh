@@ -19,7 +19,7 @@ pip() { "$venv/bin/python" -m pip --disable-pip-version-check "$@"; }
 pip install --quiet "maturin>=1.9.4,<2" numpy pytest control "mypy~=2.5.0" pandas pandas-stubs matplotlib ziglang
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$(cd .. && pwd)/target}"
 # The CLI the tests check the module against, from these sources.
-(cd .. && nice -n 10 cargo build --release --quiet --bin dp_solve --bin simulate)
+(cd .. && nice -n 10 cargo build --release --quiet --bin dp_solve --bin simulate --bin certify)
 # The package, rebuilt from these sources as one wheel (maturin from the
 # venv, so no isolated build environment is downloaded). On Linux its
 # extension is linked by zig against glibc 2.17's symbols, so that the

@@ -20,6 +20,7 @@
 use pyo3::prelude::*;
 
 mod args;
+mod certify;
 mod convert;
 mod run;
 mod simulate;
@@ -34,6 +35,7 @@ fn _voi(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(solve::solve, m)?)?;
     m.add_function(wrap_pyfunction!(solve::compare, m)?)?;
     m.add_function(wrap_pyfunction!(solve::best_period, m)?)?;
+    m.add_function(wrap_pyfunction!(certify::certify, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(solve::_bench_library_solve, m)?)?;
     m.add("__version__", voi::VERSION)?;

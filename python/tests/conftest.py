@@ -18,17 +18,17 @@ def _bin_dir() -> Path:
 
 @pytest.fixture(scope="session")
 def cli():
-    """Runs a release binary of the workspace (dp_solve, simulate). Built
+    """Runs a release binary of the workspace (dp_solve, simulate, certify). Built
     with cargo when missing (python/test.sh builds them first, so that
     they match the sources)."""
     bins = _bin_dir()
-    if not all((bins / b).exists() for b in ("dp_solve", "simulate")):
+    if not all((bins / b).exists() for b in ("dp_solve", "simulate", "certify")):
         # The parity tests are the point of this fixture: without the
         # binaries they fail rather than pass by skipping.
         if shutil.which("cargo") is None:
             pytest.fail("no cargo to build the release binaries (python/test.sh builds them)")
         subprocess.run(
-            ["nice", "-n", "10", "cargo", "build", "--release", "--bin", "dp_solve", "--bin", "simulate"],
+            ["nice", "-n", "10", "cargo", "build", "--release", "--bin", "dp_solve", "--bin", "simulate", "--bin", "certify"],
             cwd=ROOT,
             check=True,
         )

@@ -318,3 +318,30 @@ def test_compare_tells_its_observer_of_each_thetas_stages():
 
     with pytest.raises(RuntimeError, match="enough"):
         voi.compare(ab, [1.0, 2.0], grid=33, observer=stop)
+
+
+def test_certify_brackets_the_exact_optimum():
+    # MODEL.md §10: the information-relaxation bound lies at or below the
+    # exact optimum (within 3 se and the grid's own error, here far below
+    # the 2 % target), every policy at or above the bound, and the fitted
+    # VoI trigger, valued exactly by compare, within 0.5 % of the optimum.
+    paper = voi.System.preset("paper")
+    theta = 0.3
+    recs = voi.compare(paper, theta, policies=["optimal", "voip", "voi_fitted"])
+    cost = {r["policy"]: r["total_cost"] for r in recs}
+    assert "voi_fitted" in voi.POLICIES
+    assert cost["optimal"] <= cost["voi_fitted"] <= 1.005 * cost["optimal"]
+    c = voi.certify(paper, theta, trials=2000, samples=2000)
+    lb, se = c["lower_bound"], c["lower_bound_se"]
+    assert 0 < se < 1e-3 * lb
+    assert 0.98 * cost["optimal"] <= lb <= cost["optimal"] + 3 * se
+    names = [p["label"] for p in c["policies"]]
+    assert names[:3] == ["voip", "voip_tuned", "voi_fitted"] and "age_optimal" in names
+    for p in c["policies"]:
+        assert p["cost"] >= lb - 3 * (p["gap_se"] + se), p
+    best = min(c["policies"], key=lambda p: p["cost"])
+    assert c["best"] == best["label"]
+    k, n = paper.stages, paper.n
+    assert c["fitted"]["b"].shape == (k,) and c["fitted"]["lambda"].shape == (k, n, n)
+    with pytest.raises(ValueError, match="theta"):
+        voi.certify(paper, 0.0)

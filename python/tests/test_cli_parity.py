@@ -220,3 +220,17 @@ def test_reduced_problem_equals_dp_solve(cli, tmp_path):
     recs = {r["policy"]: r for r in voi.compare(system, 0.3, grid=GRID)}
     assert recs["voip"]["total_cost"] == row["voip_cost"]
     assert recs["aoi"]["gap"] == row["gap_aoi"]
+
+
+def test_certify_equals_the_certify_binary(cli, paper, tmp_path):
+    # One library call behind both: the same bits in every number but the
+    # wall time.
+    out = tmp_path / "cert"
+    cli("certify", "--theta", "0.1", "--trials", "500", "--samples", "500", "--out", out, "--quiet")
+    summary = json.loads((out / "summary.json").read_text())
+    c = voi.certify(paper, 0.1, trials=500, samples=500)
+    row = summary["results"][0]
+    for key in ("theta", "lower_bound", "lower_bound_se", "best", "width_relative", "fit_rms_over_theta"):
+        assert row[key] == c[key], key
+    assert [{k: v for k, v in p.items()} for p in row["policies"]] == c["policies"]
+    assert np.array_equal(np.load(out / "theta_0.1" / "b.npy"), c["fitted"]["b"])

@@ -14,6 +14,9 @@ command-line tools, so the same numbers, bit for bit):
   one record per (θ, policy), as a ``voi.Records`` (a list of dicts;
   ``.to_pandas()`` makes a ``pandas.DataFrame``);
 - ``voi.best_period(system, theta)``: the best periodic schedule;
+- ``voi.certify(system, theta)``: the certified interval [lower bound,
+  best policy] on the optimal cost, any dimension (the fitted VoI trigger
+  and the information-relaxation bound);
 - ``voi.simulate(system, policy, theta=...)``: Monte Carlo.
 
 Bad input raises ``ValueError`` with the library's message; long calls
@@ -42,6 +45,7 @@ from ._voi import (
     System,
     __version__,
     best_period,
+    certify,
     simulate,
     solve,
 )
@@ -61,6 +65,7 @@ __all__ = [
     "System",
     "__version__",
     "best_period",
+    "certify",
     "compare",
     "simulate",
     "solve",

@@ -771,6 +771,57 @@ def best_period(
         For bad input.
     """
 
+def certify(
+    system: System,
+    theta: float,
+    *,
+    trials: int = 4000,
+    seed: int = 29,
+    samples: int = 4000,
+    max_period: int = 20,
+) -> dict[str, Any]:
+    """The certified interval of every implementable policy at ``θ``.
+
+    Fits a value function by fitted value iteration, takes its greedy rule
+    (the fitted VoI trigger ``voi_fitted``) and computes the
+    information-relaxation lower bound on the optimal cost with the fitted
+    value as penalty, on the same Monte Carlo trials as VoIP, the tuned
+    proxy and the fitted trigger; AoI, the best period and the age-optimal
+    schedule are valued exactly. The optimum lies in
+    ``[lower_bound, cost of best]``. Any dimension; lossless channel.
+
+    Parameters
+    ----------
+    system : System
+        The plant or abstract problem.
+    theta : float
+        The transmission cost ``θ`` > 0.
+    trials : int, default 4000
+        Monte Carlo trials of the bound and the policies (≥ 2).
+    seed : int, default 29
+        Seed of the trials.
+    samples : int, default 4000
+        Sampled paths of the fit (≥ 100).
+    max_period : int, default 20
+        The largest period searched for the best period.
+
+    Returns
+    -------
+    dict
+        ``theta``, ``lower_bound``, ``lower_bound_se``, ``policies`` (dicts
+        with ``name``, ``label``, ``cost``, ``cost_se``, ``method``,
+        ``rate``, ``gap``, ``gap_se``, ``gap_relative``), ``best``,
+        ``width_relative``, ``width_relative_se``, ``fit_rms_over_theta``,
+        ``trials``, ``seed``, ``seconds`` and ``fitted`` (numpy arrays
+        ``b``, ``beta``, ``lambda``: the fitted value's parameters per
+        stage).
+
+    Raises
+    ------
+    ValueError
+        For bad input.
+    """
+
 def simulate(
     system: System,
     policy: str,
