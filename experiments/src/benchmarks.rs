@@ -25,6 +25,21 @@
 //! The work is one cell per (plant, θ), which is what `reproduce --shard`
 //! splits; the equal-rate comparison, the figures and the REPORT are
 //! computed from the rows alone, so a merge of shards is the single run.
+//!
+//! Certified gaps (MODEL.md §10, docs/certify.md): with `certify_trials`
+//! set, each plant with `certify = true` and each `[[benchmarks.beyond_grid]]`
+//! plant (no grid: Monte Carlo and bound only) gets one more cell per θ,
+//! after the grid cells: `voi_solvers::certify` — the information-relaxation
+//! bound and VoIP, the tuned proxy, the fitted VoI trigger, AoI, the best
+//! period and the age-optimal schedule on its trials — as rows of kind
+//! `certified` (`certified.csv`, the REPORT's section on certified gaps).
+//!
+//! ```toml
+//! certify_trials = 4000
+//! [[benchmarks.beyond_grid]]
+//! preset = "mass_chain_6"
+//! thetas = [0.3, 1.0, 3.0]
+//! ```
 
 use crate::reproduce::{Check, DpPoint, McPoint};
 use crate::shard::Cells;
@@ -52,10 +67,25 @@ pub struct PlantSpec {
     /// The θ (among `thetas`) at which the optimum and VoIP are simulated.
     #[serde(default)]
     pub mc_thetas: Vec<f64>,
+    /// Certify every θ too (the spec's `certify_trials`).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub certify: bool,
+}
+
+/// A plant beyond the grid: certified at its θ (Monte Carlo and bound).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BeyondSpec {
+    pub preset: String,
+    pub thetas: Vec<f64>,
 }
 
 fn is_zero(x: &f64) -> bool {
     *x == 0.0
+}
+
+fn is_zero_usize(x: &usize) -> bool {
+    *x == 0
 }
 
 impl PlantSpec {
@@ -103,6 +133,11 @@ pub struct BenchSpec {
     #[serde(default = "default_near")]
     pub near_optimal: f64,
     pub plant: Vec<PlantSpec>,
+    /// Monte Carlo trials of each certified cell (0: none).
+    #[serde(default, skip_serializing_if = "is_zero_usize")]
+    pub certify_trials: usize,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub beyond_grid: Vec<BeyondSpec>,
 }
 
 fn default_mc_se() -> f64 {
@@ -131,6 +166,17 @@ pub struct Study {
     pub systems: Vec<System>,
     /// (plant index, θ index) of each cell.
     cells: Vec<(usize, usize)>,
+    /// The systems of `beyond_grid`.
+    pub beyond_systems: Vec<System>,
+    /// The certified cells, after the grid cells: (plant, θ).
+    certified: Vec<(Certifiable, f64)>,
+}
+
+/// Which plant a certified cell is of.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Certifiable {
+    Grid(usize),
+    Beyond(usize),
 }
 
 fn bad(field: &str, why: impl std::fmt::Display) -> CliError {
@@ -209,10 +255,53 @@ pub fn parse(text: &str) -> Result<Study, CliError> {
         systems.push(sys);
         cells.extend((0..p.thetas.len()).map(|j| (i, j)));
     }
+    let wants = s.plant.iter().any(|p| p.certify) || !s.beyond_grid.is_empty();
+    if wants && s.certify_trials < 2 {
+        return Err(bad(
+            "certify_trials",
+            format!(
+                "{} (certified plants need at least 2 trials)",
+                s.certify_trials
+            ),
+        ));
+    }
+    let mut certified = Vec::new();
+    for (i, p) in s.plant.iter().enumerate().filter(|(_, p)| p.certify) {
+        if let Some(t) = p.thetas.iter().find(|&&t| t <= 0.0) {
+            return Err(bad(
+                &format!("plant[{i}].thetas"),
+                format!("{t}: certify needs θ > 0"),
+            ));
+        }
+        certified.extend(p.thetas.iter().map(|&t| (Certifiable::Grid(i), t)));
+    }
+    let mut beyond_systems = Vec::new();
+    for (i, b) in s.beyond_grid.iter().enumerate() {
+        let f = |x: &str| format!("beyond_grid[{i}].{x}");
+        if s.plant.iter().any(|q| q.preset == b.preset)
+            || s.beyond_grid[..i].iter().any(|q| q.preset == b.preset)
+        {
+            return Err(bad(&f("preset"), format!("`{}` given twice", b.preset)));
+        }
+        let sys = voi::preset(&b.preset)?;
+        if b.thetas.is_empty() {
+            return Err(bad(&f("thetas"), "give at least one θ"));
+        }
+        if let Some(t) = b.thetas.iter().find(|&&t| !(t.is_finite() && t > 0.0)) {
+            return Err(bad(&f("thetas"), format!("{t}: certify needs θ > 0")));
+        }
+        if b.thetas.windows(2).any(|w| w[0] >= w[1]) {
+            return Err(bad(&f("thetas"), "must be increasing"));
+        }
+        certified.extend(b.thetas.iter().map(|&t| (Certifiable::Beyond(i), t)));
+        beyond_systems.push(sys);
+    }
     Ok(Study {
         spec: s,
         systems,
         cells,
+        beyond_systems,
+        certified,
     })
 }
 
@@ -261,6 +350,30 @@ pub struct Row {
     /// rate at θ (its figures are those of the matched rule or mixture).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub matched: Option<Matched>,
+    /// A "certified" row: the policy against the information-relaxation
+    /// bound on the same trials (its figures in `dp` are by `method`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub certified: Option<CertifiedRow>,
+}
+
+/// One policy of a certified cell ([`voi_solvers::certify`]).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct CertifiedRow {
+    /// `monte_carlo` (on the bound's trials) or `exact`.
+    pub method: String,
+    pub cost_se: f64,
+    pub lower_bound: f64,
+    pub lower_bound_se: f64,
+    /// (cost − bound)/bound and its se (paired differences).
+    pub gap_to_bound: f64,
+    pub gap_to_bound_se: f64,
+    /// The cell's best policy and its cost.
+    pub best: String,
+    pub best_cost: f64,
+    /// The tuned proxy's θ′.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub threshold: Option<f64>,
+    pub trials: usize,
 }
 
 /// How an equal-rate row's rule meets the optimum's rate
@@ -396,6 +509,7 @@ impl Study {
             tolerance,
             mc,
             matched: None,
+            certified: None,
         };
         for (k, &id) in ids.iter().enumerate() {
             let m = cmp
@@ -430,6 +544,7 @@ impl Study {
                 discretisation_error: disc,
                 tolerance,
                 mc: None,
+                certified: None,
                 matched: Some(Matched {
                     theta_lo: m.lo.theta,
                     theta_hi: m.hi.theta,
@@ -459,6 +574,7 @@ impl Study {
                     tolerance: 0.0,
                     mc: None,
                     matched: None,
+                    certified: None,
                 });
             }
         }
@@ -466,13 +582,91 @@ impl Study {
     }
 }
 
+impl Study {
+    /// A certified cell: the bound and every implementable policy at θ.
+    fn certified_cell(&self, which: Certifiable, theta: f64) -> Result<Vec<Row>, CliError> {
+        let (system, preset, grid) = match which {
+            Certifiable::Grid(i) => (
+                &self.systems[i],
+                &self.spec.plant[i].preset,
+                self.spec.plant[i].grid,
+            ),
+            Certifiable::Beyond(i) => {
+                (&self.beyond_systems[i], &self.spec.beyond_grid[i].preset, 0)
+            }
+        };
+        let ncs = NcsProblem::new(system)?;
+        let opts = voi_solvers::certify::CertifyOptions {
+            trials: self.spec.certify_trials,
+            seed: self.spec.seed,
+            max_period: self.spec.max_period,
+            ..Default::default()
+        };
+        let c = voi_solvers::certify::certify(
+            &Target::Plant(&ncs),
+            theta,
+            &opts,
+            &crate::interrupt_flag(),
+        )?;
+        let best_cost = c
+            .policies
+            .iter()
+            .map(|p| p.cost)
+            .fold(f64::INFINITY, f64::min);
+        Ok(c.policies
+            .iter()
+            .map(|p| Row {
+                plant: preset.clone(),
+                grid,
+                kind: "certified".into(),
+                theta,
+                policy: if p.period.is_some() {
+                    "periodic_best".into()
+                } else {
+                    p.name.clone()
+                },
+                period: p.period.unwrap_or(0),
+                dp: DpPoint {
+                    rate: p.rate,
+                    mse: p.mse,
+                    lqg_cost: p.cost - theta * p.rate,
+                    total_cost: p.cost,
+                },
+                gap: None,
+                discretisation_error: 0.0,
+                tolerance: 0.0,
+                mc: None,
+                matched: None,
+                certified: Some(CertifiedRow {
+                    method: p.method.into(),
+                    cost_se: p.cost_se,
+                    lower_bound: c.lower_bound,
+                    lower_bound_se: c.lower_bound_se,
+                    gap_to_bound: p.gap_relative,
+                    gap_to_bound_se: p.gap_se / c.lower_bound,
+                    best: c.best.clone(),
+                    best_cost,
+                    threshold: p.threshold,
+                    trials: c.trials,
+                }),
+            })
+            .collect())
+    }
+}
+
 impl Cells for Study {
     type Row = Row;
     fn count(&self) -> usize {
-        self.cells.len()
+        self.cells.len() + self.certified.len()
     }
     fn run(&self, j: usize) -> Result<Vec<Row>, CliError> {
-        self.cell(j)
+        match j.checked_sub(self.cells.len()) {
+            None => self.cell(j),
+            Some(c) => {
+                let (which, theta) = self.certified[c];
+                self.certified_cell(which, theta)
+            }
+        }
     }
 }
 
@@ -671,7 +865,7 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
         "mc_trials",
     ]);
     let o = |x: Option<f64>| x.map(|v| v.to_string()).unwrap_or_default();
-    for r in &rows {
+    for r in rows.iter().filter(|r| r.kind != "certified") {
         let m = r.mc.as_ref();
         csv.push(vec![
             r.plant.clone(),
@@ -895,6 +1089,121 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
         },
     });
 
+    // Certified gaps: each policy's gap to the optimum lies between its gap
+    // to the best policy (the optimum costs at most that) and its gap to
+    // the bound (the optimum costs at least that).
+    let cert: Vec<&Row> = rows.iter().filter(|r| r.kind == "certified").collect();
+    let optimum_of = |plant: &str, theta: f64| {
+        rows.iter()
+            .find(|o| {
+                o.plant == plant && o.kind == "theta" && o.policy == "optimal" && o.theta == theta
+            })
+            .map(|o| (o.dp.total_cost, o.tolerance))
+    };
+    let gap_range = |r: &Row| {
+        let c = r.certified.as_ref().expect("a certified row");
+        (
+            ((r.dp.total_cost - c.best_cost) / c.best_cost).max(0.0),
+            c.gap_to_bound,
+        )
+    };
+    let mut cert_cells: Vec<(String, f64)> = Vec::new();
+    for r in &cert {
+        if !cert_cells
+            .iter()
+            .any(|(p, t)| *p == r.plant && *t == r.theta)
+        {
+            cert_cells.push((r.plant.clone(), r.theta));
+        }
+    }
+    let cell_rows = |plant: &str, theta: f64| -> Vec<&Row> {
+        cert.iter()
+            .copied()
+            .filter(|r| r.plant == plant && r.theta == theta)
+            .collect()
+    };
+    if !cert.is_empty() {
+        let mut csv = crate::table::Csv::new(&[
+            "plant",
+            "grid",
+            "theta",
+            "policy",
+            "period",
+            "method",
+            "cost",
+            "cost_se",
+            "rate",
+            "mse",
+            "lower_bound",
+            "lower_bound_se",
+            "gap_to_bound",
+            "gap_to_bound_se",
+            "gap_to_best",
+            "optimal_exact",
+            "gap_exact",
+            "trials",
+        ]);
+        for r in &cert {
+            let c = r.certified.as_ref().expect("a certified row");
+            let (lo, _) = gap_range(r);
+            let exact = optimum_of(&r.plant, r.theta);
+            csv.push(vec![
+                r.plant.clone(),
+                r.grid.to_string(),
+                r.theta.to_string(),
+                r.policy.clone(),
+                r.period.to_string(),
+                c.method.clone(),
+                r.dp.total_cost.to_string(),
+                c.cost_se.to_string(),
+                r.dp.rate.to_string(),
+                r.dp.mse.to_string(),
+                c.lower_bound.to_string(),
+                c.lower_bound_se.to_string(),
+                c.gap_to_bound.to_string(),
+                c.gap_to_bound_se.to_string(),
+                lo.to_string(),
+                o(exact.map(|e| e.0)),
+                o(exact.map(|e| (r.dp.total_cost - e.0) / e.0)),
+                c.trials.to_string(),
+            ]);
+        }
+        write("certified.csv", csv.text().as_bytes(), &mut files)?;
+        // On grid plants the interval must hold the exact optimum.
+        let mut outside = Vec::new();
+        let mut checked = 0;
+        for (plant, theta) in &cert_cells {
+            let Some((opt, tol)) = optimum_of(plant, *theta) else {
+                continue;
+            };
+            checked += 1;
+            let cr = cell_rows(plant, *theta);
+            let c = cr[0].certified.as_ref().expect("a certified row");
+            let best = cr
+                .iter()
+                .min_by(|a, b| a.dp.total_cost.total_cmp(&b.dp.total_cost))
+                .expect("a cell has rows");
+            let best_se = best.certified.as_ref().map_or(0.0, |b| b.cost_se);
+            if c.lower_bound > opt + 3.0 * c.lower_bound_se + tol
+                || opt > best.dp.total_cost + 3.0 * best_se + tol
+            {
+                outside.push(format!(
+                    "{plant} θ = {theta}: optimum {opt} outside [{}, {}]",
+                    c.lower_bound, best.dp.total_cost
+                ));
+            }
+        }
+        checks.push(Check {
+            what: "the certified interval [bound, best policy] holds the exact optimum (within 3 se and the grid tolerance) at every certified θ of a grid plant".into(),
+            passed: outside.is_empty(),
+            detail: if outside.is_empty() {
+                format!("{checked} plant-θ pairs")
+            } else {
+                outside.join("; ")
+            },
+        });
+    }
+
     // REPORT.md.
     let mut r = format!(
         "# {}\n\n{}\n\nGenerated by `reproduce`, version {}. Seed {}; Monte Carlo of each checked θ: a pilot of {} trials, then as many as bring the se of Ψ of every grid-valued policy to {} % of Ψ (at most {}; the trials of each θ are in its DP-vs-MC table); periodic = the best period p ≤ {}.\n\n",
@@ -1052,6 +1361,95 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
             r.push_str(
                 "\nz = (DP − MC)/se, se the Monte Carlo standard error; |z| > 3 is flagged.\n",
             );
+        }
+    }
+    if !cert.is_empty() {
+        r.push_str(&format!(
+            "\n## Certified gaps (MODEL.md §10)\n\nPer θ, the information-relaxation lower bound on the optimal Ψ with a fitted value function as penalty, and every implementable policy on the same {} Monte Carlo trials (VoIP, the tuned proxy, the fitted VoI trigger; AoI, the best period and the age-optimal schedule exactly): `voi_solvers::certify`, docs/certify.md. A policy's gap to the optimum lies in [its gap to the best policy, its gap to the bound] (the first relative to the best policy's cost, the second to the bound); on grid plants the exact optimum is beside it. Numbers in `certified.csv`.\n\n",
+            s.certify_trials
+        ));
+        r.push_str("| plant | θ | bound ± se | exact optimum | best | width | VoIP gap | tuned proxy gap | fitted trigger gap |\n|---|---|---|---|---|---|---|---|---|\n");
+        let range = |cr: &[&Row], pol: &str| {
+            cr.iter().find(|r| r.policy == pol).map_or("—".into(), |r| {
+                let (lo, hi) = gap_range(r);
+                format!("{:.2}–{:.2} %", 100.0 * lo, 100.0 * hi)
+            })
+        };
+        for (plant, theta) in &cert_cells {
+            let cr = cell_rows(plant, *theta);
+            let c = cr[0].certified.as_ref().expect("a certified row");
+            let best = cr
+                .iter()
+                .min_by(|a, b| a.dp.total_cost.total_cmp(&b.dp.total_cost))
+                .expect("a cell has rows");
+            r.push_str(&format!(
+                "| {plant} | {theta} | {:.6} ± {:.1e} | {} | {} | {:.3} % | {} | {} | {} |\n",
+                c.lower_bound,
+                c.lower_bound_se,
+                optimum_of(plant, *theta).map_or("— (no grid)".into(), |e| format!("{:.6}", e.0)),
+                best.policy,
+                100.0 * (best.dp.total_cost - c.lower_bound) / c.lower_bound,
+                range(&cr, "voip"),
+                range(&cr, "voip_tuned"),
+                range(&cr, "voi_fitted"),
+            ));
+        }
+        // How much of each policy's gap is certified: the lower end over
+        // the upper, in the cells where the policy is not the best and its
+        // gap to the bound is resolved (above 3 se; below, both ends are
+        // within the noise and their ratio says nothing).
+        r.push_str("\nHow much of each policy's gap is certified: the lower end of its interval over the upper end (100 % would be the exact gap), in the cells where it is not the best policy and its gap to the bound exceeds 3 se:\n\n");
+        for (pol, what) in [
+            ("voip", "VoIP"),
+            ("voip_tuned", "the tuned proxy"),
+            ("voi_fitted", "the fitted VoI trigger"),
+            ("aoi", "the AoI-based rule"),
+            ("periodic_best", "the best period"),
+            ("age_optimal", "the age-optimal schedule"),
+        ] {
+            let of: Vec<&Row> = cert.iter().copied().filter(|r| r.policy == pol).collect();
+            if of.is_empty() {
+                continue;
+            }
+            let hi_max = of.iter().map(|r| gap_range(r).1).fold(f64::MIN, f64::max);
+            let is_best = |r: &Row| r.certified.as_ref().is_some_and(|c| c.best == r.policy);
+            let best_in = of.iter().filter(|r| is_best(r)).count();
+            let shares: Vec<f64> = of
+                .iter()
+                .filter(|r| !is_best(r))
+                .filter(|r| {
+                    let c = r.certified.as_ref().expect("a certified row");
+                    c.gap_to_bound > 3.0 * c.gap_to_bound_se
+                })
+                .map(|r| {
+                    let (lo, hi) = gap_range(r);
+                    lo / hi
+                })
+                .collect();
+            let (smin, smax) = shares
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                    (a.min(x), b.max(x))
+                });
+            let mut parts = vec![format!(
+                "gap at most {:.2} % (its largest upper end)",
+                100.0 * hi_max
+            )];
+            if best_in > 0 {
+                parts.push(format!(
+                    "the best policy in {best_in} of {} cells (there its gap is at most the interval's width)",
+                    of.len()
+                ));
+            }
+            if !shares.is_empty() {
+                parts.push(format!(
+                    "{:.0}–{:.0} % of it certain in {} cells",
+                    100.0 * smin,
+                    100.0 * smax,
+                    shares.len()
+                ));
+            }
+            r.push_str(&format!("- {what}: {}\n", parts.join("; ")));
         }
     }
     r.push_str("\n## Checks\n\n");

@@ -94,7 +94,21 @@ fn benchmarks_quick_outputs_and_invariants() {
     // VoIP, AoI and age-optimal matched to the optimum's rate at every θ
     // (each reaches it: its rate at θ′ = 0 is above the optimum's).
     assert_eq!(count("equal_rate"), 3 * thetas);
-    assert_eq!(rows.len(), 8 * thetas + plants.len() * max_period);
+    // The certified cells: each certified plant's θ (a grid plant with
+    // certify = true, every beyond_grid plant), six policies each.
+    let beyond = spec["benchmarks"]["beyond_grid"].as_array().unwrap();
+    let certified_thetas: usize = plants
+        .iter()
+        .filter(|p| p.get("certify").and_then(|c| c.as_bool()) == Some(true))
+        .chain(beyond.iter())
+        .map(|p| p["thetas"].as_array().unwrap().len())
+        .sum();
+    assert!(certified_thetas > 0 && !beyond.is_empty());
+    assert_eq!(count("certified"), 6 * certified_thetas);
+    assert_eq!(
+        rows.len(),
+        8 * thetas + plants.len() * max_period + 6 * certified_thetas
+    );
 
     let theta_rows: Vec<&Value> = rows.iter().filter(|r| r["kind"] == "theta").collect();
     let opt = |r: &Value| -> &Value {
@@ -222,9 +236,11 @@ fn benchmarks_quick_outputs_and_invariants() {
     assert_eq!(eq.len() - np, 3 * thetas);
     assert!(np <= thetas);
     // The CSVs hold the summary's numbers, row by row.
+    // (certified rows are in certified.csv.)
     let c = csv(&out.join("benchmarks.csv"));
-    assert_eq!(c.len(), rows.len());
-    for (r, c) in rows.iter().zip(&c) {
+    let grid_rows: Vec<&Value> = rows.iter().filter(|r| r["kind"] != "certified").collect();
+    assert_eq!(c.len(), grid_rows.len());
+    for (r, c) in grid_rows.iter().zip(&c) {
         assert_eq!(c["plant"], r["plant"].as_str().unwrap());
         assert_eq!(c["policy"], r["policy"].as_str().unwrap());
         for (col, v) in [
@@ -297,6 +313,51 @@ fn benchmarks_quick_outputs_and_invariants() {
         .flat_map(|m| ["z_total", "z_rate", "z_mse"].map(|z| f(&m[z]).abs()))
         .fold(0.0, f64::max);
     assert_eq!(checks[2]["passed"].as_bool().unwrap(), worst <= 3.0);
+    // Certified gaps: the bound at or below every policy of its cell
+    // (within 3 se of their paired difference), at or below the grid's
+    // exact optimum, and the best policy at or above it (3 se and the
+    // grid's tolerance); the check that says so passed; the CSV and the
+    // REPORT's section are there.
+    let cert: Vec<&Value> = rows.iter().filter(|r| r["kind"] == "certified").collect();
+    for r in &cert {
+        let c = &r["certified"];
+        let (lb, lb_se) = (f(&c["lower_bound"]), f(&c["lower_bound_se"]));
+        assert!(lb > 0.0 && lb_se > 0.0 && lb_se < 1e-2 * lb, "{r}");
+        let cost = f(&r["dp"]["total_cost"]);
+        assert!(cost >= lb - 3.0 * (f(&c["gap_to_bound_se"]) * lb), "{r}");
+        assert!(f(&c["best_cost"]) <= cost);
+        if let Some(o) = theta_rows.iter().find(|o| {
+            o["plant"] == r["plant"] && o["theta"] == r["theta"] && o["policy"] == "optimal"
+        }) {
+            let (po, tol) = (f(&o["dp"]["total_cost"]), f(&o["tolerance"]));
+            assert!(
+                lb <= po + 3.0 * lb_se + tol,
+                "bound {lb} above the optimum {po}: {r}"
+            );
+            if r["policy"] == c["best"] {
+                let se = f(&c["cost_se"]);
+                assert!(
+                    po <= cost + 3.0 * se + tol,
+                    "best {cost} ± {se} below the optimum {po}"
+                );
+            }
+        } else {
+            assert_eq!(r["grid"], 0, "a certified row without a grid optimum: {r}");
+        }
+    }
+    let check = checks
+        .iter()
+        .find(|c| {
+            c["what"]
+                .as_str()
+                .unwrap()
+                .starts_with("the certified interval")
+        })
+        .unwrap();
+    assert!(check["passed"].as_bool().unwrap(), "{}", check["detail"]);
+    assert!(out.join("certified.csv").is_file());
+    assert_eq!(csv(&out.join("certified.csv")).len(), cert.len());
+    assert!(report.contains("## Certified gaps"));
 }
 
 #[test]
