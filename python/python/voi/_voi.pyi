@@ -23,6 +23,7 @@ __all__ = [
     "solve",
     "compare",
     "best_period",
+    "certify",
     "simulate",
     "_bench_library_solve",
     "__version__",
