@@ -367,7 +367,7 @@ pub struct CertifiedRow {
     /// (cost − bound)/bound and its se (paired differences).
     pub gap_to_bound: f64,
     pub gap_to_bound_se: f64,
-    /// The cell's best policy and its cost.
+    /// The cell's best policy (as its row names it) and its cost.
     pub best: String,
     pub best_cost: f64,
     /// The tuned proxy's θ′.
@@ -613,7 +613,8 @@ impl Study {
             .iter()
             .map(|p| p.cost)
             .fold(f64::INFINITY, f64::min);
-        Ok(c.policies
+        let mut rows = c
+            .policies
             .iter()
             .map(|p| Row {
                 plant: preset.clone(),
@@ -644,13 +645,26 @@ impl Study {
                     lower_bound_se: c.lower_bound_se,
                     gap_to_bound: p.gap_relative,
                     gap_to_bound_se: p.gap_se / c.lower_bound,
-                    best: c.best.clone(),
+                    best: String::new(),
                     best_cost,
                     threshold: p.threshold,
                     trials: c.trials,
                 }),
             })
-            .collect())
+            .collect::<Vec<Row>>();
+        // The best policy as the rows name it (`periodic_best`, not the
+        // label `periodic:P`), so that a row can be matched to it.
+        let best = rows
+            .iter()
+            .min_by(|a, b| a.dp.total_cost.total_cmp(&b.dp.total_cost))
+            .map(|r| r.policy.clone())
+            .unwrap_or_default();
+        for r in &mut rows {
+            if let Some(c) = r.certified.as_mut() {
+                c.best = best.clone();
+            }
+        }
+        Ok(rows)
     }
 }
 
@@ -1179,10 +1193,7 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
             checked += 1;
             let cr = cell_rows(plant, *theta);
             let c = cr[0].certified.as_ref().expect("a certified row");
-            let best = cr
-                .iter()
-                .min_by(|a, b| a.dp.total_cost.total_cmp(&b.dp.total_cost))
-                .expect("a cell has rows");
+            let best = best_of(&cr);
             let best_se = best.certified.as_ref().map_or(0.0, |b| b.cost_se);
             if c.lower_bound > opt + 3.0 * c.lower_bound_se + tol
                 || opt > best.dp.total_cost + 3.0 * best_se + tol
@@ -1378,10 +1389,7 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
         for (plant, theta) in &cert_cells {
             let cr = cell_rows(plant, *theta);
             let c = cr[0].certified.as_ref().expect("a certified row");
-            let best = cr
-                .iter()
-                .min_by(|a, b| a.dp.total_cost.total_cmp(&b.dp.total_cost))
-                .expect("a cell has rows");
+            let best = best_of(&cr);
             r.push_str(&format!(
                 "| {plant} | {theta} | {:.6} ± {:.1e} | {} | {} | {:.3} % | {} | {} | {} |\n",
                 c.lower_bound,
@@ -1495,6 +1503,15 @@ fn unverified(v: &Verdict) -> String {
 }
 
 /// The optimum's valuation at a theta row's plant and θ.
+/// The row of a certified cell's best policy.
+fn best_of<'a>(cr: &[&'a Row]) -> &'a Row {
+    let c = cr[0].certified.as_ref().expect("a certified row");
+    cr.iter()
+        .copied()
+        .find(|r| r.policy == c.best)
+        .expect("the best policy is among its cell's rows")
+}
+
 fn rows_opt_cost(rows: &[Row], r: &Row) -> f64 {
     rows.iter()
         .find(|o| {

@@ -366,36 +366,32 @@ pub fn certify(
         });
     }
     // The schedule-only policies, exact.
-    let exact = |id: PolicyId, ev: crate::Evaluation, period: Option<usize>| {
-        let m = target.metrics(theta, &ev);
-        CertifiedPolicy {
-            name: id.name().into(),
-            label: id.label(),
-            cost: m.total_cost,
-            cost_se: 0.0,
-            method: "exact",
-            rate: m.rate,
-            mse: m.mse,
-            gap: m.total_cost - lower_bound,
-            gap_se: lb.se / steps,
-            gap_relative: (m.total_cost - lower_bound) / lower_bound,
-            threshold: None,
-            period,
-        }
+    let exact = |id: PolicyId, m: voi::Metrics, period: Option<usize>| CertifiedPolicy {
+        name: id.name().into(),
+        label: id.label(),
+        cost: m.total_cost,
+        cost_se: 0.0,
+        method: "exact",
+        rate: m.rate,
+        mse: m.mse,
+        gap: m.total_cost - lower_bound,
+        gap_se: lb.se / steps,
+        gap_relative: (m.total_cost - lower_bound) / lower_bound,
+        threshold: None,
+        period,
     };
     let aoi = Aoi::new(problem, theta)?;
-    policies.push(exact(
-        PolicyId::Aoi,
-        age::evaluate_schedule(problem, theta, &aoi)?,
-        None,
-    ));
+    let aoi = target.metrics(theta, &age::evaluate_schedule(problem, theta, &aoi)?);
+    policies.push(exact(PolicyId::Aoi, aoi, None));
     if let Some((p, m)) = best_period(target, theta, opts.max_period)? {
-        let ev = age::evaluate_schedule(problem, theta, &voi::policy::Periodic::new(p, 0)?)?;
-        debug_assert_eq!(target.metrics(theta, &ev).total_cost, m.total_cost);
-        policies.push(exact(PolicyId::periodic(p), ev, Some(p)));
+        policies.push(exact(PolicyId::periodic(p), m, Some(p)));
     }
     let (ev, _) = age::age_optimal(problem, theta)?;
-    policies.push(exact(PolicyId::AgeOptimal, ev, None));
+    policies.push(exact(
+        PolicyId::AgeOptimal,
+        target.metrics(theta, &ev),
+        None,
+    ));
     let best = policies
         .iter()
         .min_by(|a, b| a.cost.total_cmp(&b.cost))

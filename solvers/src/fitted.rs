@@ -222,14 +222,14 @@ pub fn fit(
     let s_w = to_row_major(&s_w);
     let source = NoiseSource::new(problem)?;
     let voip = Voip::new(problem, theta)?;
-    let mut fitted: Option<FittedValues> = None;
+    let mut fitted: Option<std::sync::Arc<FittedValues>> = None;
     for _pass in 0..opts.passes.max(1) {
         if cancel.load(Ordering::Relaxed) {
             return Err(SolverError::Interrupted);
         }
         let states = match &fitted {
             None => visited_states(&source, &voip, n, stages, &a, opts),
-            Some(f) => visited_states(&source, &f.clone_policy(), n, stages, &a, opts),
+            Some(f) => visited_states(&source, &f.policy(), n, stages, &a, opts),
         };
         let mut values = FittedValues {
             n,
@@ -309,18 +309,10 @@ pub fn fit(
                 values.next[k - 1] = expectation(&values.values[k], &s_w, &a, n)?;
             }
         }
-        fitted = Some(values);
+        fitted = Some(std::sync::Arc::new(values));
     }
-    Ok(fitted.expect("at least one pass"))
-}
-
-impl FittedValues {
-    /// The greedy rule without an `Arc` (the fit's own forward pass).
-    fn clone_policy(&self) -> Fitted {
-        Fitted {
-            values: std::sync::Arc::new(self.clone()),
-        }
-    }
+    let last = fitted.expect("at least one pass");
+    Ok(std::sync::Arc::try_unwrap(last).unwrap_or_else(|a| (*a).clone()))
 }
 
 /// The states η_k a policy visits at each stage k, on `opts.samples`
