@@ -119,6 +119,7 @@ fn report_returns_the_pipelines_numbers_with_an_exact_box_on_a_definite_problem(
         box_tolerance: None,
         tuned: false,
         fitted: false,
+        extra: Vec::new(),
     };
     let r = report(&model, theta, &ropts, &p.opts, None).unwrap();
     let t = model.target();
@@ -170,6 +171,7 @@ fn report_measures_singular_boxes_and_refuses_beyond_the_box_tolerance() {
         box_tolerance: None,
         tuned: false,
         fitted: false,
+        extra: Vec::new(),
     };
     let r = report(&model, theta, &ropts, &p.opts, None).unwrap();
     let b = &r.boxes;
@@ -272,6 +274,7 @@ fn summary_keys_derive_from_every_policys_name() {
         box_tolerance: None,
         tuned: true,
         fitted: false,
+        extra: Vec::new(),
     };
     let opts = params(33).check().unwrap();
     let r = report(&model, 1.0, &ropts, &opts, None).unwrap();

@@ -224,7 +224,7 @@ fn policy_parameter_rules() {
     assert!(e.contains("unknown policy; allowed: optimal, voip"), "{e}");
     // Every policy parses back from its name, and the names are distinct.
     let all = PolicyId::all(2, 1);
-    for id in all {
+    for &id in &all {
         assert_eq!(PolicyId::parse(id.name(), 2, 1).unwrap(), id);
         assert_eq!(all.iter().filter(|o| o.name() == id.name()).count(), 1);
     }

@@ -170,6 +170,10 @@ pub struct Study {
     pub beyond_systems: Vec<System>,
     /// The certified cells, after the grid cells: (plant, θ).
     certified: Vec<(Certifiable, f64)>,
+    /// The policies a grid cell values, the optimum first:
+    /// [`PolicyId::STATE_AND_AGE`]; each gives a `theta` row named by its
+    /// label (a caller may add its own, [`PolicyId::Custom`]).
+    pub policies: Vec<PolicyId>,
 }
 
 /// Which plant a certified cell is of.
@@ -302,6 +306,7 @@ pub fn parse(text: &str) -> Result<Study, CliError> {
         cells,
         beyond_systems,
         certified,
+        policies: PolicyId::STATE_AND_AGE.to_vec(),
     })
 }
 
@@ -433,13 +438,13 @@ impl Study {
         let opts = self.opts(i)?;
         let ncs = NcsProblem::new(&self.systems[i])?;
         let target = Target::Plant(&ncs);
-        let ids = [
-            PolicyId::Optimal,
-            PolicyId::Voip,
-            PolicyId::Aoi,
-            PolicyId::AgeOptimal,
-        ];
-        let cmp = compare(&target, theta, &ids, &opts)?;
+        let ids = &self.policies;
+        if ids.first() != Some(&PolicyId::Optimal) {
+            return Err(CliError::internal(
+                "a benchmark cell values the optimum first (Study::policies)",
+            ));
+        }
+        let cmp = compare(&target, theta, ids, &opts)?;
         let solve_cost = cmp
             .backward_cost(&target)
             .ok_or_else(|| CliError::internal("the optimum was not solved"))?;
@@ -516,7 +521,7 @@ impl Study {
                 .metrics(id)
                 .ok_or_else(|| CliError::internal("not compared"))?;
             let mcp = mc.as_ref().and_then(|v| v.get(k).cloned());
-            rows.push(row(id.name(), 0, m, mcp));
+            rows.push(row(&id.label(), 0, m, mcp));
         }
         rows.push(row("periodic_best", best_p, best_m, None));
         // Equal rate: VoIP, AoI and the age-optimal schedule at the

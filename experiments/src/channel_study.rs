@@ -269,22 +269,8 @@ impl Study {
             let rule = voi::policy::Voip::new(&configured.trigger, theta)?;
             // Its no-send sets are those of the configured weights, which
             // the averaged problem's boxes need not hold (near the end of
-            // the horizon the configured weight is the smaller): widen the
-            // boxes until every boundary node sends.
-            let mut scale = 1.0;
-            let ev = loop {
-                let o = if scale == 1.0 {
-                    opts.clone()
-                } else {
-                    opts.with_larger_box(scale)?
-                };
-                match voi_solvers::compare::evaluate(&ncs.trigger, theta, &rule, &o) {
-                    Err(voi_solvers::SolverError::BoxTooSmall { .. }) if scale < 64.0 => {
-                        scale *= 2.0
-                    }
-                    r => break r?,
-                }
-            };
+            // the horizon the configured weight is the smaller).
+            let ev = voi_solvers::compare::evaluate_widening(&ncs.trigger, theta, &rule, &opts)?;
             Some((rule, Target::Plant(&ncs).metrics(theta, &ev)))
         } else {
             None

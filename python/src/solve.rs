@@ -710,14 +710,6 @@ fn strings(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<String>> {
     Ok(out)
 }
 
-/// One compared policy's figures.
-struct Record {
-    theta: f64,
-    policy: PolicyId,
-    metrics: voi::Metrics,
-    gap: Option<f64>,
-}
-
 /// Values policies at one or many transmission costs θ, exactly.
 ///
 /// Every policy whose rule depends on the sensor error (optimal, voip,
@@ -839,7 +831,7 @@ pub fn compare<'py>(
             .check()?
         };
         let t = model.target();
-        type PerTheta = (Vec<Record>, Option<String>);
+        type PerTheta = (Vec<voi_solvers::compare::Record>, Option<String>);
         let per_theta: Vec<Result<PerTheta, Failure>> = thetas
             .par_iter()
             .map(|&theta| {
@@ -848,23 +840,8 @@ pub fn compare<'py>(
                         py_observer(o.clone(), Some(theta), cancel.clone(), failed.clone())
                     });
                     let cmp = voi_solvers::compare(&t, theta, &ids, &opts.with_observer(observed))?;
-                    let optimal = cmp.optimal_cost();
                     let warning = voi_solvers::compare::resolution_check(&t, &cmp, &opts)?;
-                    let records = cmp
-                        .results
-                        .iter()
-                        .map(|c| {
-                            let metrics = c.metrics;
-                            let gap = optimal.map(|o| (metrics.total_cost - o) / o);
-                            Record {
-                                theta,
-                                policy: c.policy,
-                                metrics,
-                                gap,
-                            }
-                        })
-                        .collect();
-                    Ok((records, warning))
+                    Ok((cmp.records(), warning))
                 })
             })
             .collect();
@@ -890,17 +867,13 @@ pub fn compare<'py>(
     for r in records {
         let d = PyDict::new(py);
         d.set_item("theta", r.theta)?;
-        d.set_item("policy", r.policy.label())?;
-        let (period, offset) = match r.policy {
-            PolicyId::Periodic { period, offset } => (Some(period), Some(offset)),
-            _ => (None, None),
-        };
-        d.set_item("period", period)?;
-        d.set_item("offset", offset)?;
-        d.set_item("total_cost", r.metrics.total_cost)?;
-        d.set_item("rate", r.metrics.rate)?;
-        d.set_item("mse", r.metrics.mse)?;
-        d.set_item("lqg_cost", r.metrics.lqg_cost)?;
+        d.set_item("policy", r.policy)?;
+        d.set_item("period", r.period)?;
+        d.set_item("offset", r.offset)?;
+        d.set_item("total_cost", r.total_cost)?;
+        d.set_item("rate", r.rate)?;
+        d.set_item("mse", r.mse)?;
+        d.set_item("lqg_cost", r.lqg_cost)?;
         d.set_item("gap", r.gap)?;
         list.append(d)?;
     }

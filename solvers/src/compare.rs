@@ -11,15 +11,17 @@
 //!   totals into the reported figures once ([`Target::metrics`]). Every
 //!   binary, study and test that compares policies calls it.
 //!
-//! A new policy is added here: a [`PolicyId`] variant, its name, how it is
-//! built ([`Rule`]) and valued (the match in [`compare`]).
+//! A policy is defined in [`crate::policies`]; nothing here names one
+//! but the optimum, which a comparison solves once for all.
 
-use crate::age::{self, FixedSchedule};
-use crate::dp::{self, ExactVoi, Prepared, Solution, SolveOptions};
+use crate::age;
+use crate::dp::{self, Prepared, Solution, SolveOptions};
 use crate::error::{Result, SolverError};
 use crate::evaluation::Evaluation;
+use crate::policies::Context;
+pub use crate::policies::{build, PolicyId, Rule};
 use std::sync::Arc;
-use voi::policy::{Always, Aoi, Never, Periodic, Policy, PolicyKind, Voip};
+use voi::policy::{Periodic, Policy, PolicyKind};
 use voi::problem::TriggerProblem;
 use voi::{Metrics, NcsProblem};
 
@@ -40,191 +42,35 @@ pub fn evaluate(
     }
 }
 
-/// The policies the toolkit compares (MODEL.md §6), by what defines them.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum PolicyId {
-    /// The exact optimum of the problem's channel (§5).
-    Optimal,
-    /// The paper's VoI proxy on every channel: ρ_k := 0, send iff
-    /// η'M_kη > θ.
-    Voip,
-    /// The loss-aware proxy: send iff (1 − p)·η'M_kη > θ under acknowledged
-    /// loss p (the paper's rule when p = 0).
-    VoipLossAware,
-    /// The tuned proxy (MODEL.md §10): send iff η'M_kη > θ′, charged θ,
-    /// θ′ ≤ θ the minimiser of its own exact cost ([`crate::tuned`]).
-    VoipTuned,
-    /// The fitted VoI trigger (MODEL.md §10): the greedy rule of a fitted
-    /// value function ([`crate::fitted`]), any dimension.
-    VoiFitted,
-    /// The AoI-based rule: send iff tr(M_k C_k) > θ.
-    Aoi,
-    /// The best schedule-only policy (a DP over the age).
-    AgeOptimal,
-    /// Send iff k ≡ offset (mod period).
-    Periodic { period: usize, offset: usize },
-    /// Send at every step.
-    Always,
-    /// Never send.
-    Never,
-}
-
-impl PolicyId {
-    /// The name every output uses.
-    pub fn name(&self) -> &'static str {
-        match self {
-            PolicyId::Optimal => "optimal",
-            PolicyId::Voip => "voip",
-            PolicyId::VoipLossAware => "voip_loss_aware",
-            PolicyId::VoipTuned => "voip_tuned",
-            PolicyId::VoiFitted => "voi_fitted",
-            PolicyId::Aoi => "aoi",
-            PolicyId::AgeOptimal => "age_optimal",
-            PolicyId::Periodic { .. } => "periodic",
-            PolicyId::Always => "always",
-            PolicyId::Never => "never",
+/// [`evaluate`] of a (k, η)-feedback rule built on another problem than
+/// `problem` (e.g. the paper's rule with the configured delay's weights,
+/// valued on a random delay's averaged problem): its no-send sets need not
+/// lie inside the boxes sized for `problem`'s own rules, so the boxes are
+/// widened, doubling up to [`MAX_WIDENING`] times, until every boundary
+/// node sends.
+pub fn evaluate_widening(
+    problem: &TriggerProblem,
+    theta: f64,
+    policy: &dyn Policy,
+    opts: &SolveOptions,
+) -> Result<Evaluation> {
+    let mut scale = 1.0;
+    loop {
+        let o = if scale == 1.0 {
+            opts.clone()
+        } else {
+            opts.with_larger_box(scale)?
+        };
+        match evaluate(problem, theta, policy, &o) {
+            Err(SolverError::BoxTooSmall { .. }) if scale < MAX_WIDENING => scale *= 2.0,
+            r => return r,
         }
-    }
-    /// The label that names this policy alone and that
-    /// [`PolicyId::from_label`] reads back: [`PolicyId::name`], and for a
-    /// periodic schedule `periodic:P` (`periodic:P:OFFSET` when the offset
-    /// is not 0).
-    pub fn label(&self) -> String {
-        match *self {
-            PolicyId::Periodic { period, offset: 0 } => format!("periodic:{period}"),
-            PolicyId::Periodic { period, offset } => format!("periodic:{period}:{offset}"),
-            _ => self.name().to_string(),
-        }
-    }
-    /// The policy of a label ([`PolicyId::label`]): a name, or
-    /// `periodic:P` / `periodic:P:OFFSET` (integers P ≥ 1, OFFSET ≥ 0).
-    pub fn from_label(s: &str) -> voi::Result<PolicyId> {
-        if let Some(rest) = s.strip_prefix("periodic:") {
-            let bad = || {
-                voi::Error::param(
-                    "policy",
-                    s,
-                    "give periodic:P or periodic:P:OFFSET with integers P ≥ 1 and OFFSET ≥ 0",
-                )
-            };
-            let mut it = rest.split(':');
-            let period: usize = it.next().and_then(|p| p.parse().ok()).ok_or_else(bad)?;
-            let offset: usize = match it.next() {
-                Some(o) => o.parse().map_err(|_| bad())?,
-                None => 0,
-            };
-            if it.next().is_some() {
-                return Err(bad());
-            }
-            voi::policy::Periodic::new(period, offset)?;
-            return Ok(PolicyId::Periodic { period, offset });
-        }
-        if s == "periodic" {
-            return Err(voi::Error::param(
-                "policy",
-                s,
-                "give the period, e.g. periodic:4 (send iff k ≡ 0 mod 4) or periodic:4:1 (offset 1)",
-            ));
-        }
-        PolicyId::parse(s, 1, 0)
-    }
-    /// Every policy, periodic with this period and offset, in the order
-    /// help texts list them.
-    pub fn all(period: usize, offset: usize) -> [PolicyId; 10] {
-        [
-            PolicyId::Optimal,
-            PolicyId::Voip,
-            PolicyId::VoipLossAware,
-            PolicyId::VoipTuned,
-            PolicyId::VoiFitted,
-            PolicyId::Aoi,
-            PolicyId::AgeOptimal,
-            PolicyId::Periodic { period, offset },
-            PolicyId::Always,
-            PolicyId::Never,
-        ]
-    }
-    /// The policy of a name; `period` and `offset` serve `periodic` (and
-    /// are checked when it is built).
-    pub fn parse(name: &str, period: usize, offset: usize) -> voi::Result<PolicyId> {
-        let all = Self::all(period, offset);
-        all.iter()
-            .copied()
-            .find(|id| id.name() == name)
-            .ok_or_else(|| {
-                let names: Vec<&str> = all.iter().map(PolicyId::name).collect();
-                voi::Error::param(
-                    "policy",
-                    name,
-                    &format!("unknown policy; allowed: {}", names.join(", ")),
-                )
-            })
-    }
-    /// True when the rule itself depends on the price θ (not only its cost).
-    pub fn needs_theta(&self) -> bool {
-        matches!(
-            self,
-            PolicyId::Optimal
-                | PolicyId::Voip
-                | PolicyId::VoipLossAware
-                | PolicyId::VoipTuned
-                | PolicyId::VoiFitted
-                | PolicyId::Aoi
-                | PolicyId::AgeOptimal
-        )
-    }
-    /// The θ-driven policies of the mission, in the order outputs list them.
-    pub const STATE_AND_AGE: [PolicyId; 4] = [
-        PolicyId::Optimal,
-        PolicyId::Voip,
-        PolicyId::Aoi,
-        PolicyId::AgeOptimal,
-    ];
-    /// Periodic with period p and offset 0.
-    pub fn periodic(period: usize) -> PolicyId {
-        PolicyId::Periodic { period, offset: 0 }
-    }
-    /// True when the policy needs the grid (a (k, η)-feedback rule).
-    pub fn needs_grid(&self) -> bool {
-        matches!(
-            self,
-            PolicyId::Optimal
-                | PolicyId::Voip
-                | PolicyId::VoipLossAware
-                | PolicyId::VoipTuned
-                | PolicyId::VoiFitted
-        )
     }
 }
 
-/// A built policy: the rule a Monte Carlo runs.
-#[derive(Debug, Clone)]
-pub enum Rule {
-    Optimal(ExactVoi),
-    Voip(Voip),
-    Fitted(crate::fitted::Fitted),
-    Aoi(Aoi),
-    AgeOptimal(FixedSchedule),
-    Periodic(Periodic),
-    Always(Always),
-    Never(Never),
-}
-
-impl Rule {
-    /// The rule behind the [`Policy`] trait.
-    pub fn as_policy(&self) -> &dyn Policy {
-        match self {
-            Rule::Optimal(p) => p,
-            Rule::Voip(p) => p,
-            Rule::Fitted(p) => p,
-            Rule::Aoi(p) => p,
-            Rule::AgeOptimal(p) => p,
-            Rule::Periodic(p) => p,
-            Rule::Always(p) => p,
-            Rule::Never(p) => p,
-        }
-    }
-}
+/// The widest boxes [`evaluate_widening`] tries, as a factor of the
+/// problem's own.
+pub const MAX_WIDENING: f64 = 64.0;
 
 /// What the expected totals of the triggering problem are reported as.
 #[derive(Debug, Clone, Copy)]
@@ -317,6 +163,49 @@ impl Comparison {
     }
 }
 
+/// One compared policy's figures, as Python's `voi.compare` returns them
+/// (one dict per record).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Record {
+    pub theta: f64,
+    /// The policy's label ([`PolicyId::label`]).
+    pub policy: String,
+    /// The period and offset of a periodic schedule.
+    pub period: Option<usize>,
+    pub offset: Option<usize>,
+    pub total_cost: f64,
+    pub rate: f64,
+    pub mse: f64,
+    pub lqg_cost: f64,
+    /// (total_cost − optimal)/optimal, when the optimum was compared.
+    pub gap: Option<f64>,
+}
+
+impl Comparison {
+    /// A record per compared policy, in the order compared.
+    pub fn records(&self) -> Vec<Record> {
+        let optimal = self.optimal_cost();
+        self.results
+            .iter()
+            .map(|c| {
+                let m = c.metrics;
+                let schedule = c.policy.schedule();
+                Record {
+                    theta: self.theta,
+                    policy: c.policy.label(),
+                    period: schedule.map(|s| s.0),
+                    offset: schedule.map(|s| s.1),
+                    total_cost: m.total_cost,
+                    rate: m.rate,
+                    mse: m.mse,
+                    lqg_cost: m.lqg_cost,
+                    gap: optimal.map(|o| (m.total_cost - o) / o),
+                }
+            })
+            .collect()
+    }
+}
+
 /// Values `policies` on `target`'s problem at price θ. The grid is prepared
 /// once, the optimum solved once on it, and every (k, η)-feedback policy
 /// valued on those same grids; schedule-only policies by the exact
@@ -341,91 +230,51 @@ pub fn compare(
         (Some(p), true) => Some(dp::solve_prepared(p.clone(), theta, opts)?),
         _ => None,
     };
-    let mut results = Vec::with_capacity(policies.len());
+    let mut results: Vec<Compared> = Vec::with_capacity(policies.len());
     for &id in policies {
-        let mut search = None;
-        let (evaluation, rule) = match id {
-            // The optimum of this very grid, and the age-optimal rule with
-            // the value its own DP gives.
-            PolicyId::Optimal => {
-                let sol = solution.as_ref().expect("solved when asked for");
-                (sol.evaluate(opts)?, Rule::Optimal(sol.policy()))
-            }
-            PolicyId::AgeOptimal => {
-                let (ev, rule) = age::age_optimal(tp, theta)?;
-                (ev, Rule::AgeOptimal(rule))
-            }
-            // The search on the shared grids, VoIP's own valuation reused
-            // when it was compared first.
-            PolicyId::VoipTuned => {
-                let p = prep.as_ref().expect("prepared for a grid policy");
-                let voip = results
-                    .iter()
-                    .find(|c: &&Compared| c.policy == PolicyId::Voip)
-                    .map(|c| c.evaluation);
-                let t = crate::tuned::tune(tp, p, theta, voip, opts)?;
-                search = Some(t.search);
-                (t.evaluation, Rule::Voip(t.rule))
-            }
-            // The others are built as for a simulation and valued by the
-            // recursion of their kind, on the shared grid when it is one.
-            _ => {
-                let rule = build(tp, id, theta, opts)?;
-                let ev = match rule.as_policy().kind() {
-                    PolicyKind::ScheduleOnly => {
-                        age::evaluate_schedule(tp, theta, rule.as_policy())?
-                    }
-                    PolicyKind::StateFeedback => {
-                        let p = prep.as_ref().expect("prepared for a grid policy");
-                        dp::evaluate_prepared(p, theta, rule.as_policy(), opts)?
-                    }
-                };
-                (ev, rule)
-            }
+        let cx = Context {
+            id,
+            problem: tp,
+            theta,
+            opts,
+            prepared: prep.as_ref(),
+            solution: solution.as_ref(),
+            earlier: &results,
+        };
+        let built = id.def().build(&cx)?;
+        // A rule whose building did not value it is valued by the
+        // recursion of its kind, on the shared grids when it is a
+        // (k, η)-feedback one.
+        let evaluation = match built.evaluation {
+            Some(ev) => ev,
+            None => match built.rule.as_policy().kind() {
+                PolicyKind::ScheduleOnly => {
+                    age::evaluate_schedule(tp, theta, built.rule.as_policy())?
+                }
+                PolicyKind::StateFeedback => {
+                    let p = prep.as_ref().ok_or_else(|| {
+                        SolverError::Core(voi::Error::param(
+                            "policy",
+                            id.label(),
+                            "its rule is a (k, η)-feedback one, but its definition says it needs no grid (PolicyDef::needs_grid)",
+                        ))
+                    })?;
+                    dp::evaluate_prepared(p, theta, built.rule.as_policy(), opts)?
+                }
+            },
         };
         results.push(Compared {
             policy: id,
             metrics: target.metrics(theta, &evaluation),
             evaluation,
-            rule,
-            tuned: search,
+            rule: built.rule,
+            tuned: built.search,
         });
     }
     Ok(Comparison {
         theta,
         solution,
         results,
-    })
-}
-
-/// The rule of `policy` on `problem` at price θ, for a simulation (the
-/// optimum is solved first, on a grid of `opts`).
-pub fn build(
-    problem: &TriggerProblem,
-    policy: PolicyId,
-    theta: f64,
-    opts: &SolveOptions,
-) -> Result<Rule> {
-    voi::policy::check_theta(theta)?;
-    Ok(match policy {
-        PolicyId::Optimal => Rule::Optimal(dp::solve(problem, theta, opts)?.policy()),
-        PolicyId::Voip => Rule::Voip(Voip::new(problem, theta)?),
-        PolicyId::VoipLossAware => Rule::Voip(Voip::loss_aware(problem, theta)?),
-        PolicyId::VoipTuned => {
-            let prep = dp::prepare(problem, theta, opts)?;
-            Rule::Voip(crate::tuned::tune(problem, &prep, theta, None, opts)?.rule)
-        }
-        PolicyId::VoiFitted => {
-            let idle = std::sync::atomic::AtomicBool::new(false);
-            let cancel = opts.cancel().map_or(&idle, |c| c.as_ref());
-            let values = crate::fitted::fit(problem, theta, &Default::default(), cancel)?;
-            Rule::Fitted(Arc::new(values).policy())
-        }
-        PolicyId::Aoi => Rule::Aoi(Aoi::new(problem, theta)?),
-        PolicyId::AgeOptimal => Rule::AgeOptimal(age::age_optimal(problem, theta)?.1),
-        PolicyId::Periodic { period, offset } => Rule::Periodic(Periodic::new(period, offset)?),
-        PolicyId::Always => Rule::Always(Always),
-        PolicyId::Never => Rule::Never(Never),
     })
 }
 

@@ -8,6 +8,8 @@
 //!
 //! ## A guided tour
 //!
+//! - [`policies`]: every policy, each defined once ([`PolicyDef`]); a
+//!   policy of your own is a [`PolicyId::Custom`].
 //! - [`compare`](compare()) is where most users start: it values a set of
 //!   policies, named by [`PolicyId`], on one problem at one θ — the optimum
 //!   solved once on one grid, every other policy valued exactly on the same
@@ -62,6 +64,7 @@ pub mod evaluation;
 pub mod fitted;
 pub mod grid;
 pub mod lagrange;
+pub mod policies;
 pub mod pool;
 pub mod report;
 pub mod simulate;
@@ -76,5 +79,6 @@ pub use compare::{
 pub use dp::{solve, ExactVoi, Solution, SolveOptions, SolveParams};
 pub use error::SolverError;
 pub use evaluation::Evaluation;
+pub use policies::{Built, Context, CustomRule, GridSizing, PolicyDef};
 pub use report::{plan, report, Model, Plan, ReportOptions, ThetaReport};
 pub use validate::{validate, Validation};

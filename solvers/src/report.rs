@@ -259,6 +259,9 @@ pub struct ReportOptions {
     /// Value the fitted VoI trigger too ([`PolicyId::VoiFitted`]: a fit
     /// by fitted value iteration, then one valuation on the grids).
     pub fitted: bool,
+    /// Further policies to value (after the others), e.g. a
+    /// [`PolicyId::Custom`] one: each gets the summary keys of its name.
+    pub extra: Vec<PolicyId>,
 }
 
 impl ReportOptions {
@@ -277,6 +280,7 @@ impl ReportOptions {
             ids.push(PolicyId::VoipLossAware);
         }
         ids.extend(self.periods.iter().map(|&p| PolicyId::periodic(p)));
+        ids.extend(self.extra.iter().copied());
         ids
     }
 }
@@ -437,6 +441,54 @@ impl ThetaReport {
             }
         }
         out
+    }
+}
+
+impl ThetaReport {
+    /// `dp_solve`'s summary.json entry of this θ on a grid of `grid` nodes
+    /// per axis: `theta`, `grid`, `discretisation_error`, `box`, every
+    /// policy's figures ([`ThetaReport::keyed_figures`]), `warnings` when
+    /// there are any, and the periodic schedules valued by name as
+    /// `periodic` (a list of `period`, `cost`, `rate`, `mse`, `gap`, and
+    /// `offset` when not 0), when there are any.
+    pub fn summary(&self, grid: usize) -> serde_json::Value {
+        use serde_json::json;
+        let mut summary = json!({
+            "theta": self.theta,
+            "grid": grid,
+            "discretisation_error": self.discretisation.error,
+            "box": self.boxes,
+        });
+        if let Some(fields) = summary.as_object_mut() {
+            fields.extend(self.keyed_figures());
+        }
+        if !self.warnings.is_empty() {
+            summary["warnings"] = json!(self.warnings);
+        }
+        let named: Vec<serde_json::Value> = self
+            .comparison
+            .results
+            .iter()
+            .filter_map(|c| {
+                let (period, offset) = c.policy.schedule()?;
+                let m = &c.metrics;
+                let mut e = json!({
+                    "period": period,
+                    "cost": m.total_cost,
+                    "rate": m.rate,
+                    "mse": m.mse,
+                    "gap": self.gap(m),
+                });
+                if offset != 0 {
+                    e["offset"] = json!(offset);
+                }
+                Some(e)
+            })
+            .collect();
+        if !named.is_empty() {
+            summary["periodic"] = json!(named);
+        }
+        summary
     }
 }
 

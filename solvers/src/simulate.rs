@@ -2,9 +2,9 @@
 //! Python's `voi.simulate` returns it: the rule, which problem it was
 //! built for, and the JSON record of `simulate --json`.
 
-use crate::compare::{build, PolicyId};
 use crate::dp::{self, SolveOptions, SolveParams};
 use crate::error::Result;
+use crate::policies::{Context, GridSizing, PolicyId};
 use std::sync::atomic::AtomicBool;
 use voi::montecarlo::{run_with_channel, Channel, Entry, McConfig, PolicyReport};
 use voi::problem::TriggerProblem;
@@ -55,14 +55,14 @@ pub fn rule_options(
     grade: Option<f64>,
 ) -> Result<SolveOptions> {
     let given = (grid.unwrap_or(dp::DEFAULT_GRID), grade.unwrap_or(0.0));
-    let (grid, grade) = match policy {
-        PolicyId::Optimal => dp::grid_and_grade_for(problem, theta, &params, grid, grade)?,
-        // Beyond the grid the tuned proxy is tuned by Monte Carlo.
-        PolicyId::VoipTuned => match dp::grid_and_grade_for(problem, theta, &params, grid, grade) {
+    let sized = || dp::grid_and_grade_for(problem, theta, &params, grid, grade);
+    let (grid, grade) = match policy.def().grid_sizing() {
+        GridSizing::ForDimension => sized()?,
+        GridSizing::ForDimensionIfHeld => match sized() {
             Err(crate::SolverError::DimensionTooLarge { .. }) => given,
             r => r?,
         },
-        _ => given,
+        GridSizing::Given => given,
     };
     SolveParams {
         grid,
@@ -120,10 +120,8 @@ pub fn simulate_policy(
     // Before the rule's solve: trials whose results would not fit in memory.
     voi::montecarlo::check_trials(cfg.trials, 1)?;
     let system = &ncs.system;
-    let for_channel = matches!(
-        id,
-        PolicyId::Optimal | PolicyId::VoipLossAware | PolicyId::VoipTuned
-    ) && *channel != Channel::constant(system.delay());
+    let def = id.def();
+    let for_channel = def.built_for_channel() && *channel != Channel::constant(system.delay());
     let (built_on, built_for) = if for_channel {
         let (c, model) = NcsProblem::on_channel(system, channel)?;
         let what = match model {
@@ -139,20 +137,18 @@ pub fn simulate_policy(
             "the configured system (constant delay, no loss)",
         )
     };
-    let rule = match build(&built_on.trigger, id, theta, opts) {
-        // Beyond the grid the tuned proxy's θ′ is found by Monte Carlo
-        // (paired over θ′, on other noise paths than the run's).
-        Err(crate::SolverError::DimensionTooLarge { .. }) if id == PolicyId::VoipTuned => {
-            let tune = McConfig {
-                trials: TUNE_TRIALS,
-                seed: cfg.seed ^ TUNE_SEED,
-                trace_trial: None,
-            };
-            let t = crate::tuned::tune_mc(ncs, theta, channel, &tune, cancel)?;
-            crate::compare::Rule::Voip(t.rule)
+    voi::policy::check_theta(theta)?;
+    let built = match def.build(&Context::alone(id, &built_on.trigger, theta, opts)) {
+        // Beyond the grid, the policy's own way if it has one.
+        Err(e @ crate::SolverError::DimensionTooLarge { .. }) => {
+            match def.beyond_grid(ncs, theta, channel, cfg, cancel) {
+                Some(b) => b?,
+                None => return Err(e),
+            }
         }
         r => r?,
     };
+    let rule = built.rule;
     let policy = rule.as_policy();
     let entries = [Entry { policy, theta }];
     if let Some(limit) = limit.filter(|_| cfg.trials >= PILOT_FROM) {
@@ -187,10 +183,7 @@ pub fn simulate_policy(
         }
     }
     let res = run_with_channel(ncs, &entries, cfg, channel, cancel)?;
-    let threshold = match (&rule, id) {
-        (crate::compare::Rule::Voip(v), PolicyId::VoipTuned) => Some(v.theta),
-        _ => None,
-    };
+    let threshold = built.search.map(|s| s.threshold);
     Ok(Simulated {
         report: res.reports[0].clone(),
         built_for,

@@ -531,7 +531,6 @@ fn solve_theta(
     progress: Option<dp::Observer>,
     dir: &Path,
 ) -> Result<Row, CliError> {
-    let periods = &sweep.report.periods;
     let r = voi_solvers::report(model, theta, &sweep.report, opts, progress)?;
     let sol = r.solution();
     let (opt, voip_m, aoi_m, age_m) = (
@@ -589,19 +588,8 @@ fn solve_theta(
     }
     write_json(&tdir.join("meta.json"), &meta)?;
     // Every policy's figures under keys derived from its name
-    // (`ThetaReport::keyed_figures`).
-    let mut summary = json!({
-        "theta": theta,
-        "grid": opts.grid(),
-        "discretisation_error": disc,
-        "box": r.boxes,
-    });
-    if let Some(fields) = summary.as_object_mut() {
-        fields.extend(r.keyed_figures());
-    }
-    if !r.warnings.is_empty() {
-        summary["warnings"] = json!(r.warnings);
-    }
+    // (`ThetaReport::summary`).
+    let summary = r.summary(opts.grid());
     let fitted = r
         .metrics(PolicyId::VoiFitted)
         .ok()
@@ -610,22 +598,6 @@ fn solve_theta(
         c.tuned
             .map(|s| (c.metrics.total_cost, gap_of(&c.metrics), s.threshold))
     });
-    if !periods.is_empty() {
-        let named: Vec<serde_json::Value> = periods
-            .iter()
-            .map(|&p| {
-                let m = r.metrics(PolicyId::periodic(p))?;
-                Ok(json!({
-                    "period": p,
-                    "cost": m.total_cost,
-                    "rate": m.rate,
-                    "mse": m.mse,
-                    "gap": gap_of(&m),
-                }))
-            })
-            .collect::<Result<_, CliError>>()?;
-        summary["periodic"] = json!(named);
-    }
     Ok(Row {
         summary,
         line: Line {
@@ -847,6 +819,7 @@ fn run_sweep(
             box_tolerance: args.box_tolerance,
             tuned: args.tuned,
             fitted: args.fitted,
+            extra: Vec::new(),
         },
         tables,
     };
