@@ -665,15 +665,18 @@ impl Blur {
         even: bool,
     ) {
         if let Support::Box(b) = support {
-            if self.try_boxed(grid, u, scratch, b, even) {
+            // In 1-D and 2-D the line passes follow the box exactly already
+            // and the boxed arrays' extra copy does not pay.
+            if grid.dim >= 3 && self.try_boxed(grid, u, scratch, b, even) {
                 return;
             }
         }
         self.apply_lines(grid, u, scratch, support, even)
     }
     /// [`Blur::apply_on`] on the boxed arrays when every pass is a direct
-    /// sum and the box suits the fold; false (nothing done) otherwise.
-    fn try_boxed(
+    /// sum and the box suits the fold; false (nothing done) otherwise. In
+    /// any dimension (production takes it from 3-D on, [`Blur::apply_on`]).
+    pub(super) fn try_boxed(
         &self,
         grid: &Grid,
         u: &mut [f64],
@@ -692,12 +695,7 @@ impl Blur {
             })
             .collect();
         match kernels {
-            // In 1-D and 2-D the line passes follow the box exactly already
-            // and the boxed arrays' extra copy does not pay.
-            Some(kernels)
-                if (grid.dim >= 3 || cfg!(test))
-                    && !kernels.is_empty()
-                    && (!even || Boxed::centred(grid, b)) =>
+            Some(kernels) if !kernels.is_empty() && (!even || Boxed::centred(grid, b)) =>
             {
                 Boxed {
                     grid,

@@ -239,7 +239,9 @@ mod tests {
                     blur.apply_lines(&g, &mut lines, &mut scratch, &support, even);
                     let mut boxed = u0.clone();
                     let mut scratch = vec![1.0; g.total];
-                    blur.apply_on(&g, &mut boxed, &mut scratch, &support, even);
+                    // The boxed arrays themselves (production takes them
+                    // from 3-D on, `apply_on`).
+                    assert!(blur.try_boxed(&g, &mut boxed, &mut scratch, &b, even));
                     let bad = (0..g.total).find(|&i| lines[i].to_bits() != boxed[i].to_bits());
                     assert!(
                         bad.is_none(),
