@@ -97,32 +97,37 @@ fn check(preset: &str, grid: usize, grade: f64, thetas: &[f64]) {
     }
 }
 
+// The default suite checks three θ per plant (the ends and the middle of
+// the benchmark range); every θ of the benchmark spec, and the four-state
+// plants, in the ignored sweep below.
+const PAPER: [f64; 7] = [0.01, 0.03, 0.06, 0.1, 0.15, 0.2, 0.3];
+const DOUBLE_INTEGRATOR: [f64; 7] = [0.001, 0.002, 0.005, 0.01, 0.02, 0.03, 0.05];
+const DC_MOTOR: [f64; 5] = [0.001, 0.003, 0.01, 0.03, 0.1];
+
 #[test]
 fn bound_and_fitted_trigger_on_paper() {
-    check("paper", 65, 0.0, &[0.01, 0.03, 0.06, 0.1, 0.15, 0.2, 0.3]);
+    check("paper", 65, 0.0, &[0.01, 0.1, 0.3]);
 }
 
 #[test]
 fn bound_and_fitted_trigger_on_the_double_integrator() {
-    check(
-        "double_integrator",
-        65,
-        3.0,
-        &[0.001, 0.002, 0.005, 0.01, 0.02, 0.03, 0.05],
-    );
+    check("double_integrator", 65, 3.0, &[0.001, 0.01, 0.05]);
 }
 
 #[test]
 fn bound_and_fitted_trigger_on_the_dc_motor() {
-    check("dc_motor", 33, 3.0, &[0.001, 0.003, 0.01, 0.03, 0.1]);
+    check("dc_motor", 33, 3.0, &[0.001, 0.01, 0.1]);
 }
 
-/// The four-state presets at every θ of the benchmark spec (about 8 min
-/// on two cores, so not in the default run):
+/// Every θ of the benchmark spec on every preset, the four-state ones
+/// included (about 9 min on two cores, so not in the default run):
 /// `cargo test --release --test certify -- --ignored`.
 #[test]
 #[ignore]
-fn bound_and_fitted_trigger_on_the_four_state_plants_every_theta() {
+fn bound_and_fitted_trigger_on_every_preset_every_theta() {
+    check("paper", 65, 0.0, &PAPER);
+    check("double_integrator", 65, 3.0, &DOUBLE_INTEGRATOR);
+    check("dc_motor", 33, 3.0, &DC_MOTOR);
     check("batch_reactor", 21, 3.0, &[0.01, 0.03, 0.1, 0.3, 1.0]);
     check("cart_pole", 21, 3.0, &[0.001, 0.003, 0.01, 0.03]);
 }
