@@ -840,7 +840,7 @@ fn zs(z: Option<f64>) -> String {
 /// Writes the figures, CSVs, REPORT.md and summary.json of the rows (cell
 /// order) into `dir`; a single run and a merge of shards both end here.
 pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<Summary, CliError> {
-    use crate::plot::{write_figure, Legend, Mark, Panel, Series};
+    use crate::plot::{Legend, Mark, Panel, Series};
     let s = &study.spec;
     let plants: Vec<String> = s.plant.iter().map(|p| p.preset.clone()).collect();
     let channel = |i: usize| {
@@ -850,13 +850,8 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
             study.systems[i].horizon()
         )
     };
-    let mut files = Vec::new();
-    let write = |name: &str, bytes: &[u8], files: &mut Vec<String>| {
-        crate::write_atomic(&dir.join(name), bytes)?;
-        files.push(name.to_string());
-        Ok::<(), CliError>(())
-    };
-    write("spec.toml", text.as_bytes(), &mut files)?;
+    let mut out = crate::outputs::Outputs::new(dir);
+    out.file("spec.toml", text.as_bytes())?;
     // Every row.
     let mut csv = crate::table::Csv::new(&[
         "plant",
@@ -912,7 +907,7 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
             m.map(|m| m.trials.to_string()).unwrap_or_default(),
         ]);
     }
-    write("benchmarks.csv", csv.text().as_bytes(), &mut files)?;
+    out.csv("benchmarks.csv", &csv)?;
     let eq = equal_rate(&rows, &plants);
     let mut csv = crate::table::Csv::new(&[
         "plant",
@@ -940,7 +935,7 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
             r.how.clone(),
         ]);
     }
-    write("equal_rate.csv", csv.text().as_bytes(), &mut files)?;
+    out.csv("equal_rate.csv", &csv)?;
     // The largest |DP − MC|/se of a plant's checks.
     let zmax_of = |plant: &str| {
         rows.iter()
@@ -1009,10 +1004,8 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
         panel.legend = Legend::UpperLeft;
         panels.push(panel);
     }
-    write_figure(&dir.join("benchmarks_gap"), &panels, 900, 340)?;
-    files.push("benchmarks_gap.png".into());
-    files.push("benchmarks_gap.svg".into());
-    write("benchmarks_gap.csv", fig_csv.text().as_bytes(), &mut files)?;
+    out.figure("benchmarks_gap", &panels, 900, 340)?;
+    out.csv("benchmarks_gap.csv", &fig_csv)?;
 
     // Verdicts and checks.
     let mut verdicts = Vec::new();
@@ -1187,7 +1180,7 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
                 c.trials.to_string(),
             ]);
         }
-        write("certified.csv", csv.text().as_bytes(), &mut files)?;
+        out.csv("certified.csv", &csv)?;
         // On grid plants the interval must hold the exact optimum.
         let mut outside = Vec::new();
         let mut checked = 0;
@@ -1475,8 +1468,8 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
         ));
     }
     r.push_str("\nFigure `benchmarks_gap.{png,svg}` (numbers in `benchmarks_gap.csv`): one panel per plant, each policy's gap at θ in %, with the optimum's grid tolerance below zero dashed.\n");
-    write("REPORT.md", r.as_bytes(), &mut files)?;
-    files.push("summary.json".into());
+    out.file("REPORT.md", r.as_bytes())?;
+    out.add("summary.json");
     let summary = Summary {
         experiment: s.name.clone(),
         kind: "benchmarks",
@@ -1490,7 +1483,7 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
         equal_rate: eq,
         verdicts,
         checks,
-        files,
+        files: out.into_files(),
     };
     crate::write_json(&dir.join("summary.json"), &summary)?;
     Ok(summary)

@@ -261,6 +261,7 @@ pub fn par_map_ordered<T: Sync, R: Send>(
 pub mod benchmarks;
 pub mod channel_study;
 pub mod multiloop;
+pub mod outputs;
 pub mod plot;
 pub mod reproduce;
 pub mod scale_study;

@@ -26,8 +26,8 @@
 //! maximised over λ; every scheduler's mean cost is reported against it,
 //! and `exact_lagrange` is the exact-VoI index priced at the bound's λ*.
 
-use crate::plot::{write_figure, Legend, Mark, Panel, Series};
-use crate::{write_atomic, CliError};
+use crate::plot::{Legend, Mark, Panel, Series};
+use crate::CliError;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -905,12 +905,7 @@ pub fn render(study: &Study, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummar
             dists = c;
         }
     }
-    let mut files = Vec::new();
-    let mut write = |name: &str, bytes: &[u8]| -> Result<(), CliError> {
-        write_atomic(&dir.join(name), bytes)?;
-        files.push(name.to_string());
-        Ok(())
-    };
+    let mut out = crate::outputs::Outputs::new(dir);
     // The table.
     let mut csv = crate::table::Csv::new(&[
         "c",
@@ -959,12 +954,12 @@ pub fn render(study: &Study, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummar
             num(100.0 * r.replication_se / r.bound),
         ]);
     }
-    write("multiloop.csv", csv.text().as_bytes())?;
+    out.csv("multiloop.csv", &csv)?;
     let spec_text = toml::to_string(&MultiFile {
         multiloop: spec.clone(),
     })
     .map_err(|e| CliError::internal(format!("spec.toml: {e}")))?;
-    write("spec.toml", spec_text.as_bytes())?;
+    out.file("spec.toml", spec_text.as_bytes())?;
     // Figures.
     let series = |f: &dyn Fn(&Row) -> f64, only: &dyn Fn(SchedulerName) -> bool| -> Vec<Series> {
         let shown: Vec<SchedulerName> = spec
@@ -1063,9 +1058,7 @@ pub fn render(study: &Study, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummar
         panels.push(p_lin);
     }
     panels.push(p2);
-    write_figure(&dir.join("cost_vs_c"), &panels, 900, 400)?;
-    files.push("cost_vs_c.png".into());
-    files.push("cost_vs_c.svg".into());
+    out.figure("cost_vs_c", &panels, 900, 400)?;
     // Per-loop cost distribution at the middle capacity: the sorted
     // costs (empirical quantile function), at most 400 points per curve.
     let dist_series: Vec<Series> = dists
@@ -1098,9 +1091,7 @@ pub fn render(study: &Study, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummar
     );
     p3.legend = Legend::UpperLeft;
     p3.headroom = 0.3;
-    write_figure(&dir.join("cost_distribution"), &[p3], 900, 480)?;
-    files.push("cost_distribution.png".into());
-    files.push("cost_distribution.svg".into());
+    out.figure("cost_distribution", &[p3], 900, 480)?;
     let counts = study.pop.counts();
     let mut warnings: Vec<String> = rows
         .iter()
@@ -1183,7 +1174,7 @@ pub fn render(study: &Study, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummar
         bound_grids,
         warnings,
         rows,
-        files,
+        files: out.into_files(),
     };
     summary.files.push("summary.json".into());
     crate::write_json(&dir.join("summary.json"), &summary)?;

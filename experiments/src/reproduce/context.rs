@@ -2,10 +2,10 @@
 //! the output folder, with the helpers every part of it uses (policy
 //! comparison, Monte Carlo, files, figures).
 
-use crate::plot::{write_figure, Panel};
+use crate::outputs::Outputs;
+use crate::plot::Panel;
 use crate::spec::Spec;
-use crate::{write_atomic, CliError};
-use std::path::Path;
+use crate::CliError;
 use voi::montecarlo::{self, Entry, McConfig};
 use voi::NcsProblem;
 use voi_solvers::dp::SolveOptions;
@@ -16,8 +16,8 @@ pub(crate) struct Ctx<'a> {
     pub(crate) ncs: NcsProblem,
     pub(crate) opts: SolveOptions,
     pub(crate) quiet: bool,
-    pub(crate) dir: &'a Path,
-    pub(crate) files: Vec<String>,
+    /// The output folder and the files written into it.
+    pub(crate) out: Outputs<'a>,
     /// Sends of the traced trial: (proxy, optimal).
     pub(crate) trace_sends: (usize, usize),
 }
@@ -37,9 +37,7 @@ impl Ctx<'_> {
         )?)
     }
     pub(crate) fn write(&mut self, name: &str, bytes: &[u8]) -> Result<(), CliError> {
-        write_atomic(&self.dir.join(name), bytes)?;
-        self.files.push(name.to_string());
-        Ok(())
+        self.out.file(name, bytes)
     }
     pub(crate) fn figure(
         &mut self,
@@ -48,10 +46,7 @@ impl Ctx<'_> {
         width: u32,
         height: u32,
     ) -> Result<(), CliError> {
-        write_figure(&self.dir.join(stem), panels, width, height)?;
-        self.files.push(format!("{stem}.png"));
-        self.files.push(format!("{stem}.svg"));
-        Ok(())
+        self.out.figure(stem, panels, width, height)
     }
     pub(crate) fn mc(
         &self,

@@ -51,8 +51,7 @@ pub fn run(spec: &Spec, dir: &Path, quiet: bool) -> Result<Summary, CliError> {
         ncs,
         opts,
         quiet,
-        dir,
-        files: Vec::new(),
+        out: crate::outputs::Outputs::new(dir),
         trace_sends: (0, 0),
     };
     cx.write("spec.toml", spec.text.as_bytes())?;
@@ -188,8 +187,8 @@ pub fn run(spec: &Spec, dir: &Path, quiet: bool) -> Result<Summary, CliError> {
     let report = report_md(&cx, &summary);
     cx.write("REPORT.md", report.as_bytes())?;
     let mut summary = summary;
-    cx.files.push("summary.json".into());
-    summary.files = cx.files.clone();
+    cx.out.add("summary.json");
+    summary.files = cx.out.files().to_vec();
     crate::write_json(&dir.join("summary.json"), &summary)?;
     Ok(summary)
 }

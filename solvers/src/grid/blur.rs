@@ -695,8 +695,7 @@ impl Blur {
             })
             .collect();
         match kernels {
-            Some(kernels) if !kernels.is_empty() && (!even || Boxed::centred(grid, b)) =>
-            {
+            Some(kernels) if !kernels.is_empty() && (!even || Boxed::centred(grid, b)) => {
                 Boxed {
                     grid,
                     kernels,
