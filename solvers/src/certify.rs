@@ -236,7 +236,7 @@ impl Default for CertifyOptions {
             seed: 29,
             fit: FitOptions::default(),
             max_period: 20,
-            tune_trials: crate::simulate::TUNE_TRIALS,
+            tune_trials: crate::tuned::TUNE_TRIALS,
         }
     }
 }
@@ -309,7 +309,7 @@ pub fn certify(
     let bound = lower_bound_trials(problem, theta, values.as_ref(), &cfg, cancel)?;
     let tune_cfg = McConfig {
         trials: opts.tune_trials,
-        seed: opts.seed ^ crate::simulate::TUNE_SEED,
+        seed: opts.seed ^ crate::tuned::TUNE_SEED,
         trace_trial: None,
     };
     let tuned = tuned::tune_trigger_mc(problem, theta, &tune_cfg, cancel)?;

@@ -231,6 +231,7 @@ pub fn compare(
         _ => None,
     };
     let mut results: Vec<Compared> = Vec::with_capacity(policies.len());
+    let mut valued: Vec<(PolicyId, Evaluation)> = Vec::with_capacity(policies.len());
     for &id in policies {
         let cx = Context {
             id,
@@ -239,7 +240,7 @@ pub fn compare(
             opts,
             prepared: prep.as_ref(),
             solution: solution.as_ref(),
-            earlier: &results,
+            earlier: &valued,
         };
         let built = id.def().build(&cx)?;
         // A rule whose building did not value it is valued by the
@@ -263,6 +264,7 @@ pub fn compare(
                 }
             },
         };
+        valued.push((id, evaluation));
         results.push(Compared {
             policy: id,
             metrics: target.metrics(theta, &evaluation),

@@ -19,7 +19,6 @@
 //! any other (`experiments/tests/toy_policy.rs` does this).
 
 use crate::age;
-use crate::compare::Compared;
 use crate::dp::{self, ExactVoi, Prepared, Solution, SolveOptions};
 use crate::error::{Result, SolverError};
 use crate::evaluation::Evaluation;
@@ -225,7 +224,7 @@ impl PolicyId {
 }
 
 /// How a simulation sizes the grid of a policy's rule
-/// ([`crate::simulate::rule_options`]).
+/// (`simulate::rule_options`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum GridSizing {
     /// The grid given, or the default.
@@ -252,8 +251,9 @@ pub struct Context<'a> {
     pub prepared: Option<&'a Arc<Prepared>>,
     /// The optimum solved on them (when compared).
     pub solution: Option<&'a Solution>,
-    /// The policies of the comparison valued before this one.
-    pub earlier: &'a [Compared],
+    /// The policies of the comparison valued before this one, with their
+    /// valuations.
+    pub earlier: &'a [(PolicyId, Evaluation)],
 }
 
 impl<'a> Context<'a> {
@@ -285,8 +285,8 @@ impl<'a> Context<'a> {
     pub fn earlier(&self, id: PolicyId) -> Option<Evaluation> {
         self.earlier
             .iter()
-            .find(|c| c.policy == id)
-            .map(|c| c.evaluation)
+            .find(|(p, _)| *p == id)
+            .map(|&(_, ev)| ev)
     }
 }
 
@@ -528,8 +528,8 @@ impl PolicyDef for VoipTunedDef {
         cancel: &AtomicBool,
     ) -> Option<Result<Built>> {
         let tune = McConfig {
-            trials: crate::simulate::TUNE_TRIALS,
-            seed: cfg.seed ^ crate::simulate::TUNE_SEED,
+            trials: crate::tuned::TUNE_TRIALS,
+            seed: cfg.seed ^ crate::tuned::TUNE_SEED,
             trace_trial: None,
         };
         Some(

@@ -72,13 +72,7 @@ pub fn rule_options(
     .check()
 }
 
-/// The trials of each probe of the tuned proxy's Monte Carlo search
-/// beyond the grid ([`crate::tuned::tune_mc`]).
-pub const TUNE_TRIALS: usize = 4000;
-
-/// The search's seed is the run's with these bits flipped, so that the run
-/// values the rule on other noise paths than those it was chosen on.
-pub const TUNE_SEED: u64 = 0x9E37_79B9_7F4A_7C15;
+pub use crate::tuned::{TUNE_SEED, TUNE_TRIALS};
 
 /// Runs with at least this many trials are timed by a pilot first.
 pub const PILOT_FROM: usize = 100_000;

@@ -25,6 +25,14 @@ pub const MIN_RATIO: f64 = 1.0 / 64.0;
 /// The search ends when its bracket on θ′ spans less than this factor.
 pub const RESOLUTION: f64 = 1.1;
 
+/// The trials of each probe of the tuned proxy's Monte Carlo search
+/// beyond the grid ([`tune_mc`]).
+pub const TUNE_TRIALS: usize = 4000;
+
+/// The search's seed is the run's with these bits flipped, so that the run
+/// values the rule on other noise paths than those it was chosen on.
+pub const TUNE_SEED: u64 = 0x9E37_79B9_7F4A_7C15;
+
 /// What the tuned proxy is and how θ′ was found, in words (for records).
 pub const WHAT: &str = "send iff eta'M_k eta > theta' (charged theta per send), theta' <= theta minimising its own exact cost on the optimum's grids: a scan of theta'/theta = 1, 1/2, ..., 1/64 and a golden-section search in log theta' to the bracket (MODEL.md section 10)";
 
