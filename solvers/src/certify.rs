@@ -10,7 +10,7 @@
 //!
 //! The inner minimum sees the whole noise path; given the path, η_k is
 //! fixed by the time of the last send, so it is a DP over (k, last send)
-//! with O(K²) states a path ([`path_bound`]). With V̂ = V* every path gives
+//! with O(K²) states a path (`path_bound`). With V̂ = V* every path gives
 //! V*_0 exactly (the sum telescopes along optimal decisions and exceeds it
 //! along others), so the variance collapses as V̂ approaches V*.
 //!

@@ -8,7 +8,7 @@
 //! the summary keys of `dp_solve` from the name
 //! ([`crate::ThetaReport::keyed_figures`]), `compare`'s records
 //! ([`crate::Comparison::records`]) and the studies' rows from the label,
-//! the valuation from the rule's [`PolicyKind`] ([`crate::compare()`]).
+//! the valuation from the rule's [`PolicyKind`](voi::policy::PolicyKind) ([`crate::compare()`]).
 //!
 //! **Adding a policy.** A built-in one is a [`PolicyId`] variant, a unit
 //! struct implementing [`PolicyDef`], its arm in [`PolicyId::def`] and its

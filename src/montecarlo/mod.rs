@@ -338,7 +338,7 @@ impl Work {
 type TrialSums = [f64; 6];
 
 /// Bytes a run keeps per trial while it runs, for `policies` policies: each
-/// trial's sums (a vector of one [`TrialSums`] a policy, with the
+/// trial's sums (a vector of one `TrialSums` a policy, with the
 /// allocator's header), and the per-trial columns the estimates are taken
 /// over (at most eight f64 columns of one policy at a time).
 pub fn bytes_per_trial(policies: usize) -> u64 {

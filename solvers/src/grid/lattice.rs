@@ -108,7 +108,7 @@ impl Grid {
     /// The largest ratio of a cell's width to the other cell at one of
     /// its nodes (1 on a uniform grid): the curvature term of the
     /// interpolation is at most this times a quarter of the table's range
-    /// per axis (the floor of [`crate::bellman::add_and_floor`]).
+    /// per axis (the floor of `bellman::add_and_floor`).
     pub fn curvature_ratio(&self) -> f64 {
         if !self.is_graded() {
             return 1.0;
