@@ -52,10 +52,6 @@ impl<'a> Outputs<'a> {
     pub fn add(&mut self, name: &str) {
         self.files.push(name.to_string());
     }
-    /// The folder.
-    pub fn dir(&self) -> &'a Path {
-        self.dir
-    }
     /// The names written, in order.
     pub fn files(&self) -> &[String] {
         &self.files

@@ -107,10 +107,25 @@ fn a_toy_policy_is_valued_in_compare_records_and_the_dp_solve_summary() {
         .expect("a toy record");
     assert!(same(r.total_cost, want), "{} vs {want}", r.total_cost);
     // A different rule from VoIP's (the test is not vacuous), and not below
-    // the optimum by more than the grid could explain.
+    // the optimum by more than the grid's discretisation estimate (the
+    // optimum's change on a grid of half the resolution).
     let voip = records.iter().find(|r| r.policy == "voip").unwrap();
     assert!((voip.total_cost - r.total_cost).abs() > 1e-6 * want);
-    assert!(r.gap.unwrap() > -1e-3, "gap {:?}", r.gap);
+    let target = Target::Plant(&ncs);
+    let d = voi_solvers::discretisation_error(
+        &target,
+        THETA,
+        &opts(),
+        cmp.backward_cost(&target).unwrap(),
+    )
+    .unwrap()
+    .error;
+    let optimal = cmp.optimal_cost().unwrap();
+    assert!(
+        r.total_cost >= optimal - d,
+        "{} below {optimal} − {d}",
+        r.total_cost
+    );
     assert_eq!(cmp.get(toy).unwrap().policy.label(), "toy");
 
     // dp_solve's summary, with the toy among the report's policies.
