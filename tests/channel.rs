@@ -417,3 +417,138 @@ fn the_paired_model_gap_is_zero_for_an_exact_model() {
         assert_eq!(json(&plain), json(&res));
     }
 }
+
+/// `compare_on_channel` builds each rule for the problem its definition
+/// names, against the same rules built and valued one by one: under a
+/// random delay the paper's VoIP on the configured system (valued on the
+/// averaged problem, boxes widened as needed), the loss-aware proxy on the
+/// averaged problem — where it is the plain rule of the averaged weight,
+/// `voip_avg_delay` — and the optimum there; under loss the AoI rule and
+/// the age optimum on the lossy problem. Equal to the bit: the same
+/// recursion on the same grids.
+#[test]
+fn compare_on_channel_builds_each_rule_for_its_problem() {
+    use voi_solvers::compare::{compare_on_channel, evaluate, evaluate_widening, BuiltFor};
+    use voi_solvers::{PolicyId, SolveOptions};
+    let sys = voi::preset("paper").unwrap();
+    let theta = 0.3;
+    let opts = SolveOptions::default();
+    let d = sys.delay();
+    let random = Channel {
+        delay: vec![(d, 0.5), (d + 1, 0.5)],
+        loss: Loss::None,
+        acks: false,
+    };
+    let ids = [PolicyId::Optimal, PolicyId::Voip, PolicyId::VoipLossAware];
+    let on = compare_on_channel(&sys, &random, theta, &ids, &opts).unwrap();
+    let (averaged, model) = NcsProblem::on_channel(&sys, &random).unwrap();
+    assert_eq!(on.model, model);
+    let configured = NcsProblem::new(&sys).unwrap();
+    let r = &on.comparison.results;
+    let labels: Vec<String> = r.iter().map(|c| c.label()).collect();
+    assert_eq!(labels, ["optimal", "voip", "voip_avg_delay"]);
+    assert_eq!(r[1].built_for, BuiltFor::Configured);
+    assert_eq!(r[2].built_for, BuiltFor::Channel(model));
+    let paper = Voip::new(&configured.trigger, theta).unwrap();
+    let paper_ev = evaluate_widening(&averaged.trigger, theta, &paper, &opts).unwrap();
+    assert_eq!(r[1].evaluation.cost, paper_ev.cost);
+    assert_eq!(r[1].evaluation.sends, paper_ev.sends);
+    let avg = Voip::new(&averaged.trigger, theta).unwrap();
+    let avg_ev = evaluate(&averaged.trigger, theta, &avg, &opts).unwrap();
+    assert_eq!(r[2].evaluation.cost, avg_ev.cost);
+    let opt = voi_solvers::dp::solve(&averaged.trigger, theta, &opts).unwrap();
+    assert_eq!(r[0].evaluation.cost, opt.evaluate(&opts).unwrap().cost);
+    // The two rules differ, and neither beats the optimum of the problem.
+    assert_ne!(paper_ev.cost, avg_ev.cost);
+    for c in &r[1..] {
+        assert!(c.evaluation.cost >= r[0].evaluation.cost - 1e-9 * r[0].evaluation.cost.abs());
+    }
+
+    let lossy = Channel {
+        delay: vec![(d, 1.0)],
+        loss: Loss::Bernoulli(0.3),
+        acks: true,
+    };
+    let ids = [PolicyId::Voip, PolicyId::Aoi, PolicyId::AgeOptimal];
+    let on = compare_on_channel(&sys, &lossy, theta, &ids, &opts).unwrap();
+    let r = &on.comparison.results;
+    let built: Vec<BuiltFor> = r.iter().map(|c| c.built_for).collect();
+    let exact = BuiltFor::Channel(voi::problem::DpModel::Exact);
+    assert_eq!(built, [BuiltFor::Configured, exact, exact]);
+    let lossy_ncs = configured.with_loss(0.3).unwrap();
+    // The AoI rule of the lossy problem discounts by the delivery (a rule
+    // of its own, not the configured one's).
+    let aoi = voi::policy::Aoi::new(&lossy_ncs.trigger, theta).unwrap();
+    let aoi_ev = evaluate(&lossy_ncs.trigger, theta, &aoi, &opts).unwrap();
+    assert_eq!(r[1].evaluation.cost, aoi_ev.cost);
+    let plain = voi::policy::Aoi::new(&configured.trigger, theta).unwrap();
+    let plain_ev = evaluate(&lossy_ncs.trigger, theta, &plain, &opts).unwrap();
+    assert_ne!(plain_ev.cost, aoi_ev.cost);
+    let (age_ev, _) = voi_solvers::age::age_optimal(&lossy_ncs.trigger, theta).unwrap();
+    assert_eq!(r[2].evaluation.cost, age_ev.cost);
+    // On the configured channel itself every rule is the configured one's.
+    let on = compare_on_channel(&sys, &Channel::constant(d), theta, &ids, &opts).unwrap();
+    assert!(on
+        .comparison
+        .results
+        .iter()
+        .all(|c| c.built_for == BuiltFor::Configured));
+}
+
+/// `simulate_policy` builds each rule for the problem its definition names
+/// (the same as `compare_on_channel`): under acknowledged loss the AoI rule
+/// of the lossy problem, whose run is that of `Aoi::new` on it to the bit;
+/// the paper's VoIP of the configured system. The record labels a rule of
+/// a random delay's averaged problem by its name there.
+#[test]
+fn simulate_builds_each_rule_for_its_problem() {
+    use voi_solvers::compare::BuiltFor;
+    use voi_solvers::simulate::simulate_policy;
+    use voi_solvers::{PolicyId, SolveOptions};
+    let sys = voi::preset("paper").unwrap();
+    let ncs = NcsProblem::new(&sys).unwrap();
+    let theta = 0.3;
+    let opts = SolveOptions::default();
+    let stop = AtomicBool::new(false);
+    let c = McConfig {
+        trials: 400,
+        seed: 3,
+        trace_trial: None,
+    };
+    let lossy = Channel {
+        delay: vec![(sys.delay(), 1.0)],
+        loss: Loss::Bernoulli(0.3),
+        acks: true,
+    };
+    let sim =
+        |id, ch: &Channel| simulate_policy(&ncs, id, theta, ch, &c, &opts, &stop, None).unwrap();
+    let aoi = sim(PolicyId::Aoi, &lossy);
+    assert_eq!(
+        aoi.built_for,
+        BuiltFor::Channel(voi::problem::DpModel::Exact)
+    );
+    let rule = voi::policy::Aoi::new(&ncs.with_loss(0.3).unwrap().trigger, theta).unwrap();
+    let direct = with(
+        &ncs,
+        &[Entry {
+            policy: &rule,
+            theta,
+        }],
+        &c,
+        &lossy,
+    );
+    assert_eq!(
+        serde_json::to_string(&aoi.report).unwrap(),
+        serde_json::to_string(&direct.reports[0]).unwrap()
+    );
+    assert_eq!(sim(PolicyId::Voip, &lossy).built_for, BuiltFor::Configured);
+    let random = Channel {
+        delay: vec![(sys.delay(), 0.5), (sys.delay() + 1, 0.5)],
+        loss: Loss::None,
+        acks: false,
+    };
+    let avg = sim(PolicyId::VoipLossAware, &random);
+    let record = avg.record(&sys, &random, c.seed);
+    assert_eq!(record["policy"], "voip_avg_delay");
+    assert_eq!(record["rule_built_for"], avg.built_for.describe());
+}

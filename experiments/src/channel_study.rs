@@ -33,7 +33,7 @@ use voi::model::SystemSpec;
 use voi::montecarlo::{run_paired_with_model, Channel, Entry, Loss, McConfig};
 use voi::policy::Policy;
 use voi::{NcsProblem, System};
-use voi_solvers::{compare, dp, PolicyId, SolveOptions, SolveParams, Target};
+use voi_solvers::{dp, PolicyId, SolveOptions, SolveParams};
 
 /// The `[channel_study]` table.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -253,49 +253,38 @@ impl Study {
             };
             ("delay", mean, ch)
         };
-        let (ncs, _) = NcsProblem::on_channel(&self.system, &channel)?;
+        // The paper's VoIP is built on the configured system on every
+        // channel; under a random delay the proxy of the DP's problem is
+        // the rule with the pmf-averaged weight (`voip_avg_delay`, the
+        // loss-aware definition on a channel without loss).
         let mut ids = vec![PolicyId::Optimal, PolicyId::Voip];
         if kind == "loss" {
             ids.extend([PolicyId::VoipLossAware, PolicyId::Aoi, PolicyId::AgeOptimal]);
+        } else {
+            ids.push(PolicyId::VoipLossAware);
         }
         ids.push(PolicyId::periodic(s.period));
-        let cmp = compare(&Target::Plant(&ncs), theta, &ids, &opts)?;
-        // Under a random delay the proxy the DP's problem defines uses the
-        // pmf-averaged weight (`voip_avg_delay`); the paper's rule uses the
-        // configured delay's weights: built on the configured system,
-        // valued on the averaged problem.
-        let paper_voip = if kind == "delay" {
-            let configured = NcsProblem::new(&self.system)?;
-            let rule = voi::policy::Voip::new(&configured.trigger, theta)?;
-            // Its no-send sets are those of the configured weights, which
-            // the averaged problem's boxes need not hold (near the end of
-            // the horizon the configured weight is the smaller).
-            let ev = voi_solvers::compare::evaluate_widening(&ncs.trigger, theta, &rule, &opts)?;
-            Some((rule, Target::Plant(&ncs).metrics(theta, &ev)))
-        } else {
-            None
-        };
-        let mut named: Vec<(&str, &dyn Policy, voi::Metrics, usize)> = cmp
+        let voi_solvers::compare::OnChannel {
+            ncs,
+            comparison: cmp,
+            ..
+        } = voi_solvers::compare::compare_on_channel(&self.system, &channel, theta, &ids, &opts)?;
+        let named: Vec<(&str, &dyn Policy, voi::Metrics, usize)> = cmp
             .results
             .iter()
             .map(|c| {
-                // Under a random delay the proxy is built on the DP's
-                // problem, whose weight is the pmf-averaged one: that rule
-                // has its own name.
-                let name = match (kind, c.policy) {
-                    ("delay", PolicyId::Voip) => "voip_avg_delay",
-                    _ => c.policy.name(),
-                };
                 let retry = match c.policy {
                     PolicyId::Periodic { period, .. } => period,
                     _ => 1,
                 };
-                (name, c.rule.as_policy(), c.metrics, retry)
+                (
+                    c.policy.name_for(c.built_for),
+                    c.rule.as_policy(),
+                    c.metrics,
+                    retry,
+                )
             })
             .collect();
-        if let Some((rule, m)) = &paper_voip {
-            named.insert(1, ("voip", rule as &dyn Policy, *m, 1));
-        }
         let entries: Vec<Entry> = named
             .iter()
             .map(|&(_, policy, _, _)| Entry { policy, theta })

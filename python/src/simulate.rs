@@ -191,8 +191,10 @@ fn channel(obj: Option<&Bound<'_, PyAny>>, tau: usize) -> PyResult<Channel> {
 ///     ``lqg_cost``, ``lqg_cost_se``, ``total_cost``, ``total_cost_se``,
 ///     ``ci95`` (a dict of [low, high] per quantity), ``delay``,
 ///     ``horizon``, ``system`` (its matrices), ``channel`` (``loss`` is None
-///     without loss), ``rule_built_for`` and ``version``. A quantity that is
-///     the same in every trial has a standard error of exactly 0.
+///     without loss), ``rule_built_for`` (the problem the rule was built
+///     on, as its definition says: the configured system, or the simulated
+///     channel's DP problem) and ``version``. A quantity that is the same
+///     in every trial has a standard error of exactly 0.
 ///
 /// Raises
 /// ------
@@ -302,8 +304,7 @@ pub fn simulate<'py>(
         };
         let sim =
             voi_solvers::simulate::simulate_policy(ncs, id, theta, &ch, &cfg, &opts, cancel, None)?;
-        let periodic = (name == "periodic").then_some((period, offset));
-        Ok(sim.record(sys, &ch, seed, periodic))
+        Ok(sim.record(sys, &ch, seed))
     })?;
     to_py(py, &json)
 }

@@ -10,6 +10,9 @@
 //!   are exact, QuantEcon's `DiscreteDP` style), and turns the expected
 //!   totals into the reported figures once ([`Target::metrics`]). Every
 //!   binary, study and test that compares policies calls it.
+//! - [`compare_on_channel`] does the same on a channel's DP problem, each
+//!   rule built for the problem its definition names (the channel's, or
+//!   the configured system's: [`BuiltFor`]).
 //!
 //! A policy is defined in [`crate::policies`]; nothing here names one
 //! but the optimum, which a comparison solves once for all.
@@ -19,11 +22,12 @@ use crate::dp::{self, Prepared, Solution, SolveOptions};
 use crate::error::{Result, SolverError};
 use crate::evaluation::Evaluation;
 use crate::policies::Context;
-pub use crate::policies::{build, PolicyId, Rule};
+pub use crate::policies::{build, BuiltFor, PolicyId, Rule};
 use std::sync::Arc;
+use voi::montecarlo::Channel;
 use voi::policy::{Periodic, Policy, PolicyKind};
-use voi::problem::TriggerProblem;
-use voi::{Metrics, NcsProblem};
+use voi::problem::{DpModel, TriggerProblem};
+use voi::{Metrics, NcsProblem, System};
 
 /// Exact evaluation of any policy: (k, η)-feedback policies on the grid,
 /// schedule-only policies exactly over the schedule.
@@ -117,6 +121,8 @@ impl<'a> Target<'a> {
 #[derive(Debug, Clone)]
 pub struct Compared {
     pub policy: PolicyId,
+    /// The problem its rule was built on (with `policy`, its identity).
+    pub built_for: BuiltFor,
     /// The expected totals of the triggering problem.
     pub evaluation: Evaluation,
     /// The reported figures (θ applied once, here).
@@ -136,6 +142,14 @@ pub struct Comparison {
     pub solution: Option<Solution>,
     /// The policies in the order asked for.
     pub results: Vec<Compared>,
+}
+
+impl Compared {
+    /// The label of this result ([`PolicyId::label_for`] its
+    /// [`Compared::built_for`]).
+    pub fn label(&self) -> String {
+        self.policy.label_for(self.built_for)
+    }
 }
 
 impl Comparison {
@@ -192,7 +206,7 @@ impl Comparison {
                 let schedule = c.policy.schedule();
                 Record {
                     theta: self.theta,
-                    policy: c.policy.label(),
+                    policy: c.label(),
                     period: schedule.map(|s| s.0),
                     offset: schedule.map(|s| s.1),
                     total_cost: m.total_cost,
@@ -216,6 +230,70 @@ pub fn compare(
     policies: &[PolicyId],
     opts: &SolveOptions,
 ) -> Result<Comparison> {
+    compare_with(target, theta, policies, opts, None)
+}
+
+/// A comparison on a channel's DP problem ([`compare_on_channel`]).
+#[derive(Debug, Clone)]
+pub struct OnChannel {
+    /// The channel's DP problem ([`NcsProblem::on_channel`]).
+    pub ncs: NcsProblem,
+    /// How its values relate to the channel's.
+    pub model: DpModel,
+    pub comparison: Comparison,
+}
+
+/// Values `policies` at price θ on the DP problem of `channel` for
+/// `system` ([`NcsProblem::on_channel`]), as [`compare`] does, each rule
+/// built for the problem its definition names
+/// ([`crate::policies::PolicyDef::built_for_channel`]): the optima and the
+/// channel-aware rules on the channel's problem, the others (the paper's
+/// VoIP) on the configured system, valued on the channel's problem (with
+/// boxes widened where their no-send sets leave the channel's,
+/// [`evaluate_widening`]). On the configured channel itself this is
+/// [`compare`] on the configured system.
+pub fn compare_on_channel(
+    system: &System,
+    channel: &Channel,
+    theta: f64,
+    policies: &[PolicyId],
+    opts: &SolveOptions,
+) -> Result<OnChannel> {
+    if *channel == Channel::constant(system.delay()) {
+        let ncs = NcsProblem::new(system)?;
+        let comparison = compare(&Target::Plant(&ncs), theta, policies, opts)?;
+        return Ok(OnChannel {
+            ncs,
+            model: DpModel::Exact,
+            comparison,
+        });
+    }
+    let (ncs, model) = NcsProblem::on_channel(system, channel)?;
+    let configured = NcsProblem::new(system)?;
+    let comparison = compare_with(
+        &Target::Plant(&ncs),
+        theta,
+        policies,
+        opts,
+        Some((&configured.trigger, model)),
+    )?;
+    Ok(OnChannel {
+        ncs,
+        model,
+        comparison,
+    })
+}
+
+/// [`compare`]; with `channel` = (the configured problem, the channel's
+/// model), `target` is a channel's problem and the policies not built for
+/// the channel are built on the configured problem.
+fn compare_with(
+    target: &Target,
+    theta: f64,
+    policies: &[PolicyId],
+    opts: &SolveOptions,
+    channel: Option<(&TriggerProblem, DpModel)>,
+) -> Result<Comparison> {
     let tp = target.trigger();
     voi::policy::check_theta(theta)?;
     // A θ queued behind a cancelled one stops before it prepares a grid.
@@ -231,22 +309,39 @@ pub fn compare(
         _ => None,
     };
     let mut results: Vec<Compared> = Vec::with_capacity(policies.len());
+    // The valuations a later rule may reuse: those of rules built on the
+    // compared problem.
     let mut valued: Vec<(PolicyId, Evaluation)> = Vec::with_capacity(policies.len());
     for &id in policies {
-        let cx = Context {
-            id,
-            problem: tp,
-            theta,
-            opts,
-            prepared: prep.as_ref(),
-            solution: solution.as_ref(),
-            earlier: &valued,
+        let def = id.def();
+        let (built_for, on_configured) = match channel {
+            Some((_, model)) if def.built_for_channel() => (BuiltFor::Channel(model), None),
+            Some((configured, _)) => (BuiltFor::Configured, Some(configured)),
+            None => (BuiltFor::Configured, None),
         };
-        let built = id.def().build(&cx)?;
-        // A rule whose building did not value it is valued by the
-        // recursion of its kind, on the shared grids when it is a
-        // (k, η)-feedback one.
-        let evaluation = match built.evaluation {
+        let cx = match on_configured {
+            // Nothing of the channel's problem serves a rule built on
+            // another one.
+            Some(configured) => Context {
+                earlier: &[],
+                ..Context::alone(id, configured, theta, opts)
+            },
+            None => Context {
+                id,
+                problem: tp,
+                theta,
+                opts,
+                prepared: prep.as_ref(),
+                solution: solution.as_ref(),
+                earlier: &valued,
+            },
+        };
+        let built = def.build(&cx)?;
+        // A rule whose building did not value it on the compared problem
+        // is valued by the recursion of its kind, on the shared grids when
+        // it is a (k, η)-feedback one.
+        let own = built.evaluation.filter(|_| on_configured.is_none());
+        let evaluation = match own {
             Some(ev) => ev,
             None => match built.rule.as_policy().kind() {
                 PolicyKind::ScheduleOnly => {
@@ -260,13 +355,24 @@ pub fn compare(
                             "its rule is a (k, η)-feedback one, but its definition says it needs no grid (PolicyDef::needs_grid)",
                         ))
                     })?;
-                    dp::evaluate_prepared(p, theta, built.rule.as_policy(), opts)?
+                    let rule = built.rule.as_policy();
+                    match dp::evaluate_prepared(p, theta, rule, opts) {
+                        // A rule of another problem may send outside the
+                        // boxes of this one's.
+                        Err(SolverError::BoxTooSmall { .. }) if on_configured.is_some() => {
+                            evaluate_widening(tp, theta, rule, opts)?
+                        }
+                        r => r?,
+                    }
                 }
             },
         };
-        valued.push((id, evaluation));
+        if on_configured.is_none() {
+            valued.push((id, evaluation));
+        }
         results.push(Compared {
             policy: id,
+            built_for,
             metrics: target.metrics(theta, &evaluation),
             evaluation,
             rule: built.rule,

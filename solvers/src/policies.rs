@@ -26,7 +26,7 @@ use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 use voi::montecarlo::{Channel, McConfig};
 use voi::policy::{Always, Aoi, Never, Periodic, Policy, Voip};
-use voi::problem::TriggerProblem;
+use voi::problem::{DpModel, TriggerProblem};
 use voi::NcsProblem;
 
 /// The policies the toolkit compares (MODEL.md §6), by what defines them;
@@ -147,6 +147,24 @@ impl PolicyId {
             _ => self.name().to_string(),
         }
     }
+    /// The name of this policy's rule built for `built`: [`PolicyId::name`]
+    /// but where the definition names the rule of a channel's DP problem
+    /// otherwise ([`PolicyDef::name_for`]: the loss-aware proxy under a
+    /// random delay is `voip_avg_delay`, the rule with the pmf-averaged
+    /// weight).
+    pub fn name_for(&self, built: BuiltFor) -> &'static str {
+        match built {
+            BuiltFor::Channel(model) => self.def().name_for(model),
+            BuiltFor::Configured => self.name(),
+        }
+    }
+    /// [`PolicyId::label`] with [`PolicyId::name_for`] `built`.
+    pub fn label_for(&self, built: BuiltFor) -> String {
+        match self.schedule() {
+            Some(_) => self.label(),
+            None => self.name_for(built).to_string(),
+        }
+    }
     /// (period, offset) of a periodic schedule.
     pub fn schedule(&self) -> Option<(usize, usize)> {
         match *self {
@@ -220,6 +238,34 @@ impl PolicyId {
     /// Periodic with period p and offset 0.
     pub fn periodic(period: usize) -> PolicyId {
         PolicyId::Periodic { period, offset: 0 }
+    }
+}
+
+/// The problem a policy's rule was built on: with the policy, its
+/// identity in a comparison ([`crate::compare::Compared::built_for`]) and
+/// a simulation ([`crate::simulate::Simulated::built_for`]). Which one a
+/// policy takes on a channel other than the configured one is its
+/// definition's [`PolicyDef::built_for_channel`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BuiltFor {
+    /// The configured system (constant delay, no loss), or the abstract
+    /// problem given.
+    Configured,
+    /// The DP problem of the channel compared or simulated
+    /// ([`NcsProblem::on_channel`]), exact or pmf-averaged.
+    Channel(DpModel),
+}
+
+impl BuiltFor {
+    /// In words (`rule_built_for` of `simulate --json`).
+    pub fn describe(&self) -> &'static str {
+        match self {
+            BuiltFor::Configured => "the configured system (constant delay, no loss)",
+            BuiltFor::Channel(DpModel::Exact) => "the simulated channel (exact DP model)",
+            BuiltFor::Channel(DpModel::AveragedWeight) => {
+                "the simulated channel (pmf-averaged stage weight, an approximation)"
+            }
+        }
     }
 }
 
@@ -329,11 +375,19 @@ pub trait PolicyDef: Send + Sync {
     fn needs_theta(&self) -> bool {
         true
     }
-    /// On a simulated channel other than the configured one, the rule is
-    /// built on the DP problem of that channel (the optimum and the rules
-    /// tuned to it); else on the configured system.
+    /// On a channel other than the configured one (simulated, or compared
+    /// by [`crate::compare::compare_on_channel`]), the rule is built on the
+    /// DP problem of that channel (the optima and the rules that read the
+    /// channel: the loss-aware proxy, the AoI rule's delivery discount of
+    /// docs/channel.md); else on the configured system (the paper's VoIP on
+    /// every channel).
     fn built_for_channel(&self) -> bool {
         false
+    }
+    /// The name of the rule built on a channel's DP problem of this
+    /// `model`; [`PolicyDef::name`] unless the definition says otherwise.
+    fn name_for(&self, _model: DpModel) -> &'static str {
+        self.name()
     }
     /// How a simulation sizes its grid.
     fn grid_sizing(&self) -> GridSizing {
@@ -476,6 +530,14 @@ impl PolicyDef for VoipLossAwareDef {
     fn built_for_channel(&self) -> bool {
         true
     }
+    /// Under a random delay (no loss) the proxy of the channel's DP problem
+    /// is the rule with the pmf-averaged weight, no longer loss-aware.
+    fn name_for(&self, model: DpModel) -> &'static str {
+        match model {
+            DpModel::Exact => self.name(),
+            DpModel::AveragedWeight => "voip_avg_delay",
+        }
+    }
     fn build(&self, cx: &Context) -> Result<Built> {
         Ok(Built::rule(Rule::Voip(Voip::loss_aware(
             cx.problem, cx.theta,
@@ -572,6 +634,9 @@ impl PolicyDef for AoiDef {
     fn needs_grid(&self) -> bool {
         false
     }
+    fn built_for_channel(&self) -> bool {
+        true
+    }
     fn build(&self, cx: &Context) -> Result<Built> {
         Ok(Built::rule(Rule::Aoi(Aoi::new(cx.problem, cx.theta)?)))
     }
@@ -587,6 +652,9 @@ impl PolicyDef for AgeOptimalDef {
     }
     fn needs_grid(&self) -> bool {
         false
+    }
+    fn built_for_channel(&self) -> bool {
+        true
     }
     /// The age DP's rule with the value it gives.
     fn build(&self, cx: &Context) -> Result<Built> {

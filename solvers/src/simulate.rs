@@ -4,7 +4,7 @@
 
 use crate::dp::{self, SolveOptions, SolveParams};
 use crate::error::Result;
-use crate::policies::{Context, GridSizing, PolicyId};
+use crate::policies::{BuiltFor, Context, GridSizing, PolicyId};
 use std::sync::atomic::AtomicBool;
 use voi::montecarlo::{run_with_channel, Channel, Entry, McConfig, PolicyReport};
 use voi::problem::TriggerProblem;
@@ -14,8 +14,11 @@ use voi::{NcsProblem, System};
 #[derive(Debug, Clone)]
 pub struct Simulated {
     pub report: PolicyReport,
-    /// `rule_built_for` of the JSON record.
-    pub built_for: &'static str,
+    /// The policy simulated.
+    pub policy: PolicyId,
+    /// The problem its rule was built on (`rule_built_for` of the JSON
+    /// record, [`BuiltFor::describe`]).
+    pub built_for: BuiltFor,
     /// The tuned proxy's θ′ (`threshold` of the record), for
     /// [`PolicyId::VoipTuned`].
     pub threshold: Option<f64>,
@@ -118,18 +121,9 @@ pub fn simulate_policy(
     let for_channel = def.built_for_channel() && *channel != Channel::constant(system.delay());
     let (built_on, built_for) = if for_channel {
         let (c, model) = NcsProblem::on_channel(system, channel)?;
-        let what = match model {
-            voi::problem::DpModel::Exact => "the simulated channel (exact DP model)",
-            voi::problem::DpModel::AveragedWeight => {
-                "the simulated channel (pmf-averaged stage weight, an approximation)"
-            }
-        };
-        (std::borrow::Cow::Owned(c), what)
+        (std::borrow::Cow::Owned(c), BuiltFor::Channel(model))
     } else {
-        (
-            std::borrow::Cow::Borrowed(ncs),
-            "the configured system (constant delay, no loss)",
-        )
+        (std::borrow::Cow::Borrowed(ncs), BuiltFor::Configured)
     };
     voi::policy::check_theta(theta)?;
     let built = match def.build(&Context::alone(id, &built_on.trigger, theta, opts)) {
@@ -180,29 +174,21 @@ pub fn simulate_policy(
     let threshold = built.search.map(|s| s.threshold);
     Ok(Simulated {
         report: res.reports[0].clone(),
+        policy: id,
         built_for,
         threshold,
     })
 }
 
 impl Simulated {
-    /// The record `simulate --json` prints; `periodic` is (period, offset)
-    /// of a periodic policy.
-    pub fn record(
-        &self,
-        system: &System,
-        channel: &Channel,
-        seed: u64,
-        periodic: Option<(usize, usize)>,
-    ) -> serde_json::Value {
+    /// The record `simulate --json` prints.
+    pub fn record(&self, system: &System, channel: &Channel, seed: u64) -> serde_json::Value {
         let r = &self.report;
-        // The label that names the policy alone: periodic with its period
-        // (and a non-zero offset), as `compare` and the studies label it.
-        let label = match periodic {
-            Some((p, 0)) => format!("periodic:{p}"),
-            Some((p, o)) => format!("periodic:{p}:{o}"),
-            None => r.policy.clone(),
-        };
+        // The label that names the rule alone, as `compare` and the
+        // studies label it: periodic with its period (and a non-zero
+        // offset), a rule of the channel's problem by its name there.
+        let label = self.policy.label_for(self.built_for);
+        let periodic = self.policy.schedule();
         // No loss is `null`, not the variant's name.
         let mut channel_json = serde_json::to_value(channel).unwrap_or(serde_json::Value::Null);
         if let Some(l) = channel_json.get_mut("loss") {
@@ -235,7 +221,7 @@ impl Simulated {
             "horizon": system.horizon(),
             "system": system.spec(),
             "channel": channel_json,
-            "rule_built_for": self.built_for,
+            "rule_built_for": self.built_for.describe(),
             "version": voi::VERSION,
         });
         if let Some(t) = self.threshold {

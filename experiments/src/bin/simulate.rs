@@ -234,8 +234,7 @@ fn simulate(args: Args) -> Result<(), CliError> {
     )?;
     let r = &sim.report;
     if args.json {
-        let periodic = (args.policy == "periodic").then_some((args.period, args.offset));
-        let v = sim.record(&system, &ch, args.seed, periodic);
+        let v = sim.record(&system, &ch, args.seed);
         println!("{}", serde_json::to_string(&v).map_err(CliError::internal)?);
     } else {
         println!(

@@ -881,7 +881,9 @@ def simulate(
         ``total_cost`` with their standard errors (``rate_se``, ...);
         ``ci95`` (a dict of ``[low, high]`` 95 % confidence intervals of
         the four); ``delay``, ``horizon``, ``system``, ``channel``,
-        ``rule_built_for`` and ``version``.
+        ``rule_built_for`` (the problem the rule was built on, as its
+        definition says: the configured system, or the simulated channel's
+        DP problem) and ``version``.
 
     Raises
     ------
