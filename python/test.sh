@@ -1,9 +1,7 @@
 #!/usr/bin/env bash
 # The Python package's tests, on a fresh machine or again: creates (or
-# reuses) the venv python/.venv, installs maturin, numpy, pytest,
-# python-control, the type checker and what the examples need to be
-# checked (mypy, pandas, pandas-stubs, matplotlib) and zig (ziglang) into
-# it, builds the release binaries the tests compare against, builds ONE
+# reuses) the venv python/.venv with what the tests need (python/venv.sh),
+# builds the release binaries the tests compare against, builds ONE
 # wheel of the package (the stable ABI, cp39-abi3, manylinux_2_17 on
 # Linux; with the workspace's target/, so the compiled release
 # dependencies are reused), installs that wheel into the venv and runs
@@ -12,11 +10,8 @@
 set -euo pipefail
 cd "$(dirname "$0")"
 venv=.venv
-if [ ! -x "$venv/bin/python" ]; then
-  "${PYTHON:-python3}" -m venv "$venv"
-fi
+./venv.sh
 pip() { "$venv/bin/python" -m pip --disable-pip-version-check "$@"; }
-pip install --quiet "maturin>=1.9.4,<2" numpy pytest control "mypy~=2.5.0" pandas pandas-stubs matplotlib ziglang
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$(cd .. && pwd)/target}"
 # The CLI the tests check the module against, from these sources.
 (cd .. && nice -n 10 cargo build --release --quiet --bin dp_solve --bin simulate --bin certify)

@@ -121,7 +121,7 @@ fn bound_and_fitted_trigger_on_the_dc_motor() {
 
 /// Every θ of the benchmark spec on every preset, the four-state ones
 /// included (about 9 min on two cores, so not in the default run):
-/// `cargo test --release --test certify -- --ignored`.
+/// `cargo test --release --test all certify:: -- --ignored`.
 #[test]
 #[ignore]
 fn bound_and_fitted_trigger_on_every_preset_every_theta() {

@@ -2,8 +2,8 @@
 //! policy within three standard errors (MODEL.md §8), on the paper preset
 //! and on a scalar plant with Gaussian x_0.
 
-mod common;
-use common::{assert_dp_matches_mc, compare_five, entries, scalar_system};
+use crate::common;
+use crate::common::{assert_dp_matches_mc, compare_five, entries, scalar_system};
 use voi::montecarlo::{run, McConfig};
 use voi::NcsProblem;
 use voi_solvers::{PolicyId, Rule, SolveOptions};

@@ -6,8 +6,7 @@
 //! simulator's generic path above `voi::fixed::FIXED_MAX` checked against
 //! an independent method.
 
-mod common;
-use common::{assert_dp_matches_mc, entries};
+use crate::common::{assert_dp_matches_mc, entries};
 use voi::montecarlo::{run, McConfig};
 use voi::NcsProblem;
 use voi_solvers::report::Mode;

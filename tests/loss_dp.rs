@@ -3,8 +3,8 @@
 //! Carlo run on the lossy channel of the simulator within three standard
 //! errors.
 
-mod common;
-use common::{assert_dp_matches_mc, entries, scalar_system};
+use crate::common;
+use crate::common::{assert_dp_matches_mc, entries, scalar_system};
 use std::sync::atomic::AtomicBool;
 use voi::linalg::{trace_prod, Matrix};
 use voi::montecarlo::{run_with_channel, Channel, Loss, McConfig};

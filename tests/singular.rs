@@ -4,8 +4,8 @@
 //! is below the proxy at every θ, the result converges in grid and box,
 //! and an almost singular weight tends to the singular result.
 
-mod common;
-use common::{assert_dp_matches_mc, entries};
+use crate::common;
+use crate::common::{assert_dp_matches_mc, entries};
 use voi::montecarlo::{run, McConfig};
 use voi::problem::TriggerSpec;
 use voi::NcsProblem;

@@ -6,8 +6,7 @@
 //! threshold θ′, agrees with a Monte Carlo of the same rule within three
 //! standard errors.
 
-mod common;
-use common::{assert_dp_matches_mc, entries};
+use crate::common::{assert_dp_matches_mc, entries};
 use voi::montecarlo::{run, McConfig};
 use voi::NcsProblem;
 use voi_solvers::{compare, discretisation_error, tuned, PolicyId, SolveParams, Target};

@@ -4,8 +4,7 @@
 //! DP's predictions agree with Monte Carlo, and a run split into two
 //! shards merges into the single run.
 
-mod common;
-use common::{assert_drawn, ok, reproduce, scratch};
+use crate::common::{assert_drawn, ok, reproduce, scratch};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 

@@ -2,8 +2,7 @@
 //! the exact lossy DP agrees with Monte Carlo on that channel, and a sweep
 //! split into shards merges into the single run byte for byte.
 
-mod common;
-use common::{assert_drawn, ok, reproduce, scratch};
+use crate::common::{assert_drawn, ok, reproduce, scratch};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

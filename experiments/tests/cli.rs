@@ -1,9 +1,7 @@
 //! The binaries as a user runs them: output, determinism, bad input.
 
-mod common;
-use common::scratch;
-#[path = "../../tests/common/renewal.rs"]
-mod renewal;
+use crate::common::scratch;
+use crate::renewal;
 use std::path::PathBuf;
 use std::process::{Command, Output};
 

@@ -3,10 +3,9 @@
 //! valid PNGs of sensible size, the invariants of the model hold, the
 //! shipped default spec parses, and bad specs are refused with one line.
 
-mod common;
-#[path = "../../tests/common/renewal.rs"]
-mod renewal;
-use common::{ok, scratch};
+use crate::common;
+use crate::common::{ok, scratch};
+use crate::renewal;
 use std::collections::HashMap;
 use std::path::PathBuf;
 use voi::multiloop::{simulate_after_burn_in, Scheduler};
@@ -443,7 +442,7 @@ fn bound_below_every_mean(
 /// The whole shipped study, about 3½ minutes on two cores (its bound's
 /// stationary solves on grids up to 513 dominate, whatever the number of
 /// loops), so it is not in the default run, which keeps CI within its
-/// time: `cargo test --release -p voi-experiments --test multiloop --
+/// time: `cargo test --release -p voi-experiments --test all multiloop:: --
 /// --ignored` runs it, and must pass whenever the spec or its numbers in
 /// docs/multiloop.md change. The default run checks the bound against the
 /// independent renewal computation (below) and on the quick spec.

@@ -3,8 +3,7 @@
 //! drawing, the computed invariants hold, reruns are byte-identical, and
 //! bad specs are refused with one line and no output folder.
 
-mod common;
-use common::{assert_drawn, scratch};
+use crate::common::{assert_drawn, scratch};
 use std::path::Path;
 use std::process::{Command, Output};
 

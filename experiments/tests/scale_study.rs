@@ -2,8 +2,8 @@
 //! decodes, every measurement is a positive finite rate, the state memory
 //! per loop is bounded, and shards merge in cell order.
 
-mod common;
-use common::{assert_drawn, ok, scratch};
+use crate::common;
+use crate::common::{assert_drawn, ok, scratch};
 use std::path::PathBuf;
 
 const QUICK: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/specs/scale_quick.toml");

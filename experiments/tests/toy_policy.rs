@@ -6,8 +6,7 @@
 //! rule, "send iff η'M_kη > θ/2", is the tuned proxy's rule at θ′ = θ/2,
 //! which `voi_solvers::compare::evaluate` values on its own grid.
 
-mod common;
-use common::scratch;
+use crate::common::scratch;
 use std::sync::Arc;
 use voi::linalg::{quad_form, to_row_major};
 use voi::policy::{Policy, PolicyKind, SensorView, Voip};
