@@ -15,6 +15,7 @@ mod lqg;
 mod monte_carlo;
 mod multiloop;
 mod oracles;
+mod par;
 mod properties;
 mod report;
 mod singular;

@@ -32,7 +32,7 @@
 use crate::error::{Result, SolverError};
 use crate::grid::{
     fill_nodes, fill_nodes_many, for_chunks, lumped_last_axis, mirror_part, mirrored_from,
-    no_send_support, Grid, StageGrid, Stencil, Support, PAR_MIN_LIGHT, PAR_MIN_NODES,
+    no_send_support, Grid, Par, StageGrid, Stencil, Support,
 };
 use crate::pool::Buffer;
 use voi::linalg::quad_form;
@@ -47,6 +47,8 @@ pub(crate) struct Step<'a> {
     /// and the boundary of the box need not send (the grid's value is that
     /// of sending outside the box; docs/singular.md).
     pub singular: bool,
+    /// How the step's loops over nodes run.
+    pub par: Par,
 }
 
 /// The next stage's expected value: G_{k+1} at the nodes of its grid, and
@@ -150,17 +152,18 @@ pub(crate) fn bellman(
     };
     let d = &w.d;
     let locate = |i: usize| d[i] / (d[i] - d[i + 1]);
-    if scan >= PAR_MIN_LIGHT {
-        crate::grid::find_crossings_par(&sg.grid, &w.send[..scan], &mut w.s.t, locate);
+    if step.par.light(scan) {
+        crate::grid::find_crossings_par(step.par, &sg.grid, &w.send[..scan], &mut w.s.t, locate);
     } else {
         crate::grid::find_crossings(&sg.grid, &w.send[..scan], &mut w.s.t, locate);
     }
     let support = if even {
-        no_send_support(&sg.grid, &w.send)
+        no_send_support(step.par, &sg.grid, &w.send)
     } else {
         Support::All
     };
     expectation(
+        step.par,
         sg,
         &w.d,
         &w.send,
@@ -199,7 +202,7 @@ pub(crate) fn differences(step: &Step, m: &[f64], next: Next, vmax: f64, floor: 
     let (g_next, far_next) = (next.g, next.far);
     // The coordinates along the last axis (the same on every line).
     let last = sg.grid.axis(sg.grid.dim - 1);
-    for_chunks(&mut w.d[..done], nn, |l, row| {
+    for_chunks(step.par, &mut w.d[..done], nn, |l, row| {
         let base = l * nn;
         if !cut.is_finite() {
             for (j, x) in row.iter_mut().enumerate() {
@@ -229,7 +232,7 @@ pub(crate) fn differences(step: &Step, m: &[f64], next: Next, vmax: f64, floor: 
     });
     // Mirror from the centre node on (overwriting the computed right half
     // of the middle line), so that D is exactly even.
-    mirror_and_flag(&mut w.d, &mut w.send);
+    mirror_and_flag(step.par, &mut w.d, &mut w.send);
 }
 
 /// ξ'mξ at the nodes of one line along the last axis: `first` is the
@@ -280,7 +283,7 @@ fn line_quad_forms_n<const N: usize>(m: &[f64], first: &[f64], last: &[f64], out
 /// The second half of the even table `d` mirrored from its first (from
 /// the centre node on) and the send flags `d > 0` of every node: one
 /// parallel pass on large grids.
-fn mirror_and_flag(d: &mut [f64], send: &mut [bool]) {
+fn mirror_and_flag(par: Par, d: &mut [f64], send: &mut [bool]) {
     let total = d.len();
     let half = total / 2 + 1;
     let (lo, hi) = d.split_at_mut(half);
@@ -295,7 +298,7 @@ fn mirror_and_flag(d: &mut [f64], send: &mut [bool]) {
         mirror_part(lo, total, half, from, h);
         flag(s, h);
     };
-    if total >= PAR_MIN_LIGHT {
+    if par.light(total) {
         use rayon::prelude::*;
         const CHUNK: usize = 8192;
         rayon::join(
@@ -336,7 +339,7 @@ pub(crate) fn policy_differences(
     [d0, d1, d2]: [&mut [f64]; 3],
 ) {
     let (sg, to, st) = (step.sg, step.to, step.st);
-    fill_nodes_many([d0, d1, d2], |idx| {
+    fill_nodes_many(step.par, [d0, d1, d2], |idx| {
         if need.is_some_and(|n| !n[idx]) {
             return [0.0; 3];
         }
@@ -360,6 +363,7 @@ pub(crate) fn policy_differences(
 /// the rest.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn expectation(
+    par: Par,
     sg: &StageGrid,
     d: &[f64],
     send: &[bool],
@@ -370,19 +374,20 @@ pub(crate) fn expectation(
     out: &mut [f64],
     fix: impl FnOnce(&mut [f64]),
 ) {
-    lumped_last_axis(&sg.grid, d, send, &s.t, out, even);
+    lumped_last_axis(par, &sg.grid, d, send, &s.t, out, even);
     fix(out);
     if let Some(l) = lossy {
-        fill_nodes(&mut s.e, |idx| {
+        fill_nodes(par, &mut s.e, |idx| {
             l.p * (d[idx] - quad_form(l.q, sg.point(idx)) + l.vmax - l.far)
         });
-        lumped_last_axis(&sg.grid, &s.e, &s.none, &s.t, &mut s.e_lumped, false);
+        lumped_last_axis(par, &sg.grid, &s.e, &s.none, &s.t, &mut s.e_lumped, false);
         let keep = 1.0 - l.p;
         for (x, &e) in out.iter_mut().zip(s.e_lumped.iter()) {
             *x = keep * *x + e;
         }
     }
-    sg.blur.apply_on(&sg.grid, out, &mut s.blur, support, even);
+    sg.blur
+        .apply_on(par, &sg.grid, out, &mut s.blur, support, even);
 }
 
 /// Adds σ (`offset`) to an expectation and returns a lower bound on the
@@ -394,16 +399,23 @@ pub(crate) fn expectation(
 /// `rho` is [`Grid::curvature_ratio`] of the table's grid (1 on a uniform
 /// grid): a graded grid's curvature term is at most `rho` times the
 /// uniform bound.
-pub(crate) fn add_and_floor(g: &mut [f64], offset: f64, far: f64, dim: usize, rho: f64) -> f64 {
-    add_and_floor_by(g, offset, far, dim, rho)
+pub(crate) fn add_and_floor(
+    par: Par,
+    g: &mut [f64],
+    offset: f64,
+    far: f64,
+    dim: usize,
+    rho: f64,
+) -> f64 {
+    add_and_floor_by(par, g, offset, far, dim, rho)
 }
 
 /// The floor [`add_and_floor`] returned for a table `g` it made, with the
 /// same far value: min and max do not depend on their order, so the bits
 /// are the same.
-pub(crate) fn floor_of(g: &[f64], far: f64, dim: usize, rho: f64) -> f64 {
+pub(crate) fn floor_of(par: Par, g: &[f64], far: f64, dim: usize, rho: f64) -> f64 {
     let run = |c: &[f64]| min_max(c, far);
-    let (lo, hi) = if g.len() >= PAR_MIN_NODES {
+    let (lo, hi) = if par.nodes(g.len()) {
         use rayon::prelude::*;
         g.par_chunks(4096)
             .map(run)
@@ -437,12 +449,12 @@ fn min_max(c: &[f64], far: f64) -> (f64, f64) {
     )
 }
 
-fn add_and_floor_by(g: &mut [f64], offset: f64, far: f64, dim: usize, rho: f64) -> f64 {
+fn add_and_floor_by(par: Par, g: &mut [f64], offset: f64, far: f64, dim: usize, rho: f64) -> f64 {
     let run = |c: &mut [f64]| {
         c.iter_mut().for_each(|x| *x += offset);
         min_max(c, far)
     };
-    let (lo, hi) = if g.len() >= PAR_MIN_NODES {
+    let (lo, hi) = if par.nodes(g.len()) {
         use rayon::prelude::*;
         g.par_chunks_mut(4096)
             .map(run)

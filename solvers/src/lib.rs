@@ -79,6 +79,7 @@ pub use compare::{
 pub use dp::{solve, ExactVoi, Solution, SolveOptions, SolveParams};
 pub use error::SolverError;
 pub use evaluation::Evaluation;
+pub use grid::Par;
 pub use policies::{Built, Context, CustomRule, GridSizing, PolicyDef};
 pub use report::{plan, report, Model, Plan, ReportOptions, ThetaReport};
 pub use validate::{validate, Validation};

@@ -630,7 +630,7 @@ fn box_check(
     // values it as sending near and beyond a singular box's edge, which
     // the proxy does not do.
     let voip = voi::policy::Voip::new(t.trigger(), theta)?;
-    let voip_mass = dp::policy_box_mass(&sol.prep, &voip)?;
+    let voip_mass = dp::policy_box_mass(sol.par, &sol.prep, &voip)?;
     let per_step = voip_mass / sol.stages() as f64;
     if per_step > VOIP_MASS_SHARE * voip_rate {
         warnings.push(format!(

@@ -114,7 +114,8 @@ pub fn solve_stationary_tables(
     let prep = prepare(&one, theta, opts)?;
     let sg = prep.grid(0);
     let grid = &sg.grid;
-    let st = Stencil::new(grid, grid, &prep.a_tilde);
+    let par = opts.par();
+    let st = Stencil::new(par, grid, grid, &prep.a_tilde);
     let total = grid.total;
     let c = grid.centre();
     let m = prep.m(0).to_vec();
@@ -123,6 +124,7 @@ pub fn solve_stationary_tables(
         to: grid,
         st: &st,
         singular: prep.singular[0],
+        par,
     };
     // h is kept as G_h (its blur) plus the far value; T h − h is measured
     // at the nodes through D = ξ'M̃ξ + G_h(Ãξ) − V_max.
@@ -165,7 +167,14 @@ pub fn solve_stationary_tables(
         }
         h_far = vmax - th0;
         // G_{Th − Th(0)} = (V_max − Th(0)) + blur(lumped min(D, 0)).
-        g_floor = add_and_floor(&mut g_new, h_far, h_far, grid.dim, grid.curvature_ratio());
+        g_floor = add_and_floor(
+            par,
+            &mut g_new,
+            h_far,
+            h_far,
+            grid.dim,
+            grid.curvature_ratio(),
+        );
         std::mem::swap(&mut g, &mut g_new);
         g_far = h_far;
         if hi - lo <= tolerance * lo.abs().max(1.0) {

@@ -12,7 +12,7 @@ use crate::bellman::{
 };
 use crate::error::Result;
 use crate::evaluation::Evaluation;
-use crate::grid::{cell_curvature, lumped_cell, Grid, StageGrid, MAX_DIM};
+use crate::grid::{cell_curvature, lumped_cell, Grid, Par, StageGrid, MAX_DIM};
 use crate::pool::Buffer;
 use voi::linalg::{mat_vec, quad_form, to_row_major, Matrix};
 use voi::policy::{Policy, SensorView};
@@ -166,6 +166,8 @@ enum Scorer<'a> {
 /// one (the gate in [`SubLines::build`]).
 struct SubLines {
     nn: usize,
+    /// How the loops over lines run.
+    par: Par,
     /// Per line, its sub-lines `from[l]..from[l + 1]`.
     from: Vec<usize>,
     /// Their decisions and crossings, `nn` per sub-line.
@@ -233,9 +235,10 @@ fn lagrange_at(grid: &Grid, a: usize, j: usize, x: f64) -> (usize, [f64; 3]) {
 }
 
 impl SubLines {
-    fn empty(nn: usize) -> SubLines {
+    fn empty(nn: usize, par: Par) -> SubLines {
         SubLines {
             nn,
+            par,
             from: Vec::new(),
             send: Vec::new(),
             t: Vec::new(),
@@ -247,6 +250,7 @@ impl SubLines {
     /// outside the box the policy sends (the grid's convention).
     #[allow(clippy::too_many_arguments)]
     fn build(
+        par: Par,
         sg: &StageGrid,
         scorer: Scorer,
         scheduled: bool,
@@ -259,7 +263,7 @@ impl SubLines {
         use rayon::prelude::*;
         let grid = &sg.grid;
         let (d, nn) = (grid.dim, grid.nodes);
-        let mut out = SubLines::empty(nn);
+        let mut out = SubLines::empty(nn, par);
         if d < 2 || scheduled {
             return out;
         }
@@ -344,7 +348,7 @@ impl SubLines {
                     }
                 }
                 let mut table = dt.to_vec();
-                crate::grid::for_chunks(&mut table, nn, |l, row| {
+                crate::grid::for_chunks(par, &mut table, nn, |l, row| {
                     let (lo, hi) = reach[l];
                     for i in lo..=hi.min(nn - 1) {
                         if let Some(v) = exact(l * nn + i) {
@@ -427,7 +431,7 @@ impl SubLines {
                     }
                 }
             };
-        if tasks.len() >= 64 {
+        if par.items(tasks.len(), 64) {
             tasks
                 .par_iter()
                 .zip(lagrange)
@@ -520,7 +524,7 @@ impl SubLines {
         // The node lines' own projections, which the quadratic through
         // three of them carries onto a sub-line.
         let u0 = u.to_vec();
-        crate::grid::for_chunks(u, nn, |l, ul| {
+        crate::grid::for_chunks(self.par, u, nn, |l, ul| {
             if self.from[l] == self.from[l + 1] {
                 return;
             }
@@ -616,6 +620,7 @@ fn policy_evaluation(
         let keep = 1.0 - prep.loss;
         let policy = decisions.policy();
         ev.mse_part += super::reduce::unseen_mse(
+            opts.par(),
             prep,
             u,
             |k, w| match &decisions {
@@ -675,6 +680,7 @@ fn backward_evaluation(
     only_sends: bool,
 ) -> Result<Evaluation> {
     let policy = decisions.policy();
+    let par = opts.par();
     let total = prep.grids[0].grid.total;
     let d = prep.dim();
     let s = to_row_major(&prep.whitening.s);
@@ -696,8 +702,8 @@ fn backward_evaluation(
                 return initial_gaussian(prep, theta, policy, cov, &g, far);
             }
         }
-        let st = prep.stencil(k);
-        let step = prep.step(k, &st);
+        let st = prep.stencil(k, par);
+        let step = prep.step(k, &st, par);
         let sg = step.sg;
         let (qc, qe) = (prep.quad(0, k), prep.quad(1, k));
         let c1 = step.to.centre();
@@ -714,7 +720,13 @@ fn backward_evaluation(
                 // The solve's floor on G_{k+1} (without loss): the same
                 // decisions with fewer interpolations.
                 let floor = if loss == 0.0 {
-                    floor_of(next.g, next.far, step.to.dim, step.to.curvature_ratio())
+                    floor_of(
+                        par,
+                        next.g,
+                        next.far,
+                        step.to.dim,
+                        step.to.curvature_ratio(),
+                    )
                 } else {
                     f64::NEG_INFINITY
                 };
@@ -745,6 +757,7 @@ fn backward_evaluation(
             };
             let scheduled = policy.kind() == voi::policy::PolicyKind::ScheduleOnly;
             SubLines::build(
+                par,
                 sg,
                 scorer,
                 scheduled,
@@ -755,7 +768,7 @@ fn backward_evaluation(
                 &w.send,
             )
         } else {
-            SubLines::empty(sg.grid.nodes)
+            SubLines::empty(sg.grid.nodes, par)
         };
         {
             let [g0, g1, g2] = &g;
@@ -771,7 +784,7 @@ fn backward_evaluation(
                 // The send count's D alone (the interpolation is most of
                 // a stage on graded grids).
                 let (to, st) = (step.to, step.st);
-                crate::grid::fill_nodes(d1, |idx| {
+                crate::grid::fill_nodes(par, d1, |idx| {
                     if need.is_some_and(|n| !n[idx]) {
                         return 0.0;
                     }
@@ -788,11 +801,11 @@ fn backward_evaluation(
             }
             break;
         }
-        crate::grid::find_crossings_par(&sg.grid, &w.send, &mut w.s.t, |i| {
+        crate::grid::find_crossings_par(par, &sg.grid, &w.send, &mut w.s.t, |i| {
             policy_crossing(sg, &s, policy, k, i)
         });
         let support = if loss == 0.0 {
-            crate::grid::no_send_support(&sg.grid, &subs.combined(&w.send))
+            crate::grid::no_send_support(par, &sg.grid, &subs.combined(&w.send))
         } else {
             crate::grid::Support::All
         };
@@ -813,6 +826,7 @@ fn backward_evaluation(
             });
             let (grid, dvf, send) = (&sg.grid, &dv[f], &w.send[..]);
             expectation(
+                par,
                 sg,
                 dvf,
                 send,
@@ -894,12 +908,13 @@ pub(super) fn initial_gaussian(
 /// grids: where a singular grid's valuation of a policy sends whatever the
 /// policy would do (docs/singular.md), so an error in the policy's send
 /// count of up to this many sends. Under the optimum it is
-/// [`Solution::box_mass`]'s `total`.
-pub fn policy_box_mass(prep: &Prepared, policy: &dyn Policy) -> Result<f64> {
+/// [`Solution::box_mass`]'s `total`. Its loops run as `par` says.
+pub fn policy_box_mass(par: Par, prep: &Prepared, policy: &dyn Policy) -> Result<f64> {
     let s = to_row_major(&prep.whitening.s);
     let mut eta = vec![0.0; prep.state_dim()];
     let vmax = vec![0.0; prep.stages + 1];
     let mass = super::forward::forward_mass(
+        par,
         prep,
         &vmax,
         prep.margin,

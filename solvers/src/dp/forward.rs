@@ -14,7 +14,7 @@
 use super::prepare::Prepared;
 use crate::bellman::{differences, Next, Work};
 use crate::error::Result;
-use crate::grid::{Grid, Stencil};
+use crate::grid::{Grid, Par, Stencil};
 use crate::pool::Buffer;
 
 /// Where the error's mass goes under a policy: per stage and in total.
@@ -37,6 +37,7 @@ pub struct BoxMass {
 /// The forward pass; `decide(k, work)` leaves the decisions of stage k in
 /// `work.send`; `vmax[k]` is the value of sending at stage k.
 pub(super) fn forward_mass(
+    par: Par,
     prep: &Prepared,
     vmax: &[f64],
     edge: f64,
@@ -63,7 +64,7 @@ pub(super) fn forward_mass(
     let mut value_bound = 0.0;
     for k in 0..prep.stages.saturating_sub(1) {
         decide(k, &mut w);
-        let st = prep.stencil(k);
+        let st = prep.stencil(k, par);
         let to = &prep.grid(k + 1).grid;
         q.iter_mut().for_each(|x| *x = 0.0);
         let (mut sent, mut lost) = (0.0, 0.0);
@@ -87,7 +88,9 @@ pub(super) fn forward_mass(
         }
         q[to.centre()] += sent;
         let before: f64 = q.iter().sum();
-        prep.grid(k + 1).blur.apply_masses(to, &mut q, &mut scratch);
+        prep.grid(k + 1)
+            .blur
+            .apply_masses(par, to, &mut q, &mut scratch);
         let after: f64 = q.iter().sum();
         let sg = prep.grid(k + 1);
         // Near the edge matters only where the boundary need not send: a
@@ -240,6 +243,7 @@ impl super::solve::Solution {
             .map(|k| self.theta / keep + self.g[k + 1][p.grid(k + 1).grid.centre()])
             .collect();
         forward_mass(
+            self.par,
             p,
             &vmax,
             p.margin,
@@ -252,8 +256,8 @@ impl super::solve::Solution {
     /// the solve made them; `vmax` is the value of sending there.
     pub(super) fn decide(&self, k: usize, vmax: f64, w: &mut Work) {
         let p = &self.prep;
-        let st = p.stencil(k);
-        let step = p.step(k, &st);
+        let st = p.stencil(k, self.par);
+        let step = p.step(k, &st, self.par);
         let next = Next {
             g: &self.g[k + 1],
             far: self.g_far[k + 1],

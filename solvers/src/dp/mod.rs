@@ -153,27 +153,30 @@ mod tests {
     fn skipping_sure_send_nodes_changes_nothing() {
         let ncs = voi::NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
         let opts = SolveOptions::default();
+        let par = opts.par();
         for theta in [0.05, 0.3] {
             let prep = Arc::new(prepare(&ncs.trigger, theta, &opts).unwrap());
             let sol = solve_prepared(prep.clone(), theta, &opts).unwrap();
             for k in [0, prep.stages / 2, prep.stages - 2] {
                 let sg = prep.grid(k);
                 let total = sg.grid.total;
-                let st = prep.stencil(k);
+                let st = prep.stencil(k, par);
                 let (g1, far1) = (&sol.g[k + 1], sol.g_far[k + 1]);
                 let vmax = theta + g1[prep.grid(k + 1).grid.centre()];
-                let floor = add_and_floor(&mut g1.to_vec(), 0.0, far1, sg.grid.dim, 1.0);
+                let floor = add_and_floor(par, &mut g1.to_vec(), 0.0, far1, sg.grid.dim, 1.0);
                 let mut out = Vec::new();
                 for f in [floor, f64::NEG_INFINITY] {
                     let mut w = Work::new(total, false);
                     let next = Next { g: g1, far: far1 };
-                    differences(&prep.step(k, &st), prep.m(k), next, vmax, f, &mut w);
+                    differences(&prep.step(k, &st, par), prep.m(k), next, vmax, f, &mut w);
                     let d = w.d.clone();
                     crate::grid::find_crossings(&sg.grid, &w.send, &mut w.s.t, |i| {
                         d[i] / (d[i] - d[i + 1])
                     });
                     let mut u = vec![0.0; total];
-                    crate::grid::lumped_last_axis(&sg.grid, &w.d, &w.send, &w.s.t, &mut u, true);
+                    crate::grid::lumped_last_axis(
+                        par, &sg.grid, &w.d, &w.send, &w.s.t, &mut u, true,
+                    );
                     out.push((w.send.clone(), u));
                 }
                 assert!(

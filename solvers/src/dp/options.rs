@@ -2,6 +2,7 @@
 //! [`SolveOptions`], and the memory the tables need.
 
 use crate::error::{Result, SolverError};
+pub use crate::grid::Par;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
@@ -84,6 +85,10 @@ pub struct SolveParams {
     /// Told of every stage of every backward pass of the optimum
     /// ([`crate::dp::solve_prepared`]): a [`StageEvent`].
     pub observer: Option<Observer>,
+    /// How the loops over a stage's nodes run ([`Par`]; the default splits
+    /// the long ones over the current rayon pool). The tables are the same
+    /// to the bit whichever it is.
+    pub par: Par,
 }
 
 /// What a backward pass tells its [`Observer`] after each stage: progress
@@ -138,6 +143,7 @@ impl Default for SolveParams {
             grade: 0.0,
             cancel: None,
             observer: None,
+            par: Par::default(),
         }
     }
 }
@@ -221,6 +227,19 @@ impl SolveOptions {
             ..self.params()
         }
         .check()
+    }
+    /// How the loops over nodes run.
+    pub fn par(&self) -> Par {
+        self.p.par
+    }
+    /// The same settings with the loops run as `par` says.
+    pub fn with_par(&self, par: Par) -> SolveOptions {
+        SolveOptions {
+            p: SolveParams {
+                par,
+                ..self.params()
+            },
+        }
     }
     /// The cancellation flag, if any.
     pub fn cancel(&self) -> Option<&Arc<AtomicBool>> {

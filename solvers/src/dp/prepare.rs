@@ -4,7 +4,7 @@
 use super::options::*;
 use crate::error::{Result, SolverError};
 use crate::grid::StageGrid;
-use crate::grid::{Grid, Stencil, Whitening, MAX_DIM};
+use crate::grid::{Grid, Par, Stencil, Whitening, MAX_DIM};
 use std::sync::Arc;
 use voi::linalg::{mat_vec, spd_inverse, sym_eig, to_row_major, Matrix};
 use voi::problem::TriggerProblem;
@@ -612,11 +612,13 @@ impl Prepared {
             ..self.clone()
         })
     }
-    /// The stencil from the grid of stage k to that of k+1 (built once).
-    pub fn stencil(&self, k: usize) -> Arc<Stencil> {
+    /// The stencil from the grid of stage k to that of k+1 (built once,
+    /// its loop split as `par` says).
+    pub fn stencil(&self, k: usize, par: Par) -> Arc<Stencil> {
         self.stencils[self.stencil_of[k]]
             .get_or_init(|| {
                 Arc::new(Stencil::new(
+                    par,
                     &self.grids[k].grid,
                     &self.grids[k + 1].grid,
                     &self.a_tilde,
@@ -625,13 +627,19 @@ impl Prepared {
             .clone()
     }
     /// The step from stage k + 1 back to stage k, over the stencil `st`
-    /// of [`Prepared::stencil`]`(k)`.
-    pub(crate) fn step<'a>(&'a self, k: usize, st: &'a Stencil) -> crate::bellman::Step<'a> {
+    /// of [`Prepared::stencil`]`(k)`, its loops split as `par` says.
+    pub(crate) fn step<'a>(
+        &'a self,
+        k: usize,
+        st: &'a Stencil,
+        par: Par,
+    ) -> crate::bellman::Step<'a> {
         crate::bellman::Step {
             sg: self.grid(k),
             to: &self.grid(k + 1).grid,
             st,
             singular: self.singular[k],
+            par,
         }
     }
 }

@@ -178,6 +178,7 @@ impl Reduction {
 /// surface is integrated to second order like the lumped projection
 /// does, not snapped to the nodes.
 pub(super) fn unseen_mse(
+    par: crate::grid::Par,
     prep: &Prepared,
     u: &Unseen,
     mut decide: impl FnMut(usize, &mut Work),
@@ -227,7 +228,7 @@ pub(super) fn unseen_mse(
         for c in q.iter_mut() {
             c.iter_mut().for_each(|x| *x = 0.0);
         }
-        let st = (!last).then(|| prep.stencil(k));
+        let st = (!last).then(|| prep.stencil(k, par));
         let to = &prep.grid(k + 1).grid;
         let mut sent = 0.0;
         for i in 0..total {
@@ -288,7 +289,7 @@ pub(super) fn unseen_mse(
         q[0][to.centre()] += sent;
         let blur = &prep.grid(k + 1).blur;
         for c in q.iter_mut() {
-            blur.apply_on(to, c, &mut scratch, &Support::All, false);
+            blur.apply_on(par, to, c, &mut scratch, &Support::All, false);
         }
         // z₂' = y + Gξ' + v at the destination.
         let sg1 = prep.grid(k + 1);

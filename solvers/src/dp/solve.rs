@@ -6,7 +6,7 @@ use super::options::*;
 use super::prepare::*;
 use crate::bellman::{add_and_floor, bellman, Lossy, Next, Work};
 use crate::error::{Result, SolverError};
-use crate::grid::{MAX_DIM, PAR_MIN_NODES};
+use crate::grid::{Par, MAX_DIM};
 use crate::pool::Buffer;
 use std::sync::Arc;
 use voi::linalg::{mat_vec, quad_form};
@@ -26,6 +26,10 @@ pub struct Solution {
     pub g_far: Arc<Vec<f64>>,
     /// E V_0(η_0): the optimal expected Σ_k [θδ_k + (1−δ_k)η_k'M_kη_k].
     pub expected_cost: f64,
+    /// How the solve's loops over nodes ran ([`SolveOptions::par`]); the
+    /// solution's own passes (its tables, decisions and forward pass) run
+    /// so too.
+    pub par: Par,
 }
 
 /// The tables G_0, …, G_K of one solve: one block of (K + 1) × nodes values
@@ -119,6 +123,7 @@ fn backward(
     mut g: Tables,
 ) -> Result<Solution> {
     let k_stages = prep.stages;
+    let par = opts.par();
     let total = prep.grids[0].grid.total;
     let mut g_far = vec![0.0; k_stages + 1];
     let loss = prep.loss;
@@ -129,8 +134,8 @@ fn backward(
     let start = opts.observer().map(|_| std::time::Instant::now());
     for k in (0..k_stages).rev() {
         opts.check_cancel()?;
-        let st = prep.stencil(k);
-        let step = prep.step(k, &st);
+        let st = prep.stencil(k, par);
+        let step = prep.step(k, &st, par);
         let (gk, g_next) = g.pair_mut(k);
         let next = Next {
             g: g_next,
@@ -164,6 +169,7 @@ fn backward(
             vmax
         };
         g_floor = add_and_floor(
+            par,
             gk,
             offset,
             offset,
@@ -227,6 +233,7 @@ fn backward(
         g: Arc::new(g),
         g_far: Arc::new(g_far),
         expected_cost,
+        par,
     })
 }
 
@@ -340,7 +347,8 @@ impl Solution {
         );
         // G_{k+1}(Ãξ) at the nodes through the stage's stencil: the cells
         // and local coordinates `interp_far` would locate, computed once.
-        let st = p.stencil(k);
+        let par = self.par;
+        let st = p.stencil(k, par);
         let to = &p.grid(k + 1).grid;
         // One node: (V, ρ, decision).
         let node = |idx: usize| -> (f64, f64, u8) {
@@ -368,7 +376,7 @@ impl Solution {
                 (v[i], rho[i], dec[i]) = node(start + i);
             }
         };
-        if total >= PAR_MIN_NODES {
+        if par.nodes(total) {
             use rayon::prelude::*;
             const CHUNK: usize = 4096;
             t.v.par_chunks_mut(CHUNK)

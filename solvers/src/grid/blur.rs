@@ -298,6 +298,7 @@ impl DenseAxis {
 /// out = the matrix applied along one axis of `input` ([outer][nodes][inner]),
 /// each row over its nonzero range only.
 pub(super) fn dense_axis(
+    par: Par,
     input: &[f64],
     out: &mut [f64],
     nodes: usize,
@@ -311,7 +312,7 @@ pub(super) fn dense_axis(
         (&d.value, &d.value_range)
     };
     let block = nodes * inner;
-    let par = out.len() >= PAR_MIN_NODES;
+    let split = par.nodes(out.len());
     if inner == 1 {
         // Contiguous lines, LINES at a time (`dense_lines`).
         let lines = |first: usize, ch: &mut [f64]| {
@@ -324,7 +325,7 @@ pub(super) fn dense_axis(
                 nodes,
             );
         };
-        if par {
+        if split {
             out.par_chunks_mut(nodes * LINES)
                 .enumerate()
                 .for_each(|(c, ch)| lines(c * LINES, ch));
@@ -343,7 +344,7 @@ pub(super) fn dense_axis(
         let w = &m[i * nodes + lo..=i * nodes + hi];
         dense_row(dst, input, w, o * block + lo * inner, inner);
     };
-    if par {
+    if split {
         out.par_chunks_mut(inner)
             .enumerate()
             .for_each(|(q, dst)| row(q, dst));
@@ -644,8 +645,8 @@ impl Blur {
             .sum()
     }
     /// Blurs `u` in place with zero padding (`scratch` has the same length).
-    pub fn apply(&self, grid: &Grid, u: &mut [f64], scratch: &mut [f64]) {
-        self.apply_on(grid, u, scratch, &Support::All, false)
+    pub fn apply(&self, par: Par, grid: &Grid, u: &mut [f64], scratch: &mut [f64]) {
+        self.apply_on(par, grid, u, scratch, &Support::All, false)
     }
     /// [`Blur::apply`] for a `u` that is zero outside `support`: lines of a
     /// pass that lie wholly outside the current support are zero on output
@@ -658,6 +659,7 @@ impl Blur {
     /// keeps the result exactly even.
     pub fn apply_on(
         &self,
+        par: Par,
         grid: &Grid,
         u: &mut [f64],
         scratch: &mut [f64],
@@ -667,17 +669,18 @@ impl Blur {
         if let Support::Box(b) = support {
             // In 1-D and 2-D the line passes follow the box exactly already
             // and the boxed arrays' extra copy does not pay.
-            if grid.dim >= 3 && self.try_boxed(grid, u, scratch, b, even) {
+            if grid.dim >= 3 && self.try_boxed(par, grid, u, scratch, b, even) {
                 return;
             }
         }
-        self.apply_lines(grid, u, scratch, support, even)
+        self.apply_lines(par, grid, u, scratch, support, even)
     }
     /// [`Blur::apply_on`] on the boxed arrays when every pass is a direct
     /// sum and the box suits the fold; false (nothing done) otherwise. In
     /// any dimension (production takes it from 3-D on, [`Blur::apply_on`]).
     pub(super) fn try_boxed(
         &self,
+        par: Par,
         grid: &Grid,
         u: &mut [f64],
         scratch: &mut [f64],
@@ -700,6 +703,7 @@ impl Blur {
                     grid,
                     kernels,
                     even,
+                    par,
                 }
                 .apply(u, scratch, b);
                 true
@@ -712,26 +716,29 @@ impl Blur {
     /// boxed arrays are tested against).
     pub(super) fn apply_lines(
         &self,
+        par: Par,
         grid: &Grid,
         u: &mut [f64],
         scratch: &mut [f64],
         support: &Support,
         even: bool,
     ) {
-        self.apply_lines_of(grid, u, scratch, support, even, false)
+        self.apply_lines_of(par, grid, u, scratch, support, even, false)
     }
     /// The spread of a mass table (nodal masses, hat shares): on a
     /// uniform grid the blur itself (the kernels are even); on a graded
     /// one the transposes of the nodal matrices.
-    pub fn apply_masses(&self, grid: &Grid, u: &mut [f64], scratch: &mut [f64]) {
+    pub fn apply_masses(&self, par: Par, grid: &Grid, u: &mut [f64], scratch: &mut [f64]) {
         if grid.is_graded() {
-            self.apply_lines_of(grid, u, scratch, &Support::All, false, true)
+            self.apply_lines_of(par, grid, u, scratch, &Support::All, false, true)
         } else {
-            self.apply_on(grid, u, scratch, &Support::All, false)
+            self.apply_on(par, grid, u, scratch, &Support::All, false)
         }
     }
+    #[allow(clippy::too_many_arguments)]
     fn apply_lines_of(
         &self,
+        par: Par,
         grid: &Grid,
         u: &mut [f64],
         scratch: &mut [f64],
@@ -760,9 +767,9 @@ impl Blur {
             let (src, dst): (&[f64], &mut [f64]) = if in_u { (u, scratch) } else { (scratch, u) };
             let inner = grid.stride[axis];
             match a {
-                AxisBlur::Direct(k) => blur_axis(src, dst, grid.nodes, inner, k, &lines, even),
-                AxisBlur::Fft(c) => fft_axis(src, dst, grid.nodes, inner, c, &lines, even),
-                AxisBlur::Dense(d) => dense_axis(src, dst, grid.nodes, inner, d, masses),
+                AxisBlur::Direct(k) => blur_axis(par, src, dst, grid.nodes, inner, k, &lines, even),
+                AxisBlur::Fft(c) => fft_axis(par, src, dst, grid.nodes, inner, c, &lines, even),
+                AxisBlur::Dense(d) => dense_axis(par, src, dst, grid.nodes, inner, d, masses),
             }
             // The blur spreads along the axis.
             bounds[axis] = (0, grid.nodes - 1);
@@ -788,7 +795,7 @@ pub enum Support {
 /// The support of the lumped projection of (1 − δ)·D: the nodes that do
 /// not send, widened by one node along the last axis (the projection
 /// spreads to the neighbours of a no-send node along that axis).
-pub fn no_send_support(grid: &Grid, send: &[bool]) -> Support {
+pub fn no_send_support(par: Par, grid: &Grid, send: &[bool]) -> Support {
     let nn = grid.nodes;
     let n = grid.dim;
     type Bounds = [(usize, usize); MAX_DIM];
@@ -819,7 +826,7 @@ pub fn no_send_support(grid: &Grid, send: &[bool]) -> Support {
         a
     };
     // Minima and maxima: the same box however the lines are split.
-    let b = if send.len() >= PAR_MIN_LIGHT {
+    let b = if par.light(send.len()) {
         const LINES: usize = 64;
         send.par_chunks(nn * LINES)
             .enumerate()
@@ -954,14 +961,14 @@ impl Lines {
 
 /// u[idx] = u[total−1−idx] for idx ≥ start (start ≥ total/2): the second
 /// half of an even table from its first.
-pub(super) fn mirror_tail(u: &mut [f64], start: usize) {
+pub(super) fn mirror_tail(par: Par, u: &mut [f64], start: usize) {
     let total = u.len();
     // A single line (1-D): fold at the centre node.
     let start = start.min(total / 2 + 1);
     let (lo, hi) = u.split_at_mut(start);
     let lo = &*lo;
     let copy = |from: usize, h: &mut [f64]| mirror_part(lo, total, start, from, h);
-    if total >= PAR_MIN_LIGHT {
+    if par.light(total) {
         const CHUNK: usize = 8192;
         hi.par_chunks_mut(CHUNK)
             .enumerate()
@@ -990,7 +997,9 @@ pub(crate) fn mirrored_from(count: usize) -> usize {
 
 /// The FFT convolution along one axis, line by line: `u` in, `out` out;
 /// only the `lines` are transformed, the others set to zero.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn fft_axis(
+    par: Par,
     u: &[f64],
     out: &mut [f64],
     nodes: usize,
@@ -1006,7 +1015,7 @@ pub(super) fn fft_axis(
     };
     if inner == 1 {
         let stop = if even { mirrored_from(outer) } else { outer };
-        for_chunks(&mut out[..stop * line], line, |o, dst| {
+        for_chunks(par, &mut out[..stop * line], line, |o, dst| {
             if lines.has_outer(o) {
                 with_bufs(&mut |b| c.apply(b, u[o * line..(o + 1) * line].iter().copied(), dst));
             } else {
@@ -1014,7 +1023,7 @@ pub(super) fn fft_axis(
             }
         });
         if even {
-            mirror_tail(out, stop * line);
+            mirror_tail(par, out, stop * line);
         }
         return;
     }
@@ -1049,7 +1058,7 @@ pub(super) fn fft_axis(
                 let i = i0 + ci;
                 with_bufs(&mut |b| c.apply(b, (0..nodes).map(|l| src[l * inner + i]), col));
             };
-            if u.len() >= PAR_MIN_NODES {
+            if par.nodes(u.len()) {
                 cols.par_chunks_mut(nodes)
                     .enumerate()
                     .for_each(|(ci, c)| col(ci, c));
@@ -1068,7 +1077,7 @@ pub(super) fn fft_axis(
                 }
             };
             let half = mirrored_from(inner);
-            for_chunks(dst, inner, |l, row| {
+            for_chunks(par, dst, inner, |l, row| {
                 row[..i0.min(i1 + 1)].iter_mut().for_each(|x| *x = 0.0);
                 row[i1 + 1..].iter_mut().for_each(|x| *x = 0.0);
                 for (ci, x) in row[i0.min(i1 + 1)..=i1].iter_mut().enumerate() {
@@ -1094,7 +1103,7 @@ pub(super) fn fft_axis(
         // Several blocks (a middle axis in 3-D): all computed, the second
         // half overwritten by the mirror of the first, to stay exactly even.
         let total = out.len();
-        mirror_tail(out, total / 2 + 1);
+        mirror_tail(par, out, total / 2 + 1);
     }
 }
 
@@ -1112,7 +1121,9 @@ pub(super) const LANES: usize = 16;
 /// taps in tap order, separate multiply and add) is the same on every
 /// path, so the AVX path chosen at run time gives the same bits as the
 /// portable one.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn blur_axis(
+    par: Par,
     input: &[f64],
     out: &mut [f64],
     nodes: usize,
@@ -1139,22 +1150,23 @@ pub(super) fn blur_axis(
     {
         if std::arch::is_x86_feature_detected!("avx") {
             // SAFETY: the CPU supports AVX (checked just above).
-            unsafe { blur_axis_avx(input, part, nodes, inner, k, lines) };
+            unsafe { blur_axis_avx(par, input, part, nodes, inner, k, lines) };
             if even {
-                mirror_tail(out, stop);
+                mirror_tail(par, out, stop);
             }
             return;
         }
     }
-    blur_axis_body(input, part, nodes, inner, k, lines);
+    blur_axis_body(par, input, part, nodes, inner, k, lines);
     if even {
-        mirror_tail(out, stop);
+        mirror_tail(par, out, stop);
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx")]
 pub(super) unsafe fn blur_axis_avx(
+    par: Par,
     input: &[f64],
     out: &mut [f64],
     nodes: usize,
@@ -1162,11 +1174,12 @@ pub(super) unsafe fn blur_axis_avx(
     k: &[f64],
     lines: &Lines,
 ) {
-    blur_axis_body(input, out, nodes, inner, k, lines)
+    blur_axis_body(par, input, out, nodes, inner, k, lines)
 }
 
 #[inline(always)]
 pub(super) fn blur_axis_body(
+    par: Par,
     input: &[f64],
     out: &mut [f64],
     nodes: usize,
@@ -1189,7 +1202,7 @@ pub(super) fn blur_axis_body(
             pad[reach..reach + nodes].copy_from_slice(&input[o * line..(o + 1) * line]);
             tap_line(pad, k, dst);
         };
-        if out.len() >= PAR_MIN_NODES {
+        if par.nodes(out.len()) {
             out.par_chunks_mut(line)
                 .enumerate()
                 .for_each_init(Vec::new, |pad, (o, dst)| one_line(o, dst, pad));
@@ -1202,7 +1215,7 @@ pub(super) fn blur_axis_body(
     } else {
         // Output row r = (outer o, index j), summed over the source rows,
         // at the runs of the row inside the support box (zero between).
-        for_chunks(out, inner, |r, row| {
+        for_chunks(par, out, inner, |r, row| {
             let (o, j) = (r / nodes, r % nodes);
             if !lines.outer_in_box(o) {
                 row.iter_mut().for_each(|x| *x = 0.0);
@@ -1292,6 +1305,8 @@ pub(super) struct Boxed<'a> {
     pub(super) grid: &'a Grid,
     pub(super) kernels: Vec<(usize, &'a [f64])>,
     pub(super) even: bool,
+    /// How its passes' loops run.
+    pub(super) par: Par,
 }
 
 /// Extents of a box.
@@ -1457,7 +1472,7 @@ impl Boxed<'_> {
                 tap_line(pad, k, line);
             };
             let part = &mut out[..lines * nodes];
-            if part.len() >= PAR_MIN_NODES {
+            if self.par.nodes(part.len()) {
                 part.par_chunks_mut(nodes)
                     .enumerate()
                     .for_each_init(Vec::new, |pad, (o, line)| one_line(o, line, pad));
@@ -1471,20 +1486,25 @@ impl Boxed<'_> {
             let rows = stop.div_ceil(inner);
             // Several rows a chunk when the rows are short.
             let per = (PAR_CHUNK / inner).max(1);
-            for_chunks(&mut out[..rows * inner], per * inner, |c, chunk| {
-                for (q, row) in chunk.chunks_mut(inner).enumerate() {
-                    let r = c * per + q;
-                    let (o, j) = (r / nodes, r % nodes);
-                    let block = &src[o * n_in * inner..(o + 1) * n_in * inner];
-                    // Source rows l (grid index) within the box and the taps.
-                    let l0 = j.saturating_sub(reach).max(lo);
-                    let l1 = (j + reach).min(nodes - 1).min(lo + n_in - 1);
-                    tap_rows(block, inner, lo, l0..=l1, (k, reach, j), row, 0..inner);
-                }
-            });
+            for_chunks(
+                self.par,
+                &mut out[..rows * inner],
+                per * inner,
+                |c, chunk| {
+                    for (q, row) in chunk.chunks_mut(inner).enumerate() {
+                        let r = c * per + q;
+                        let (o, j) = (r / nodes, r % nodes);
+                        let block = &src[o * n_in * inner..(o + 1) * n_in * inner];
+                        // Source rows l (grid index) within the box and the taps.
+                        let l0 = j.saturating_sub(reach).max(lo);
+                        let l1 = (j + reach).min(nodes - 1).min(lo + n_in - 1);
+                        tap_rows(block, inner, lo, l0..=l1, (k, reach, j), row, 0..inner);
+                    }
+                },
+            );
         }
         if self.even {
-            mirror_tail(out, stop);
+            mirror_tail(self.par, out, stop);
         }
     }
 }

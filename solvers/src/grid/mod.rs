@@ -25,7 +25,7 @@ pub use blur::{
 pub(crate) use blur::{mirror_part, mirrored_from};
 pub use lattice::{Cell, Grid, MAX_DIM};
 pub(crate) use par::for_chunks;
-pub use par::{fill_nodes, fill_nodes_many, PAR_MIN_LIGHT, PAR_MIN_NODES};
+pub use par::{fill_nodes, fill_nodes_many, Par, PAR_MIN_LIGHT, PAR_MIN_NODES};
 pub use projection::{
     cell_curvature, find_crossings, find_crossings_par, lumped_cell, lumped_last_axis,
 };
@@ -37,6 +37,7 @@ pub use whitening::{Whitening, NOISE_TOL};
 mod tests {
     use super::blur::*;
     use super::lattice::*;
+    use super::par::Par;
     use super::stencil::*;
     use super::whitening::*;
     use faer::Mat;
@@ -57,6 +58,7 @@ mod tests {
             for inner in [1, nodes, nodes * nodes] {
                 let mut out = vec![0.0; total];
                 blur_axis(
+                    Par::default(),
                     &input,
                     &mut out,
                     nodes,
@@ -100,8 +102,8 @@ mod tests {
                 .collect();
             let (mut a, mut b) = (u0.clone(), u0.clone());
             let mut scratch = vec![0.0; g.total];
-            direct.apply(&g, &mut a, &mut scratch);
-            fft.apply(&g, &mut b, &mut scratch);
+            direct.apply(Par::default(), &g, &mut a, &mut scratch);
+            fft.apply(Par::default(), &g, &mut b, &mut scratch);
             let max = a.iter().cloned().fold(0.0, f64::max);
             let err = a
                 .iter()
@@ -154,13 +156,20 @@ mod tests {
                 let even: Vec<f64> = (0..g.total).map(|i| u0[i] + u0[g.total - 1 - i]).collect();
                 let mut scratch = vec![0.0; g.total];
                 let mut plain = even.clone();
-                blur.apply(&g, &mut plain, &mut scratch);
+                blur.apply(Par::default(), &g, &mut plain, &mut scratch);
                 let b: Vec<(usize, usize)> = (0..dim)
                     .map(|a| (nodes / 2 - radius[a], nodes / 2 + radius[a]))
                     .collect();
                 for fold in [false, true] {
                     let mut fast = even.clone();
-                    blur.apply_on(&g, &mut fast, &mut scratch, &Support::Box(b.clone()), fold);
+                    blur.apply_on(
+                        Par::default(),
+                        &g,
+                        &mut fast,
+                        &mut scratch,
+                        &Support::Box(b.clone()),
+                        fold,
+                    );
                     let max = plain.iter().cloned().fold(0.0, f64::max);
                     let err = plain
                         .iter()
@@ -178,7 +187,14 @@ mod tests {
                     }
                 }
                 let mut empty = even.clone();
-                blur.apply_on(&g, &mut empty, &mut scratch, &Support::Empty, false);
+                blur.apply_on(
+                    Par::default(),
+                    &g,
+                    &mut empty,
+                    &mut scratch,
+                    &Support::Empty,
+                    false,
+                );
                 assert!(empty.iter().all(|&x| x == 0.0));
             }
         }
@@ -236,12 +252,12 @@ mod tests {
                     let support = Support::Box(b.clone());
                     let mut scratch = vec![0.0; g.total];
                     let mut lines = u0.clone();
-                    blur.apply_lines(&g, &mut lines, &mut scratch, &support, even);
+                    blur.apply_lines(Par::default(), &g, &mut lines, &mut scratch, &support, even);
                     let mut boxed = u0.clone();
                     let mut scratch = vec![1.0; g.total];
                     // The boxed arrays themselves (production takes them
                     // from 3-D on, `apply_on`).
-                    assert!(blur.try_boxed(&g, &mut boxed, &mut scratch, &b, even));
+                    assert!(blur.try_boxed(Par::default(), &g, &mut boxed, &mut scratch, &b, even));
                     let bad = (0..g.total).find(|&i| lines[i].to_bits() != boxed[i].to_bits());
                     assert!(
                         bad.is_none(),
@@ -260,11 +276,11 @@ mod tests {
     fn no_send_support_covers_the_no_send_nodes() {
         let g = Grid::new(9, vec![1.0; 2]);
         let mut send = vec![true; g.total];
-        assert_eq!(no_send_support(&g, &send), Support::Empty);
+        assert_eq!(no_send_support(Par::default(), &g, &send), Support::Empty);
         send[3 * 9 + 4] = false;
         send[5 * 9 + 2] = false;
         assert_eq!(
-            no_send_support(&g, &send),
+            no_send_support(Par::default(), &g, &send),
             Support::Box(vec![(3, 5), (1, 5)])
         );
     }
@@ -298,7 +314,7 @@ mod tests {
             let a: Vec<f64> = (0..dim * dim)
                 .map(|k| if k % (dim + 1) == 0 { 1.2 } else { 0.1 })
                 .collect();
-            let st = Stencil::new(&from, &to, &a);
+            let st = Stencil::new(Par::default(), &from, &to, &a);
             let (mut xi, mut y) = (vec![0.0; dim], vec![0.0; dim]);
             let (mut inside, mut edge, mut outside) = (0, 0, 0);
             for idx in 0..from.total {
@@ -403,7 +419,7 @@ mod tests {
                 let blur = Blur::new(&g, &wh);
                 let mut u: Vec<f64> = (0..g.total).map(|i| g.coord(0, i / 21).powi(2)).collect();
                 let mut scratch = vec![0.0; g.total];
-                blur.apply(&g, &mut u, &mut scratch);
+                blur.apply(Par::default(), &g, &mut u, &mut scratch);
                 // Interior nodes of axis 0 (to the rounding of x² up to
                 // 4·10⁴).
                 for j in 1..20 {
@@ -558,7 +574,7 @@ mod tests {
         let wh = Whitening::new(&Mat::identity(1, 1)).unwrap();
         let blur = Blur::new(&g, &wh);
         let mut scratch = vec![0.0; n];
-        blur.apply(&g, &mut u, &mut scratch);
+        blur.apply(Par::default(), &g, &mut u, &mut scratch);
         for i in 0..n {
             let want: f64 = (0..n - 1)
                 .map(|cell| {
@@ -591,7 +607,7 @@ mod tests {
         for inner in [1, nn, nn * nn] {
             for masses in [false, true] {
                 let mut out = vec![f64::NAN; total];
-                dense_axis(&u, &mut out, nn, inner, &d, masses);
+                dense_axis(Par::default(), &u, &mut out, nn, inner, &d, masses);
                 let (m, range) = if masses {
                     (&d.mass, &d.mass_range)
                 } else {

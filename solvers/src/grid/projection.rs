@@ -37,10 +37,10 @@ fn line_crossings(
     }
 }
 
-/// [`find_crossings`] with a thread-safe `locate`, the lines split over
-/// the pool on large grids (each crossing is found alone, so the same
-/// bits): for a costly `locate`, as a policy's off-grid root search is.
+/// [`find_crossings`] with a thread-safe `locate`, the lines split as
+/// `par` says (each crossing is found alone, so the same bits): for a costly `locate`, as a policy's off-grid root search is.
 pub fn find_crossings_par(
+    par: Par,
     grid: &Grid,
     send: &[bool],
     t: &mut [f64],
@@ -49,7 +49,7 @@ pub fn find_crossings_par(
     let nn = grid.nodes;
     // Lines per work item.
     const LINES: usize = 16;
-    for_chunks(&mut t[..send.len()], nn * LINES, |c, tc| {
+    for_chunks(par, &mut t[..send.len()], nn * LINES, |c, tc| {
         let start = c * nn * LINES;
         line_crossings(nn, &send[start..start + tc.len()], tc, start, &mut &locate);
     });
@@ -66,6 +66,7 @@ pub fn find_crossings_par(
 /// With `even` (d, send and the crossings mirror-symmetric) the lines of
 /// the first half are projected and the others mirrored.
 pub fn lumped_last_axis(
+    par: Par,
     grid: &Grid,
     d: &[f64],
     send: &[bool],
@@ -80,12 +81,12 @@ pub fn lumped_last_axis(
     } else {
         u.len()
     };
-    for_chunks(&mut u[..stop], nn, |l, ul| {
+    for_chunks(par, &mut u[..stop], nn, |l, ul| {
         let r = l * nn..(l + 1) * nn;
         lumped_line(grid, &d[r.clone()], &send[r.clone()], &t[r], ul);
     });
     if even {
-        mirror_tail(u, stop);
+        mirror_tail(par, u, stop);
     }
 }
 

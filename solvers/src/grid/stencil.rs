@@ -30,7 +30,7 @@ impl Stencil {
     pub const MAX_NODES: usize = (EDGE - 1) as usize;
 
     /// For every node ξ of `from`, the cell of `to` holding Ãξ.
-    pub fn new(from: &Grid, to: &Grid, a_tilde: &[f64]) -> Stencil {
+    pub fn new(par: Par, from: &Grid, to: &Grid, a_tilde: &[f64]) -> Stencil {
         assert!(
             to.total <= Stencil::MAX_NODES,
             "grid too large for a stencil"
@@ -53,7 +53,7 @@ impl Stencil {
                 };
             }
         };
-        if from.total >= PAR_MIN_NODES {
+        if par.nodes(from.total) {
             base.par_chunks_mut(PAR_CHUNK)
                 .zip(t.par_chunks_mut(PAR_CHUNK * n))
                 .enumerate()
