@@ -9,7 +9,7 @@
 use voi::problem::{TriggerProblem, TriggerSpec};
 use voi::NcsProblem;
 use voi_solvers::compare::{compare, Comparison, Target};
-use voi_solvers::{Par, PolicyId, SolveOptions};
+use voi_solvers::{Par, PolicyId};
 
 fn abstract_problem(a: Vec<Vec<f64>>, w: Vec<Vec<f64>>, m: Vec<Vec<f64>>) -> TriggerProblem {
     TriggerSpec {
@@ -113,4 +113,34 @@ fn every_parallel_path_has_the_bits_of_the_sequential_one() {
         assert_eq!(split.solution.as_ref().unwrap().par, Par::always());
         assert_same_bits(what, &seq, &split);
     }
+}
+
+/// A solve's arrays come from the caller's workspace and return to it
+/// (`SolveParams::workspace`): none is process-global. After a solve the
+/// workspace holds at least its tables; a second solve with the same
+/// options takes them back (the same bits), and other options' workspace
+/// is untouched.
+#[test]
+fn a_solve_draws_on_the_callers_workspace() {
+    let paper = NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
+    let opts = voi_solvers::SolveOptions::on_grid(33).unwrap();
+    let other = voi_solvers::SolveOptions::on_grid(33).unwrap();
+    assert_eq!(opts.workspace().pooled_bytes(), 0);
+    let first = voi_solvers::solve(&paper.trigger, 0.3, &opts).unwrap();
+    let tables = (first.stages() + 1) * first.g[0].len() * 8;
+    let bits = |s: &voi_solvers::Solution| -> Vec<u64> {
+        (0..=s.stages())
+            .flat_map(|k| s.g[k].iter().map(|x| x.to_bits()).collect::<Vec<_>>())
+            .collect()
+    };
+    let want = bits(&first);
+    drop(first);
+    let held = opts.workspace().pooled_bytes();
+    assert!(held >= tables, "{held} bytes pooled, tables {tables}");
+    assert_eq!(other.workspace().pooled_bytes(), 0);
+    let again = voi_solvers::solve(&paper.trigger, 0.3, &opts).unwrap();
+    assert!(opts.workspace().pooled_bytes() <= held - tables);
+    assert_eq!(bits(&again), want);
+    opts.workspace().release();
+    assert_eq!(opts.workspace().pooled_bytes(), 0);
 }

@@ -34,7 +34,7 @@ use crate::grid::{
     fill_nodes, fill_nodes_many, for_chunks, lumped_last_axis, mirror_part, mirrored_from,
     no_send_support, Grid, Par, StageGrid, Stencil, Support,
 };
-use crate::pool::Buffer;
+use crate::pool::{Buffer, Workspace};
 use voi::linalg::quad_form;
 
 /// What one step from stage k + 1 back to stage k reads: the grid of stage
@@ -83,13 +83,13 @@ pub(crate) struct Scratch {
 }
 
 impl Scratch {
-    pub(crate) fn new(total: usize, lossy: bool) -> Scratch {
+    pub(crate) fn new(ws: &Workspace, total: usize, lossy: bool) -> Scratch {
         let extra = if lossy { total } else { 0 };
         Scratch {
-            t: Buffer::zeros(total),
-            blur: Buffer::zeros(total),
-            e: Buffer::zeros(extra),
-            e_lumped: Buffer::zeros(extra),
+            t: ws.zeros(total),
+            blur: ws.zeros(total),
+            e: ws.zeros(extra),
+            e_lumped: ws.zeros(extra),
             none: vec![false; extra],
         }
     }
@@ -105,11 +105,11 @@ pub(crate) struct Work {
 }
 
 impl Work {
-    pub(crate) fn new(total: usize, lossy: bool) -> Work {
+    pub(crate) fn new(ws: &Workspace, total: usize, lossy: bool) -> Work {
         Work {
-            d: Buffer::zeros(total),
+            d: ws.zeros(total),
             send: vec![false; total],
-            s: Scratch::new(total, lossy),
+            s: Scratch::new(ws, total, lossy),
         }
     }
 }

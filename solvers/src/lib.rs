@@ -81,5 +81,6 @@ pub use error::SolverError;
 pub use evaluation::Evaluation;
 pub use grid::Par;
 pub use policies::{Built, Context, CustomRule, GridSizing, PolicyDef};
+pub use pool::Workspace;
 pub use report::{plan, report, Model, Plan, ReportOptions, ThetaReport};
 pub use validate::{validate, Validation};

@@ -173,7 +173,7 @@ impl Plan {
     /// machine has available; otherwise the bytes it needs.
     pub fn check_memory(&self, extra: u64) -> Result<u64> {
         let needed = dp::memory_needed(self.grid_dim, self.opts.grid(), self.stages) + extra;
-        dp::check_memory(needed, self.opts.max_memory())?;
+        dp::check_memory(needed, &self.opts)?;
         Ok(needed)
     }
 }
@@ -630,7 +630,7 @@ fn box_check(
     // values it as sending near and beyond a singular box's edge, which
     // the proxy does not do.
     let voip = voi::policy::Voip::new(t.trigger(), theta)?;
-    let voip_mass = dp::policy_box_mass(sol.par, &sol.prep, &voip)?;
+    let voip_mass = dp::policy_box_mass(sol.par, &sol.workspace, &sol.prep, &voip)?;
     let per_step = voip_mass / sol.stages() as f64;
     if per_step > VOIP_MASS_SHARE * voip_rate {
         warnings.push(format!(

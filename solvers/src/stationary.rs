@@ -135,7 +135,7 @@ pub fn solve_stationary_tables(
     let mut g_new = vec![0.0; total];
     let mut h = vec![0.0; total];
     let mut h_far = 0.0;
-    let mut w = Work::new(total, false);
+    let mut w = Work::new(opts.workspace(), total, false);
     let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
     let mut it = 0;
     while it < max_iterations {

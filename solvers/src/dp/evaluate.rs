@@ -13,7 +13,7 @@ use crate::bellman::{
 use crate::error::Result;
 use crate::evaluation::Evaluation;
 use crate::grid::{cell_curvature, lumped_cell, Grid, Par, StageGrid, MAX_DIM};
-use crate::pool::Buffer;
+use crate::pool::{Buffer, Workspace};
 use voi::linalg::{mat_vec, quad_form, to_row_major, Matrix};
 use voi::policy::{Policy, SensorView};
 
@@ -621,6 +621,7 @@ fn policy_evaluation(
         let policy = decisions.policy();
         ev.mse_part += super::reduce::unseen_mse(
             opts.par(),
+            opts.workspace(),
             prep,
             u,
             |k, w| match &decisions {
@@ -680,16 +681,16 @@ fn backward_evaluation(
     only_sends: bool,
 ) -> Result<Evaluation> {
     let policy = decisions.policy();
-    let par = opts.par();
+    let (par, ws) = (opts.par(), opts.workspace());
     let total = prep.grids[0].grid.total;
     let d = prep.dim();
     let s = to_row_major(&prep.whitening.s);
-    let mut g: [Buffer; 3] = std::array::from_fn(|_| Buffer::zeros(total));
+    let mut g: [Buffer; 3] = std::array::from_fn(|_| ws.zeros(total));
     let mut far = [0.0f64; 3];
-    let mut dv: [Buffer; 3] = std::array::from_fn(|_| Buffer::zeros(total));
+    let mut dv: [Buffer; 3] = std::array::from_fn(|_| ws.zeros(total));
     let loss = prep.loss;
     let keep = 1.0 - loss;
-    let mut w = Work::new(total, loss > 0.0);
+    let mut w = Work::new(ws, total, loss > 0.0);
     // The (zero) quadratic weight of the send count under loss.
     let zero = vec![0.0; d * d];
     let mut eta = vec![0.0; prep.state_dim()];
@@ -909,12 +910,18 @@ pub(super) fn initial_gaussian(
 /// policy would do (docs/singular.md), so an error in the policy's send
 /// count of up to this many sends. Under the optimum it is
 /// [`Solution::box_mass`]'s `total`. Its loops run as `par` says.
-pub fn policy_box_mass(par: Par, prep: &Prepared, policy: &dyn Policy) -> Result<f64> {
+pub fn policy_box_mass(
+    par: Par,
+    ws: &Workspace,
+    prep: &Prepared,
+    policy: &dyn Policy,
+) -> Result<f64> {
     let s = to_row_major(&prep.whitening.s);
     let mut eta = vec![0.0; prep.state_dim()];
     let vmax = vec![0.0; prep.stages + 1];
     let mass = super::forward::forward_mass(
         par,
+        ws,
         prep,
         &vmax,
         prep.margin,

@@ -15,7 +15,7 @@ use super::prepare::Prepared;
 use crate::bellman::{differences, Next, Work};
 use crate::error::Result;
 use crate::grid::{Grid, Par, Stencil};
-use crate::pool::Buffer;
+use crate::pool::{Buffer, Workspace};
 
 /// Where the error's mass goes under a policy: per stage and in total.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -38,6 +38,7 @@ pub struct BoxMass {
 /// `work.send`; `vmax[k]` is the value of sending at stage k.
 pub(super) fn forward_mass(
     par: Par,
+    ws: &Workspace,
     prep: &Prepared,
     vmax: &[f64],
     edge: f64,
@@ -47,15 +48,15 @@ pub(super) fn forward_mass(
     let total = prep.grids[0].grid.total;
     let n = prep.dim();
     let keep = 1.0 - prep.loss;
-    let mut p = Buffer::zeros(total);
-    let mut q = Buffer::zeros(total);
-    let mut scratch = Buffer::zeros(total);
-    let mut w = Work::new(total, false);
+    let mut p = ws.zeros(total);
+    let mut q = ws.zeros(total);
+    let mut scratch = ws.zeros(total);
+    let mut w = Work::new(ws, total, false);
     let mut left = 0.0;
     match &prep.xi0_cov {
         None => p[prep.grid(0).grid.centre()] = 1.0,
         Some(cov) => {
-            let (mass, outside) = gaussian_masses(prep, cov)?;
+            let (mass, outside) = gaussian_masses(ws, prep, cov)?;
             p = mass;
             left += outside;
         }
@@ -126,9 +127,13 @@ pub(super) fn forward_mass(
 
 /// Nodal masses of N(0, cov) on the grid of stage 0 (density × cell
 /// volume) and the mass outside it.
-pub(super) fn gaussian_masses(prep: &Prepared, cov: &voi::linalg::Matrix) -> Result<(Buffer, f64)> {
+pub(super) fn gaussian_masses(
+    ws: &Workspace,
+    prep: &Prepared,
+    cov: &voi::linalg::Matrix,
+) -> Result<(Buffer, f64)> {
     let n = prep.dim();
-    let mut p = Buffer::zeros(prep.grids[0].grid.total);
+    let mut p = ws.zeros(prep.grids[0].grid.total);
     let inv = voi::linalg::spd_inverse("cov(ξ_0)", cov)?;
     let det: f64 = voi::linalg::sym_eig("cov(ξ_0)", cov)?.0.iter().product();
     let sg = prep.grid(0);
@@ -244,6 +249,7 @@ impl super::solve::Solution {
             .collect();
         forward_mass(
             self.par,
+            &self.workspace,
             p,
             &vmax,
             p.margin,

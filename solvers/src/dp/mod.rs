@@ -98,7 +98,7 @@ mod tests {
             let prep = Arc::new(prepare(&tp, theta, &opts).unwrap());
             let len = (prep.stages + 1) * prep.grid(0).grid.total;
             let tables = |fill: f64| {
-                let mut junk = crate::pool::Buffer::zeros(len);
+                let mut junk = opts.workspace().zeros(len);
                 junk.fill(fill);
                 drop(junk);
                 let sol = solve_prepared(prep.clone(), theta, &opts).unwrap();
@@ -166,7 +166,7 @@ mod tests {
                 let floor = add_and_floor(par, &mut g1.to_vec(), 0.0, far1, sg.grid.dim, 1.0);
                 let mut out = Vec::new();
                 for f in [floor, f64::NEG_INFINITY] {
-                    let mut w = Work::new(total, false);
+                    let mut w = Work::new(opts.workspace(), total, false);
                     let next = Next { g: g1, far: far1 };
                     differences(&prep.step(k, &st, par), prep.m(k), next, vmax, f, &mut w);
                     let d = w.d.clone();

@@ -3,6 +3,7 @@
 
 use crate::error::{Result, SolverError};
 pub use crate::grid::Par;
+pub use crate::pool::Workspace;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
@@ -89,6 +90,10 @@ pub struct SolveParams {
     /// the long ones over the current rayon pool). The tables are the same
     /// to the bit whichever it is.
     pub par: Par,
+    /// Where the solve's tables and work arrays come from and return to
+    /// ([`Workspace`]; clones of these settings share it, so a sweep
+    /// allocates its tables once). The default is a fresh workspace.
+    pub workspace: Workspace,
 }
 
 /// What a backward pass tells its [`Observer`] after each stage: progress
@@ -144,6 +149,7 @@ impl Default for SolveParams {
             cancel: None,
             observer: None,
             par: Par::default(),
+            workspace: Workspace::default(),
         }
     }
 }
@@ -232,6 +238,10 @@ impl SolveOptions {
     pub fn par(&self) -> Par {
         self.p.par
     }
+    /// The workspace the solve's arrays come from.
+    pub fn workspace(&self) -> &Workspace {
+        &self.p.workspace
+    }
     /// The same settings with the loops run as `par` says.
     pub fn with_par(&self, par: Par) -> SolveOptions {
         SolveOptions {
@@ -283,12 +293,14 @@ impl SolveOptions {
     }
 }
 
-/// Refuses `needed` bytes of tables above the caller's `limit`
-/// ([`SolverError::MemoryLimit`]) or above the memory this machine has
-/// available now ([`SolverError::MemoryUnavailable`], where
-/// [`available_memory`] knows it; the blocks this crate's pool holds for
-/// reuse count as available).
-pub fn check_memory(needed: u64, limit: u64) -> Result<()> {
+/// Refuses `needed` bytes of tables above the caller's limit
+/// ([`SolveOptions::max_memory`], [`SolverError::MemoryLimit`]) or above
+/// the memory this machine has available now
+/// ([`SolverError::MemoryUnavailable`], where [`available_memory`] knows
+/// it; the blocks the options' workspace holds for reuse count as
+/// available).
+pub fn check_memory(needed: u64, opts: &SolveOptions) -> Result<()> {
+    let limit = opts.max_memory();
     let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
     if needed > limit {
         return Err(SolverError::MemoryLimit {
@@ -297,7 +309,8 @@ pub fn check_memory(needed: u64, limit: u64) -> Result<()> {
             limit,
         });
     }
-    match available_memory().map(|a| a.saturating_add(crate::pool::pooled_bytes() as u64)) {
+    let pooled = opts.workspace().pooled_bytes() as u64;
+    match available_memory().map(|a| a.saturating_add(pooled)) {
         Some(available) if needed > available => Err(SolverError::MemoryUnavailable {
             needed,
             needed_gib: gib(needed),

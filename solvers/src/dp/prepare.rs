@@ -195,10 +195,7 @@ pub(super) fn plan(
     if problem.stages() == 0 {
         return Err(SolverError::NoStages);
     }
-    check_memory(
-        memory_needed(n, opts.grid(), problem.stages()),
-        opts.max_memory(),
-    )?;
+    check_memory(memory_needed(n, opts.grid(), problem.stages()), opts)?;
     let mut wh = Whitening::new(problem.w())?;
     let distinct = match problem.weights() {
         voi::problem::StageWeights::Constant(_) => 1,
@@ -586,10 +583,7 @@ impl Prepared {
     /// memory limit is checked).
     pub fn with_larger_box(&self, scale: f64, opts: &SolveOptions) -> Result<Prepared> {
         let d = self.dim();
-        check_memory(
-            memory_needed(d, opts.grid(), self.stages),
-            opts.max_memory(),
-        )?;
+        check_memory(memory_needed(d, opts.grid(), self.stages), opts)?;
         let mut grids: Vec<Arc<StageGrid>> = Vec::with_capacity(self.grids.len());
         for (k, g) in self.grids.iter().enumerate() {
             if k > 0 && Arc::ptr_eq(g, &self.grids[k - 1]) {

@@ -179,6 +179,7 @@ impl Reduction {
 /// does, not snapped to the nodes.
 pub(super) fn unseen_mse(
     par: crate::grid::Par,
+    ws: &crate::pool::Workspace,
     prep: &Prepared,
     u: &Unseen,
     mut decide: impl FnMut(usize, &mut Work),
@@ -190,13 +191,13 @@ pub(super) fn unseen_mse(
     let keep = 1.0 - prep.loss;
     // Channels: mass, h (n2), T (n2×n2).
     let ch = 1 + n2 + n2 * n2;
-    let mut p: Vec<Buffer> = (0..ch).map(|_| Buffer::zeros(total)).collect();
-    let mut q: Vec<Buffer> = (0..ch).map(|_| Buffer::zeros(total)).collect();
-    let mut scratch = Buffer::zeros(total);
-    let mut w = Work::new(total, false);
+    let mut p: Vec<Buffer> = (0..ch).map(|_| ws.zeros(total)).collect();
+    let mut q: Vec<Buffer> = (0..ch).map(|_| ws.zeros(total)).collect();
+    let mut scratch = ws.zeros(total);
+    let mut w = Work::new(ws, total, false);
     match (&prep.xi0_cov, &u.init) {
         (Some(cov), Some((b0, resid))) => {
-            let (mass, _) = gaussian_masses(prep, cov)?;
+            let (mass, _) = gaussian_masses(ws, prep, cov)?;
             let sg = prep.grid(0);
             let mut m = vec![0.0; n2];
             for i in 0..total {

@@ -7,7 +7,7 @@ use super::prepare::*;
 use crate::bellman::{add_and_floor, bellman, Lossy, Next, Work};
 use crate::error::{Result, SolverError};
 use crate::grid::{Par, MAX_DIM};
-use crate::pool::Buffer;
+use crate::pool::{Buffer, Workspace};
 use std::sync::Arc;
 use voi::linalg::{mat_vec, quad_form};
 use voi::policy::{Policy, PolicyKind, SensorView};
@@ -30,6 +30,9 @@ pub struct Solution {
     /// solution's own passes (its tables, decisions and forward pass) run
     /// so too.
     pub par: Par,
+    /// The workspace of its solve ([`SolveOptions::workspace`]), which its
+    /// own passes draw on too.
+    pub workspace: Workspace,
 }
 
 /// The tables G_0, …, G_K of one solve: one block of (K + 1) × nodes values
@@ -49,9 +52,9 @@ impl Tables {
     /// slots if `rolling`): G_K ≡ 0 is zeroed; the others are written by
     /// the pass before they are read (every stage writes its whole table),
     /// so their pooled storage is taken as it is.
-    fn for_pass(count: usize, nodes: usize, rolling: bool) -> Result<Tables> {
+    fn for_pass(ws: &Workspace, count: usize, nodes: usize, rolling: bool) -> Result<Tables> {
         let mut t = Tables {
-            data: Buffer::try_reused(
+            data: ws.try_reused(
                 if rolling { 2 } else { count } * nodes,
                 "the value tables G_0..G_K",
             )?,
@@ -104,7 +107,7 @@ impl std::ops::Index<usize> for Tables {
 /// [`solve`](crate::dp::solve) on prepared grids.
 pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> Result<Solution> {
     let total = prep.grids[0].grid.total;
-    let g = Tables::for_pass(prep.stages + 1, total, false)?;
+    let g = Tables::for_pass(opts.workspace(), prep.stages + 1, total, false)?;
     backward(prep, theta, opts, g)
 }
 
@@ -112,7 +115,12 @@ pub fn solve_prepared(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> R
 /// keeping only two stages' tables instead of K + 1: for a check that
 /// needs the value only (the box check, a coarse grid's estimate).
 pub fn solve_cost(prep: Arc<Prepared>, theta: f64, opts: &SolveOptions) -> Result<f64> {
-    let g = Tables::for_pass(prep.stages + 1, prep.grids[0].grid.total, true)?;
+    let g = Tables::for_pass(
+        opts.workspace(),
+        prep.stages + 1,
+        prep.grids[0].grid.total,
+        true,
+    )?;
     Ok(backward(prep, theta, opts, g)?.expected_cost)
 }
 
@@ -127,7 +135,7 @@ fn backward(
     let total = prep.grids[0].grid.total;
     let mut g_far = vec![0.0; k_stages + 1];
     let loss = prep.loss;
-    let mut w = Work::new(total, loss > 0.0);
+    let mut w = Work::new(opts.workspace(), total, loss > 0.0);
     let mut v0_centre = 0.0;
     // A lower bound on the interpolated G_{k+1} (G_K ≡ 0).
     let mut g_floor = 0.0;
@@ -234,6 +242,7 @@ fn backward(
         g_far: Arc::new(g_far),
         expected_cost,
         par,
+        workspace: opts.workspace().clone(),
     })
 }
 
