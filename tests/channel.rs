@@ -549,6 +549,6 @@ fn simulate_builds_each_rule_for_its_problem() {
     };
     let avg = sim(PolicyId::VoipLossAware, &random);
     let record = avg.record(&sys, &random, c.seed);
-    assert_eq!(record["policy"], "voip_avg_delay");
-    assert_eq!(record["rule_built_for"], avg.built_for.describe());
+    assert_eq!(record.policy, "voip_avg_delay");
+    assert_eq!(record.rule_built_for, avg.built_for.describe());
 }

@@ -304,7 +304,7 @@ pub fn simulate<'py>(
         };
         let sim =
             voi_solvers::simulate::simulate_policy(ncs, id, theta, &ch, &cfg, &opts, cancel, None)?;
-        Ok(sim.record(sys, &ch, seed))
+        Ok(sim.record(sys, &ch, seed).json())
     })?;
     to_py(py, &json)
 }

@@ -1,6 +1,7 @@
 //! One policy's Monte Carlo on a channel, as `simulate` runs it and
 //! Python's `voi.simulate` returns it: the rule, which problem it was
-//! built for, and the JSON record of `simulate --json`.
+//! built for, and its figures as a [`Record`] (data; the front ends
+//! serialise it).
 
 use crate::dp::{self, SolveOptions, SolveParams};
 use crate::error::Result;
@@ -180,14 +181,63 @@ pub fn simulate_policy(
     })
 }
 
+/// One simulated policy's figures as data: what `simulate --json` prints
+/// and Python's `voi.simulate` returns (one dict), through
+/// [`Record::json`].
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Record {
+    /// The label that names the rule alone ([`PolicyId::label_for`]).
+    pub policy: String,
+    pub theta: f64,
+    /// The period and offset of a periodic schedule.
+    pub period: Option<usize>,
+    pub offset: Option<usize>,
+    pub trials: usize,
+    pub seed: u64,
+    pub rate: f64,
+    pub rate_se: f64,
+    pub mse: f64,
+    pub mse_se: f64,
+    pub lqg_cost: f64,
+    pub lqg_cost_se: f64,
+    pub total_cost: f64,
+    pub total_cost_se: f64,
+    /// The 95 % confidence intervals, [low, high] each.
+    pub ci95: Ci95,
+    pub delay: usize,
+    pub horizon: usize,
+    pub system: voi::model::SystemSpec,
+    /// The channel simulated (`loss` null without loss).
+    pub channel: serde_json::Value,
+    /// [`BuiltFor::describe`] of the rule.
+    pub rule_built_for: &'static str,
+    /// The tuned proxy's θ′ (absent for the other policies).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub threshold: Option<f64>,
+    pub version: &'static str,
+}
+
+/// The 95 % confidence intervals of a [`Record`].
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct Ci95 {
+    pub rate: [f64; 2],
+    pub mse: [f64; 2],
+    pub lqg_cost: [f64; 2],
+    pub total_cost: [f64; 2],
+}
+
+impl Record {
+    /// As JSON, keys in the order of their names (every object of it, as
+    /// serde_json orders a map): the record of `simulate --json`.
+    pub fn json(&self) -> serde_json::Value {
+        serde_json::to_value(self).unwrap_or(serde_json::Value::Null)
+    }
+}
+
 impl Simulated {
-    /// The record `simulate --json` prints.
-    pub fn record(&self, system: &System, channel: &Channel, seed: u64) -> serde_json::Value {
+    /// This simulation's [`Record`].
+    pub fn record(&self, system: &System, channel: &Channel, seed: u64) -> Record {
         let r = &self.report;
-        // The label that names the rule alone, as `compare` and the
-        // studies label it: periodic with its period (and a non-zero
-        // offset), a rule of the channel's problem by its name there.
-        let label = self.policy.label_for(self.built_for);
         let periodic = self.policy.schedule();
         // No loss is `null`, not the variant's name.
         let mut channel_json = serde_json::to_value(channel).unwrap_or(serde_json::Value::Null);
@@ -196,37 +246,38 @@ impl Simulated {
                 *l = serde_json::Value::Null;
             }
         }
-        let mut record = serde_json::json!({
-            "policy": label,
-            "theta": r.theta,
-            "period": periodic.map(|p| p.0),
-            "offset": periodic.map(|p| p.1),
-            "trials": r.trials,
-            "seed": seed,
-            "rate": r.rate.mean,
-            "rate_se": r.rate.se,
-            "mse": r.mse.mean,
-            "mse_se": r.mse.se,
-            "lqg_cost": r.lqg_cost.mean,
-            "lqg_cost_se": r.lqg_cost.se,
-            "total_cost": r.total_cost.mean,
-            "total_cost_se": r.total_cost.se,
-            "ci95": {
-                "rate": [r.rate.ci_low, r.rate.ci_high],
-                "mse": [r.mse.ci_low, r.mse.ci_high],
-                "lqg_cost": [r.lqg_cost.ci_low, r.lqg_cost.ci_high],
-                "total_cost": [r.total_cost.ci_low, r.total_cost.ci_high],
+        let ci = |e: &voi::montecarlo::Estimate| [e.ci_low, e.ci_high];
+        Record {
+            // Periodic with its period (and a non-zero offset), a rule of
+            // the channel's problem by its name there: as `compare` and
+            // the studies label it.
+            policy: self.policy.label_for(self.built_for),
+            theta: r.theta,
+            period: periodic.map(|p| p.0),
+            offset: periodic.map(|p| p.1),
+            trials: r.trials,
+            seed,
+            rate: r.rate.mean,
+            rate_se: r.rate.se,
+            mse: r.mse.mean,
+            mse_se: r.mse.se,
+            lqg_cost: r.lqg_cost.mean,
+            lqg_cost_se: r.lqg_cost.se,
+            total_cost: r.total_cost.mean,
+            total_cost_se: r.total_cost.se,
+            ci95: Ci95 {
+                rate: ci(&r.rate),
+                mse: ci(&r.mse),
+                lqg_cost: ci(&r.lqg_cost),
+                total_cost: ci(&r.total_cost),
             },
-            "delay": system.delay(),
-            "horizon": system.horizon(),
-            "system": system.spec(),
-            "channel": channel_json,
-            "rule_built_for": self.built_for.describe(),
-            "version": voi::VERSION,
-        });
-        if let Some(t) = self.threshold {
-            record["threshold"] = serde_json::json!(t);
+            delay: system.delay(),
+            horizon: system.horizon(),
+            system: system.spec(),
+            channel: channel_json,
+            rule_built_for: self.built_for.describe(),
+            threshold: self.threshold,
+            version: voi::VERSION,
         }
-        record
     }
 }

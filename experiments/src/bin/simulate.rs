@@ -234,7 +234,7 @@ fn simulate(args: Args) -> Result<(), CliError> {
     )?;
     let r = &sim.report;
     if args.json {
-        let v = sim.record(&system, &ch, args.seed);
+        let v = sim.record(&system, &ch, args.seed).json();
         println!("{}", serde_json::to_string(&v).map_err(CliError::internal)?);
     } else {
         println!(
