@@ -458,10 +458,24 @@ fn compare_on_channel_builds_each_rule_for_its_problem() {
     assert_eq!(r[2].evaluation.cost, avg_ev.cost);
     let opt = voi_solvers::dp::solve(&averaged.trigger, theta, &opts).unwrap();
     assert_eq!(r[0].evaluation.cost, opt.evaluate(&opts).unwrap().cost);
-    // The two rules differ, and neither beats the optimum of the problem.
+    // The two rules differ, and neither beats the optimum of the problem
+    // by more than the grid's discretisation estimate (the grid's
+    // valuations of a rule and of the optimum err by up to about it).
     assert_ne!(paper_ev.cost, avg_ev.cost);
+    let target = voi_solvers::Target::Plant(&on.ncs);
+    let optimal = on.comparison.optimal_cost().unwrap();
+    let backward = on.comparison.backward_cost(&target).unwrap();
+    let disc = voi_solvers::discretisation_error(&target, theta, &opts, backward)
+        .unwrap()
+        .error;
+    assert!(disc.is_finite() && disc > 0.0);
     for c in &r[1..] {
-        assert!(c.evaluation.cost >= r[0].evaluation.cost - 1e-9 * r[0].evaluation.cost.abs());
+        assert!(
+            c.metrics.total_cost >= optimal - disc,
+            "{}: {} below {optimal} − {disc}",
+            c.label(),
+            c.metrics.total_cost
+        );
     }
 
     let lossy = Channel {

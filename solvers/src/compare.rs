@@ -322,10 +322,7 @@ fn compare_with(
         let cx = match on_configured {
             // Nothing of the channel's problem serves a rule built on
             // another one.
-            Some(configured) => Context {
-                earlier: &[],
-                ..Context::alone(id, configured, theta, opts)
-            },
+            Some(configured) => Context::alone(id, configured, theta, opts),
             None => Context {
                 id,
                 problem: tp,
