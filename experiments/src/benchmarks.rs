@@ -719,6 +719,131 @@ pub struct EqualRateRow {
     pub gap_error: f64,
 }
 
+/// A line of benchmarks.csv: a [`Row`] other than a certified one, its
+/// Monte Carlo check's figures empty where it has none.
+#[derive(Serialize, Default)]
+struct BenchCsv<'a> {
+    plant: &'a str,
+    grid: usize,
+    kind: &'a str,
+    theta: f64,
+    policy: &'a str,
+    period: usize,
+    dp_total_cost: f64,
+    dp_lqg_cost: f64,
+    dp_rate: f64,
+    dp_mse: f64,
+    gap: Option<f64>,
+    discretisation_error: f64,
+    tolerance: f64,
+    mc_total_cost: Option<f64>,
+    mc_total_cost_se: Option<f64>,
+    mc_rate: Option<f64>,
+    mc_rate_se: Option<f64>,
+    mc_mse: Option<f64>,
+    mc_mse_se: Option<f64>,
+    z_total: Option<f64>,
+    z_rate: Option<f64>,
+    z_mse: Option<f64>,
+    mc_trials: Option<usize>,
+}
+
+impl<'a> BenchCsv<'a> {
+    fn of(r: &'a Row) -> BenchCsv<'a> {
+        let m = r.mc.as_ref();
+        BenchCsv {
+            plant: &r.plant,
+            grid: r.grid,
+            kind: &r.kind,
+            theta: r.theta,
+            policy: &r.policy,
+            period: r.period,
+            dp_total_cost: r.dp.total_cost,
+            dp_lqg_cost: r.dp.lqg_cost,
+            dp_rate: r.dp.rate,
+            dp_mse: r.dp.mse,
+            gap: r.gap,
+            discretisation_error: r.discretisation_error,
+            tolerance: r.tolerance,
+            mc_total_cost: m.map(|m| m.mc.total_cost.mean),
+            mc_total_cost_se: m.map(|m| m.mc.total_cost.se),
+            mc_rate: m.map(|m| m.mc.rate.mean),
+            mc_rate_se: m.map(|m| m.mc.rate.se),
+            mc_mse: m.map(|m| m.mc.mse.mean),
+            mc_mse_se: m.map(|m| m.mc.mse.se),
+            z_total: m.and_then(|m| m.z_total),
+            z_rate: m.and_then(|m| m.z_rate),
+            z_mse: m.and_then(|m| m.z_mse),
+            mc_trials: m.map(|m| m.trials),
+        }
+    }
+}
+
+/// A line of equal_rate.csv.
+#[derive(Serialize, Default)]
+struct EqualRateCsv<'a> {
+    plant: &'a str,
+    rate: f64,
+    theta: f64,
+    policy: &'a str,
+    lqg_cost: f64,
+    optimal_lqg_cost: f64,
+    gap: f64,
+    tolerance_rel: f64,
+    gap_error: f64,
+    how: &'a str,
+}
+
+impl<'a> EqualRateCsv<'a> {
+    fn of(r: &'a EqualRateRow) -> EqualRateCsv<'a> {
+        EqualRateCsv {
+            plant: &r.plant,
+            rate: r.rate,
+            theta: r.theta,
+            policy: &r.policy,
+            lqg_cost: r.lqg_cost,
+            optimal_lqg_cost: r.optimal_lqg_cost,
+            gap: r.gap,
+            tolerance_rel: r.tolerance_rel,
+            gap_error: r.gap_error,
+            how: &r.how,
+        }
+    }
+}
+
+/// A point of the gap figure (gap_vs_theta.csv): the gap in %.
+#[derive(Serialize, Default)]
+struct GapCsv<'a> {
+    plant: &'a str,
+    theta: f64,
+    policy: &'a str,
+    gap_pct: f64,
+}
+
+/// A line of certified.csv: a certified rule's cost, the bound below the
+/// optimum and the gaps.
+#[derive(Serialize, Default)]
+struct CertifiedCsv<'a> {
+    plant: &'a str,
+    grid: usize,
+    theta: f64,
+    policy: &'a str,
+    period: usize,
+    method: &'a str,
+    cost: f64,
+    cost_se: f64,
+    rate: f64,
+    mse: f64,
+    lower_bound: f64,
+    lower_bound_se: f64,
+    gap_to_bound: f64,
+    gap_to_bound_se: f64,
+    gap_to_best: f64,
+    optimal_exact: Option<f64>,
+    gap_exact: Option<f64>,
+    trials: usize,
+}
+
 /// The shown θ policies: name, palette slot, label.
 const THETA_POLICIES: [(&str, usize, &str); 4] = [
     ("voip", 1, "VoIP (paper's proxy)"),
@@ -853,89 +978,15 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
     let mut out = crate::outputs::Outputs::new(dir);
     out.file("spec.toml", text.as_bytes())?;
     // Every row.
-    let mut csv = crate::table::Csv::new(&[
-        "plant",
-        "grid",
-        "kind",
-        "theta",
-        "policy",
-        "period",
-        "dp_total_cost",
-        "dp_lqg_cost",
-        "dp_rate",
-        "dp_mse",
-        "gap",
-        "discretisation_error",
-        "tolerance",
-        "mc_total_cost",
-        "mc_total_cost_se",
-        "mc_rate",
-        "mc_rate_se",
-        "mc_mse",
-        "mc_mse_se",
-        "z_total",
-        "z_rate",
-        "z_mse",
-        "mc_trials",
-    ]);
-    let o = |x: Option<f64>| x.map(|v| v.to_string()).unwrap_or_default();
-    for r in rows.iter().filter(|r| r.kind != "certified") {
-        let m = r.mc.as_ref();
-        csv.push(vec![
-            r.plant.clone(),
-            r.grid.to_string(),
-            r.kind.clone(),
-            r.theta.to_string(),
-            r.policy.clone(),
-            r.period.to_string(),
-            r.dp.total_cost.to_string(),
-            r.dp.lqg_cost.to_string(),
-            r.dp.rate.to_string(),
-            r.dp.mse.to_string(),
-            o(r.gap),
-            r.discretisation_error.to_string(),
-            r.tolerance.to_string(),
-            o(m.map(|m| m.mc.total_cost.mean)),
-            o(m.map(|m| m.mc.total_cost.se)),
-            o(m.map(|m| m.mc.rate.mean)),
-            o(m.map(|m| m.mc.rate.se)),
-            o(m.map(|m| m.mc.mse.mean)),
-            o(m.map(|m| m.mc.mse.se)),
-            o(m.and_then(|m| m.z_total)),
-            o(m.and_then(|m| m.z_rate)),
-            o(m.and_then(|m| m.z_mse)),
-            m.map(|m| m.trials.to_string()).unwrap_or_default(),
-        ]);
-    }
-    out.csv("benchmarks.csv", &csv)?;
+    let csv: Vec<BenchCsv> = rows
+        .iter()
+        .filter(|r| r.kind != "certified")
+        .map(BenchCsv::of)
+        .collect();
+    out.csv("benchmarks.csv", &crate::table::Csv::of(&csv))?;
     let eq = equal_rate(&rows, &plants);
-    let mut csv = crate::table::Csv::new(&[
-        "plant",
-        "rate",
-        "theta",
-        "policy",
-        "lqg_cost",
-        "optimal_lqg_cost",
-        "gap",
-        "tolerance_rel",
-        "gap_error",
-        "how",
-    ]);
-    for r in &eq {
-        csv.push(vec![
-            r.plant.clone(),
-            r.rate.to_string(),
-            r.theta.to_string(),
-            r.policy.clone(),
-            r.lqg_cost.to_string(),
-            r.optimal_lqg_cost.to_string(),
-            r.gap.to_string(),
-            r.tolerance_rel.to_string(),
-            r.gap_error.to_string(),
-            r.how.clone(),
-        ]);
-    }
-    out.csv("equal_rate.csv", &csv)?;
+    let csv: Vec<EqualRateCsv> = eq.iter().map(EqualRateCsv::of).collect();
+    out.csv("equal_rate.csv", &crate::table::Csv::of(&csv))?;
     // The largest |DP − MC|/se of a plant's checks.
     let zmax_of = |plant: &str| {
         rows.iter()
@@ -952,7 +1003,7 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
             .filter(|r| r.plant == plant && r.kind == "theta" && r.policy == pol)
             .collect()
     };
-    let mut fig_csv = crate::table::Csv::new(&["plant", "theta", "policy", "gap_pct"]);
+    let mut fig_csv = Vec::new();
     let mut panels = Vec::new();
     for (i, plant) in plants.iter().enumerate() {
         let mut series = Vec::new();
@@ -961,14 +1012,12 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
                 .iter()
                 .filter_map(|r| r.gap.map(|g| (r.theta, 100.0 * g)))
                 .collect();
-            for &(t, g) in &pts {
-                fig_csv.push(vec![
-                    plant.clone(),
-                    t.to_string(),
-                    pol.into(),
-                    g.to_string(),
-                ]);
-            }
+            fig_csv.extend(pts.iter().map(|&(theta, gap_pct)| GapCsv {
+                plant,
+                theta,
+                policy: pol,
+                gap_pct,
+            }));
             series.push(Series::new(label, Mark::Line, color, pts.clone()));
             series.push(Series::new("", Mark::Points, color, pts));
         }
@@ -1005,7 +1054,7 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
         panels.push(panel);
     }
     out.figure("benchmarks_gap", &panels, 900, 340)?;
-    out.csv("benchmarks_gap.csv", &fig_csv)?;
+    out.csv("benchmarks_gap.csv", &crate::table::Csv::of(&fig_csv))?;
 
     // Verdicts and checks.
     let mut verdicts = Vec::new();
@@ -1135,52 +1184,35 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
             .collect()
     };
     if !cert.is_empty() {
-        let mut csv = crate::table::Csv::new(&[
-            "plant",
-            "grid",
-            "theta",
-            "policy",
-            "period",
-            "method",
-            "cost",
-            "cost_se",
-            "rate",
-            "mse",
-            "lower_bound",
-            "lower_bound_se",
-            "gap_to_bound",
-            "gap_to_bound_se",
-            "gap_to_best",
-            "optimal_exact",
-            "gap_exact",
-            "trials",
-        ]);
-        for r in &cert {
-            let c = r.certified.as_ref().expect("a certified row");
-            let (lo, _) = gap_range(r);
-            let exact = optimum_of(&r.plant, r.theta);
-            csv.push(vec![
-                r.plant.clone(),
-                r.grid.to_string(),
-                r.theta.to_string(),
-                r.policy.clone(),
-                r.period.to_string(),
-                c.method.clone(),
-                r.dp.total_cost.to_string(),
-                c.cost_se.to_string(),
-                r.dp.rate.to_string(),
-                r.dp.mse.to_string(),
-                c.lower_bound.to_string(),
-                c.lower_bound_se.to_string(),
-                c.gap_to_bound.to_string(),
-                c.gap_to_bound_se.to_string(),
-                lo.to_string(),
-                o(exact.map(|e| e.0)),
-                o(exact.map(|e| (r.dp.total_cost - e.0) / e.0)),
-                c.trials.to_string(),
-            ]);
-        }
-        out.csv("certified.csv", &csv)?;
+        let csv: Vec<CertifiedCsv> = cert
+            .iter()
+            .map(|r| {
+                let c = r.certified.as_ref().expect("a certified row");
+                let (gap_to_best, _) = gap_range(r);
+                let exact = optimum_of(&r.plant, r.theta);
+                CertifiedCsv {
+                    plant: &r.plant,
+                    grid: r.grid,
+                    theta: r.theta,
+                    policy: &r.policy,
+                    period: r.period,
+                    method: &c.method,
+                    cost: r.dp.total_cost,
+                    cost_se: c.cost_se,
+                    rate: r.dp.rate,
+                    mse: r.dp.mse,
+                    lower_bound: c.lower_bound,
+                    lower_bound_se: c.lower_bound_se,
+                    gap_to_bound: c.gap_to_bound,
+                    gap_to_bound_se: c.gap_to_bound_se,
+                    gap_to_best,
+                    optimal_exact: exact.map(|e| e.0),
+                    gap_exact: exact.map(|e| (r.dp.total_cost - e.0) / e.0),
+                    trials: c.trials,
+                }
+            })
+            .collect();
+        out.csv("certified.csv", &crate::table::Csv::of(&csv))?;
         // On grid plants the interval must hold the exact optimum.
         let mut outside = Vec::new();
         let mut checked = 0;

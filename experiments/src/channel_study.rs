@@ -200,6 +200,53 @@ pub struct ModelError {
     pub pct_se: f64,
 }
 
+/// A line of channel_study.csv: a [`Row`] with its Monte Carlo estimates
+/// and the paired model error as columns.
+#[derive(Serialize, Default)]
+struct CsvRow<'a> {
+    kind: &'a str,
+    parameter: f64,
+    channel: &'a str,
+    policy: &'a str,
+    dp_total_cost: f64,
+    mc_total_cost: f64,
+    mc_total_cost_se: f64,
+    dp_rate: f64,
+    mc_rate: f64,
+    mc_rate_se: f64,
+    dp_mse: f64,
+    mc_mse: f64,
+    mc_mse_se: f64,
+    z_total: Option<f64>,
+    model_error: Option<f64>,
+    model_error_se: Option<f64>,
+    model_error_pct: Option<f64>,
+}
+
+impl<'a> CsvRow<'a> {
+    fn of(r: &'a Row) -> CsvRow<'a> {
+        CsvRow {
+            kind: &r.kind,
+            parameter: r.parameter,
+            channel: &r.channel,
+            policy: &r.policy,
+            dp_total_cost: r.dp.total_cost,
+            mc_total_cost: r.mc.total_cost.mean,
+            mc_total_cost_se: r.mc.total_cost.se,
+            dp_rate: r.dp.rate,
+            mc_rate: r.mc.rate.mean,
+            mc_rate_se: r.mc.rate.se,
+            dp_mse: r.dp.mse,
+            mc_mse: r.mc.mse.mean,
+            mc_mse_se: r.mc.mse.se,
+            z_total: r.z_total,
+            model_error: r.model_error.map(|e| e.mean),
+            model_error_se: r.model_error.map(|e| e.se),
+            model_error_pct: r.model_error.map(|e| e.pct),
+        }
+    }
+}
+
 fn pmf_text(pmf: &[(usize, f64)]) -> String {
     pmf.iter()
         .map(|(d, p)| format!("{d}={p}"))
@@ -415,49 +462,8 @@ pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<S
     let s = &study.spec;
     let mut out = crate::outputs::Outputs::new(dir);
     out.file("spec.toml", text.as_bytes())?;
-    let mut csv = crate::table::Csv::new(&[
-        "kind",
-        "parameter",
-        "channel",
-        "policy",
-        "dp_total_cost",
-        "mc_total_cost",
-        "mc_total_cost_se",
-        "dp_rate",
-        "mc_rate",
-        "mc_rate_se",
-        "dp_mse",
-        "mc_mse",
-        "mc_mse_se",
-        "z_total",
-        "model_error",
-        "model_error_se",
-        "model_error_pct",
-    ]);
-    for r in &rows {
-        csv.push(vec![
-            r.kind.clone(),
-            r.parameter.to_string(),
-            r.channel.clone(),
-            r.policy.clone(),
-            r.dp.total_cost.to_string(),
-            r.mc.total_cost.mean.to_string(),
-            r.mc.total_cost.se.to_string(),
-            r.dp.rate.to_string(),
-            r.mc.rate.mean.to_string(),
-            r.mc.rate.se.to_string(),
-            r.dp.mse.to_string(),
-            r.mc.mse.mean.to_string(),
-            r.mc.mse.se.to_string(),
-            r.z_total.map(|z| z.to_string()).unwrap_or_default(),
-            r.model_error
-                .map(|e| e.mean.to_string())
-                .unwrap_or_default(),
-            r.model_error.map(|e| e.se.to_string()).unwrap_or_default(),
-            r.model_error.map(|e| e.pct.to_string()).unwrap_or_default(),
-        ]);
-    }
-    out.csv("channel_study.csv", &csv)?;
+    let csv: Vec<CsvRow> = rows.iter().map(CsvRow::of).collect();
+    out.csv("channel_study.csv", &crate::table::Csv::of(&csv))?;
     let mut checks = Vec::new();
     if !s.losses.is_empty() {
         let mut cost = Vec::new();

@@ -561,6 +561,74 @@ pub struct MultiSummary {
     pub files: Vec<String>,
 }
 
+/// A figure of multiloop.csv: NaN (no finite long-run value) is written
+/// "unbounded".
+#[derive(Default, Clone, Copy)]
+struct Num(f64);
+
+impl Serialize for Num {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        if self.0.is_nan() {
+            s.serialize_str("unbounded")
+        } else {
+            s.serialize_f64(self.0)
+        }
+    }
+}
+
+/// A line of multiloop.csv.
+#[derive(Serialize, Default)]
+struct CsvRow<'a> {
+    c: usize,
+    capacity_fraction: Num,
+    scheduler: &'a str,
+    mean_cost: Num,
+    cost_se: Num,
+    p50: Num,
+    p90: Num,
+    p99: Num,
+    worst: Num,
+    worst_loop: usize,
+    rate: Num,
+    utilisation: Num,
+    drops: u64,
+    theta: Option<Num>,
+    bound: Num,
+    above_bound: Num,
+    above_bound_pct: Num,
+    replications: usize,
+    replication_se: Num,
+    above_bound_se_pct: Num,
+}
+
+impl<'a> CsvRow<'a> {
+    fn of(r: &'a Row) -> CsvRow<'a> {
+        let s = &r.run;
+        CsvRow {
+            c: s.capacity,
+            capacity_fraction: Num(r.capacity_fraction),
+            scheduler: &s.scheduler,
+            mean_cost: Num(s.mean_cost),
+            cost_se: Num(s.cost_se),
+            p50: Num(s.p50),
+            p90: Num(s.p90),
+            p99: Num(s.p99),
+            worst: Num(s.max_cost),
+            worst_loop: s.worst_loop,
+            rate: Num(s.attempt_rate),
+            utilisation: Num(s.utilisation),
+            drops: s.drops,
+            theta: r.price.map(Num),
+            bound: Num(r.bound),
+            above_bound: Num(r.above_bound),
+            above_bound_pct: Num(r.above_bound_pct),
+            replications: r.replications,
+            replication_se: Num(r.replication_se),
+            above_bound_se_pct: Num(100.0 * r.replication_se / r.bound),
+        }
+    }
+}
+
 fn num(x: f64) -> String {
     if x.is_nan() {
         "unbounded".into()
@@ -907,54 +975,8 @@ pub fn render(study: &Study, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummar
     }
     let mut out = crate::outputs::Outputs::new(dir);
     // The table.
-    let mut csv = crate::table::Csv::new(&[
-        "c",
-        "capacity_fraction",
-        "scheduler",
-        "mean_cost",
-        "cost_se",
-        "p50",
-        "p90",
-        "p99",
-        "worst",
-        "worst_loop",
-        "rate",
-        "utilisation",
-        "drops",
-        "theta",
-        "bound",
-        "above_bound",
-        "above_bound_pct",
-        "replications",
-        "replication_se",
-        "above_bound_se_pct",
-    ]);
-    for r in &rows {
-        let s = &r.run;
-        csv.push(vec![
-            r.run.capacity.to_string(),
-            num(r.capacity_fraction),
-            s.scheduler.to_string(),
-            num(s.mean_cost),
-            num(s.cost_se),
-            num(s.p50),
-            num(s.p90),
-            num(s.p99),
-            num(s.max_cost),
-            s.worst_loop.to_string(),
-            num(s.attempt_rate),
-            num(s.utilisation),
-            s.drops.to_string(),
-            r.price.map(num).unwrap_or_default(),
-            num(r.bound),
-            num(r.above_bound),
-            num(r.above_bound_pct),
-            r.replications.to_string(),
-            num(r.replication_se),
-            num(100.0 * r.replication_se / r.bound),
-        ]);
-    }
-    out.csv("multiloop.csv", &csv)?;
+    let csv: Vec<CsvRow> = rows.iter().map(CsvRow::of).collect();
+    out.csv("multiloop.csv", &crate::table::Csv::of(&csv))?;
     let spec_text = toml::to_string(&MultiFile {
         multiloop: spec.clone(),
     })

@@ -138,6 +138,38 @@ pub struct Row {
     pub mean_cost: f64,
 }
 
+/// A line of scale.csv.
+#[derive(Serialize, Default)]
+struct CsvRow<'a> {
+    loops: usize,
+    scheduler: &'a str,
+    capacity: usize,
+    steps: usize,
+    threads: usize,
+    seconds: f64,
+    loop_steps_per_second: f64,
+    state_bytes_per_loop: usize,
+    peak_rss_mib: Option<f64>,
+    mean_cost: f64,
+}
+
+impl<'a> CsvRow<'a> {
+    fn of(r: &'a Row) -> CsvRow<'a> {
+        CsvRow {
+            loops: r.loops,
+            scheduler: &r.scheduler,
+            capacity: r.capacity,
+            steps: r.steps,
+            threads: r.threads,
+            seconds: r.seconds,
+            loop_steps_per_second: r.loop_steps_per_second,
+            state_bytes_per_loop: r.state_bytes_per_loop,
+            peak_rss_mib: r.peak_rss_mib,
+            mean_cost: r.mean_cost,
+        }
+    }
+}
+
 /// Peak resident set size in MiB (Linux; None elsewhere).
 fn peak_rss_mib() -> Option<f64> {
     std::fs::read_to_string("/proc/self/status")
@@ -233,33 +265,8 @@ pub fn render(
     use crate::plot::{Legend, Mark, Panel, Series};
     let mut out = crate::outputs::Outputs::new(dir);
     out.file("spec.toml", text.as_bytes())?;
-    let mut csv = crate::table::Csv::new(&[
-        "loops",
-        "scheduler",
-        "capacity",
-        "steps",
-        "threads",
-        "seconds",
-        "loop_steps_per_second",
-        "state_bytes_per_loop",
-        "peak_rss_mib",
-        "mean_cost",
-    ]);
-    for r in &rows {
-        csv.push(vec![
-            r.loops.to_string(),
-            r.scheduler.to_string(),
-            r.capacity.to_string(),
-            r.steps.to_string(),
-            r.threads.to_string(),
-            r.seconds.to_string(),
-            r.loop_steps_per_second.to_string(),
-            r.state_bytes_per_loop.to_string(),
-            r.peak_rss_mib.map(|m| m.to_string()).unwrap_or_default(),
-            r.mean_cost.to_string(),
-        ]);
-    }
-    out.csv("scale.csv", &csv)?;
+    let csv: Vec<CsvRow> = rows.iter().map(CsvRow::of).collect();
+    out.csv("scale.csv", &crate::table::Csv::of(&csv))?;
     let x = |r: &Row| (r.loops as f64).log10();
     let mut speed = Vec::new();
     let mut memory = Vec::new();

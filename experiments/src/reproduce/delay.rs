@@ -7,6 +7,7 @@ use crate::plot::{Legend, Mark, Panel, Series};
 use crate::table::Csv;
 use crate::{progress_bar, CliError};
 use rayon::prelude::*;
+use serde::Serialize;
 use voi::NcsProblem;
 use voi_solvers::{best_period, compare, PolicyId, Target};
 
@@ -51,29 +52,20 @@ pub(crate) fn delay_sweep(cx: &mut Ctx) -> Result<Vec<DelayRow>, CliError> {
         .flatten()
         .filter(|r| cx.spec.wants(&r.policy))
         .collect();
-    let mut csv = Csv::new(&[
-        "tau",
-        "theta",
-        "policy",
-        "parameter",
-        "total_cost",
-        "rate",
-        "mse",
-        "lqg_cost",
-    ]);
-    for r in &rows {
-        csv.push(vec![
-            r.tau.to_string(),
-            num(r.theta),
-            r.policy.clone(),
-            num(r.parameter),
-            num(r.dp.total_cost),
-            num(r.dp.rate),
-            num(r.dp.mse),
-            num(r.dp.lqg_cost),
-        ]);
-    }
-    cx.write("delay.csv", csv.text().as_bytes())?;
+    let csv: Vec<DelayCsv> = rows
+        .iter()
+        .map(|r| DelayCsv {
+            tau: r.tau,
+            theta: r.theta,
+            policy: &r.policy,
+            parameter: r.parameter,
+            total_cost: r.dp.total_cost,
+            rate: r.dp.rate,
+            mse: r.dp.mse,
+            lqg_cost: r.dp.lqg_cost,
+        })
+        .collect();
+    cx.write("delay.csv", Csv::of(&csv).text().as_bytes())?;
     let panels: Vec<Panel> = ex
         .delay_thetas
         .iter()
@@ -106,4 +98,17 @@ pub(crate) fn delay_sweep(cx: &mut Ctx) -> Result<Vec<DelayRow>, CliError> {
         .collect();
     cx.figure("delay", &panels, 1000, 420)?;
     Ok(rows)
+}
+
+/// A line of delay.csv: a rule's exact (DP) figures at delay τ and θ.
+#[derive(Serialize, Default)]
+struct DelayCsv<'a> {
+    tau: usize,
+    theta: f64,
+    policy: &'a str,
+    parameter: f64,
+    total_cost: f64,
+    rate: f64,
+    mse: f64,
+    lqg_cost: f64,
 }

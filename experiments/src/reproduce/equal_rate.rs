@@ -6,6 +6,7 @@ use super::results::*;
 use crate::table::Csv;
 use crate::{progress_bar, CliError};
 use rayon::prelude::*;
+use serde::Serialize;
 use voi::montecarlo::{Entry, Estimate};
 use voi::policy::Periodic;
 use voi_solvers::{Comparison, PolicyId};
@@ -170,40 +171,46 @@ pub(crate) fn equal_rate_table(
             });
         }
     }
-    let mut csv = Csv::new(&[
-        "target_rate",
-        "policy",
-        "parameter",
-        "matched",
-        "rate_dp",
-        "rate_mc",
-        "rate_mc_se",
-        "mse_dp",
-        "mse_mc",
-        "mse_mc_se",
-        "lqg_cost_dp",
-        "lqg_cost_mc",
-        "total_cost_own_theta_dp",
-        "total_cost_common_price_dp",
-    ]);
-    for r in rows.iter().filter(|r| cx.spec.wants(&r.policy)) {
-        csv.push(vec![
-            num(r.target_rate),
-            r.policy.clone(),
-            num(r.parameter),
-            (r.matched as u8).to_string(),
-            num(r.dp.rate),
-            num(r.mc.rate.mean),
-            num(r.mc.rate.se),
-            num(r.dp.mse),
-            num(r.mc.mse.mean),
-            num(r.mc.mse.se),
-            num(r.dp.lqg_cost),
-            num(r.mc.lqg_cost.mean),
-            num(r.dp.total_cost),
-            num(r.total_at_common_price),
-        ]);
-    }
-    cx.write("equal_rate.csv", csv.text().as_bytes())?;
+    let csv: Vec<EqualRateCsv> = rows
+        .iter()
+        .filter(|r| cx.spec.wants(&r.policy))
+        .map(|r| EqualRateCsv {
+            target_rate: r.target_rate,
+            policy: &r.policy,
+            parameter: r.parameter,
+            matched: r.matched,
+            rate_dp: r.dp.rate,
+            rate_mc: r.mc.rate.mean,
+            rate_mc_se: r.mc.rate.se,
+            mse_dp: r.dp.mse,
+            mse_mc: r.mc.mse.mean,
+            mse_mc_se: r.mc.mse.se,
+            lqg_cost_dp: r.dp.lqg_cost,
+            lqg_cost_mc: r.mc.lqg_cost.mean,
+            total_cost_own_theta_dp: r.dp.total_cost,
+            total_cost_common_price_dp: r.total_at_common_price,
+        })
+        .collect();
+    cx.write("equal_rate.csv", Csv::of(&csv).text().as_bytes())?;
     Ok(rows)
+}
+
+/// A line of equal_rate.csv: a rule at a target rate, its DP prediction
+/// and Monte Carlo estimate (± se).
+#[derive(Serialize, Default)]
+struct EqualRateCsv<'a> {
+    target_rate: f64,
+    policy: &'a str,
+    parameter: f64,
+    matched: bool,
+    rate_dp: f64,
+    rate_mc: f64,
+    rate_mc_se: f64,
+    mse_dp: f64,
+    mse_mc: f64,
+    mse_mc_se: f64,
+    lqg_cost_dp: f64,
+    lqg_cost_mc: f64,
+    total_cost_own_theta_dp: f64,
+    total_cost_common_price_dp: f64,
 }

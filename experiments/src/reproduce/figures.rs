@@ -6,6 +6,7 @@ use super::results::*;
 use crate::plot::{Legend, Mark, Panel, Series};
 use crate::table::Csv;
 use crate::CliError;
+use serde::Serialize;
 use voi::montecarlo::{Entry, Trace};
 use voi_solvers::PolicyId;
 
@@ -33,24 +34,17 @@ pub(crate) fn trace_figures(cx: &mut Ctx, dps: &[ThetaDp]) -> Result<(), CliErro
     let res = cx.mc(&entries, Some(ex.trace_trial))?;
     let (tv, to): (&Trace, &Trace) = (&res.traces[0], &res.traces[1]);
     // Fig. 3: VoIP and exact VoI with their sends.
-    let mut csv = Csv::new(&[
-        "k",
-        "voip_value",
-        "voip_send",
-        "optimal_value",
-        "optimal_send",
-    ]);
     let stages = cx.ncs.system.stages();
-    for k in 0..stages {
-        csv.push(vec![
-            k.to_string(),
-            num(tv.value[k]),
-            (tv.delta[k] as u8).to_string(),
-            num(to.value[k]),
-            (to.delta[k] as u8).to_string(),
-        ]);
-    }
-    cx.write("fig3_voi_trace.csv", csv.text().as_bytes())?;
+    let csv: Vec<TraceCsv> = (0..stages)
+        .map(|k| TraceCsv {
+            k,
+            voip_value: tv.value[k],
+            voip_send: tv.delta[k],
+            optimal_value: to.value[k],
+            optimal_send: to.delta[k],
+        })
+        .collect();
+    cx.write("fig3_voi_trace.csv", Csv::of(&csv).text().as_bytes())?;
     let line =
         |t: &Trace| -> Vec<(f64, f64)> { (0..stages).map(|k| (k as f64, t.value[k])).collect() };
     let events = |t: &Trace| -> Vec<(f64, f64)> {
@@ -107,19 +101,15 @@ pub(crate) fn trace_figures(cx: &mut Ctx, dps: &[ThetaDp]) -> Result<(), CliErro
     let n = tv.x[0].len();
     let m = tv.u[0].len();
     let t_end = cx.ncs.system.horizon();
-    let mut header: Vec<String> = vec!["k".into()];
-    header.extend((1..=n).map(|i| format!("x{i}")));
-    header.extend((1..=n).map(|i| format!("xhat{i}")));
-    header.extend((1..=m).map(|i| format!("u{i}")));
-    let mut csv = Csv::new(&header);
-    for k in 0..=t_end {
-        let mut r = vec![k.to_string()];
-        r.extend(tv.x[k].iter().map(|&v| num(v)));
-        r.extend(tv.xhat[k].iter().map(|&v| num(v)));
-        r.extend(tv.u[k].iter().map(|&v| num(v)));
-        csv.push(r);
-    }
-    cx.write("fig4_states.csv", csv.text().as_bytes())?;
+    let csv: Vec<StatesCsv> = (0..=t_end)
+        .map(|k| StatesCsv {
+            k,
+            x: &tv.x[k],
+            xhat: &tv.xhat[k],
+            u: &tv.u[k],
+        })
+        .collect();
+    cx.write("fig4_states.csv", Csv::of(&csv).text().as_bytes())?;
     let ks = |f: &dyn Fn(usize) -> f64| -> Vec<(f64, f64)> {
         (0..=t_end).map(|k| (k as f64, f(k))).collect()
     };
@@ -178,18 +168,7 @@ pub(crate) fn tradeoff_figure(cx: &mut Ctx, points: &[Point], total: bool) -> Re
     };
     let pick_dp = |p: &Point| if total { p.dp.total_cost } else { p.dp.mse };
     let pick_mc = |m: &McPoint| if total { m.total_cost } else { m.mse };
-    let mut csv = Csv::new(&[
-        "policy",
-        "parameter",
-        "rate_mc",
-        "rate_ci_low",
-        "rate_ci_high",
-        &format!("{what}_mc"),
-        &format!("{what}_ci_low"),
-        &format!("{what}_ci_high"),
-        "rate_dp",
-        &format!("{what}_dp"),
-    ]);
+    let mut csv = Vec::new();
     let mut policies = vec![
         ("optimal", C_OPT, "exact optimum"),
         ("voip", C_VOIP, "VoI proxy"),
@@ -210,12 +189,18 @@ pub(crate) fn tradeoff_figure(cx: &mut Ctx, points: &[Point], total: bool) -> Re
         for p in &ps {
             let Some(m) = &p.mc else { continue };
             let v = pick_mc(m);
-            let mut row = vec![name.to_string(), num(p.parameter)];
-            row.extend(est_cells(&m.rate));
-            row.extend(est_cells(&v));
-            row.push(num(p.dp.rate));
-            row.push(num(pick_dp(p)));
-            csv.push(row);
+            csv.push(TradeoffCsv {
+                policy: name,
+                parameter: p.parameter,
+                rate_mc: m.rate.mean,
+                rate_ci_low: m.rate.ci_low,
+                rate_ci_high: m.rate.ci_high,
+                value_mc: v.mean,
+                value_ci_low: v.ci_low,
+                value_ci_high: v.ci_high,
+                rate_dp: p.dp.rate,
+                value_dp: pick_dp(p),
+            });
             mc_pts.push((m.rate.mean, v.mean));
             xe.push((m.rate.ci_low, m.rate.ci_high));
             ye.push((v.ci_low, v.ci_high));
@@ -236,7 +221,12 @@ pub(crate) fn tradeoff_figure(cx: &mut Ctx, points: &[Point], total: bool) -> Re
             ps.iter().map(|p| (p.dp.rate, pick_dp(p))).collect(),
         ));
     }
-    cx.write(&format!("{stem}.csv"), csv.text().as_bytes())?;
+    // The value columns are named for the quantity shown.
+    let mut table = Csv::of(&csv);
+    for col in ["mc", "ci_low", "ci_high", "dp"] {
+        table = table.rename(&format!("value_{col}"), &format!("{what}_{col}"));
+    }
+    cx.write(&format!("{stem}.csv"), table.text().as_bytes())?;
     let ex = &cx.spec.experiment;
     let title = if total {
         String::new()
@@ -305,16 +295,7 @@ pub(crate) fn tradeoff_figure(cx: &mut Ctx, points: &[Point], total: bool) -> Re
 }
 
 pub(crate) fn gap_figure(cx: &mut Ctx, dps: &[ThetaDp]) -> Result<(), CliError> {
-    let mut csv = Csv::new(&[
-        "theta",
-        "optimal_total",
-        "voip_total",
-        "aoi_total",
-        "age_optimal_total",
-        "voip_gap_percent",
-        "aoi_gap_percent",
-        "age_optimal_gap_percent",
-    ]);
+    let mut csv = Vec::new();
     let gap = |x: f64, o: f64| 100.0 * (x - o) / o;
     let mut series = vec![
         Series::new("VoI proxy", Mark::Line, C_VOIP, vec![]),
@@ -329,16 +310,16 @@ pub(crate) fn gap_figure(cx: &mut Ctx, dps: &[ThetaDp]) -> Result<(), CliError> 
             gap(d.aoi.total_cost, o),
             gap(d.age.total_cost, o),
         ];
-        csv.push(vec![
-            num(d.theta),
-            num(o),
-            num(d.voip.total_cost),
-            num(d.aoi.total_cost),
-            num(d.age.total_cost),
-            num(g[0]),
-            num(g[1]),
-            num(g[2]),
-        ]);
+        csv.push(GapCsv {
+            theta: d.theta,
+            optimal_total: o,
+            voip_total: d.voip.total_cost,
+            aoi_total: d.aoi.total_cost,
+            age_optimal_total: d.age.total_cost,
+            voip_gap_percent: g[0],
+            aoi_gap_percent: g[1],
+            age_optimal_gap_percent: g[2],
+        });
         for (s, v) in series.iter_mut().zip(g) {
             s.points.push((d.theta, v));
         }
@@ -347,7 +328,7 @@ pub(crate) fn gap_figure(cx: &mut Ctx, dps: &[ThetaDp]) -> Result<(), CliError> 
         .iter()
         .map(|s| Series::new("", Mark::Points, s.color, s.points.clone()))
         .collect();
-    cx.write("gap.csv", csv.text().as_bytes())?;
+    cx.write("gap.csv", Csv::of(&csv).text().as_bytes())?;
     series.extend(points);
     // Lines and their markers, of the policies shown.
     let series: Vec<Series> = series
@@ -365,4 +346,54 @@ pub(crate) fn gap_figure(cx: &mut Ctx, dps: &[ThetaDp]) -> Result<(), CliError> 
     panel.y_from_zero = true;
     panel.legend = Legend::UpperLeft;
     cx.figure("gap", &[panel], 1000, 560)
+}
+
+/// A line of fig3_voi_trace.csv: the two rules' VoI and sends at step k.
+#[derive(Serialize, Default)]
+struct TraceCsv {
+    k: usize,
+    voip_value: f64,
+    voip_send: bool,
+    optimal_value: f64,
+    optimal_send: bool,
+}
+
+/// A line of fig4_states.csv: x_k, x̂_k and u_k (one column per
+/// coordinate, x1 … xn).
+#[derive(Serialize, Default)]
+struct StatesCsv<'a> {
+    k: usize,
+    x: &'a [f64],
+    xhat: &'a [f64],
+    u: &'a [f64],
+}
+
+/// A point of the trade-off figure: its Monte Carlo estimates (95 % CI)
+/// and the DP's prediction of the rate and of the value shown (the
+/// `value_` columns are renamed for it: total_cost or mse).
+#[derive(Serialize, Default)]
+struct TradeoffCsv<'a> {
+    policy: &'a str,
+    parameter: f64,
+    rate_mc: f64,
+    rate_ci_low: f64,
+    rate_ci_high: f64,
+    value_mc: f64,
+    value_ci_low: f64,
+    value_ci_high: f64,
+    rate_dp: f64,
+    value_dp: f64,
+}
+
+/// A line of gap.csv: the exact totals at θ and the gaps in %.
+#[derive(Serialize, Default)]
+struct GapCsv {
+    theta: f64,
+    optimal_total: f64,
+    voip_total: f64,
+    aoi_total: f64,
+    age_optimal_total: f64,
+    voip_gap_percent: f64,
+    aoi_gap_percent: f64,
+    age_optimal_gap_percent: f64,
 }

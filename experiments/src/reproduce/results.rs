@@ -118,15 +118,6 @@ pub struct Summary {
     pub files: Vec<String>,
 }
 
-/// Shortest round-trip decimal of a number (deterministic).
-pub(crate) fn num(x: f64) -> String {
-    format!("{x}")
-}
-
-pub(crate) fn est_cells(e: &Estimate) -> [String; 3] {
-    [num(e.mean), num(e.ci_low), num(e.ci_high)]
-}
-
 /// The θ-directory-free name of a policy at a parameter, for tables.
 pub(crate) fn label(policy: &str, parameter: f64) -> String {
     if policy == "periodic" {
