@@ -589,7 +589,7 @@ mod tests {
     }
 
     /// The dense pass of a graded axis (contiguous lines eight at a time,
-    /// strided rows in column blocks, AVX where the CPU has it) gives, to
+    /// strided rows in column blocks, vectorised for the CPU) gives, to
     /// the bit, the plain sum Σ_j m_ij u_j over each row's range in the
     /// order of j: along each axis of a 3-D array of 67 nodes an axis (more
     /// than the transpose's 64-node stack buffer; 67² lines, so a last
