@@ -962,6 +962,19 @@ fn zs(z: Option<f64>) -> String {
     z.map_or("—".into(), |z| format!("{z:+.2}"))
 }
 
+impl crate::study::Study for Study {
+    const KIND: &'static str = "benchmarks";
+    type Summary = Summary;
+    fn from_spec(text: &str) -> Result<Study, CliError> {
+        let study = parse(text)?;
+        study.precheck()?;
+        Ok(study)
+    }
+    fn render(&self, text: &str, rows: Vec<Row>, dir: &Path) -> Result<Summary, CliError> {
+        render(self, text, rows, dir)
+    }
+}
+
 /// Writes the figures, CSVs, REPORT.md and summary.json of the rows (cell
 /// order) into `dir`; a single run and a merge of shards both end here.
 pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<Summary, CliError> {

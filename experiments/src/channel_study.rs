@@ -455,6 +455,19 @@ const POLICIES: [(&str, usize); 7] = [
     ("voip_avg_delay", 6),
 ];
 
+impl crate::study::Study for Study {
+    const KIND: &'static str = "channel_study";
+    type Summary = Summary;
+    fn from_spec(text: &str) -> Result<Study, CliError> {
+        let study = parse(text)?;
+        study.precheck()?;
+        Ok(study)
+    }
+    fn render(&self, text: &str, rows: Vec<Row>, dir: &Path) -> Result<Summary, CliError> {
+        render(self, text, rows, dir)
+    }
+}
+
 /// Writes the figures, CSV, REPORT.md and summary.json of the rows (cell
 /// order) into `dir`; a single run and a merge of shards both end here.
 pub fn render(study: &Study, text: &str, rows: Vec<Row>, dir: &Path) -> Result<Summary, CliError> {

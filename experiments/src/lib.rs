@@ -267,6 +267,7 @@ pub mod reproduce;
 pub mod scale_study;
 pub mod shard;
 pub mod spec;
+pub mod study;
 pub mod table;
 
 /// A results folder built under a temporary name beside its destination

@@ -944,6 +944,18 @@ pub fn run(spec: &MultiSpec, dir: &Path, quiet: bool) -> Result<MultiSummary, Cl
     )
 }
 
+impl crate::study::Study for Study {
+    const KIND: &'static str = "multiloop";
+    type Summary = MultiSummary;
+    fn from_spec(text: &str) -> Result<Study, CliError> {
+        Study::new(parse_multi_spec(text)?)
+    }
+    /// (The spec kept with the outputs is the one parsed, written back.)
+    fn render(&self, _: &str, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummary, CliError> {
+        render(self, cells, dir)
+    }
+}
+
 /// Writes the CSV, figures and summary.json of the cells (in capacity
 /// order) into `dir`; a single run and a merge of shards both end here.
 pub fn render(study: &Study, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummary, CliError> {

@@ -255,6 +255,17 @@ pub struct Summary {
     pub files: Vec<String>,
 }
 
+impl crate::study::Study for ScaleSpec {
+    const KIND: &'static str = "scale_study";
+    type Summary = Summary;
+    fn from_spec(text: &str) -> Result<ScaleSpec, CliError> {
+        parse(text)
+    }
+    fn render(&self, text: &str, rows: Vec<Row>, dir: &Path) -> Result<Summary, CliError> {
+        render(self, text, rows, dir)
+    }
+}
+
 /// Writes scale.csv, scale.{png,svg}, REPORT.md and summary.json.
 pub fn render(
     spec: &ScaleSpec,

@@ -304,6 +304,15 @@ fn one(x: impl Display) -> Result<Value, Error> {
     Ok(Value::One(x.to_string()))
 }
 
+/// Scalars whose cell is their `Display`.
+macro_rules! displayed {
+    ($($f:ident($t:ty)),*) => {$(
+        fn $f(self, v: $t) -> Result<Value, Error> {
+            one(v)
+        }
+    )*};
+}
+
 impl ser::Serializer for CellSer {
     type Ok = Value;
     type Error = Error;
@@ -317,42 +326,20 @@ impl ser::Serializer for CellSer {
     fn serialize_bool(self, v: bool) -> Result<Value, Error> {
         one(u8::from(v))
     }
-    fn serialize_i8(self, v: i8) -> Result<Value, Error> {
-        one(v)
-    }
-    fn serialize_i16(self, v: i16) -> Result<Value, Error> {
-        one(v)
-    }
-    fn serialize_i32(self, v: i32) -> Result<Value, Error> {
-        one(v)
-    }
-    fn serialize_i64(self, v: i64) -> Result<Value, Error> {
-        one(v)
-    }
-    fn serialize_u8(self, v: u8) -> Result<Value, Error> {
-        one(v)
-    }
-    fn serialize_u16(self, v: u16) -> Result<Value, Error> {
-        one(v)
-    }
-    fn serialize_u32(self, v: u32) -> Result<Value, Error> {
-        one(v)
-    }
-    fn serialize_u64(self, v: u64) -> Result<Value, Error> {
-        one(v)
-    }
-    fn serialize_f32(self, v: f32) -> Result<Value, Error> {
-        one(v)
-    }
-    fn serialize_f64(self, v: f64) -> Result<Value, Error> {
-        one(v)
-    }
-    fn serialize_char(self, v: char) -> Result<Value, Error> {
-        one(v)
-    }
-    fn serialize_str(self, v: &str) -> Result<Value, Error> {
-        one(v)
-    }
+    displayed!(
+        serialize_i8(i8),
+        serialize_i16(i16),
+        serialize_i32(i32),
+        serialize_i64(i64),
+        serialize_u8(u8),
+        serialize_u16(u16),
+        serialize_u32(u32),
+        serialize_u64(u64),
+        serialize_f32(f32),
+        serialize_f64(f64),
+        serialize_char(char),
+        serialize_str(&str)
+    );
     fn serialize_bytes(self, _: &[u8]) -> Result<Value, Error> {
         Err(not_a("bytes"))
     }

@@ -4,10 +4,9 @@
 use clap::Parser;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use voi_experiments::shard::{
-    merge_rows, parse_shard, part, run_cells, shard_spec, write_shard, Cells,
-};
+use voi_experiments::shard::{parse_shard, shard_spec};
 use voi_experiments::spec::{parse_spec, PAPER_SPEC};
+use voi_experiments::study::{self, Source, Study};
 use voi_experiments::{
     benchmarks, channel_study, multiloop, parse_args, reproduce, run_main, scale_study, CliError,
     OutputDir,
@@ -62,13 +61,18 @@ fn main() -> ExitCode {
 
 /// What kind of experiment a spec describes, from its top-level table.
 fn kind_of(text: &str) -> &'static str {
-    match toml::from_str::<toml::Table>(text) {
-        Ok(t) if t.contains_key("channel_study") => "channel_study",
-        Ok(t) if t.contains_key("multiloop") => "multiloop",
-        Ok(t) if t.contains_key("scale_study") => "scale_study",
-        Ok(t) if t.contains_key("benchmarks") => "benchmarks",
-        _ => "paper",
-    }
+    let Ok(t) = toml::from_str::<toml::Table>(text) else {
+        return "paper";
+    };
+    [
+        channel_study::Study::KIND,
+        multiloop::Study::KIND,
+        scale_study::ScaleSpec::KIND,
+        benchmarks::Study::KIND,
+    ]
+    .into_iter()
+    .find(|k| t.contains_key(*k))
+    .unwrap_or("paper")
 }
 
 fn reproduce_main(args: Args) -> Result<(), CliError> {
@@ -221,95 +225,35 @@ fn done(args: &Args, start: std::time::Instant) {
     }
 }
 
-/// Where the rows of a cell sweep come from.
-#[derive(Clone, Copy)]
-enum Source<'a> {
-    /// Computed here: every cell, or one shard's (written as shard.json).
-    Run(Option<(usize, usize)>),
-    /// Read from the shard folders.
-    Merge(&'a [PathBuf]),
-}
-
-/// A cell-sweep spec (`[channel_study]`, `[multiloop]`, `[scale_study]`):
+/// A cell-study spec (`[channel_study]`, `[benchmarks]`, `[multiloop]`,
+/// `[scale_study]`): run by the study frame (`voi_experiments::study`),
 /// its rows computed or merged, then rendered (or, for a shard, written)
-/// into --out.
+/// into --out; what it found printed here.
 fn sweep(args: &Args, text: &str, source: Source) -> Result<(), CliError> {
-    let quiet = args.quiet;
-    match kind_of(text) {
-        "channel_study" => {
-            let study = channel_study::parse(text)?;
-            study.precheck()?;
-            sweep_cells(args, "channel_study", text, &study, source, |rows, dir| {
-                let s = channel_study::render(&study, text, rows, dir)?;
-                Ok(Box::new(move || print_checks(&s.checks, quiet)))
-            })
+    let (out, quiet) = (&args.out, args.quiet);
+    let kind = kind_of(text);
+    if kind == channel_study::Study::KIND {
+        if let Some(s) = study::run::<channel_study::Study>(text, out, source, quiet)? {
+            print_checks(&s.checks, quiet);
         }
-        "benchmarks" => {
-            let study = benchmarks::parse(text)?;
-            study.precheck()?;
-            sweep_cells(args, "benchmarks", text, &study, source, |rows, dir| {
-                let s = benchmarks::render(&study, text, rows, dir)?;
-                Ok(Box::new(move || {
-                    print_checks(&s.checks, quiet);
-                    print_verdicts(&s, quiet)
-                }))
-            })
+    } else if kind == benchmarks::Study::KIND {
+        if let Some(s) = study::run::<benchmarks::Study>(text, out, source, quiet)? {
+            print_checks(&s.checks, quiet);
+            print_verdicts(&s, quiet);
         }
-        "scale_study" => {
-            let spec = scale_study::parse(text)?;
-            sweep_cells(args, "scale_study", text, &spec, source, |rows, dir| {
-                let s = scale_study::render(&spec, text, rows, dir)?;
-                Ok(Box::new(move || print_scale(&s, quiet)))
-            })
+    } else if kind == scale_study::ScaleSpec::KIND {
+        if let Some(s) = study::run::<scale_study::ScaleSpec>(text, out, source, quiet)? {
+            print_scale(&s, quiet);
         }
-        "multiloop" => {
-            let study = multiloop::Study::new(multiloop::parse_multi_spec(text)?)?;
-            sweep_cells(args, "multiloop", text, &study, source, |cells, dir| {
-                let s = multiloop::render(&study, cells, dir)?;
-                Ok(Box::new(move || print_multiloop(&s, quiet)))
-            })
+    } else if kind == multiloop::Study::KIND {
+        if let Some(s) = study::run::<multiloop::Study>(text, out, source, quiet)? {
+            print_multiloop(&s, quiet);
         }
-        other => Err(CliError::input(format!(
-            "experiment kind `{other}` is not a cell sweep (no --shard or --merge)"
-        ))),
+    } else {
+        return Err(CliError::input(format!(
+            "experiment kind `{kind}` is not a cell sweep (no --shard or --merge)"
+        )));
     }
-}
-
-/// What a render leaves to print once the folder is complete.
-type Print = Box<dyn FnOnce()>;
-
-fn sweep_cells<C: Cells>(
-    args: &Args,
-    kind: &str,
-    text: &str,
-    cells: &C,
-    source: Source,
-    render: impl FnOnce(Vec<C::Row>, &std::path::Path) -> Result<Print, CliError>,
-) -> Result<(), CliError> {
-    let dir = OutputDir::begin(&args.out, "--out")?;
-    let rows = match source {
-        Source::Merge(dirs) => merge_rows(dirs, kind, text, cells.count())?,
-        Source::Run(shard) => {
-            let part = part(cells.count(), shard);
-            if part.is_empty() {
-                return Err(CliError::input(format!(
-                    "--shard {}: this part of {} cells is empty; use at most {} shards",
-                    args.shard.as_deref().unwrap_or(""),
-                    cells.count(),
-                    cells.count()
-                )));
-            }
-            let rows = run_cells(cells, &part, args.quiet, kind)?;
-            if let Some(sh) = shard {
-                write_shard(dir.path(), kind, text, sh, rows)?;
-                return dir.finish();
-            }
-            rows.into_iter().flat_map(|(_, r)| r).collect()
-        }
-    };
-    let print = render(rows, dir.path())?;
-    dir.finish()?;
-    print();
     Ok(())
 }
 
