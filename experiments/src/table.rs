@@ -97,11 +97,11 @@ impl Csv {
 
 /// The column names and cells of one row.
 fn row_cells<R: Serialize>(row: &R) -> (Vec<String>, Vec<String>) {
-    let mut r = RowSer::default();
-    if let Err(e) = row.serialize(&mut r) {
-        panic!("a CSV row: {e}");
+    match row.serialize(Ser(Place::Row)) {
+        Ok(Value::Row(names, cells)) => (names, cells),
+        Ok(_) => unreachable!("a row serialises as a struct or fails"),
+        Err(e) => panic!("a CSV row: {e}"),
     }
-    (r.names, r.cells)
 }
 
 /// What a row's serialisation went wrong on.
@@ -126,21 +126,45 @@ fn not_a(what: &str) -> Error {
     Error(format!("{what} is not a cell (see voi_experiments::table)"))
 }
 
-/// The serialiser of a row: a struct, its fields the columns.
+/// Where a value stands: the row itself (a struct), a field's value (a
+/// cell or a sequence of cells) or a sequence's element (a cell).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Place {
+    Row,
+    Field,
+    Element,
+}
+
+/// What a value gives: one cell, a sequence's cells, or a row's columns.
+enum Value {
+    One(String),
+    Many(Vec<String>),
+    Row(Vec<String>, Vec<String>),
+}
+
+/// The serialiser of the rows, their fields and their sequences' elements.
+#[derive(Clone, Copy)]
+struct Ser(Place);
+
+impl Ser {
+    /// A cell's text, where a cell may stand.
+    fn cell(self, text: impl Display) -> Result<Value, Error> {
+        match self.0 {
+            Place::Row => Err(Error("a row must be a struct".into())),
+            _ => Ok(Value::One(text.to_string())),
+        }
+    }
+}
+
+/// The columns of a row so far.
 #[derive(Default)]
-struct RowSer {
+struct RowCells {
     names: Vec<String>,
     cells: Vec<String>,
 }
 
-/// A field's value: one cell, or a sequence's cells.
-enum Value {
-    One(String),
-    Many(Vec<String>),
-}
-
-impl ser::SerializeStruct for &mut RowSer {
-    type Ok = ();
+impl ser::SerializeStruct for RowCells {
+    type Ok = Value;
     type Error = Error;
     fn serialize_field<T: ?Sized + Serialize>(
         &mut self,
@@ -148,7 +172,7 @@ impl ser::SerializeStruct for &mut RowSer {
         value: &T,
     ) -> Result<(), Error> {
         match value
-            .serialize(CellSer { seq: true })
+            .serialize(Ser(Place::Field))
             .map_err(|e| Error(format!("field {key}: {e}")))?
         {
             Value::One(c) => {
@@ -161,114 +185,13 @@ impl ser::SerializeStruct for &mut RowSer {
                     self.cells.push(c);
                 }
             }
+            Value::Row(..) => unreachable!("a field is not a row"),
         }
         Ok(())
     }
-    fn end(self) -> Result<(), Error> {
-        Ok(())
+    fn end(self) -> Result<Value, Error> {
+        Ok(Value::Row(self.names, self.cells))
     }
-}
-
-macro_rules! not_a_row {
-    ($($f:ident($($t:ty),*)),*) => {$(
-        fn $f(self, $(_: $t),*) -> Result<(), Error> {
-            Err(not_a("a row that is not a struct"))
-        }
-    )*};
-}
-
-impl<'a> ser::Serializer for &'a mut RowSer {
-    type Ok = ();
-    type Error = Error;
-    type SerializeSeq = Impossible<(), Error>;
-    type SerializeTuple = Impossible<(), Error>;
-    type SerializeTupleStruct = Impossible<(), Error>;
-    type SerializeTupleVariant = Impossible<(), Error>;
-    type SerializeMap = Impossible<(), Error>;
-    type SerializeStruct = &'a mut RowSer;
-    type SerializeStructVariant = Impossible<(), Error>;
-    fn serialize_struct(self, _: &'static str, _: usize) -> Result<&'a mut RowSer, Error> {
-        Ok(self)
-    }
-    not_a_row!(
-        serialize_bool(bool),
-        serialize_i8(i8),
-        serialize_i16(i16),
-        serialize_i32(i32),
-        serialize_i64(i64),
-        serialize_u8(u8),
-        serialize_u16(u16),
-        serialize_u32(u32),
-        serialize_u64(u64),
-        serialize_f32(f32),
-        serialize_f64(f64),
-        serialize_char(char),
-        serialize_str(&str),
-        serialize_bytes(&[u8]),
-        serialize_none(),
-        serialize_unit(),
-        serialize_unit_struct(&'static str),
-        serialize_unit_variant(&'static str, u32, &'static str)
-    );
-    fn serialize_some<T: ?Sized + Serialize>(self, _: &T) -> Result<(), Error> {
-        Err(not_a("a row that is not a struct"))
-    }
-    fn serialize_newtype_struct<T: ?Sized + Serialize>(
-        self,
-        _: &'static str,
-        value: &T,
-    ) -> Result<(), Error> {
-        value.serialize(self)
-    }
-    fn serialize_newtype_variant<T: ?Sized + Serialize>(
-        self,
-        _: &'static str,
-        _: u32,
-        _: &'static str,
-        _: &T,
-    ) -> Result<(), Error> {
-        Err(not_a("a row that is not a struct"))
-    }
-    fn serialize_seq(self, _: Option<usize>) -> Result<Self::SerializeSeq, Error> {
-        Err(not_a("a row that is not a struct"))
-    }
-    fn serialize_tuple(self, _: usize) -> Result<Self::SerializeTuple, Error> {
-        Err(not_a("a row that is not a struct"))
-    }
-    fn serialize_tuple_struct(
-        self,
-        _: &'static str,
-        _: usize,
-    ) -> Result<Self::SerializeTupleStruct, Error> {
-        Err(not_a("a row that is not a struct"))
-    }
-    fn serialize_tuple_variant(
-        self,
-        _: &'static str,
-        _: u32,
-        _: &'static str,
-        _: usize,
-    ) -> Result<Self::SerializeTupleVariant, Error> {
-        Err(not_a("a row that is not a struct"))
-    }
-    fn serialize_map(self, _: Option<usize>) -> Result<Self::SerializeMap, Error> {
-        Err(not_a("a row that is not a struct"))
-    }
-    fn serialize_struct_variant(
-        self,
-        _: &'static str,
-        _: u32,
-        _: &'static str,
-        _: usize,
-    ) -> Result<Self::SerializeStructVariant, Error> {
-        Err(not_a("a row that is not a struct"))
-    }
-}
-
-/// The serialiser of a field's value; `seq`: whether a sequence may stand
-/// here (a field's value, not a sequence's element).
-struct CellSer {
-    seq: bool,
 }
 
 /// The cells of a sequence field.
@@ -278,9 +201,9 @@ impl ser::SerializeSeq for SeqCells {
     type Ok = Value;
     type Error = Error;
     fn serialize_element<T: ?Sized + Serialize>(&mut self, value: &T) -> Result<(), Error> {
-        match value.serialize(CellSer { seq: false })? {
+        match value.serialize(Ser(Place::Element))? {
             Value::One(c) => self.0.push(c),
-            Value::Many(_) => unreachable!("an element is one cell"),
+            _ => unreachable!("an element is one cell or fails"),
         }
         Ok(())
     }
@@ -300,20 +223,16 @@ impl ser::SerializeTuple for SeqCells {
     }
 }
 
-fn one(x: impl Display) -> Result<Value, Error> {
-    Ok(Value::One(x.to_string()))
-}
-
 /// Scalars whose cell is their `Display`.
 macro_rules! displayed {
     ($($f:ident($t:ty)),*) => {$(
         fn $f(self, v: $t) -> Result<Value, Error> {
-            one(v)
+            self.cell(v)
         }
     )*};
 }
 
-impl ser::Serializer for CellSer {
+impl ser::Serializer for Ser {
     type Ok = Value;
     type Error = Error;
     type SerializeSeq = SeqCells;
@@ -321,10 +240,10 @@ impl ser::Serializer for CellSer {
     type SerializeTupleStruct = Impossible<Value, Error>;
     type SerializeTupleVariant = Impossible<Value, Error>;
     type SerializeMap = Impossible<Value, Error>;
-    type SerializeStruct = Impossible<Value, Error>;
+    type SerializeStruct = RowCells;
     type SerializeStructVariant = Impossible<Value, Error>;
     fn serialize_bool(self, v: bool) -> Result<Value, Error> {
-        one(u8::from(v))
+        self.cell(u8::from(v))
     }
     displayed!(
         serialize_i8(i8),
@@ -344,16 +263,16 @@ impl ser::Serializer for CellSer {
         Err(not_a("bytes"))
     }
     fn serialize_none(self) -> Result<Value, Error> {
-        one("")
+        self.cell("")
     }
     fn serialize_some<T: ?Sized + Serialize>(self, value: &T) -> Result<Value, Error> {
         value.serialize(self)
     }
     fn serialize_unit(self) -> Result<Value, Error> {
-        one("")
+        self.cell("")
     }
     fn serialize_unit_struct(self, _: &'static str) -> Result<Value, Error> {
-        one("")
+        self.cell("")
     }
     fn serialize_unit_variant(
         self,
@@ -361,7 +280,7 @@ impl ser::Serializer for CellSer {
         _: u32,
         variant: &'static str,
     ) -> Result<Value, Error> {
-        one(variant)
+        self.cell(variant)
     }
     fn serialize_newtype_struct<T: ?Sized + Serialize>(
         self,
@@ -380,10 +299,11 @@ impl ser::Serializer for CellSer {
         Err(not_a("an enum's variant with data"))
     }
     fn serialize_seq(self, len: Option<usize>) -> Result<SeqCells, Error> {
-        if !self.seq {
-            return Err(not_a("a sequence in a sequence"));
+        match self.0 {
+            Place::Field => Ok(SeqCells(Vec::with_capacity(len.unwrap_or(0)))),
+            Place::Row => Err(Error("a row must be a struct".into())),
+            Place::Element => Err(not_a("a sequence in a sequence")),
         }
-        Ok(SeqCells(Vec::with_capacity(len.unwrap_or(0))))
     }
     fn serialize_tuple(self, len: usize) -> Result<SeqCells, Error> {
         self.serialize_seq(Some(len))
@@ -407,12 +327,11 @@ impl ser::Serializer for CellSer {
     fn serialize_map(self, _: Option<usize>) -> Result<Self::SerializeMap, Error> {
         Err(not_a("a map"))
     }
-    fn serialize_struct(
-        self,
-        name: &'static str,
-        _: usize,
-    ) -> Result<Self::SerializeStruct, Error> {
-        Err(not_a(&format!("a nested struct ({name})")))
+    fn serialize_struct(self, name: &'static str, _: usize) -> Result<RowCells, Error> {
+        match self.0 {
+            Place::Row => Ok(RowCells::default()),
+            _ => Err(not_a(&format!("a nested struct ({name})"))),
+        }
     }
     fn serialize_struct_variant(
         self,
