@@ -58,11 +58,20 @@ fn close(a: f64, b: f64) -> bool {
     (a - b).abs() <= 1e-12 * a.abs().max(b.abs()).max(1e-300)
 }
 
+/// The quick spec's single (unsharded) run, made once for the tests that
+/// read it (the first to ask runs it, the others wait for it).
+fn single_run() -> &'static Path {
+    static SINGLE: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    SINGLE.get_or_init(|| {
+        let out = scratch("benchmarks", "single").join("out");
+        run_spec(&out, None);
+        out
+    })
+}
+
 #[test]
 fn benchmarks_quick_outputs_and_invariants() {
-    let d = scratch("benchmarks", "single");
-    let out = d.join("out");
-    run_spec(&out, None);
+    let out = single_run();
     for file in [
         "summary.json",
         "benchmarks.csv",
@@ -77,7 +86,7 @@ fn benchmarks_quick_outputs_and_invariants() {
         assert!(out.join(file).is_file(), "missing {file}");
     }
     assert_drawn(&out.join("benchmarks_gap.png"), 800, 1000);
-    let s = summary(&out);
+    let s = summary(out);
     let rows = s["rows"].as_array().unwrap();
     let spec: toml::Table = toml::from_str(&std::fs::read_to_string(QUICK).unwrap()).unwrap();
     let plants = spec["benchmarks"]["plant"].as_array().unwrap();
@@ -362,8 +371,7 @@ fn benchmarks_quick_outputs_and_invariants() {
 #[test]
 fn benchmarks_shards_merge_into_the_single_run() {
     let d = scratch("benchmarks", "shards");
-    let single = d.join("single");
-    run_spec(&single, None);
+    let single = single_run();
     let parts: Vec<PathBuf> = (1..=2).map(|i| d.join(format!("part{i}"))).collect();
     for (i, p) in parts.iter().enumerate() {
         run_spec(p, Some(&format!("{}/2", i + 1)));

@@ -1,6 +1,7 @@
 //! Repeats backward solves on the paper preset's stationary stage, for a
-//! profiler: `perf record cargo run --release -p voi-solvers --example
-//! profile_stage -- GRID REPEATS STAGES [PRESET] [GRADE]` (defaults 257,
+//! profiler: `cargo build --profile profiling -p voi-solvers --example
+//! profile_stage`, then `perf record target/profiling/examples/profile_stage
+//! GRID REPEATS STAGES [PRESET] [GRADE]` (defaults 257,
 //! 100, 8, paper, 0 = uniform; θ = 0.3, as in the bench). Prints the mean
 //! wall time per stage, which the criterion bench `dp/stage` measures
 //! properly.
