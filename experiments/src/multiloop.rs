@@ -561,8 +561,8 @@ pub struct MultiSummary {
     pub files: Vec<String>,
 }
 
-/// A figure of multiloop.csv: NaN (no finite long-run value) is written
-/// "unbounded".
+/// A figure of multiloop.csv and its report: NaN (no finite long-run
+/// value) is written "unbounded".
 #[derive(Default, Clone, Copy)]
 struct Num(f64);
 
@@ -629,11 +629,13 @@ impl<'a> CsvRow<'a> {
     }
 }
 
-fn num(x: f64) -> String {
-    if x.is_nan() {
-        "unbounded".into()
-    } else {
-        format!("{x}")
+impl std::fmt::Display for Num {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.0.is_nan() {
+            f.write_str("unbounded")
+        } else {
+            write!(f, "{}", self.0)
+        }
     }
 }
 
@@ -1033,7 +1035,7 @@ pub fn render(study: &Study, cells: Vec<Cell>, dir: &Path) -> Result<MultiSummar
     } else {
         format!(
             "channel capacity c / N (random: unbounded mean at c / N ≤ {}, left off)",
-            num(left_off)
+            Num(left_off)
         )
     };
     let bound_series = |f: &dyn Fn(&LagrangeBound) -> f64| {

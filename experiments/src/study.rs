@@ -58,12 +58,14 @@ pub fn run<S: Study>(
         Source::Run(shard) => {
             let part = part(study.count(), shard);
             if part.is_empty() {
-                let (i, n) = shard.unwrap_or((1, 1));
-                return Err(CliError::input(format!(
-                    "--shard {i}/{n}: this part of {} cells is empty; use at most {} shards",
-                    study.count(),
-                    study.count()
-                )));
+                return Err(CliError::input(match shard {
+                    Some((i, n)) => format!(
+                        "--shard {i}/{n}: this part of {} cells is empty; use at most {} shards",
+                        study.count(),
+                        study.count()
+                    ),
+                    None => "the spec has no cells to run".to_string(),
+                }));
             }
             let rows = run_cells(&study, &part, quiet, S::KIND)?;
             if let Some(sh) = shard {
