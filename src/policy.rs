@@ -49,8 +49,52 @@ pub trait Policy: Send + Sync {
     }
 }
 
-/// Checks that θ is finite.
+/// The rule for every θ a user gives an analysis (a solve with its
+/// report, a comparison, a simulation, a study, Python): finite and ≥ 0.
+/// θ is the price of one transmission; θ = 0 (free transmissions) is
+/// allowed: the optimum then sends at every stage and the cost is that of
+/// the delayed LQG loop with every state delivered (MODEL.md §8's always
+/// send with no price). A negative θ would pay for every send and report
+/// negative costs.
 pub fn check_theta(theta: f64) -> Result<()> {
+    check_real_theta(theta)?;
+    if theta < 0.0 {
+        return Err(Error::param(
+            "theta",
+            theta,
+            "must be ≥ 0: it is the price of one transmission (θ = 0, free transmissions, is allowed: the optimum then sends at every stage)",
+        ));
+    }
+    Ok(())
+}
+
+/// The rule for a list of θ a user gives: every one by [`check_theta`],
+/// and none twice (each θ is one result; a repeat would be computed and
+/// written twice under one name).
+pub fn check_thetas(thetas: &[f64]) -> Result<()> {
+    for (i, &t) in thetas.iter().enumerate() {
+        check_theta(t)?;
+        if let Some(j) = thetas[..i].iter().position(|&s| s == t) {
+            return Err(Error::param(
+                "theta",
+                t,
+                &format!(
+                    "given twice (entries {} and {} of the list); give each θ once",
+                    j + 1,
+                    i + 1
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The rule of the operators (the Bellman and policy recursions, the
+/// policies' rules, the Monte Carlo engine): any finite θ. They are
+/// defined for every real price, and θ < 0 is one of MODEL.md §8's
+/// oracles (always send: V_k ≡ (K − k)θ); what a user asks for goes
+/// through [`check_theta`].
+pub fn check_real_theta(theta: f64) -> Result<()> {
     if !theta.is_finite() {
         return Err(Error::param("theta", theta, "must be a finite number"));
     }
@@ -146,7 +190,7 @@ pub struct Voip {
 impl Voip {
     /// The paper's rule: send iff η_k'M_kη_k > θ (whatever the channel).
     pub fn new(problem: &TriggerProblem, theta: f64) -> Result<Voip> {
-        check_theta(theta)?;
+        check_real_theta(theta)?;
         Ok(Voip {
             theta,
             m: weights_row_major(problem),
@@ -159,7 +203,7 @@ impl Voip {
     /// (1 − p)·η_k'M_kη_k > θ, the expected gain of an attempt
     /// (docs/channel.md); the paper's rule when p = 0, under its own name.
     pub fn loss_aware(problem: &TriggerProblem, theta: f64) -> Result<Voip> {
-        check_theta(theta)?;
+        check_real_theta(theta)?;
         crate::problem::check_loss(problem.loss)?;
         Ok(Voip {
             theta,
@@ -218,7 +262,7 @@ pub struct Aoi {
 }
 impl Aoi {
     pub fn new(problem: &TriggerProblem, theta: f64) -> Result<Aoi> {
-        check_theta(theta)?;
+        check_real_theta(theta)?;
         crate::problem::check_loss(problem.loss)?;
         let table = AgeCostTable::new(problem, |k| problem.m(k).clone());
         Ok(Aoi {

@@ -29,7 +29,7 @@
 
 use std::fmt::Display;
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::ExitCode;
 
 /// A failure of a binary: message and exit status (2 bad input or usage,
@@ -261,6 +261,7 @@ pub fn par_map_ordered<T: Sync, R: Send>(
 pub mod benchmarks;
 pub mod channel_study;
 pub mod multiloop;
+mod outdir;
 pub mod outputs;
 pub mod plot;
 pub mod reproduce;
@@ -270,211 +271,7 @@ pub mod spec;
 pub mod study;
 pub mod table;
 
-/// A results folder built under a temporary name beside its destination
-/// and renamed into place only when complete (with a `COMPLETE` marker
-/// written last), so a killed run leaves the previous results or none.
-/// Dropped unfinished, it removes its temporary folder.
-///
-/// While it lives it holds [`OutLock`] on the destination: a second run
-/// given the same folder is refused instead of silently replacing the
-/// first one's results.
-pub struct OutputDir {
-    tmp: PathBuf,
-    out: PathBuf,
-    done: bool,
-    // Dropped after `Drop::drop` has removed the temporary folder.
-    _lock: OutLock,
-}
-
-impl OutputDir {
-    /// Checks `out`, takes its lock, cleans up after killed runs and
-    /// creates the temporary folder.
-    pub fn begin(out: &Path, flag: &str) -> Result<OutputDir, CliError> {
-        if out.is_file() {
-            return Err(CliError::input(format!(
-                "{flag} {}: exists and is a file; give a folder",
-                out.display()
-            )));
-        }
-        let parent = match out.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-            _ => PathBuf::from("."),
-        };
-        std::fs::create_dir_all(&parent)
-            .map_err(|e| CliError::input(format!("{flag} {}: {e}", out.display())))?;
-        let name = out
-            .file_name()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "out".into());
-        let lock = OutLock::take(&parent, &name, out, flag)?;
-        if lock.held() {
-            recover_stale(&parent, &name, out);
-        }
-        let tmp = parent.join(format!(".{name}.tmp-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&tmp);
-        std::fs::create_dir_all(&tmp)
-            .map_err(|e| CliError::input(format!("{flag} {}: not writable: {e}", out.display())))?;
-        Ok(OutputDir {
-            tmp,
-            out: out.to_path_buf(),
-            done: false,
-            _lock: lock,
-        })
-    }
-    /// The folder to write into.
-    pub fn path(&self) -> &Path {
-        &self.tmp
-    }
-    /// Writes the completion marker and puts the folder in place of `out`.
-    pub fn finish(mut self) -> Result<(), CliError> {
-        write_atomic(&self.tmp.join("COMPLETE"), b"")?;
-        publish(&self.tmp, &self.out)?;
-        self.done = true;
-        Ok(())
-    }
-}
-
-impl Drop for OutputDir {
-    fn drop(&mut self) {
-        if !self.done {
-            let _ = std::fs::remove_dir_all(&self.tmp);
-        }
-    }
-}
-
-/// An exclusive claim on one output folder: an advisory lock (`flock`) on
-/// the file `.NAME.lock` beside it. The operating system releases the lock
-/// when the process ends, however it ends, so a killed run never blocks the
-/// next one, and a live run on another host of a shared file system (NFS
-/// v4, or Lustre mounted with `flock`) still counts as live: no process-id
-/// guess is involved. The lock file is removed when the run ends normally.
-pub struct OutLock {
-    /// The locked file (None where the file system has no locks: then
-    /// nothing is claimed and nothing is cleaned up).
-    file: Option<(std::fs::File, PathBuf)>,
-}
-
-impl OutLock {
-    /// Takes the lock of `parent/NAME`, or refuses when another run holds it.
-    pub fn take(parent: &Path, name: &str, out: &Path, flag: &str) -> Result<OutLock, CliError> {
-        let path = parent.join(format!(".{name}.lock"));
-        loop {
-            let file = std::fs::OpenOptions::new()
-                .create(true)
-                .truncate(false)
-                .read(true)
-                .write(true)
-                .open(&path)
-                .map_err(|e| CliError::input(format!("{flag} {}: {e}", out.display())))?;
-            match file.try_lock() {
-                Ok(()) => {}
-                Err(std::fs::TryLockError::WouldBlock) => {
-                    return Err(CliError::input(format!(
-                        "{flag} {}: another run is writing this folder (it holds the lock {}); wait for it to finish or give another {flag}",
-                        out.display(),
-                        path.display()
-                    )))
-                }
-                Err(std::fs::TryLockError::Error(e)) => {
-                    eprintln!(
-                        "warning: {flag} {}: cannot lock {} ({e}); a concurrent run into the same folder would not be noticed",
-                        out.display(),
-                        path.display()
-                    );
-                    return Ok(OutLock { file: None });
-                }
-            }
-            // A run that ended between our open and our lock has removed
-            // the file we hold: lock the current one instead.
-            if same_file(&file, &path) {
-                return Ok(OutLock {
-                    file: Some((file, path)),
-                });
-            }
-        }
-    }
-    /// True when the lock is held (false on a file system without locks).
-    pub fn held(&self) -> bool {
-        self.file.is_some()
-    }
-}
-
-impl Drop for OutLock {
-    fn drop(&mut self) {
-        // Removed while still locked; a run waiting on this very file
-        // then sees that it is gone and locks a fresh one.
-        if let Some((file, path)) = self.file.take() {
-            let _ = std::fs::remove_file(&path);
-            drop(file);
-        }
-    }
-}
-
-/// True when the open `file` is the file now at `path`.
-fn same_file(file: &std::fs::File, path: &Path) -> bool {
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::MetadataExt;
-        match (file.metadata(), std::fs::metadata(path)) {
-            (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
-            _ => false,
-        }
-    }
-    #[cfg(not(unix))]
-    {
-        let _ = (file, path);
-        true
-    }
-}
-
-/// Cleans up after runs that were killed (SIGKILL gives no chance to
-/// clean): their temporary folders are removed, and previous results that
-/// a run had moved aside just before putting its own in place are put back
-/// when `out` is missing. Called only by the holder of `out`'s lock, so
-/// every such folder belongs to a run that has ended.
-fn recover_stale(parent: &Path, name: &str, out: &Path) {
-    let Ok(entries) = std::fs::read_dir(parent) else {
-        return;
-    };
-    for e in entries.flatten() {
-        let file = e.file_name().to_string_lossy().into_owned();
-        for (kind, restore) in [("tmp", false), ("old", true)] {
-            let prefix = format!(".{name}.{kind}-");
-            if file
-                .strip_prefix(&prefix)
-                .and_then(|p| p.parse::<u32>().ok())
-                .is_none()
-            {
-                continue;
-            }
-            if restore && !out.exists() && e.path().join("COMPLETE").is_file() {
-                let _ = std::fs::rename(e.path(), out);
-            } else {
-                let _ = std::fs::remove_dir_all(e.path());
-            }
-        }
-    }
-}
-
-/// Replaces `out` by the finished temporary folder.
-fn publish(tmp: &Path, out: &Path) -> Result<(), CliError> {
-    let io = |e: std::io::Error| CliError::internal(format!("{}: {e}", out.display()));
-    if out.exists() {
-        let old = out.with_file_name(format!(
-            ".{}.old-{}",
-            out.file_name()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_default(),
-            std::process::id()
-        ));
-        std::fs::rename(out, &old).map_err(io)?;
-        std::fs::rename(tmp, out).map_err(io)?;
-        let _ = std::fs::remove_dir_all(&old);
-    } else {
-        std::fs::rename(tmp, out).map_err(io)?;
-    }
-    Ok(())
-}
+pub use outdir::{OutLock, OutputDir};
 
 /// A progress bar on stderr, hidden with `quiet` or when stderr is not a
 /// terminal.
@@ -497,6 +294,7 @@ pub fn progress_bar(len: u64, quiet: bool, what: &str) -> indicatif::ProgressBar
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::path::PathBuf;
 
     fn scratch(name: &str) -> PathBuf {
         let d = std::env::temp_dir().join(format!("voi-lib-{}-{name}", std::process::id()));

@@ -254,18 +254,10 @@ pub fn parse_spec(text: &str) -> Result<Spec, CliError> {
     if e.thetas.is_empty() {
         return Err(bad("thetas", "give at least one θ"));
     }
-    for (i, &t) in e.thetas.iter().chain(&e.delay_thetas).enumerate() {
-        if !t.is_finite() || t < 0.0 {
-            return Err(bad(
-                "thetas",
-                format!("entry {i} is {t}; θ must be finite and ≥ 0"),
-            ));
-        }
-    }
+    voi::policy::check_thetas(&e.thetas).map_err(|err| bad("thetas", err))?;
+    voi::policy::check_thetas(&e.delay_thetas).map_err(|err| bad("delay_thetas", err))?;
     if let Some(t) = e.trace_theta {
-        if !t.is_finite() || t < 0.0 {
-            return Err(bad("trace_theta", format!("{t}; must be finite and ≥ 0")));
-        }
+        voi::policy::check_theta(t).map_err(|err| bad("trace_theta", err))?;
     }
     if e.trace_trial >= e.trials {
         return Err(bad(

@@ -13,6 +13,7 @@ mod channel_study;
 mod cli;
 mod errors_doc;
 mod multiloop;
+mod out_folder;
 mod reproduce;
 mod scale_study;
 mod toy_policy;

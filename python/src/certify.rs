@@ -68,14 +68,7 @@ pub fn certify<'py>(
     let model = &system.model;
     let c = interruptible(py, |cancel| {
         model.check_solvable()?;
-        if !(theta.is_finite() && theta > 0.0) {
-            return Err(voi::Error::param(
-                "theta",
-                theta,
-                "certify needs a positive, finite price",
-            )
-            .into());
-        }
+        voi_solvers::certify::check_theta(theta)?;
         if max_period == 0 {
             return Err(voi::Error::param("max_period", 0, "must be at least 1").into());
         }

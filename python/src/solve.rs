@@ -820,9 +820,7 @@ pub fn compare<'py>(
             plan.opts
         } else {
             model.check_solvable()?;
-            for &t in &thetas {
-                voi::policy::check_theta(t)?;
-            }
+            voi::policy::check_thetas(&thetas)?;
             SolveParams {
                 grid: grid.unwrap_or(DEFAULT_GRID),
                 grade: grade.unwrap_or(0.0),

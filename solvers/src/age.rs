@@ -151,7 +151,7 @@ pub fn evaluate_schedules(
     theta: f64,
     policies: &[&dyn Policy],
 ) -> Result<Vec<Evaluation>> {
-    voi::policy::check_theta(theta)?;
+    voi::policy::check_real_theta(theta)?;
     for policy in policies {
         if policy.kind() != PolicyKind::ScheduleOnly {
             return Err(voi::Error::param(
@@ -229,7 +229,7 @@ impl Policy for FixedSchedule {
 /// The age-optimal policy: V_k(a) = min{θ + V_{k+1}(1), tr(M_k C(a)) +
 /// V_{k+1}(a+1)} over the age a (or "never sent"), exact.
 pub fn age_optimal(problem: &TriggerProblem, theta: f64) -> Result<(Evaluation, FixedSchedule)> {
-    voi::policy::check_theta(theta)?;
+    voi::policy::check_real_theta(theta)?;
     let k_stages = problem.stages();
     if k_stages == 0 {
         return Err(SolverError::NoStages);

@@ -289,6 +289,22 @@ pub struct Certified {
     pub values: Option<Arc<FittedValues>>,
 }
 
+/// The rule of [`certify`]'s θ: [`voi::policy::check_theta`] and θ > 0
+/// (at θ = 0 the optimum sends at every stage, exactly: there is nothing
+/// to bracket, and the fit's residuals are measured relative to θ).
+pub fn check_theta(theta: f64) -> Result<()> {
+    voi::policy::check_theta(theta)?;
+    if theta == 0.0 {
+        return Err(voi::Error::param(
+            "theta",
+            theta,
+            "certify needs a positive price (at θ = 0 the optimum sends at every stage: nothing to bracket)",
+        )
+        .into());
+    }
+    Ok(())
+}
+
 /// The certified interval of `target` at price θ > 0 on its lossless
 /// channel.
 pub fn certify(
@@ -297,6 +313,7 @@ pub fn certify(
     opts: &CertifyOptions,
     cancel: &AtomicBool,
 ) -> Result<Certified> {
+    check_theta(theta)?;
     let start = std::time::Instant::now();
     let problem = target.trigger();
     let values = Arc::new(fitted::fit(problem, theta, &opts.fit, cancel)?);

@@ -196,9 +196,7 @@ pub fn plan(
     let Some(&first) = thetas.first() else {
         return Err(voi::Error::param("theta", "[]", "give at least one θ").into());
     };
-    for &t in thetas {
-        voi::policy::check_theta(t)?;
-    }
+    voi::policy::check_thetas(thetas)?;
     let tp = model.trigger();
     let stationary = mode == Mode::Stationary;
     let (grid, grade) = if stationary {

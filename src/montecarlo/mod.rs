@@ -586,7 +586,7 @@ fn run_inner(
         }
     }
     for e in entries {
-        crate::policy::check_theta(e.theta)?;
+        crate::policy::check_real_theta(e.theta)?;
     }
     let mut plant = Plant::new(ncs)?;
     plant.acks = channel.acks;

@@ -126,7 +126,7 @@ pub fn run(
         return Err(Error::param("policies", 0, "give at least one policy"));
     }
     for e in entries {
-        crate::policy::check_theta(e.theta)?;
+        crate::policy::check_real_theta(e.theta)?;
     }
     let n = problem.n();
     let stages = problem.stages();

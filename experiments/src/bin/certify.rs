@@ -116,12 +116,9 @@ fn run(args: Args) -> Result<(), CliError> {
     } else {
         args.theta.clone()
     };
+    voi::policy::check_thetas(&thetas)?;
     for &t in &thetas {
-        if !(t.is_finite() && t > 0.0) {
-            return Err(CliError::input(format!(
-                "theta = {t}: certify needs a positive, finite transmission cost"
-            )));
-        }
+        voi_solvers::certify::check_theta(t)?;
     }
     if args.trials < 2 {
         return Err(CliError::input(format!(

@@ -655,9 +655,7 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
     } else {
         args.theta.clone()
     };
-    for &t in &thetas {
-        voi::policy::check_theta(t)?;
-    }
+    voi::policy::check_thetas(&thetas)?;
     let shard = args.shard.as_deref().map(parse_shard).transpose()?;
     let all_thetas = thetas.clone();
     let thetas: Vec<f64> = match shard {

@@ -183,7 +183,7 @@ pub(super) fn plan(
     opts: &SolveOptions,
     pilot: bool,
 ) -> Result<Plan> {
-    voi::policy::check_theta(theta)?;
+    voi::policy::check_real_theta(theta)?;
     voi::problem::check_loss(problem.loss())?;
     let n = problem.n();
     if n > MAX_DIM {
