@@ -24,6 +24,16 @@ pub enum Error {
     /// A config needs exactly one of the tables it may hold.
     #[error("config: {0}")]
     ConfigStructure(String),
+    /// A run whose memory, sized from its input before it starts, exceeds
+    /// what the process can allocate ([`crate::memory::check_available`]).
+    #[error("{what} need about {needed_gib:.2} GiB, but this process can allocate only {available_gib:.2} GiB ({limit}); {fix}")]
+    TooLarge {
+        what: String,
+        needed_gib: f64,
+        available_gib: f64,
+        limit: String,
+        fix: String,
+    },
     /// An unknown preset name.
     #[error("unknown preset `{name}`; allowed: {allowed}")]
     UnknownPreset { name: String, allowed: String },

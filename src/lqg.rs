@@ -50,6 +50,7 @@ fn riccati_step(
 impl Lqg {
     /// Runs the recursion of MODEL.md §3 for k = T..0.
     pub fn finite_horizon(sys: &System) -> Result<Lqg> {
+        crate::problem::check_reduction_memory(sys)?;
         let t = sys.horizon;
         let mut p = vec![Matrix::zeros(0, 0); t + 2];
         let mut l = vec![Matrix::zeros(0, 0); t + 1];

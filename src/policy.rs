@@ -62,7 +62,7 @@ pub fn check_theta(theta: f64) -> Result<()> {
         return Err(Error::param(
             "theta",
             theta,
-            "must be ≥ 0: it is the price of one transmission (θ = 0, free transmissions, is allowed: the optimum then sends at every stage)",
+            "must be ≥ 0 (it is the price of one transmission; θ = 0, free transmissions, is allowed: the optimum then sends at every stage)",
         ));
     }
     Ok(())

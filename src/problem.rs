@@ -82,9 +82,36 @@ pub struct NcsProblem {
     pub mse_constant: f64,
 }
 
+/// Bytes the reduction of a system takes at its peak (about): per step of
+/// the horizon the LQG recursion's P_k, L_k, Λ_k and Γ_k, the noise
+/// covariances Σ_j and the stage weights M_k, twice over for the
+/// allocator's holes between them (the temporaries of each step; measured
+/// 1180 bytes a step at n = m = 2 against 528 of matrices).
+pub fn reduction_bytes(system: &System) -> u64 {
+    use crate::memory::matrix_bytes;
+    let (n, m) = (system.n(), system.b.ncols());
+    let steps = (system.horizon as u64).saturating_add(2);
+    let per_step = 4 * matrix_bytes(n, n) + matrix_bytes(m, n) + matrix_bytes(m, m);
+    steps.saturating_mul(per_step).saturating_mul(2)
+}
+
+/// Refuses a horizon whose reduction ([`reduction_bytes`]) would not fit
+/// in what the process can allocate, before any of it is built.
+pub fn check_reduction_memory(system: &System) -> Result<()> {
+    crate::memory::check_available(
+        reduction_bytes(system),
+        &format!(
+            "horizon = {}: the LQG recursion and the reduction (P_k, L_k, Γ_k, Σ_k and M_k of every step)",
+            system.horizon
+        ),
+        "shorten the horizon (the per-step figures of a long horizon approach the stationary ones: dp_solve --stationary)",
+    )
+}
+
 impl NcsProblem {
     /// Builds the reduction of MODEL.md §4.
     pub fn new(system: &System) -> Result<NcsProblem> {
+        // Lqg::finite_horizon checks the reduction's memory first.
         let lqg = Lqg::finite_horizon(system)?;
         let t = system.horizon;
         let tau = system.delay;
@@ -95,12 +122,20 @@ impl NcsProblem {
                 stage: tau,
             });
         }
-        let sigma = sigma_sequence(&system.a, &system.w, tau.max(t + 1));
-        if let Some(j) = sigma.iter().position(|s| !all_finite(s)) {
-            return Err(Error::Overflow {
-                what: "noise covariance Σ_j".into(),
-                stage: j,
-            });
+        // Σ_j, stopped at the first that overflows (not after a long
+        // horizon of infinities).
+        let jmax = tau.max(t + 1);
+        let mut sigma = Vec::with_capacity(jmax + 1);
+        let mut s_j = Matrix::zeros(system.n(), system.n());
+        for j in 0..=jmax {
+            if !all_finite(&s_j) {
+                return Err(Error::Overflow {
+                    what: "noise covariance Σ_j".into(),
+                    stage: j,
+                });
+            }
+            let next = &system.a * &s_j * system.a.transpose() + &system.w;
+            sigma.push(std::mem::replace(&mut s_j, next));
         }
         let k_stages = system.stages();
         let weights: Vec<Matrix> = (0..k_stages)

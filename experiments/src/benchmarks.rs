@@ -561,7 +561,11 @@ impl Study {
         }
         // The periodic curve (θ-free) once per plant, with its first θ.
         if j == 0 {
-            for per in 1..=self.spec.max_period {
+            let periods = voi_solvers::compare::periods_searched(
+                self.spec.max_period,
+                target.trigger().stages(),
+            );
+            for per in 1..=periods {
                 let id = PolicyId::periodic(per);
                 let m = compare(&target, 0.0, &[id], &opts)?
                     .metrics(id)

@@ -152,7 +152,8 @@ pub fn check_replaceable(dir: &Path, shown: &Path, flag: &str) -> Result<(), Cli
         ))
     };
     let io = |e: std::io::Error| CliError::input(format!("{flag} {}: {e}", shown.display()));
-    let listed: std::collections::HashSet<String> = match std::fs::read_to_string(dir.join(MARKER)) {
+    let listed: std::collections::HashSet<String> = match std::fs::read_to_string(dir.join(MARKER))
+    {
         Ok(text) => {
             let mut lines = text.lines();
             if lines.next() != Some(MARKER_HEADER) {
@@ -172,7 +173,9 @@ pub fn check_replaceable(dir: &Path, shown: &Path, flag: &str) -> Result<(), Cli
         Some(f) if listed.is_empty() && !dir.join(MARKER).exists() => Err(bad(format!(
             "not empty and not a result of this toolkit (it holds {f} and has no {MARKER} marker)"
         ))),
-        Some(f) => Err(bad(format!("it holds {f}, which this toolkit did not write"))),
+        Some(f) => Err(bad(format!(
+            "it holds {f}, which this toolkit did not write"
+        ))),
     }
 }
 
@@ -196,22 +199,28 @@ fn list_tree(dir: &Path, prefix: &str, out: &mut Vec<String>) -> std::io::Result
     Ok(())
 }
 
-/// The first entry below `dir` that `listed` does not hold (the marker
-/// itself excepted), walking no further than that entry.
+/// The first entry below `dir` (by name, folder by folder) that `listed`
+/// does not hold (the marker itself excepted), walking no further than
+/// that entry.
 fn first_foreign(
     dir: &Path,
     prefix: &str,
     listed: &std::collections::HashSet<String>,
     found: &mut Option<String>,
 ) -> std::io::Result<()> {
-    for e in std::fs::read_dir(dir)? {
-        let e = e?;
+    let mut entries = std::fs::read_dir(dir)?.collect::<std::io::Result<Vec<_>>>()?;
+    entries.sort_by_key(|e| e.file_name());
+    for e in entries {
         let name = format!("{prefix}{}", e.file_name().to_string_lossy());
         if prefix.is_empty() && name == MARKER {
             continue;
         }
         let kind = e.file_type()?;
-        let key = if kind.is_dir() { format!("{name}/") } else { name };
+        let key = if kind.is_dir() {
+            format!("{name}/")
+        } else {
+            name
+        };
         if !listed.contains(&key) || kind.is_symlink() {
             *found = Some(key);
             return Ok(());
@@ -367,4 +376,3 @@ fn publish(tmp: &Path, out: &Path) -> Result<(), CliError> {
     }
     Ok(())
 }
-

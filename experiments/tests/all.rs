@@ -15,5 +15,6 @@ mod errors_doc;
 mod multiloop;
 mod out_folder;
 mod reproduce;
+mod runaway;
 mod scale_study;
 mod toy_policy;

@@ -1142,7 +1142,7 @@ fn dp_solve_warns_when_the_proxys_error_leaves_a_singular_box() {
     assert!(out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        err.contains("VoIP's error comes near the box edge"),
+        err.contains("VoIP's error reaches the edge of the grid's boxes"),
         "{err}"
     );
     let summary: serde_json::Value =

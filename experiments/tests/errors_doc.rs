@@ -29,6 +29,7 @@ fn exe(name: &str) -> &'static str {
         "dp_solve" => env!("CARGO_BIN_EXE_dp_solve"),
         "simulate" => env!("CARGO_BIN_EXE_simulate"),
         "reproduce" => env!("CARGO_BIN_EXE_reproduce"),
+        "certify" => env!("CARGO_BIN_EXE_certify"),
         other => panic!("docs/errors.md names an unknown binary {other}"),
     }
 }

@@ -21,7 +21,11 @@ fn dp_solve(out: &Path) -> Output {
 fn assert_refused(o: &Output, what: &str) {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "stderr: {err}");
-    assert!(o.stdout.is_empty(), "{}", String::from_utf8_lossy(&o.stdout));
+    assert!(
+        o.stdout.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
     assert_eq!(err.trim_end().lines().count(), 1, "stderr: {err}");
     assert!(err.starts_with("error: --out "), "{err}");
     assert!(err.contains(what), "{err}");
@@ -39,7 +43,10 @@ fn snapshot(dir: &Path) -> Vec<(String, Vec<u8>)> {
                 walk(&p, root, out);
             } else if meta.file_type().is_symlink() {
                 let target = std::fs::read_link(&p).unwrap();
-                out.push((format!("{rel} ->"), target.display().to_string().into_bytes()));
+                out.push((
+                    format!("{rel} ->"),
+                    target.display().to_string().into_bytes(),
+                ));
             } else {
                 out.push((rel, std::fs::read(&p).unwrap()));
             }
@@ -62,7 +69,9 @@ fn a_folder_of_the_users_is_refused_and_left_as_it_was() {
     assert_refused(&dp_solve(&user), "not a result of this toolkit");
     // certify and reproduce take the same folder rule.
     let certify = Command::new(env!("CARGO_BIN_EXE_certify"))
-        .args(["--preset", "paper", "--theta", "1", "--trials", "200", "--quiet", "--out"])
+        .args([
+            "--preset", "paper", "--theta", "1", "--trials", "200", "--quiet", "--out",
+        ])
         .arg(&user)
         .output()
         .unwrap();
@@ -85,7 +94,11 @@ fn a_previous_result_is_replaced_but_not_once_a_file_is_added_to_it() {
     let dir = scratch("out", "previous");
     let out = dir.join("res");
     let first = dp_solve(&out);
-    assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
     // The marker lists exactly what the run wrote.
     let marker = std::fs::read_to_string(out.join("COMPLETE")).unwrap();
     let listed: Vec<&str> = marker.lines().skip(1).collect();
@@ -98,7 +111,11 @@ fn a_previous_result_is_replaced_but_not_once_a_file_is_added_to_it() {
     assert_eq!(listed, written);
     // A rerun replaces it (an empty folder is taken as well).
     let again = dp_solve(&out);
-    assert!(again.status.success(), "{}", String::from_utf8_lossy(&again.stderr));
+    assert!(
+        again.status.success(),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
     let empty = dir.join("empty");
     std::fs::create_dir(&empty).unwrap();
     assert!(dp_solve(&empty).status.success());
@@ -107,7 +124,10 @@ fn a_previous_result_is_replaced_but_not_once_a_file_is_added_to_it() {
     for note in ["notes.txt", "theta_0.1/notes.txt"] {
         std::fs::write(out.join(note), b"mine").unwrap();
         let before = snapshot(&dir);
-        assert_refused(&dp_solve(&out), &format!("it holds {note}, which this toolkit did not write"));
+        assert_refused(
+            &dp_solve(&out),
+            &format!("it holds {note}, which this toolkit did not write"),
+        );
         assert_eq!(snapshot(&dir), before);
         std::fs::remove_file(out.join(note)).unwrap();
     }
@@ -129,7 +149,10 @@ fn a_symbolic_link_is_resolved_before_the_lock_and_the_current_folder_is_refused
     std::os::unix::fs::symlink(&target, &link).unwrap();
     // A link to a missing folder is refused, untouched.
     assert_refused(&dp_solve(&link), "a symbolic link to a missing folder");
-    assert!(std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink());
+    assert!(std::fs::symlink_metadata(&link)
+        .unwrap()
+        .file_type()
+        .is_symlink());
     assert!(dp_solve(&target).status.success());
     // A run holding the target's lock also holds the link's.
     let lock = voi_experiments::OutLock::take(&dir, "res", &target, "--out").unwrap();
@@ -143,8 +166,15 @@ fn a_symbolic_link_is_resolved_before_the_lock_and_the_current_folder_is_refused
         .arg(&link)
         .output()
         .unwrap();
-    assert!(via.status.success(), "{}", String::from_utf8_lossy(&via.stderr));
-    assert!(std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink());
+    assert!(
+        via.status.success(),
+        "{}",
+        String::from_utf8_lossy(&via.stderr)
+    );
+    assert!(std::fs::symlink_metadata(&link)
+        .unwrap()
+        .file_type()
+        .is_symlink());
     let after = std::fs::read(target.join("summary.json")).unwrap();
     assert_ne!(before, after);
     assert!(target.join("theta_0.2").is_dir() && !target.join("theta_0.1").exists());

@@ -63,6 +63,8 @@ impl From<voi::Error> for Failure {
     fn from(e: voi::Error) -> Self {
         if matches!(e, voi::Error::Interrupted) {
             Failure::Interrupted
+        } else if matches!(e, voi::Error::TooLarge { .. }) {
+            Failure::Memory(e.to_string())
         } else if e.is_input_error() {
             Failure::Input(e.to_string())
         } else {

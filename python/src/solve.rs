@@ -829,7 +829,7 @@ pub fn compare<'py>(
             .check()?
         };
         let t = model.target();
-        type PerTheta = (Vec<voi_solvers::compare::Record>, Option<String>);
+        type PerTheta = (Vec<voi_solvers::compare::Record>, Vec<String>);
         let per_theta: Vec<Result<PerTheta, Failure>> = thetas
             .par_iter()
             .map(|&theta| {
@@ -838,7 +838,11 @@ pub fn compare<'py>(
                         py_observer(o.clone(), Some(theta), cancel.clone(), failed.clone())
                     });
                     let cmp = voi_solvers::compare(&t, theta, &ids, &opts.with_observer(observed))?;
-                    let warning = voi_solvers::compare::resolution_check(&t, &cmp, &opts)?;
+                    let mut warning: Vec<String> =
+                        voi_solvers::compare::resolution_check(&t, &cmp, &opts)?
+                            .into_iter()
+                            .collect();
+                    warning.extend(voi_solvers::compare::unresolved_rate_warnings(&cmp));
                     Ok((cmp.records(), warning))
                 })
             })

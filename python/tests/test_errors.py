@@ -98,6 +98,12 @@ CALLS = [
     ("DP loss probability of 1", lambda: voi.solve(PAPER, 0.1, loss=1), None),
     ("DP loss probability of 1", lambda: voi.compare(PAPER, 0.1, loss=1), None),
     ("θ beyond the problem's scale", lambda: voi.solve(PAPER, 1e308), None),
+    ("negative θ", lambda: voi.solve(PAPER, -0.1), None),
+    ("negative θ", lambda: voi.compare(PAPER, [0.1, -0.1]), None),
+    ("negative θ", lambda: voi.best_period(PAPER, -0.1), None),
+    ("negative θ (simulate)", lambda: voi.simulate(PAPER, "voip", theta=-0.1), None),
+    ("θ = 0 in certify (nothing to bracket)", lambda: voi.certify(PAPER, 0.0), None),
+    ("a θ given twice", lambda: voi.compare(PAPER, [0.1, 0.3, 0.1]), None),
 ]
 
 NOT_APPLICABLE = {
@@ -120,6 +126,9 @@ NOT_APPLICABLE = {
     "reproduce --merge of a folder that is not a shard": "reproduce option",
     "channel study with a delay beyond the horizon": "reproduce specs",
     "delay larger than the horizon (simulator: warning, runs)": "a warning, tested in test_delay_beyond_horizon_warns",
+    "--out a folder of the user's (nothing touched)": "nothing is written",
+    "--out the current folder": "nothing is written",
+    "a valued send rate below zero (warning, runs)": "a warning, tested in test_a_negative_valued_rate_is_reported_as_zero_with_a_warning",
     "a policy valued below the optimum beyond the resolution (warning, runs)": "a warning, tested in test_native.py: test_a_policy_valued_below_the_optimum_warns_with_the_fix",
 }
 
@@ -193,6 +202,15 @@ def test_delay_beyond_horizon_warns(error_rows, bad_inputs):
         r = voi.simulate(system, "always", trials=10)
     assert [str(x.message) for x in w] == [expected]
     assert r["trials"] == 10
+
+
+def test_a_negative_valued_rate_is_reported_as_zero_with_a_warning(error_rows):
+    expected = message(error_rows, "a valued send rate below zero (warning, runs)")
+    system = voi.System.preset("double_integrator")
+    with pytest.warns(UserWarning) as w:
+        recs = voi.compare(system, 30.0, policies=["optimal", "voip"])
+    assert expected in [str(x.message) for x in w]
+    assert all(r["rate"] >= 0.0 for r in recs)
 
 
 # Numerical failures (exit status 1 in the CLI): RuntimeError, with the

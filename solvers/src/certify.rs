@@ -305,6 +305,42 @@ pub fn check_theta(theta: f64) -> Result<()> {
     Ok(())
 }
 
+/// Bytes a [`certify`] run keeps at once (about): the fit's sampled
+/// paths (one state a stage each, and a copy by stage), its per-stage
+/// parameters, and per worker thread the bound's triangular table of
+/// K(K+1)/2 no-send costs with its path of K states (docs/certify.md).
+pub fn memory_needed(problem: &TriggerProblem, opts: &CertifyOptions) -> u64 {
+    let (n, k) = (problem.n() as u64, problem.stages() as u64);
+    let paths = 2u64
+        .saturating_mul(opts.fit.samples as u64)
+        .saturating_mul(k)
+        .saturating_mul(n * 8);
+    let params = k.saturating_mul(5 * voi::memory::matrix_bytes(n as usize, n as usize) + 256);
+    let per_thread = k
+        .saturating_mul(k.saturating_add(1))
+        .saturating_mul(4)
+        .saturating_add(k.saturating_mul(3 * n * 8 + 24));
+    let threads = rayon::current_num_threads() as u64;
+    paths
+        .saturating_add(params)
+        .saturating_add(per_thread.saturating_mul(threads))
+}
+
+/// Refuses a run whose [`memory_needed`] exceeds what the process can
+/// allocate, before anything is computed.
+pub fn check_memory(problem: &TriggerProblem, opts: &CertifyOptions) -> Result<()> {
+    Ok(voi::memory::check_available(
+        memory_needed(problem, opts),
+        &format!(
+            "certify on K = {} stages, n = {}, {} sampled paths (the fit's paths, and the bound's table of K(K+1)/2 values a thread)",
+            problem.stages(),
+            problem.n(),
+            opts.fit.samples
+        ),
+        "give fewer stages (the bound's table grows as K²) or fewer samples",
+    )?)
+}
+
 /// The certified interval of `target` at price θ > 0 on its lossless
 /// channel.
 pub fn certify(
@@ -314,8 +350,9 @@ pub fn certify(
     cancel: &AtomicBool,
 ) -> Result<Certified> {
     check_theta(theta)?;
-    let start = std::time::Instant::now();
     let problem = target.trigger();
+    check_memory(problem, opts)?;
+    let start = std::time::Instant::now();
     let values = Arc::new(fitted::fit(problem, theta, &opts.fit, cancel)?);
     let fit_rms = values.values().iter().map(|v| v.rms).fold(0.0, f64::max) / theta;
     let cfg = McConfig {

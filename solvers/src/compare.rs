@@ -125,8 +125,13 @@ pub struct Compared {
     pub built_for: BuiltFor,
     /// The expected totals of the triggering problem.
     pub evaluation: Evaluation,
-    /// The reported figures (θ applied once, here).
+    /// The reported figures (θ applied once, here); a send rate that the
+    /// grid valued below zero is reported as 0 ([`Compared::rate_below_zero`]).
     pub metrics: Metrics,
+    /// The send rate as the grid valued it, when that came out below zero
+    /// (a rate is a probability): the policy sends more rarely than the
+    /// grid resolves ([`unresolved_rate_warnings`]).
+    pub rate_below_zero: Option<f64>,
     /// The built rule, for a Monte Carlo of the same policy.
     pub rule: Rule,
     /// The tuned proxy's search ([`PolicyId::VoipTuned`] only): θ′, its
@@ -367,10 +372,16 @@ fn compare_with(
         if on_configured.is_none() {
             valued.push((id, evaluation));
         }
+        let mut metrics = target.metrics(theta, &evaluation);
+        let rate_below_zero = (metrics.rate < 0.0).then_some(metrics.rate);
+        if rate_below_zero.is_some() {
+            metrics.rate = 0.0;
+        }
         results.push(Compared {
             policy: id,
             built_for,
-            metrics: target.metrics(theta, &evaluation),
+            metrics,
+            rate_below_zero,
             evaluation,
             rule: built.rule,
             tuned: built.search,
@@ -383,15 +394,24 @@ fn compare_with(
     })
 }
 
+/// The periods a search over 1..=max_period needs on K stages: every
+/// period p ≥ K (offset 0) sends at stage 0 only, the schedule of p = K,
+/// so the first period of least cost is at most K and the search stops
+/// there (the same result, however large max_period is).
+pub fn periods_searched(max_period: usize, stages: usize) -> usize {
+    max_period.min(stages.max(1))
+}
+
 /// The period p ∈ 1..=max_period (offset 0) of least total cost at θ, and
-/// its figures; the first such p on ties.
+/// its figures; the first such p on ties ([`periods_searched`]: no period
+/// beyond the number of stages is valued).
 pub fn best_period(
     target: &Target,
     theta: f64,
     max_period: usize,
 ) -> Result<Option<(usize, Metrics)>> {
     let tp = target.trigger();
-    let rules: Vec<Periodic> = (1..=max_period)
+    let rules: Vec<Periodic> = (1..=periods_searched(max_period, tp.stages()))
         .map(|p| Periodic::new(p, 0))
         .collect::<voi::Result<_>>()?;
     let refs: Vec<&dyn Policy> = rules.iter().map(|r| r as &dyn Policy).collect();
@@ -477,6 +497,32 @@ pub fn resolution_check(
     let d = discretisation_error(target, cmp.theta, opts, backward)?;
     let below = below_optimum(cmp, d.error);
     Ok((!below.is_empty()).then(|| resolution_warning(cmp.theta, optimal, &below, d.error)))
+}
+
+/// One warning per policy whose send rate the grid valued below zero
+/// ([`Compared::rate_below_zero`], reported as 0). Why it happens: the
+/// grid values a policy's expected number of sends as 1 + G(0) plus the
+/// blur of D = G(Aη) − 1 − G(0) over its no-send set; where the policy
+/// almost never sends, D is about −(1 + G(0)) on the whole box and the
+/// count is the small difference of two numbers near one, which the
+/// valuation's second-order corrections (the curvature-corrected
+/// interpolation of G and the projection at the switching surface, whose
+/// weights are not all positive) resolve only to about 1e-7 of a stage's
+/// count on graded grids (docs/validation.md).
+pub fn unresolved_rate_warnings(cmp: &Comparison) -> Vec<String> {
+    cmp.results
+        .iter()
+        .filter_map(|c| {
+            let r = c.rate_below_zero?;
+            Some(format!(
+                "θ = {}: the grid valued the send rate of {} at {r:.2e}, below zero: it sends more rarely than this grid resolves, so its rate is reported as 0; simulate it for an estimate with its standard error (simulate --policy {} --theta {})",
+                cmp.theta,
+                c.label(),
+                c.policy.name(),
+                cmp.theta
+            ))
+        })
+        .collect()
 }
 
 /// The warning of [`below_optimum`]'s policies, with the fix.

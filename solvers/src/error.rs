@@ -32,9 +32,9 @@ pub enum SolverError {
         needed_gib: f64,
         limit: u64,
     },
-    /// The tables would not fit the memory the machine has available now
-    /// (`MemAvailable` of /proc/meminfo), although within max_memory.
-    #[error("the value tables need {needed} bytes ({needed_gib:.2} GiB) but this machine has only {available} bytes ({available_gib:.2} GiB) of memory available; lower grid (or free memory)")]
+    /// The tables would not fit the memory the process can allocate now
+    /// ([`voi::memory::available_memory`]), although within max_memory.
+    #[error("the value tables need {needed} bytes ({needed_gib:.2} GiB) but this process has only {available} bytes ({available_gib:.2} GiB) of memory available (the least of the machine's, its address-space limit's and its cgroup's); lower grid (or free memory)")]
     MemoryUnavailable {
         needed: u64,
         needed_gib: f64,

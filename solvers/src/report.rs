@@ -12,8 +12,8 @@
 //! iteration ([`STATIONARY_TOLERANCE`], [`STATIONARY_MAX_ITERATIONS`]).
 
 use crate::compare::{
-    below_optimum, best_period, compare, discretisation_error, resolution_warning, Comparison,
-    Discretisation, PolicyId, Target,
+    below_optimum, best_period, compare, discretisation_error, resolution_warning,
+    unresolved_rate_warnings, Comparison, Discretisation, PolicyId, Target,
 };
 use crate::dp::{self, Observer, Solution, SolveOptions, SolveParams};
 use crate::error::{Result, SolverError};
@@ -553,6 +553,8 @@ pub fn report(
     if !below.is_empty() {
         warnings.push(resolution_warning(theta, optimal_cost, &below, d.error));
     }
+    // First: a figure of the table was changed (a negative rate shown as 0).
+    warnings.splice(0..0, unresolved_rate_warnings(&comparison));
     Ok(ThetaReport {
         theta,
         comparison,
@@ -632,8 +634,8 @@ fn box_check(
     let per_step = voip_mass / sol.stages() as f64;
     if per_step > VOIP_MASS_SHARE * voip_rate {
         warnings.push(format!(
-            "θ = {theta}: VoIP's error comes near the box edge {voip_mass:.3e} stage-visits ({:.1} % of its send rate {voip_rate:.4}), where the grid's valuation sends and VoIP does not: its grid numbers may be far off; simulate it (simulate --policy voip)",
-            100.0 * per_step / voip_rate
+            "θ = {theta}: VoIP's error reaches the edge of the grid's boxes, where the grid's valuation sends and VoIP does not, in {per_step:.2e} of its stages, against a valued send rate of {} a stage: its grid figures may be far off; simulate it (simulate --policy voip --theta {theta})",
+            if voip_rate == 0.0 { "0".to_string() } else { format!("{voip_rate:.2e}") }
         ));
     }
     if bound > tolerance {

@@ -358,7 +358,7 @@ pub fn check_trials(trials: usize, policies: usize) -> Result<()> {
                 "trials",
                 trials,
                 &format!(
-                    "the run would keep {:.2} GiB of per-trial results ({} bytes a trial) but this machine has {:.2} GiB of memory available; run fewer trials (or several runs with different seeds, pooled)",
+                    "the run would keep {:.2} GiB of per-trial results ({} bytes a trial) but this process has {:.2} GiB of memory available (the least of the machine's, its address-space limit's and its cgroup's); run fewer trials (or several runs with different seeds, pooled)",
                     crate::memory::gib(needed),
                     bytes_per_trial(policies),
                     crate::memory::gib(available)

@@ -146,6 +146,7 @@ fn run(args: Args) -> Result<(), CliError> {
         max_period: args.max_period,
         ..CertifyOptions::default()
     };
+    voi_solvers::certify::check_memory(problem, &opts)?;
     let dir = OutputDir::begin(&args.out, "--out")?;
     let cancel = voi_experiments::interrupt_flag();
     let units = match target {
