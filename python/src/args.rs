@@ -101,3 +101,109 @@ pub fn bytes(name: &str, v: Option<Int>, default: u64) -> Result<u64, Failure> {
         Some(v) => v.within(name, 0, u64::MAX as i128, "a number of bytes in [0, 2^64)"),
     }
 }
+
+/// A real-number argument, kept as its type's name when it is not one, so
+/// that the `TypeError` can name the argument ([`Real::get`]): PyO3 only
+/// adds the name as a note, which `str(error)` does not show.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Real {
+    Value(f64),
+    /// Not a real number: the name of its type.
+    Other(String),
+}
+
+impl<'a, 'py> FromPyObject<'a, 'py> for Real {
+    type Error = PyErr;
+    fn extract(obj: Borrowed<'a, 'py, PyAny>) -> PyResult<Real> {
+        // What float() takes without parsing text: a float, an int, a
+        // numpy scalar, anything with __float__ or __index__.
+        if obj.is_instance_of::<pyo3::types::PyString>() {
+            return Ok(Real::Other("str".into()));
+        }
+        match obj.extract::<f64>() {
+            Ok(v) => Ok(Real::Value(v)),
+            Err(_) => Ok(Real::Other(
+                obj.get_type()
+                    .name()
+                    .map(|n| n.to_string())
+                    .unwrap_or_default(),
+            )),
+        }
+    }
+}
+
+impl Real {
+    /// The number, or a `TypeError` "`name`: expected a real number, got
+    /// TYPE".
+    pub fn get(self, name: &str) -> Result<f64, Failure> {
+        match self {
+            Real::Value(v) => Ok(v),
+            Real::Other(ty) => Err(Failure::Type(format!(
+                "{name}: expected a real number, got {ty}"
+            ))),
+        }
+    }
+    /// An optional argument's number ([`Real::get`]).
+    pub fn opt(v: Option<Real>, name: &str) -> Result<Option<f64>, Failure> {
+        v.map(|r| r.get(name)).transpose()
+    }
+}
+
+/// A boolean argument (True, False or a numpy bool), kept as its type's
+/// name when it is not one ([`Flag::get`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Flag {
+    Value(bool),
+    Other(String),
+}
+
+impl<'a, 'py> FromPyObject<'a, 'py> for Flag {
+    type Error = PyErr;
+    fn extract(obj: Borrowed<'a, 'py, PyAny>) -> PyResult<Flag> {
+        match obj.extract::<bool>() {
+            Ok(v) => Ok(Flag::Value(v)),
+            Err(_) => Ok(Flag::Other(
+                obj.get_type()
+                    .name()
+                    .map(|n| n.to_string())
+                    .unwrap_or_default(),
+            )),
+        }
+    }
+}
+
+impl Flag {
+    /// The bool, or a `TypeError` "`name`: expected True or False, got
+    /// TYPE".
+    pub fn get(self, name: &str) -> Result<bool, Failure> {
+        match self {
+            Flag::Value(v) => Ok(v),
+            Flag::Other(ty) => Err(Failure::Type(format!(
+                "{name}: expected True or False, got {ty}"
+            ))),
+        }
+    }
+}
+
+/// The `system` argument as a `voi.System`, or a `TypeError` that names
+/// it and says how to make one.
+pub fn system_arg<'py>(obj: &Bound<'py, PyAny>) -> PyResult<Bound<'py, crate::system::System>> {
+    match obj.cast::<crate::system::System>() {
+        Ok(s) => Ok(s.clone()),
+        Err(_) => {
+            let ty = obj
+                .get_type()
+                .name()
+                .map(|n| n.to_string())
+                .unwrap_or_default();
+            let hint = if ty == "str" {
+                " (a preset by name is voi.System.preset(NAME))"
+            } else {
+                ""
+            };
+            Err(PyTypeError::new_err(format!(
+                "system: expected a voi.System, got {ty}{hint}"
+            )))
+        }
+    }
+}

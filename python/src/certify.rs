@@ -3,9 +3,8 @@
 //! one entry of `summary.json`'s `results[]`, with the fitted value's
 //! parameters as numpy arrays.
 
-use crate::args::Int;
+use crate::args::{system_arg, Int, Real};
 use crate::run::{interruptible, Failure};
-use crate::system::System;
 use numpy::ndarray::{Array1, Array3};
 use numpy::IntoPyArray;
 use pyo3::prelude::*;
@@ -54,13 +53,16 @@ use voi_solvers::fitted::FitOptions;
 #[pyo3(text_signature = "(system, theta, *, trials=4000, seed=29, samples=4000, max_period=20)")]
 pub fn certify<'py>(
     py: Python<'py>,
-    system: PyRef<'py, System>,
-    theta: f64,
+    system: &Bound<'py, PyAny>,
+    theta: Real,
     trials: Int,
     seed: Int,
     samples: Int,
     max_period: Int,
 ) -> PyResult<Bound<'py, PyAny>> {
+    let system = system_arg(system)?;
+    let system = system.get();
+    let theta = theta.get("theta")?;
     let trials = trials.size("trials", "an integer number of trials, at least 2")?;
     let seed: u64 = seed.within("seed", 0, u64::MAX as i128, "an integer in [0, 2^64)")?;
     let samples = samples.size("samples", "an integer number of paths, at least 100")?;

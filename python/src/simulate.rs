@@ -3,10 +3,9 @@
 //! simulated channel, `voi::montecarlo::run_with_channel`), returned as the
 //! dict of its JSON object.
 
-use crate::args::Int;
+use crate::args::{system_arg, Int, Real};
 use crate::convert::to_py;
 use crate::run::{interruptible, Failure};
-use crate::system::System;
 use pyo3::exceptions::PyUserWarning;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
@@ -51,7 +50,14 @@ fn pmf(obj: &Bound<'_, PyAny>) -> PyResult<Vec<(usize, f64)>> {
     pairs
         .iter()
         .map(|item| {
-            item.extract::<(usize, f64)>().map_err(|_| {
+            // A tuple, or any other two-item sequence (a list: JSON's pairs).
+            let pair = item
+                .extract::<(usize, f64)>()
+                .or_else(|_| match item.extract::<Vec<Bound<'_, PyAny>>>() {
+                    Ok(v) if v.len() == 2 => Ok((v[0].extract()?, v[1].extract()?)),
+                    _ => Err(pyo3::exceptions::PyValueError::new_err("not a pair")),
+                });
+            pair.map_err(|_| {
                 Failure::input(format!(
                     "delay_pmf: {} is not a (delay, probability) pair with a delay ≥ 0 in steps (e.g. {{2: 0.7, 3: 0.3}})",
                     item.repr().map(|r| r.to_string()).unwrap_or_default()
@@ -217,17 +223,21 @@ fn channel(obj: Option<&Bound<'_, PyAny>>, tau: usize) -> PyResult<Channel> {
 )]
 pub fn simulate<'py>(
     py: Python<'py>,
-    system: PyRef<'py, System>,
+    system: &Bound<'py, PyAny>,
     policy: &str,
-    theta: Option<f64>,
+    theta: Option<Real>,
     trials: Int,
     seed: Int,
     period: Int,
     offset: Int,
     grid: Option<Int>,
-    grade: Option<f64>,
+    grade: Option<Real>,
     channel: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyAny>> {
+    let system = system_arg(system)?;
+    let system = system.get();
+    let theta = Real::opt(theta, "theta")?;
+    let grade = Real::opt(grade, "grade")?;
     let ncs = system.plant("simulate")?;
     let sys = &ncs.system;
     let trials: usize = match trials {

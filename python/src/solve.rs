@@ -3,7 +3,7 @@
 //! `Solution::stage_tables` laid out as its `.npy` files), so the numbers
 //! are the same bits.
 
-use crate::args::{bytes, Int};
+use crate::args::{bytes, system_arg, Flag, Int, Real};
 use crate::run::{guard, interruptible, Failure};
 use crate::system::{Model, System};
 use numpy::ndarray::{Array2, ArrayD, IxDyn};
@@ -634,22 +634,27 @@ impl Solution {
 /// The same numbers, bit for bit, as the command-line solver with the same
 /// settings. The solve runs without the GIL.
 #[pyfunction]
-#[pyo3(signature = (system, theta, *, grid=None, margin=4.0, grade=None, loss=0.0, max_memory=None, tables=true, observer=None))]
+#[pyo3(signature = (system, theta, *, grid=None, margin=Real::Value(4.0), grade=None, loss=Real::Value(0.0), max_memory=None, tables=Flag::Value(true), observer=None))]
 #[pyo3(
     text_signature = "(system, theta, *, grid=None, margin=4.0, grade=None, loss=0.0, max_memory=4294967296, tables=True, observer=None)"
 )]
 pub fn solve(
     py: Python<'_>,
-    system: Bound<'_, System>,
-    theta: f64,
+    system: &Bound<'_, PyAny>,
+    theta: Real,
     grid: Option<Int>,
-    margin: f64,
-    grade: Option<f64>,
-    loss: f64,
+    margin: Real,
+    grade: Option<Real>,
+    loss: Real,
     max_memory: Option<Int>,
-    tables: bool,
+    tables: Flag,
     observer: Option<Py<PyAny>>,
 ) -> PyResult<Solution> {
+    let system = system_arg(system)?;
+    let theta = theta.get("theta")?;
+    let (margin, loss) = (margin.get("margin")?, loss.get("loss")?);
+    let grade = Real::opt(grade, "grade")?;
+    let tables = tables.get("tables")?;
     let grid = grid_arg(grid)?;
     let max_memory = bytes("max_memory", max_memory, DEFAULT_MAX_MEMORY)?;
     let observer = checked_observer(py, observer)?;
@@ -678,34 +683,62 @@ fn parse_policy(s: &str) -> Result<PolicyId, Failure> {
     Ok(PolicyId::from_label(s)?)
 }
 
-/// A float or a sequence of floats.
+/// The name of an object's type, for messages.
+fn type_name(obj: &Bound<'_, PyAny>) -> String {
+    obj.get_type()
+        .name()
+        .map(|n| n.to_string())
+        .unwrap_or_default()
+}
+
+/// A float or a sequence of floats (not a string); anything else is a
+/// `TypeError` that names the argument.
 fn floats(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
-    if let Ok(x) = obj.extract::<f64>() {
-        return Ok(vec![x]);
-    }
-    let bad = || {
-        Failure::input(format!(
-            "{name}: expected a number or a sequence of numbers"
+    let bad = |what: String| {
+        Failure::Type(format!(
+            "{name}: expected a number or a sequence of numbers, got {what}"
         ))
         .into_pyerr()
     };
+    if obj.is_instance_of::<PyString>() {
+        return Err(bad("str".into()));
+    }
+    if let Ok(x) = obj.extract::<f64>() {
+        return Ok(vec![x]);
+    }
     let mut out = Vec::new();
-    for x in obj.try_iter().map_err(|_| bad())? {
-        out.push(x?.extract::<f64>().map_err(|_| bad())?);
+    for x in obj.try_iter().map_err(|_| bad(type_name(obj)))? {
+        let x = x?;
+        if x.is_instance_of::<PyString>() {
+            return Err(bad("a sequence holding a str".into()));
+        }
+        out.push(
+            x.extract::<f64>()
+                .map_err(|_| bad(format!("a sequence holding a {}", type_name(&x))))?,
+        );
     }
     Ok(out)
 }
 
-/// A string or a sequence of strings.
+/// A string or a sequence of strings; anything else is a `TypeError`
+/// that names the argument.
 fn strings(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<String>> {
     if obj.is_instance_of::<PyString>() {
         return Ok(vec![obj.extract()?]);
     }
-    let bad =
-        || Failure::input(format!("{name}: expected a name or a sequence of names")).into_pyerr();
+    let bad = |what: String| {
+        Failure::Type(format!(
+            "{name}: expected a name or a sequence of names, got {what}"
+        ))
+        .into_pyerr()
+    };
     let mut out = Vec::new();
-    for x in obj.try_iter().map_err(|_| bad())? {
-        out.push(x?.extract::<String>().map_err(|_| bad())?);
+    for x in obj.try_iter().map_err(|_| bad(type_name(obj)))? {
+        let x = x?;
+        out.push(
+            x.extract::<String>()
+                .map_err(|_| bad(format!("a sequence holding a {}", type_name(&x))))?,
+        );
     }
     Ok(out)
 }
@@ -763,22 +796,26 @@ fn strings(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<String>> {
 /// second, however many are queued (a queued θ stops before it prepares
 /// its grids).
 #[pyfunction]
-#[pyo3(signature = (system, thetas, *, policies=None, grid=None, margin=4.0, grade=None, loss=0.0, max_memory=None, observer=None))]
+#[pyo3(signature = (system, thetas, *, policies=None, grid=None, margin=Real::Value(4.0), grade=None, loss=Real::Value(0.0), max_memory=None, observer=None))]
 #[pyo3(
     text_signature = "(system, thetas, *, policies=None, grid=None, margin=4.0, grade=None, loss=0.0, max_memory=4294967296, observer=None)"
 )]
 pub fn compare<'py>(
     py: Python<'py>,
-    system: PyRef<'py, System>,
+    system: &Bound<'py, PyAny>,
     thetas: &Bound<'py, PyAny>,
     policies: Option<&Bound<'py, PyAny>>,
     grid: Option<Int>,
-    margin: f64,
-    grade: Option<f64>,
-    loss: f64,
+    margin: Real,
+    grade: Option<Real>,
+    loss: Real,
     max_memory: Option<Int>,
     observer: Option<Py<PyAny>>,
 ) -> PyResult<Bound<'py, PyList>> {
+    let system = system_arg(system)?;
+    let system = system.get();
+    let (margin, loss) = (margin.get("margin")?, loss.get("loss")?);
+    let grade = Real::opt(grade, "grade")?;
     let grid = grid_arg(grid)?;
     let max_memory = bytes("max_memory", max_memory, DEFAULT_MAX_MEMORY)?;
     let thetas = floats("thetas", thetas)?;
@@ -903,15 +940,18 @@ pub fn compare<'py>(
 /// dict
 ///     Keys ``period``, ``total_cost``, ``rate``, ``mse``, ``lqg_cost``.
 #[pyfunction]
-#[pyo3(signature = (system, theta, *, max_period=Int::Value(20), loss=0.0))]
+#[pyo3(signature = (system, theta, *, max_period=Int::Value(20), loss=Real::Value(0.0)))]
 #[pyo3(text_signature = "(system, theta, *, max_period=20, loss=0.0)")]
 pub fn best_period<'py>(
     py: Python<'py>,
-    system: PyRef<'py, System>,
-    theta: f64,
+    system: &Bound<'py, PyAny>,
+    theta: Real,
     max_period: Int,
-    loss: f64,
+    loss: Real,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let system = system_arg(system)?;
+    let system = system.get();
+    let (theta, loss) = (theta.get("theta")?, loss.get("loss")?);
     let max_period = max_period.size("max_period", "an integer number of steps, at least 1")?;
     let model = &system.model;
     let (p, m) = interruptible(py, |_| {

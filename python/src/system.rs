@@ -6,7 +6,7 @@
 //! triggering problem (`NcsProblem::new`) at once, so that a bad plant is
 //! refused where it is made, with the library's message.
 
-use crate::args::Int;
+use crate::args::{Int, Real};
 use crate::convert::matrix;
 use crate::run::{guard, Failure};
 use numpy::{PyArray3, PyArrayMethods, PyUntypedArrayMethods};
@@ -16,6 +16,11 @@ use pyo3::types::{PyList, PyTuple, PyType};
 use voi::continuous::ContinuousSpec;
 use voi::model::SystemSpec;
 use voi::problem::TriggerSpec;
+
+/// The largest condition number of a square output map C that
+/// `System.from_statespace` inverts to bring a realisation to C = I
+/// (beyond it C⁻¹ would amplify rounding into the plant's matrices).
+const MAX_OUTPUT_MAP_CONDITION: f64 = 1e12;
 use voi::NcsProblem;
 
 /// What a `voi.System` holds: the library's owned plant or abstract
@@ -146,9 +151,17 @@ impl System {
             source,
         })
     }
-    fn of_config(config: voi::config::Config, source: String) -> PyResult<System> {
+    /// The system of a parsed config; `text` gives a `[continuous]`
+    /// table's sampling period h as its `dt`, as `System.continuous` does.
+    fn of_config(config: voi::config::Config, source: String, text: &str) -> PyResult<System> {
         match config {
-            voi::config::Config::System(s) => System::of_plant(&s, None, source),
+            voi::config::Config::System(s) => {
+                let h = text
+                    .parse::<toml::Table>()
+                    .ok()
+                    .and_then(|t| t.get("continuous")?.get("h")?.as_float());
+                System::of_plant(&s, h, source)
+            }
             voi::config::Config::Trigger(t) => Ok(System {
                 model: Model::Abstract(t),
                 dt: None,
@@ -157,9 +170,14 @@ impl System {
         }
     }
     /// What equality and hashing compare: the config text (every number
-    /// written so that it reads back bit for bit) and dt's bits.
-    fn key(&self) -> PyResult<(String, Option<u64>)> {
-        Ok((self.to_toml()?, self.dt.map(f64::to_bits)))
+    /// written so that it reads back bit for bit), that is the discrete
+    /// problem every figure is computed from. The sampling period `dt` is
+    /// not part of it (nor of the TOML): it labels the time base and
+    /// changes no number, so a plant built from a `[continuous]` file, by
+    /// `System.continuous`, by `from_statespace` or read back from its
+    /// `to_toml()` is one system however it came with its `dt`.
+    fn key(&self) -> PyResult<String> {
+        self.to_toml()
     }
     /// The plant, or the error of a method that needs one.
     pub fn plant(&self, what: &str) -> PyResult<&NcsProblem> {
@@ -277,14 +295,14 @@ impl System {
             kind.call1((msg,)).map(PyErr::from_value).unwrap_or(err)
         })?;
         let c = guard(|| Ok(voi::config::parse_config(&text)?))?;
-        System::of_config(c, format!("config {}", path.display()))
+        System::of_config(c, format!("config {}", path.display()), &text)
     }
 
     /// As from_toml, from the text of a config.
     #[classmethod]
     fn from_toml_str(_cls: &Bound<'_, PyType>, text: &str) -> PyResult<System> {
         let c = guard(|| Ok(voi::config::parse_config(text)?))?;
-        System::of_config(c, "config text".into())
+        System::of_config(c, "config text".into(), text)
     }
 
     /// A continuous-time plant dx = (A x + B u) dt + dβ, E dβdβ' = W dt,
@@ -307,12 +325,13 @@ impl System {
         W: &Bound<'_, PyAny>,
         Q: &Bound<'_, PyAny>,
         R: &Bound<'_, PyAny>,
-        h: f64,
+        h: Real,
         delay: Int,
         horizon: Int,
         Qf: Option<&Bound<'_, PyAny>>,
         R0: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<System> {
+        let h = h.get("h")?;
         let (delay, horizon) = (delay.steps("delay")?, horizon.steps("horizon")?);
         let spec = ContinuousSpec {
             a: rows("A", A)?,
@@ -332,8 +351,13 @@ impl System {
 
     /// A python-control StateSpace: its A and B, with the noise and weights
     /// given here. The sensor sees the whole state, so sys must have
-    /// C = I (n × n) and D = 0, as System.to_statespace() writes it;
-    /// another C or D is refused (ValueError), not ignored.
+    /// C = I (n × n) and D = 0, as System.to_statespace() writes it; a
+    /// square, invertible C is brought to C = I by the change of state
+    /// x̃ = C x (Ã = C A C⁻¹, B̃ = C B; W, Q, Qf and R0 are then taken in
+    /// x̃'s coordinates, those of the outputs); another C or D is refused
+    /// (ValueError), not ignored. A control.TransferFunction is converted
+    /// by control.ss first, and so taken when its realisation has as many
+    /// outputs as states (a first-order one, say).
     ///
     /// What W is depends on the time base of sys:
     ///
@@ -366,8 +390,9 @@ impl System {
         horizon: Int,
         Qf: Option<&Bound<'_, PyAny>>,
         R0: Option<&Bound<'_, PyAny>>,
-        h: Option<f64>,
+        h: Option<Real>,
     ) -> PyResult<System> {
+        let h = Real::opt(h, "h")?;
         let py = cls.py();
         let mut sys = sys.clone();
         if !(sys.hasattr("A")? && sys.hasattr("B")?) {
@@ -385,13 +410,35 @@ impl System {
                 )));
             }
         }
-        let (a, b) = (sys.getattr("A")?, sys.getattr("B")?);
+        let (mut a, mut b) = (sys.getattr("A")?, sys.getattr("B")?);
         // C = I and D = 0: what the toolkit models (a sensor that sees the
-        // state). Anything else would be silently dropped: refuse it.
+        // state). A square, well-conditioned C is brought to C = I by the
+        // change of state x̃ = C x (Ã = C A C⁻¹, B̃ = C B: the sensor sees
+        // x̃, and W, Q, R0, Qf are taken in x̃'s coordinates); anything else
+        // would be silently dropped: refuse it.
         let np = py.import("numpy")?;
         let n = rows("A", &a)?.len();
+        let mut transformed = false;
+        if sys.hasattr("C")? {
+            let c = np.call_method1("asarray", (sys.getattr("C")?, np.getattr("float64")?))?;
+            let shape: Vec<usize> = c.getattr("shape")?.extract()?;
+            let identity = np
+                .call_method1("array_equal", (&c, np.call_method1("eye", (n,))?))?
+                .extract::<bool>()?;
+            if shape == [n, n] && !identity {
+                let linalg = np.getattr("linalg")?;
+                let cond: f64 = linalg.call_method1("cond", (&c,))?.extract()?;
+                if cond.is_finite() && cond < MAX_OUTPUT_MAP_CONDITION {
+                    let c_inv = linalg.call_method1("inv", (&c,))?;
+                    let matmul = np.getattr("matmul")?;
+                    a = matmul.call1((matmul.call1((&c, &a))?, c_inv))?;
+                    b = matmul.call1((&c, &b))?;
+                    transformed = true;
+                }
+            }
+        }
         for (name, want) in [("C", "the identity"), ("D", "zero")] {
-            if !sys.hasattr(name)? {
+            if !sys.hasattr(name)? || (name == "C" && transformed) {
                 continue;
             }
             let m = sys.getattr(name)?;
@@ -412,7 +459,7 @@ impl System {
                     .extract::<bool>()?;
             if !equal {
                 return Err(Failure::input(format!(
-                    "sys.{name}: must be {want} ({name} = {}): the sensor sees the whole state, so an output map is not modelled; give ss(A, B, eye(n), 0) (System.to_statespace() writes one)",
+                    "sys.{name}: must be {want} or, for C, square and invertible ({name} = {}): the sensor sees the whole state, so an output map of fewer outputs than states is not modelled; give ss(A, B, eye(n), 0) (System.to_statespace() writes one)",
                     m.repr().map(|r| r.to_string().replace('\n', " ")).unwrap_or_default()
                 ))
                 .into_pyerr());
@@ -459,7 +506,9 @@ impl System {
                 System::of_plant(&s, period, "python-control StateSpace".into())
             }
             None => match h {
-                Some(h) => System::continuous(cls, &a, &b, W, Q, R, h, delay, horizon, Qf, R0),
+                Some(h) => {
+                    System::continuous(cls, &a, &b, W, Q, R, Real::Value(h), delay, horizon, Qf, R0)
+                }
                 None => Err(Failure::input(
                     "sys is a continuous-time StateSpace (dt = 0): give h= to sample it by the exact zero-order hold, or pass control.c2d(sys, h)",
                 )
@@ -689,7 +738,7 @@ impl System {
         source: String,
     ) -> PyResult<System> {
         let c = guard(|| Ok(voi::config::parse_config(toml)?))?;
-        let mut s = System::of_config(c, source)?;
+        let mut s = System::of_config(c, source, toml)?;
         s.dt = dt;
         Ok(s)
     }

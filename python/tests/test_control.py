@@ -68,3 +68,30 @@ def test_transfer_function_and_unspecified_dt():
     assert s.dt is None and s.to_statespace().dt is True
     with pytest.raises(TypeError, match="StateSpace"):
         voi.System.from_statespace(object(), 0.01, 1.0, 1.0, delay=1, horizon=20)
+
+
+def test_an_invertible_output_map_is_brought_to_the_identity():
+    """x̃ = C x: Ã = C A C⁻¹, B̃ = C B, the weights in x̃'s coordinates; the
+    same plant as built from those arrays, bit for bit."""
+    a = np.array([[1.1, 0.2], [0.0, 0.9]])
+    b = np.array([[0.0], [1.0]])
+    c = np.array([[2.0, 1.0], [0.0, 1.0]])
+    sysd = control.ss(a, b, c, np.zeros((2, 1)), 0.1)
+    s = voi.System.from_statespace(sysd, W, Q, R, delay=1, horizon=40)
+    at, bt = c @ a @ np.linalg.inv(c), c @ b
+    assert np.array_equal(s.A, at) and np.array_equal(s.B, bt)
+    direct = voi.System(at, bt, W, Q, R, delay=1, horizon=40)
+    assert voi.solve(s, 0.1, grid=17).optimal_cost == voi.solve(direct, 0.1, grid=17).optimal_cost
+    # A first-order transfer function with a gain: C ≠ 1, brought to 1
+    # (the state is the output).
+    tf = control.tf([2.0], [1.0, -0.9], 0.5)
+    s = voi.System.from_statespace(tf, 0.01, 1.0, 1.0, delay=1, horizon=20)
+    real = control.ss(tf)
+    assert np.allclose(s.A, real.A) and np.allclose(s.B, real.C @ real.B)
+    # A second-order SISO one has one output for two states: refused.
+    with pytest.raises(ValueError, match="square and invertible"):
+        voi.System.from_statespace(control.tf([1.0], [1.0, -1.5, 0.56], 0.5), W, Q, R, delay=1, horizon=20)
+    # A singular square C is refused, not inverted.
+    singular = control.ss(a, b, np.array([[1.0, 1.0], [1.0, 1.0]]), np.zeros((2, 1)), 0.1)
+    with pytest.raises(ValueError, match="square and invertible"):
+        voi.System.from_statespace(singular, W, Q, R, delay=1, horizon=20)

@@ -269,3 +269,35 @@ MORE = [
 @pytest.mark.parametrize("call, fragment", MORE)
 def test_more_bad_input(call, fragment):
     raises(call, fragment, exact=False)
+
+
+# Every TypeError names its argument (PyO3 alone only adds a note that
+# str(error) does not show).
+PAPER_TYPE_ERRORS = [
+    (lambda: voi.solve(PAPER, theta="0.3"), "theta: expected a real number, got str"),
+    (lambda: voi.solve("paper", 0.3), "system: expected a voi.System, got str (a preset by name is voi.System.preset(NAME))"),
+    (lambda: voi.solve(PAPER, 0.3, margin="4"), "margin: expected a real number, got str"),
+    (lambda: voi.solve(PAPER, 0.3, grade=[3]), "grade: expected a real number, got list"),
+    (lambda: voi.solve(PAPER, 0.3, loss=None), "loss: expected a real number, got NoneType"),
+    (lambda: voi.solve(PAPER, 0.3, tables="yes"), "tables: expected True or False, got str"),
+    (lambda: voi.compare(PAPER, "0.3"), "thetas: expected a number or a sequence of numbers, got str"),
+    (lambda: voi.compare(PAPER, ["0.3"]), "thetas: expected a number or a sequence of numbers, got a sequence holding a str"),
+    (lambda: voi.compare(PAPER, 0.3, policies=[1]), "policies: expected a name or a sequence of names, got a sequence holding a int"),
+    (lambda: voi.compare(None, 0.3), "system: expected a voi.System, got NoneType"),
+    (lambda: voi.best_period(PAPER, "0.3"), "theta: expected a real number, got str"),
+    (lambda: voi.simulate(PAPER, "voip", theta="0.3"), "theta: expected a real number, got str"),
+    (lambda: voi.simulate(PAPER, "optimal", theta=0.3, grade="3"), "grade: expected a real number, got str"),
+    (lambda: voi.certify(PAPER, "1"), "theta: expected a real number, got str"),
+    (lambda: voi.certify(42, 1.0), "system: expected a voi.System, got int"),
+    (
+        lambda: voi.System.continuous([[0.0]], [[1.0]], [[1.0]], [[1.0]], [[1.0]], h="0.1", delay=1, horizon=5),
+        "h: expected a real number, got str",
+    ),
+]
+
+
+@pytest.mark.parametrize("call, message", PAPER_TYPE_ERRORS, ids=[m.split(":")[0] + str(i) for i, (_, m) in enumerate(PAPER_TYPE_ERRORS)])
+def test_every_type_error_names_its_argument(call, message):
+    with pytest.raises(TypeError) as e:
+        call()
+    assert str(e.value) == message

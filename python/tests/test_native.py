@@ -120,8 +120,19 @@ def test_simulate_record_labels_and_channel_and_deterministic_se():
     assert r["rate_se"] == 0.0
     assert r["ci95"]["rate"] == [r["rate"], r["rate"]]
     assert r["mse_se"] > 0.0  # the error is random
-    lossy = voi.simulate(PAPER, "always", trials=20, channel={"loss": 0.25})
-    assert lossy["channel"]["loss"] == {"Bernoulli": 0.25}
+    # The channel is echoed in the input's own words, and given back as
+    # the input it runs the same simulation.
+    for channel in (
+        {"loss": 0.25},
+        {"loss": 0.1, "acks": True, "delay_pmf": {2: 0.7, 3: 0.3}},
+        {"gilbert_elliott": {"p_gb": 0.05, "p_bg": 0.3, "loss_good": 0.0, "loss_bad": 0.8}},
+    ):
+        lossy = voi.simulate(PAPER, "always", trials=20, channel=channel)
+        echo = lossy["channel"]
+        for key, value in channel.items():
+            want = [[d, p] for d, p in value.items()] if key == "delay_pmf" else value
+            assert echo[key] == want, (key, echo)
+        assert voi.simulate(PAPER, "always", trials=20, channel=echo) == lossy
 
 
 def test_presets_have_their_sampling_period():
@@ -253,3 +264,41 @@ def test_a_policy_valued_below_the_optimum_warns_with_the_fix():
         fine = voi.compare(di, 3.0)
     opt = next(r for r in fine if r["policy"] == "optimal")["total_cost"]
     assert all(r["total_cost"] >= opt for r in fine)
+
+
+def test_equality_and_the_toml_round_trip_agree_across_constructors():
+    """One continuous-time plant built four ways (a [continuous] file,
+    System.continuous, from_statespace, and read back from its own
+    to_toml()) is one system: equal, with equal hashes. dt labels the time
+    base and is not part of equality (nor of the TOML); every constructor
+    that knows it sets it."""
+    control = pytest.importorskip("control")
+    ac, bc = [[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]]
+    w, q, r = np.diag([0.0, 0.01]), np.diag([1.0, 0.1]), [[0.1]]
+    text = (
+        "[continuous]\nA = [[0.0, 1.0], [0.0, 0.0]]\nB = [[0.0], [1.0]]\n"
+        "W = [[0.0, 0.0], [0.0, 0.01]]\nQ = [[1.0, 0.0], [0.0, 0.1]]\nR = [[0.1]]\n"
+        "h = 0.1\ndelay = 2\nhorizon = 100\n"
+    )
+    ways = {
+        "file": voi.System.from_toml_str(text),
+        "continuous": voi.System.continuous(ac, bc, w, q, r, h=0.1, delay=2, horizon=100),
+        "statespace": voi.System.from_statespace(
+            control.ss(ac, bc, np.eye(2), np.zeros((2, 1))), w, q, r, delay=2, horizon=100, h=0.1
+        ),
+    }
+    ways["round trip"] = voi.System.from_toml_str(ways["continuous"].to_toml())
+    first = ways["continuous"]
+    for name, s in ways.items():
+        assert s == first and hash(s) == hash(first), name
+    assert [ways[k].dt for k in ("file", "continuous", "statespace")] == [0.1, 0.1, 0.1]
+    # Equal systems give equal numbers, bit for bit.
+    costs = {voi.solve(s, 0.2, grid=17, tables=False).optimal_cost for s in ways.values()}
+    assert len(costs) == 1
+    # Every preset reads back from its TOML as itself.
+    for name in voi.PRESETS:
+        s = voi.System.preset(name)
+        assert voi.System.from_toml_str(s.to_toml()) == s, name
+    # Different plants stay different.
+    other = voi.System.continuous(ac, bc, w, q, r, h=0.2, delay=2, horizon=100)
+    assert other != first

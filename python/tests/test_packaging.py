@@ -11,6 +11,7 @@ the wheel claims (default: the interpreter running the tests).
 
 import json
 import os
+import re
 import subprocess
 import sys
 import zipfile
@@ -50,6 +51,41 @@ def test_the_wheel_is_one_stable_abi_wheel_for_cpython_3_9_and_later(wheel: Path
         # and the typing files ship with it.
         assert "voi/_voi.abi3.so" in names or "voi/_voi.pyd" in names, names
         assert {"voi/__init__.py", "voi/_voi.pyi", "voi/py.typed"} <= set(names), names
+        # The examples' extra brings what mypy --strict needs for them.
+        metadata = z.read(next(n for n in names if n.endswith(".dist-info/METADATA"))).decode()
+        for dep in ("matplotlib", "pandas", "pandas-stubs"):
+            assert re.search(rf"^Requires-Dist: {dep}\b.*extra == .examples.", metadata, re.M), dep
+
+
+def _glibc_of_tag(platform: str) -> tuple[int, int]:
+    """The glibc a wheel's platform tag promises to run on: the least of
+    its tags (manylinux_2_17_x86_64, manylinux2014_x86_64 = 2.17, …)."""
+    legacy = {"manylinux1": (2, 5), "manylinux2010": (2, 12), "manylinux2014": (2, 17)}
+    found = []
+    for tag in platform.split("."):
+        m = re.match(r"manylinux_(\d+)_(\d+)_", tag)
+        if m:
+            found.append((int(m.group(1)), int(m.group(2))))
+        for name, v in legacy.items():
+            if tag.startswith(name + "_"):
+                found.append(v)
+    assert found, f"no manylinux tag in {platform}"
+    return min(found)
+
+
+def test_the_wheels_tag_is_the_glibc_its_library_needs(wheel: Path) -> None:
+    """The extension's versioned glibc symbols (GLIBC_x.y in its dynamic
+    string table) need no newer glibc than its platform tag claims: the
+    wheel runs where pip installs it."""
+    platform = wheel.name[: -len(".whl")].split("-")[4]
+    if not platform.startswith(("manylinux", "linux")):
+        pytest.skip(f"not a Linux wheel: {platform}")
+    with zipfile.ZipFile(wheel) as z:
+        lib = z.read("voi/_voi.abi3.so")
+    needed = max(
+        (int(a), int(b)) for a, b in re.findall(rb"GLIBC_(\d+)\.(\d+)(?:\.\d+)?\x00", lib)
+    )
+    assert needed <= _glibc_of_tag(platform), (platform, needed)
 
 
 def _path_without_rust() -> str:

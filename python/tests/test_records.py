@@ -37,9 +37,23 @@ def test_to_pandas_is_the_table_of_the_records(records: voi.Records) -> None:
     pd = pytest.importorskip("pandas")
     frame = records.to_pandas()
     assert isinstance(frame, pd.DataFrame)
-    pd.testing.assert_frame_equal(frame, pd.DataFrame(list(records)))
     assert list(frame.columns) == list(records[0])
     assert len(frame) == len(records)
+    for i, r in enumerate(records):
+        for k, v in r.items():
+            got = frame[k].iloc[i]
+            assert (pd.isna(got) and v is None) or got == v, (k, got, v)
+
+
+def test_to_pandas_column_types_do_not_depend_on_the_policies() -> None:
+    pytest.importorskip("pandas")
+    paper = voi.System.preset("paper")
+    kinds = [["voip"], ["periodic:3"], ["voip", "periodic:3"], ["optimal", "aoi"]]
+    frames = [voi.compare(paper, 0.1, policies=p, grid=17).to_pandas() for p in kinds]
+    frames.append(voi.Records().to_pandas())
+    types = [dict(f.dtypes) for f in frames]
+    assert all(t == types[0] for t in types), types
+    assert str(types[0]["period"]) == "Int64" and str(types[0]["gap"]) == "float64"
 
 
 def test_to_pandas_without_pandas_says_what_to_install(records: voi.Records, monkeypatch: pytest.MonkeyPatch) -> None:

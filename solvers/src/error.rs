@@ -10,7 +10,7 @@ pub enum SolverError {
     #[error(transparent)]
     Core(#[from] voi::Error),
     /// The grid solver handles n ≤ `max` (`grid::MAX_DIM`).
-    #[error("state dimension {dim} is above {max}: the grid solver stores nodes^n values per stage, which is out of reach beyond n = {max} (use the proxy or a Monte Carlo study instead)")]
+    #[error("state dimension {dim} is above {max}: the grid solver stores nodes^n values per stage, which is out of reach beyond n = {max}: bracket its optimum with certify (the certify binary, or voi.certify) and value a policy by Monte Carlo with simulate (voi.simulate)")]
     DimensionTooLarge { dim: usize, max: usize },
     /// A direction seen by no stage weight survived the exact reduction
     /// (numerically borderline observability).

@@ -207,7 +207,7 @@ pub struct Record {
     pub delay: usize,
     pub horizon: usize,
     pub system: voi::model::SystemSpec,
-    /// The channel simulated (`loss` null without loss).
+    /// The channel simulated, in its inputs' words ([`channel_words`]).
     pub channel: serde_json::Value,
     /// [`BuiltFor::describe`] of the rule.
     pub rule_built_for: &'static str,
@@ -234,18 +234,46 @@ impl Record {
     }
 }
 
+/// The channel in the words its inputs use, so that the echo can be
+/// given back as the input (Python's `channel=`): `delay_pmf` as
+/// (delay, probability) pairs, `loss` the i.i.d. loss probability (null
+/// without it), `gilbert_elliott` with its four keys (only for bursts) and
+/// `acks`.
+pub fn channel_words(channel: &Channel) -> serde_json::Value {
+    use serde_json::json;
+    use voi::montecarlo::Loss;
+    let pmf: Vec<serde_json::Value> = channel.delay.iter().map(|&(d, p)| json!([d, p])).collect();
+    let mut words = json!({
+        "acks": channel.acks,
+        "delay_pmf": pmf,
+        "loss": serde_json::Value::Null,
+    });
+    match channel.loss {
+        Loss::None => {}
+        Loss::Bernoulli(p) => words["loss"] = json!(p),
+        Loss::GilbertElliott {
+            p_gb,
+            p_bg,
+            loss_good,
+            loss_bad,
+        } => {
+            words["gilbert_elliott"] = json!({
+                "p_gb": p_gb,
+                "p_bg": p_bg,
+                "loss_good": loss_good,
+                "loss_bad": loss_bad,
+            })
+        }
+    }
+    words
+}
+
 impl Simulated {
     /// This simulation's [`Record`].
     pub fn record(&self, system: &System, channel: &Channel, seed: u64) -> Record {
         let r = &self.report;
         let periodic = self.policy.schedule();
-        // No loss is `null`, not the variant's name.
-        let mut channel_json = serde_json::to_value(channel).unwrap_or(serde_json::Value::Null);
-        if let Some(l) = channel_json.get_mut("loss") {
-            if l == "None" {
-                *l = serde_json::Value::Null;
-            }
-        }
+        let channel_json = channel_words(channel);
         let ci = |e: &voi::montecarlo::Estimate| [e.ci_low, e.ci_high];
         Record {
             // Periodic with its period (and a non-zero offset), a rule of

@@ -72,6 +72,23 @@ __all__ = [
 ]
 
 
+# The column types of ``Records.to_pandas``, the same whichever policies
+# the records hold: ``period`` and ``offset`` are nullable integers (<NA>
+# for a policy that is not periodic), ``gap`` a float (NaN where the
+# optimum was not compared).
+RECORD_DTYPES: dict[str, str] = {
+    "theta": "float64",
+    "policy": "str",
+    "period": "Int64",
+    "offset": "Int64",
+    "total_cost": "float64",
+    "rate": "float64",
+    "mse": "float64",
+    "lqg_cost": "float64",
+    "gap": "float64",
+}
+
+
 class Records(list[dict[str, Any]]):
     """The records of ``voi.compare``: a list of dicts, one per (θ, policy).
 
@@ -89,7 +106,10 @@ class Records(list[dict[str, Any]]):
         Returns
         -------
         pandas.DataFrame
-            One row per record, one column per key.
+            One row per record, one column per key, typed as
+            ``RECORD_DTYPES`` says whichever policies are present
+            (``period`` and ``offset`` nullable integers, ``gap`` a float,
+            NaN where the optimum was not compared).
 
         Raises
         ------
@@ -103,7 +123,8 @@ class Records(list[dict[str, Any]]):
                 "voi.Records.to_pandas needs pandas, which is not installed: "
                 "pip install pandas (or use the records as the list of dicts they are)"
             ) from e
-        return pandas.DataFrame(list(self))
+        frame = pandas.DataFrame(list(self), columns=list(RECORD_DTYPES))
+        return frame.astype(RECORD_DTYPES)
 
 
 def compare(

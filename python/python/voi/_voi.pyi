@@ -194,10 +194,13 @@ class System:
 
         Raises
         ------
+        FileNotFoundError
+            For a file that does not exist (``PermissionError``,
+            ``IsADirectoryError``: the ``OSError`` of its kind for a file
+            that cannot be read otherwise).
         ValueError
-            For a file that cannot be read, a syntax error, an unknown key
-            or a wrong type (with line and column), or a system that breaks
-            a rule of ``System()``.
+            For a syntax error, an unknown key or a wrong type (with line
+            and column), or a system that breaks a rule of ``System()``.
         """
     @classmethod
     def from_toml_str(cls, text: str) -> "System":
@@ -215,7 +218,7 @@ class System:
         Raises
         ------
         ValueError
-            As ``from_toml``.
+            As ``from_toml`` (for the text).
         """
     @classmethod
     def continuous(
@@ -284,12 +287,18 @@ class System:
     ) -> "System":
         """A plant from a python-control ``StateSpace``.
 
-        Its ``A`` and ``B`` are used (``C`` and ``D`` are not: the sensor
-        sees the state). A discrete-time ``sys`` (``dt > 0`` or
-        ``dt=True``) is taken as it is; a continuous-time one (``dt = 0``)
-        is sampled with period ``h`` as ``System.continuous`` does (``W`` is
-        then the noise intensity). A ``TransferFunction`` is converted with
-        ``control.ss`` first.
+        The sensor sees the state, so ``C`` must be the identity and ``D``
+        zero; a square, invertible ``C`` is brought to the identity by the
+        change of state x̃ = C x (Ã = C A C⁻¹, B̃ = C B; ``W``, ``Q``,
+        ``Qf`` and ``R0`` are then taken in x̃'s coordinates, those of the
+        outputs). A discrete-time ``sys`` (``dt > 0`` or ``dt=True``) is
+        taken as it is; a continuous-time one (``dt = 0``) is sampled with
+        period ``h`` as ``System.continuous`` does (``W`` is then the noise
+        intensity). A ``TransferFunction`` is converted with
+        ``control.ss`` first: a realisation with as many outputs as states
+        (e.g. a first-order one) is brought to C = I as above; one with
+        fewer outputs than states is refused (the toolkit does not model
+        an output map).
 
         Parameters
         ----------
@@ -673,6 +682,11 @@ def solve(
     ValueError
         For bad input (with a message naming the argument), or tables
         larger than ``max_memory``.
+    TypeError
+        For an argument of the wrong type (the message names it).
+    MemoryError
+        When the run would take more memory than this process can
+        allocate (the machine's, ``ulimit -v``, its cgroup's).
     KeyboardInterrupt
         On Ctrl-C (the solve stops within a stage).
 
@@ -726,6 +740,11 @@ def compare(
     ------
     ValueError
         For bad input, with a message naming the argument.
+    TypeError
+        For an argument of the wrong type (the message names it).
+    MemoryError
+        When the run would take more memory than this process can
+        allocate (the machine's, ``ulimit -v``, its cgroup's).
     KeyboardInterrupt
         On Ctrl-C.
 
@@ -734,7 +753,9 @@ def compare(
     UserWarning
         When a policy is valued below the optimum by more than the grid's
         own error estimate: the grid does not resolve the policies (the
-        warning says what to refine).
+        warning says what to refine); when the grid values a send rate
+        below zero (reported as 0: the policy sends more rarely than the
+        grid resolves).
     """
 
 def best_period(
@@ -770,6 +791,8 @@ def best_period(
     ------
     ValueError
         For bad input.
+    TypeError
+        For an argument of the wrong type (the message names it).
     """
 
 def certify(
@@ -821,6 +844,11 @@ def certify(
     ------
     ValueError
         For bad input.
+    TypeError
+        For an argument of the wrong type (the message names it).
+    MemoryError
+        When the run would take more memory than this process can
+        allocate (the machine's, ``ulimit -v``, its cgroup's).
     """
 
 def simulate(
@@ -889,6 +917,11 @@ def simulate(
     ------
     ValueError
         For bad input, or an abstract problem.
+    TypeError
+        For an argument of the wrong type (the message names it).
+    MemoryError
+        When the run would take more memory than this process can
+        allocate (the machine's, ``ulimit -v``, its cgroup's).
     KeyboardInterrupt
         On Ctrl-C (within a trial).
 
