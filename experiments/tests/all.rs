@@ -11,6 +11,7 @@ mod renewal;
 mod benchmarks;
 mod channel_study;
 mod cli;
+mod cluster;
 mod errors_doc;
 mod multiloop;
 mod out_folder;
