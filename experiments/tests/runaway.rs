@@ -267,3 +267,53 @@ fn no_valued_send_rate_is_negative_and_the_warning_says_why() {
     assert!(!err.contains("% of its send rate"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn certify_times_its_trials_by_a_pilot_and_refuses_beyond_max_hours() {
+    // 10⁷ trials of the paper preset take about half an hour on two
+    // cores; the limit here is 0.36 s. The refusal comes after the fit,
+    // from a pilot of 2000 of the run's own trials, with the estimate.
+    let dir = scratch("runaway", "certify_hours");
+    let out = dir.join("out");
+    let o = Command::new(exe("certify"))
+        .args([
+            "--theta",
+            "1",
+            "--trials",
+            "10000000",
+            "--max-hours",
+            "0.0001",
+            "--quiet",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_refused(
+        &o,
+        2,
+        &[
+            "trials = 10000000",
+            "would take about",
+            "a pilot of 2000 trials",
+        ],
+    );
+    assert!(!out.exists());
+    // 10⁹ trials' results alone would not fit: refused before the fit.
+    let started = std::time::Instant::now();
+    let o = Command::new(exe("certify"))
+        .args([
+            "--theta",
+            "1",
+            "--trials",
+            "1000000000000",
+            "--quiet",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_refused(&o, 2, &["1000000000000 trials", "GiB"]);
+    assert!(started.elapsed().as_secs_f64() < 5.0);
+    let _ = std::fs::remove_dir_all(&dir);
+}

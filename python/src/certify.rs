@@ -35,6 +35,9 @@ use voi_solvers::fitted::FitOptions;
 ///     Sampled paths of the fit (at least 100).
 /// max_period : int, default 20
 ///     The best period is searched over 1 … max_period.
+/// max_hours : float, default 24
+///     Refuse (ValueError, with the estimate) a run whose trials a pilot of
+///     1 % of them, after the fit, puts above this many hours.
 ///
 /// Returns
 /// -------
@@ -49,8 +52,10 @@ use voi_solvers::fitted::FitOptions;
 ///     V_k(y) = b_k − β_k exp(−y'Λ_k y/2). Costs in the units of
 ///     ``voi.compare`` (Ψ per step of a plant).
 #[pyfunction]
-#[pyo3(signature = (system, theta, *, trials=Int::Value(4000), seed=Int::Value(29), samples=Int::Value(4000), max_period=Int::Value(20)))]
-#[pyo3(text_signature = "(system, theta, *, trials=4000, seed=29, samples=4000, max_period=20)")]
+#[pyo3(signature = (system, theta, *, trials=Int::Value(4000), seed=Int::Value(29), samples=Int::Value(4000), max_period=Int::Value(20), max_hours=Real::Value(24.0)))]
+#[pyo3(
+    text_signature = "(system, theta, *, trials=4000, seed=29, samples=4000, max_period=20, max_hours=24.0)"
+)]
 pub fn certify<'py>(
     py: Python<'py>,
     system: &Bound<'py, PyAny>,
@@ -59,7 +64,15 @@ pub fn certify<'py>(
     seed: Int,
     samples: Int,
     max_period: Int,
+    max_hours: Real,
 ) -> PyResult<Bound<'py, PyAny>> {
+    let max_hours = max_hours.get("max_hours")?;
+    if !(max_hours.is_finite() && max_hours > 0.0) {
+        return Err(Failure::input(format!(
+            "max_hours = {max_hours}: must be a positive finite number of hours"
+        ))
+        .into());
+    }
     let system = system_arg(system)?;
     let system = system.get();
     let theta = theta.get("theta")?;
@@ -82,6 +95,8 @@ pub fn certify<'py>(
                 ..FitOptions::default()
             },
             max_period,
+            max_seconds: max_hours * 3600.0,
+            say: Some(|m| eprintln!("certify: {m}")),
             ..CertifyOptions::default()
         };
         Ok(certify_core(&model.target(), theta, &opts, cancel)?)

@@ -296,6 +296,15 @@ PAPER_TYPE_ERRORS = [
 ]
 
 
+def test_certify_refuses_a_run_of_weeks_with_its_estimate():
+    with pytest.raises(MemoryError, match="10000000000000 trials"):
+        voi.certify(PAPER, 1.0, trials=10**13)
+    with pytest.raises(ValueError, match=r"trials = 10000000: .*would take about .*a pilot of 2000 trials"):
+        voi.certify(PAPER, 1.0, trials=10**7, max_hours=1e-4)
+    with pytest.raises(ValueError, match="max_hours = 0"):
+        voi.certify(PAPER, 1.0, max_hours=0)
+
+
 @pytest.mark.parametrize("call, message", PAPER_TYPE_ERRORS, ids=[m.split(":")[0] + str(i) for i, (_, m) in enumerate(PAPER_TYPE_ERRORS)])
 def test_every_type_error_names_its_argument(call, message):
     with pytest.raises(TypeError) as e:

@@ -227,6 +227,13 @@ pub struct CertifyOptions {
     pub max_period: usize,
     /// Trials of each probe of the tuned proxy's search (its own seed).
     pub tune_trials: usize,
+    /// Refuse a run whose trials are estimated to take longer than this
+    /// many seconds (by a pilot of [`pilot_trials`] of them, after the
+    /// fit); infinite: no limit.
+    pub max_seconds: f64,
+    /// Told the pilot's estimate, in words, when it is over a minute
+    /// (before the run starts).
+    pub say: Option<fn(&str)>,
 }
 
 impl Default for CertifyOptions {
@@ -237,9 +244,23 @@ impl Default for CertifyOptions {
             fit: FitOptions::default(),
             max_period: 20,
             tune_trials: crate::tuned::TUNE_TRIALS,
+            max_seconds: f64::INFINITY,
+            say: None,
         }
     }
 }
+
+/// The trials of the pilot that times a run's bound and policies: 1 % of
+/// them (so it costs at most that), at least 20 and at most 2000; runs of
+/// fewer than 2000 trials are not timed.
+pub fn pilot_trials(trials: usize) -> Option<usize> {
+    (trials >= 2000).then(|| (trials / 100).clamp(20, 2000))
+}
+
+/// Bytes a trial of a [`certify`] run keeps: its inner minimum, and each
+/// of its three Monte Carlo policies' cost, sends and mse with their
+/// paired difference.
+const BYTES_PER_TRIAL: u64 = 8 + 3 * (3 * 8 + 8);
 
 /// One implementable policy's cost and its gap against the bound, in the
 /// target's reported units (Ψ per step of a plant, per stage otherwise).
@@ -307,8 +328,9 @@ pub fn check_theta(theta: f64) -> Result<()> {
 
 /// Bytes a [`certify`] run keeps at once (about): the fit's sampled
 /// paths (one state a stage each, and a copy by stage), its per-stage
-/// parameters, and per worker thread the bound's triangular table of
-/// K(K+1)/2 no-send costs with its path of K states (docs/certify.md).
+/// parameters, per worker thread the bound's triangular table of
+/// K(K+1)/2 no-send costs with its path of K states, and every trial's
+/// results ([`BYTES_PER_TRIAL`]).
 pub fn memory_needed(problem: &TriggerProblem, opts: &CertifyOptions) -> u64 {
     let (n, k) = (problem.n() as u64, problem.stages() as u64);
     let paths = 2u64
@@ -321,9 +343,11 @@ pub fn memory_needed(problem: &TriggerProblem, opts: &CertifyOptions) -> u64 {
         .saturating_mul(4)
         .saturating_add(k.saturating_mul(3 * n * 8 + 24));
     let threads = rayon::current_num_threads() as u64;
+    let trials = (opts.trials as u64).saturating_mul(BYTES_PER_TRIAL);
     paths
         .saturating_add(params)
         .saturating_add(per_thread.saturating_mul(threads))
+        .saturating_add(trials)
 }
 
 /// Refuses a run whose [`memory_needed`] exceeds what the process can
@@ -332,12 +356,13 @@ pub fn check_memory(problem: &TriggerProblem, opts: &CertifyOptions) -> Result<(
     Ok(voi::memory::check_available(
         memory_needed(problem, opts),
         &format!(
-            "certify on K = {} stages, n = {}, {} sampled paths (the fit's paths, and the bound's table of K(K+1)/2 values a thread)",
+            "certify on K = {} stages, n = {}, {} sampled paths and {} trials (the fit's paths, the bound's table of K(K+1)/2 values a thread, the trials' results)",
             problem.stages(),
             problem.n(),
-            opts.fit.samples
+            opts.fit.samples,
+            opts.trials
         ),
-        "give fewer stages (the bound's table grows as K²) or fewer samples",
+        "give fewer stages (the bound's table grows as K²), samples or trials",
     )?)
 }
 
@@ -360,7 +385,6 @@ pub fn certify(
         seed: opts.seed,
         trace_trial: None,
     };
-    let bound = lower_bound_trials(problem, theta, values.as_ref(), &cfg, cancel)?;
     let tune_cfg = McConfig {
         trials: opts.tune_trials,
         seed: opts.seed ^ crate::tuned::TUNE_SEED,
@@ -382,6 +406,37 @@ pub fn certify(
         .iter()
         .map(|(_, p, _)| Entry { policy: *p, theta })
         .collect();
+    if let Some(pilot) = pilot_trials(opts.trials).filter(|_| opts.max_seconds.is_finite()) {
+        // The run's own first trials (the numbers do not change).
+        let pilot_cfg = McConfig {
+            trials: pilot,
+            ..cfg
+        };
+        let started = std::time::Instant::now();
+        lower_bound_trials(problem, theta, values.as_ref(), &pilot_cfg, cancel)?;
+        trigger_run(problem, &entries, &pilot_cfg, cancel)?;
+        let took = started.elapsed().as_secs_f64();
+        let estimate = took * opts.trials as f64 / pilot as f64;
+        if estimate > opts.max_seconds {
+            return Err(SolverError::Core(voi::Error::param(
+                "trials",
+                opts.trials,
+                &format!(
+                    "the bound and the policies' Monte Carlo would take about {} at θ = {theta} (a pilot of {pilot} trials took {took:.3} s), more than the limit of {}; run fewer trials",
+                    crate::simulate::human_duration(estimate),
+                    crate::simulate::human_duration(opts.max_seconds)
+                ),
+            )));
+        }
+        if let Some(say) = opts.say.filter(|_| estimate > 60.0) {
+            say(&format!(
+                "about {} for the {} trials at θ = {theta} (a pilot of {pilot} took {took:.3} s); Ctrl-C stops it",
+                crate::simulate::human_duration(estimate),
+                opts.trials
+            ));
+        }
+    }
+    let bound = lower_bound_trials(problem, theta, values.as_ref(), &cfg, cancel)?;
     let run = trigger_run(problem, &entries, &cfg, cancel)?;
     let steps = match target {
         Target::Plant(n) => n.steps(),

@@ -62,6 +62,11 @@ struct Args {
         allow_hyphen_values = true
     )]
     max_period: usize,
+    /// Refuse a run whose trials are estimated to take longer than this
+    /// many hours (runs of 2000 trials or more are timed by a pilot of 1 %
+    /// of them after the fit).
+    #[arg(long, default_value_t = 24.0, allow_hyphen_values = true)]
+    max_hours: f64,
     /// Output folder.
     #[arg(long, default_value = "results/certify")]
     out: PathBuf,
@@ -129,6 +134,12 @@ fn run(args: Args) -> Result<(), CliError> {
     if args.max_period == 0 {
         return Err(CliError::input("max-period = 0: must be at least 1"));
     }
+    if !(args.max_hours.is_finite() && args.max_hours > 0.0) {
+        return Err(CliError::input(format!(
+            "max-hours = {}: must be a positive finite number of hours",
+            args.max_hours
+        )));
+    }
     let target = model.target();
     let problem = target.trigger();
     if problem.loss() > 0.0 {
@@ -144,6 +155,8 @@ fn run(args: Args) -> Result<(), CliError> {
             ..FitOptions::default()
         },
         max_period: args.max_period,
+        max_seconds: args.max_hours * 3600.0,
+        say: Some(|m| eprintln!("certify: {m}")),
         ..CertifyOptions::default()
     };
     voi_solvers::certify::check_memory(problem, &opts)?;

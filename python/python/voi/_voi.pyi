@@ -803,6 +803,7 @@ def certify(
     seed: int = 29,
     samples: int = 4000,
     max_period: int = 20,
+    max_hours: float = 24.0,
 ) -> dict[str, Any]:
     """The certified interval of every implementable policy at ``θ``.
 
@@ -828,6 +829,9 @@ def certify(
         Sampled paths of the fit (≥ 100).
     max_period : int, default 20
         The largest period searched for the best period.
+    max_hours : float, default 24
+        Refuse (``ValueError``, with the estimate) a run whose trials a
+        pilot of 1 % of them, after the fit, puts above this many hours.
 
     Returns
     -------
