@@ -47,9 +47,32 @@ fn riccati_step(
     Ok((p, l, lambda, gamma))
 }
 
+/// How often (in steps) the long recursions of a reduction look at their
+/// cancel flag: a few milliseconds of work at n = 2.
+pub const CANCEL_EVERY: usize = 4096;
+
+/// [`Error::Interrupted`] when step `k` is a multiple of [`CANCEL_EVERY`]
+/// and `cancel` is set.
+pub(crate) fn check_cancel(cancel: Option<&std::sync::atomic::AtomicBool>, k: usize) -> Result<()> {
+    match cancel {
+        Some(c) if k % CANCEL_EVERY == 0 && c.load(std::sync::atomic::Ordering::Relaxed) => {
+            Err(Error::Interrupted)
+        }
+        _ => Ok(()),
+    }
+}
+
 impl Lqg {
     /// Runs the recursion of MODEL.md §3 for k = T..0.
     pub fn finite_horizon(sys: &System) -> Result<Lqg> {
+        Lqg::finite_horizon_cancellable(sys, None)
+    }
+    /// [`Lqg::finite_horizon`], stopping with [`Error::Interrupted`] soon
+    /// after `cancel` is set (checked every [`CANCEL_EVERY`] steps).
+    pub fn finite_horizon_cancellable(
+        sys: &System,
+        cancel: Option<&std::sync::atomic::AtomicBool>,
+    ) -> Result<Lqg> {
         crate::problem::check_reduction_memory(sys)?;
         let t = sys.horizon;
         let mut p = vec![Matrix::zeros(0, 0); t + 2];
@@ -58,6 +81,7 @@ impl Lqg {
         let mut gamma = vec![Matrix::zeros(0, 0); t + 1];
         p[t + 1] = sys.qf.clone();
         for k in (0..=t).rev() {
+            check_cancel(cancel, k)?;
             let (pk, lk, lamk, gk) = riccati_step(&sys.a, &sys.b, &sys.q, &sys.r, &p[k + 1])?;
             if !all_finite(&pk) || !all_finite(&lk) {
                 return Err(Error::Overflow {

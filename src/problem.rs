@@ -111,8 +111,18 @@ pub fn check_reduction_memory(system: &System) -> Result<()> {
 impl NcsProblem {
     /// Builds the reduction of MODEL.md §4.
     pub fn new(system: &System) -> Result<NcsProblem> {
+        NcsProblem::new_cancellable(system, None)
+    }
+    /// [`NcsProblem::new`], stopping with [`Error::Interrupted`] soon after
+    /// `cancel` is set (its recursions look every
+    /// [`crate::lqg::CANCEL_EVERY`] steps): a long horizon is then stopped
+    /// by Ctrl-C within a second.
+    pub fn new_cancellable(
+        system: &System,
+        cancel: Option<&std::sync::atomic::AtomicBool>,
+    ) -> Result<NcsProblem> {
         // Lqg::finite_horizon checks the reduction's memory first.
-        let lqg = Lqg::finite_horizon(system)?;
+        let lqg = Lqg::finite_horizon_cancellable(system, cancel)?;
         let t = system.horizon;
         let tau = system.delay;
         let a_tau = mat_pow(&system.a, tau);
@@ -128,6 +138,7 @@ impl NcsProblem {
         let mut sigma = Vec::with_capacity(jmax + 1);
         let mut s_j = Matrix::zeros(system.n(), system.n());
         for j in 0..=jmax {
+            crate::lqg::check_cancel(cancel, j)?;
             if !all_finite(&s_j) {
                 return Err(Error::Overflow {
                     what: "noise covariance Σ_j".into(),

@@ -317,3 +317,45 @@ fn certify_times_its_trials_by_a_pilot_and_refuses_beyond_max_hours() {
     assert!(started.elapsed().as_secs_f64() < 5.0);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn ctrl_c_stops_a_long_horizons_reduction_within_a_second() {
+    // 3·10⁶ steps of LQG recursion and reduction take many seconds; the
+    // signal comes while they run, before any output exists.
+    let cfg = bad_input("long_horizon.toml");
+    let dir = scratch("runaway", "sigint");
+    for bin in ["dp_solve", "simulate"] {
+        let mut cmd = Command::new(exe(bin));
+        cmd.arg("--config").arg(&cfg);
+        if bin == "dp_solve" {
+            cmd.args(["--quiet", "--out"]).arg(dir.join("out"));
+        } else {
+            cmd.args(["--policy", "always", "--trials", "10"]);
+        }
+        let mut child = cmd.stderr(std::process::Stdio::piped()).spawn().unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(700));
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "{bin} ended before the signal"
+        );
+        let sent = std::time::Instant::now();
+        let ok = Command::new("kill")
+            .args(["-INT", &child.id().to_string()])
+            .status()
+            .unwrap()
+            .success();
+        assert!(ok);
+        let status = child.wait().unwrap();
+        let took = sent.elapsed();
+        assert!(
+            took < std::time::Duration::from_secs(1),
+            "{bin}: stopped after {took:?}"
+        );
+        assert_eq!(status.code(), Some(130), "{bin}");
+        let mut err = String::new();
+        std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+        assert!(err.starts_with("error: interrupted"), "{bin}: {err}");
+    }
+    assert!(!dir.join("out").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}

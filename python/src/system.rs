@@ -144,7 +144,12 @@ fn opt_rows(field: &str, obj: Option<&Bound<'_, PyAny>>) -> PyResult<Option<Vec<
 
 impl System {
     fn of_plant(system: &voi::System, dt: Option<f64>, source: String) -> PyResult<System> {
-        let ncs = guard(|| Ok(NcsProblem::new(system)?))?;
+        // A long horizon's reduction stops on Ctrl-C (KeyboardInterrupt).
+        let ncs = Python::attach(|py| {
+            crate::run::interruptible(py, |cancel| {
+                guard(|| Ok(NcsProblem::new_cancellable(system, Some(cancel))?))
+            })
+        })?;
         Ok(System {
             model: Model::Plant(ncs),
             dt,

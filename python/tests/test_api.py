@@ -5,11 +5,14 @@ import os
 import signal
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 import voi
+
+LONG_HORIZON = Path(__file__).resolve().parents[2] / "experiments" / "tests" / "bad_inputs" / "long_horizon.toml"
 
 
 def reduction(A, B, W, Q, R, Qf, R0, tau, T):
@@ -210,8 +213,10 @@ def test_solve_releases_the_gil():
         lambda s: voi.compare(
             voi.System.preset("paper"), np.linspace(0.01, 1.0, 400), grid=257, policies=["optimal", "voip"]
         ),
+        # The reduction of a horizon of 3·10⁶ steps (many seconds).
+        lambda s: voi.System.from_toml(LONG_HORIZON),
     ],
-    ids=["solve", "compare", "simulate", "compare_400_theta_grid_257"],
+    ids=["solve", "compare", "simulate", "compare_400_theta_grid_257", "system_of_a_long_horizon"],
 )
 def test_ctrl_c_stops_a_long_call_within_a_second(call):
     # Python turns SIGINT into KeyboardInterrupt only if the process

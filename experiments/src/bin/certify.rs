@@ -102,7 +102,10 @@ fn main() -> ExitCode {
 fn run(args: Args) -> Result<(), CliError> {
     let (model, system) = match load_config(args.preset.as_deref(), args.config.as_deref())? {
         Config::System(s) => (
-            Model::Plant(voi::NcsProblem::new(&s)?),
+            Model::Plant(voi::NcsProblem::new_cancellable(
+                &s,
+                Some(&voi_experiments::interrupt_flag()),
+            )?),
             args.preset.clone().unwrap_or_else(|| {
                 args.config
                     .as_ref()

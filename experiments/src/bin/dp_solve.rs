@@ -639,7 +639,10 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
         return merge(&args);
     }
     let model = match load_config(args.preset.as_deref(), args.config.as_deref())? {
-        Config::System(s) => Model::Plant(NcsProblem::new(&s)?),
+        Config::System(s) => Model::Plant(NcsProblem::new_cancellable(
+            &s,
+            Some(&voi_experiments::interrupt_flag()),
+        )?),
         Config::Trigger(t) => Model::Abstract(t),
     };
     model.check_solvable()?;

@@ -191,7 +191,7 @@ fn simulate(args: Args) -> Result<(), CliError> {
         );
     }
     let ch = channel(&args, system.delay())?;
-    let ncs = voi::NcsProblem::new(&system)?;
+    let ncs = voi::NcsProblem::new_cancellable(&system, Some(&voi_experiments::interrupt_flag()))?;
     let id = PolicyId::parse(&args.policy, args.period, args.offset)?;
     if id.needs_theta() && args.theta.is_none() {
         return Err(CliError::input(format!(
