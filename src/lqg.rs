@@ -55,7 +55,9 @@ pub const CANCEL_EVERY: usize = 4096;
 /// and `cancel` is set.
 pub(crate) fn check_cancel(cancel: Option<&std::sync::atomic::AtomicBool>, k: usize) -> Result<()> {
     match cancel {
-        Some(c) if k % CANCEL_EVERY == 0 && c.load(std::sync::atomic::Ordering::Relaxed) => {
+        Some(c)
+            if k.is_multiple_of(CANCEL_EVERY) && c.load(std::sync::atomic::Ordering::Relaxed) =>
+        {
             Err(Error::Interrupted)
         }
         _ => Ok(()),
