@@ -199,3 +199,44 @@ fn bound_with_the_optimums_own_value_is_the_optimum() {
         );
     }
 }
+
+/// An interval is an interval: at few trials the best policy's estimated
+/// gap over the bound lies within its noise (or below zero), and the run
+/// says "unresolved", never "certified"; the 95 % confidence interval it
+/// gives instead holds the exact optimum of the grid (paper preset, whose
+/// grid is verified: docs/validation.md). At the default 4000 trials the
+/// interval is resolved.
+#[test]
+fn few_trials_give_an_unresolved_interval_whose_confidence_holds_the_optimum() {
+    let ncs = NcsProblem::new(&voi::preset("paper").unwrap()).unwrap();
+    let t = Target::Plant(&ncs);
+    let cancel = AtomicBool::new(false);
+    let theta = 1.0;
+    let opts = options(65, 0.0);
+    let cmp = compare(&t, theta, &[PolicyId::Optimal], &opts).unwrap();
+    let opt = cmp.metrics(PolicyId::Optimal).unwrap().total_cost;
+    let d = discretisation_error(&t, theta, &opts, cmp.backward_cost(&t).unwrap())
+        .unwrap()
+        .error;
+    for (trials, want) in [(100, "unresolved"), (4000, "certified")] {
+        let o = CertifyOptions {
+            trials,
+            ..CertifyOptions::default()
+        };
+        let c = certify(&t, theta, &o, &cancel).unwrap();
+        let gap = c.width_relative * c.lower_bound;
+        let gap_se = c.width_relative_se * c.lower_bound;
+        // The status follows from the figures it is reported with.
+        assert_eq!(
+            c.interval == "certified",
+            gap > voi_solvers::certify::RESOLVED_SE * gap_se
+        );
+        assert_eq!(c.interval, want, "{trials} trials: gap {gap} ± {gap_se}");
+        let [lo, hi] = c.confidence;
+        assert!(lo <= c.lower_bound && hi >= c.lower_bound * (1.0 + c.width_relative));
+        assert!(
+            lo - d <= opt && opt <= hi + d,
+            "{trials} trials: optimum {opt} (d {d}) outside [{lo}, {hi}]"
+        );
+    }
+}

@@ -46,7 +46,11 @@ use voi_solvers::fitted::FitOptions;
 ///     of dicts: ``name``, ``label``, ``cost``, ``cost_se``, ``method``,
 ///     ``rate``, ``gap``, ``gap_se``, ``gap_relative``, and ``threshold``
 ///     or ``period`` where they apply), ``best``, ``width_relative``,
-///     ``width_relative_se``, ``fit_rms_over_theta``, ``trials``, ``seed``,
+///     ``width_relative_se``, ``interval`` (``"certified"``, or
+///     ``"unresolved"`` when the best policy's gap over the bound is within
+///     two standard errors: then only ``confidence``, the 95 % confidence
+///     interval on the optimum, is a statement), ``confidence``,
+///     ``fit_rms_over_theta``, ``trials``, ``seed``,
 ///     ``seconds``; and ``fitted``: a dict of numpy arrays ``b`` (K),
 ///     ``beta`` (K) and ``lambda`` (K×n×n), the parameters of the fitted
 ///     V_k(y) = b_k − β_k exp(−y'Λ_k y/2). Costs in the units of

@@ -301,6 +301,16 @@ pub struct Certified {
     pub best: String,
     pub width_relative: f64,
     pub width_relative_se: f64,
+    /// `certified` when the best policy's gap over the bound exceeds
+    /// [`RESOLVED_SE`] of its standard errors (the interval [bound, best]
+    /// is resolved at this trial count), else `unresolved`: the upper end
+    /// lies below the bound or within its noise of it, and only the
+    /// confidence interval ([`Certified::confidence`]) is a statement.
+    pub interval: &'static str,
+    /// The 95 % confidence interval on the optimum, [bound − 1.96 se,
+    /// best + 1.96 se] (each end its own estimate's se; 0 for an exact
+    /// upper end): what holds at any trial count.
+    pub confidence: [f64; 2],
     /// Largest rms residual of the fit over its stages, over θ.
     pub fit_rms_over_theta: f64,
     pub trials: usize,
@@ -309,6 +319,10 @@ pub struct Certified {
     #[serde(skip)]
     pub values: Option<Arc<FittedValues>>,
 }
+
+/// The standard errors by which the best policy's estimated gap over the
+/// bound must exceed zero for the interval to be reported as certified.
+pub const RESOLVED_SE: f64 = 2.0;
 
 /// The rule of [`certify`]'s θ: [`voi::policy::check_theta`] and θ > 0
 /// (at θ = 0 the optimum sends at every stage, exactly: there is nothing
@@ -505,6 +519,8 @@ pub fn certify(
         .iter()
         .min_by(|a, b| a.cost.total_cmp(&b.cost))
         .expect("policies were valued");
+    let resolved = best.gap > RESOLVED_SE * best.gap_se;
+    let z = 1.959_963_984_540_054;
     Ok(Certified {
         theta,
         lower_bound,
@@ -512,6 +528,11 @@ pub fn certify(
         best: best.label.clone(),
         width_relative: best.gap_relative,
         width_relative_se: best.gap_se / lower_bound,
+        interval: if resolved { "certified" } else { "unresolved" },
+        confidence: [
+            lower_bound - z * lb.se / steps,
+            best.cost + z * best.cost_se,
+        ],
         policies,
         fit_rms_over_theta: fit_rms,
         trials: opts.trials,

@@ -246,12 +246,25 @@ fn print_result(c: &Certified) {
             p.method
         );
     }
-    println!(
-        "  certified: the optimum lies in [{:.6}, {:.6}] ({}), width {:.3} % ± {:.3} % of the bound",
-        c.lower_bound,
-        c.lower_bound * (1.0 + c.width_relative),
-        c.best,
-        100.0 * c.width_relative,
-        100.0 * c.width_relative_se
-    );
+    if c.interval == "certified" {
+        println!(
+            "  certified: the optimum lies in [{:.6}, {:.6}] ({}), width {:.3} % ± {:.3} % of the bound",
+            c.lower_bound,
+            c.lower_bound * (1.0 + c.width_relative),
+            c.best,
+            100.0 * c.width_relative,
+            100.0 * c.width_relative_se
+        );
+    } else {
+        println!(
+            "  unresolved at {} trials: the best policy ({}) lies {:.3} % ± {:.3} % above the bound, within {} standard errors of it, so [bound, best] is not certified; the optimum lies in the 95 % confidence interval [{:.6}, {:.6}]; raise --trials",
+            c.trials,
+            c.best,
+            100.0 * c.width_relative,
+            100.0 * c.width_relative_se,
+            voi_solvers::certify::RESOLVED_SE,
+            c.confidence[0],
+            c.confidence[1]
+        );
+    }
 }

@@ -839,7 +839,12 @@ def certify(
         ``theta``, ``lower_bound``, ``lower_bound_se``, ``policies`` (dicts
         with ``name``, ``label``, ``cost``, ``cost_se``, ``method``,
         ``rate``, ``gap``, ``gap_se``, ``gap_relative``), ``best``,
-        ``width_relative``, ``width_relative_se``, ``fit_rms_over_theta``,
+        ``width_relative``, ``width_relative_se``, ``interval``
+        (``"certified"``, or ``"unresolved"`` when the best policy's gap
+        over the bound is within two standard errors: then only
+        ``confidence``, the 95 % confidence interval [bound − 1.96 se,
+        best + 1.96 se] on the optimum, is a statement), ``confidence``,
+        ``fit_rms_over_theta``,
         ``trials``, ``seed``, ``seconds`` and ``fitted`` (numpy arrays
         ``b``, ``beta``, ``lambda``: the fitted value's parameters per
         stage).
