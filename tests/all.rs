@@ -7,6 +7,7 @@ mod common;
 
 mod certify;
 mod channel;
+mod control_variate;
 mod dp_vs_monte_carlo;
 mod four_dim;
 mod large_plants;

@@ -57,6 +57,7 @@ pub mod age;
 mod bellman;
 pub mod certify;
 pub mod compare;
+pub mod control_variate;
 pub mod dp;
 pub mod equal_rate;
 pub mod error;
