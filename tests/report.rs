@@ -318,3 +318,61 @@ fn summary_keys_derive_from_every_policys_name() {
     assert_eq!(num("voip_tuned_threshold"), t.threshold);
     assert!(f["voip_tuned_search"]["valuations"].as_u64().unwrap() > 0);
 }
+
+/// The report's options are checked before any work: the default is a
+/// valid search (it used to be max_period = 0, refused only after the
+/// whole comparison had been solved), and a bad option is refused before
+/// the optimum's first stage (an observer counts the stages it sees).
+#[test]
+fn report_options_are_checked_before_the_solve() {
+    assert_eq!(
+        ReportOptions::default().max_period,
+        voi_solvers::DEFAULT_MAX_PERIOD
+    );
+    assert!(ReportOptions::default().check().is_ok());
+    let model = scalar(20);
+    let p = plan(&model, &[0.5], params(33), None, None, finite()).unwrap();
+    let seen = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let observer = {
+        let seen = seen.clone();
+        dp::Observer::new(move |_| {
+            seen.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        })
+    };
+    let bad = [
+        ReportOptions {
+            max_period: 0,
+            ..ReportOptions::default()
+        },
+        ReportOptions {
+            periods: vec![3, 0],
+            ..ReportOptions::default()
+        },
+        ReportOptions {
+            box_tolerance: Some(f64::NAN),
+            ..ReportOptions::default()
+        },
+    ];
+    for ropts in &bad {
+        let e = report(&model, 0.5, ropts, &p.opts, Some(observer.clone())).unwrap_err();
+        assert!(
+            matches!(e, SolverError::Core(voi::Error::InvalidParameter { .. })),
+            "{e}"
+        );
+    }
+    assert_eq!(
+        seen.load(std::sync::atomic::Ordering::Relaxed),
+        0,
+        "a stage was solved"
+    );
+    // The default runs, and the observer does see the solve.
+    report(
+        &model,
+        0.5,
+        &ReportOptions::default(),
+        &p.opts,
+        Some(observer),
+    )
+    .unwrap();
+    assert!(seen.load(std::sync::atomic::Ordering::Relaxed) > 0);
+}

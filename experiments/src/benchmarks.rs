@@ -147,7 +147,7 @@ fn default_max_trials() -> usize {
     1_000_000
 }
 fn default_max_period() -> usize {
-    20
+    voi_solvers::DEFAULT_MAX_PERIOD
 }
 fn default_near() -> f64 {
     0.01

@@ -149,7 +149,7 @@ fn default_rate_tolerance() -> f64 {
     0.002
 }
 fn default_max_period() -> usize {
-    20
+    voi_solvers::DEFAULT_MAX_PERIOD
 }
 fn all_policies() -> Vec<PolicyName> {
     PolicyName::ALL.to_vec()

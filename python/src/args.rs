@@ -28,12 +28,7 @@ impl<'a, 'py> FromPyObject<'a, 'py> for Int {
         // integer; a float is not, even when it is whole.
         let py = obj.py();
         let Ok(index) = obj.call_method0("__index__") else {
-            let name = obj
-                .get_type()
-                .name()
-                .map(|n| n.to_string())
-                .unwrap_or_default();
-            return Ok(Int::Other(name));
+            return Ok(Int::Other(type_name(&obj)));
         };
         let index = index
             .cast_into::<PyInt>()
@@ -102,6 +97,14 @@ pub fn bytes(name: &str, v: Option<Int>, default: u64) -> Result<u64, Failure> {
     }
 }
 
+/// The name of an object's type, for messages.
+pub fn type_name(obj: &Bound<'_, PyAny>) -> String {
+    obj.get_type()
+        .name()
+        .map(|n| n.to_string())
+        .unwrap_or_default()
+}
+
 /// A real-number argument, kept as its type's name when it is not one, so
 /// that the `TypeError` can name the argument ([`Real::get`]): PyO3 only
 /// adds the name as a note, which `str(error)` does not show.
@@ -120,15 +123,10 @@ impl<'a, 'py> FromPyObject<'a, 'py> for Real {
         if obj.is_instance_of::<pyo3::types::PyString>() {
             return Ok(Real::Other("str".into()));
         }
-        match obj.extract::<f64>() {
-            Ok(v) => Ok(Real::Value(v)),
-            Err(_) => Ok(Real::Other(
-                obj.get_type()
-                    .name()
-                    .map(|n| n.to_string())
-                    .unwrap_or_default(),
-            )),
-        }
+        Ok(match obj.extract::<f64>() {
+            Ok(v) => Real::Value(v),
+            Err(_) => Real::Other(type_name(&obj)),
+        })
     }
 }
 
@@ -160,15 +158,10 @@ pub enum Flag {
 impl<'a, 'py> FromPyObject<'a, 'py> for Flag {
     type Error = PyErr;
     fn extract(obj: Borrowed<'a, 'py, PyAny>) -> PyResult<Flag> {
-        match obj.extract::<bool>() {
-            Ok(v) => Ok(Flag::Value(v)),
-            Err(_) => Ok(Flag::Other(
-                obj.get_type()
-                    .name()
-                    .map(|n| n.to_string())
-                    .unwrap_or_default(),
-            )),
-        }
+        Ok(match obj.extract::<bool>() {
+            Ok(v) => Flag::Value(v),
+            Err(_) => Flag::Other(type_name(&obj)),
+        })
     }
 }
 
@@ -191,11 +184,7 @@ pub fn system_arg<'py>(obj: &Bound<'py, PyAny>) -> PyResult<Bound<'py, crate::sy
     match obj.cast::<crate::system::System>() {
         Ok(s) => Ok(s.clone()),
         Err(_) => {
-            let ty = obj
-                .get_type()
-                .name()
-                .map(|n| n.to_string())
-                .unwrap_or_default();
+            let ty = type_name(obj);
             let hint = if ty == "str" {
                 " (a preset by name is voi.System.preset(NAME))"
             } else {

@@ -56,7 +56,7 @@ use voi_solvers::fitted::FitOptions;
 ///     V_k(y) = b_k − β_k exp(−y'Λ_k y/2). Costs in the units of
 ///     ``voi.compare`` (Ψ per step of a plant).
 #[pyfunction]
-#[pyo3(signature = (system, theta, *, trials=Int::Value(4000), seed=Int::Value(29), samples=Int::Value(4000), max_period=Int::Value(20), max_hours=Real::Value(24.0)))]
+#[pyo3(signature = (system, theta, *, trials=Int::Value(4000), seed=Int::Value(29), samples=Int::Value(4000), max_period=Int::Value(voi_solvers::DEFAULT_MAX_PERIOD as i128), max_hours=Real::Value(24.0)))]
 #[pyo3(
     text_signature = "(system, theta, *, trials=4000, seed=29, samples=4000, max_period=20, max_hours=24.0)"
 )]

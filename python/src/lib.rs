@@ -49,5 +49,6 @@ fn _voi(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("DEFAULT_GRID_4D", voi_solvers::dp::DEFAULT_GRID_4D)?;
     m.add("DEFAULT_GRADE_4D", voi_solvers::dp::DEFAULT_GRADE_4D)?;
     m.add("DEFAULT_MAX_MEMORY", voi_solvers::dp::DEFAULT_MAX_MEMORY)?;
+    m.add("DEFAULT_MAX_PERIOD", voi_solvers::DEFAULT_MAX_PERIOD)?;
     Ok(())
 }

@@ -3,7 +3,7 @@
 //! `Solution::stage_tables` laid out as its `.npy` files), so the numbers
 //! are the same bits.
 
-use crate::args::{bytes, system_arg, Flag, Int, Real};
+use crate::args::{bytes, system_arg, type_name, Flag, Int, Real};
 use crate::run::{guard, interruptible, Failure};
 use crate::system::{Model, System};
 use numpy::ndarray::{Array2, ArrayD, IxDyn};
@@ -683,14 +683,6 @@ fn parse_policy(s: &str) -> Result<PolicyId, Failure> {
     Ok(PolicyId::from_label(s)?)
 }
 
-/// The name of an object's type, for messages.
-fn type_name(obj: &Bound<'_, PyAny>) -> String {
-    obj.get_type()
-        .name()
-        .map(|n| n.to_string())
-        .unwrap_or_default()
-}
-
 /// A float or a sequence of floats (not a string); anything else is a
 /// `TypeError` that names the argument.
 fn floats(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
@@ -940,7 +932,7 @@ pub fn compare<'py>(
 /// dict
 ///     Keys ``period``, ``total_cost``, ``rate``, ``mse``, ``lqg_cost``.
 #[pyfunction]
-#[pyo3(signature = (system, theta, *, max_period=Int::Value(20), loss=Real::Value(0.0)))]
+#[pyo3(signature = (system, theta, *, max_period=Int::Value(voi_solvers::DEFAULT_MAX_PERIOD as i128), loss=Real::Value(0.0)))]
 #[pyo3(text_signature = "(system, theta, *, max_period=20, loss=0.0)")]
 pub fn best_period<'py>(
     py: Python<'py>,

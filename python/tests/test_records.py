@@ -68,3 +68,11 @@ def test_compare_has_the_native_signature_and_docstring() -> None:
 
     assert params(voi.compare) == params(_voi.compare)
     assert voi.compare.__doc__ == _voi.compare.__doc__ and voi.compare.__doc__
+
+
+def test_the_documented_defaults_are_the_librarys() -> None:
+    # The text signatures are written out by hand: they must say the
+    # library's own defaults.
+    for f in (voi.best_period, voi.certify):
+        assert inspect.signature(f).parameters["max_period"].default == voi.DEFAULT_MAX_PERIOD, f
+    assert inspect.signature(voi.solve).parameters["max_memory"].default == voi.DEFAULT_MAX_MEMORY

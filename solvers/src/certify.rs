@@ -242,7 +242,7 @@ impl Default for CertifyOptions {
             trials: 4000,
             seed: 29,
             fit: FitOptions::default(),
-            max_period: 20,
+            max_period: crate::DEFAULT_MAX_PERIOD,
             tune_trials: crate::tuned::TUNE_TRIALS,
             max_seconds: f64::INFINITY,
             say: None,

@@ -83,5 +83,5 @@ pub use evaluation::Evaluation;
 pub use grid::Par;
 pub use policies::{Built, Context, CustomRule, GridSizing, PolicyDef};
 pub use pool::Workspace;
-pub use report::{plan, report, Model, Plan, ReportOptions, ThetaReport};
+pub use report::{plan, report, Model, Plan, ReportOptions, ThetaReport, DEFAULT_MAX_PERIOD};
 pub use validate::{validate, Validation};

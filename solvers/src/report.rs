@@ -24,6 +24,10 @@ use std::sync::Arc;
 use voi::problem::TriggerProblem;
 use voi::{Metrics, NcsProblem};
 
+/// The largest period of a best-period search unless one is given, for
+/// every front end (`dp_solve`, `certify`, the specs, Python).
+pub const DEFAULT_MAX_PERIOD: usize = 20;
+
 /// The factor of the box-convergence solve's boxes (docs/singular.md).
 pub const LARGER_BOX: f64 = 1.5;
 
@@ -241,8 +245,9 @@ pub fn plan(
 }
 
 /// What a [`report`] values besides the optimum, VoIP, AoI and the
-/// age-optimal schedule.
-#[derive(Debug, Clone, Default)]
+/// age-optimal schedule. The default searches the best period up to
+/// [`DEFAULT_MAX_PERIOD`] and values nothing else.
+#[derive(Debug, Clone)]
 pub struct ReportOptions {
     /// Periodic schedules to value (offset 0), besides the best one.
     pub periods: Vec<usize>,
@@ -262,7 +267,40 @@ pub struct ReportOptions {
     pub extra: Vec<PolicyId>,
 }
 
+impl Default for ReportOptions {
+    fn default() -> ReportOptions {
+        ReportOptions {
+            periods: Vec::new(),
+            max_period: DEFAULT_MAX_PERIOD,
+            box_tolerance: None,
+            tuned: false,
+            fitted: false,
+            extra: Vec::new(),
+        }
+    }
+}
+
 impl ReportOptions {
+    /// Every rule of these options, before any work: a best-period search
+    /// over at least one period, named periods of at least 1, a positive
+    /// box tolerance. [`report`] runs it first; a front end runs it
+    /// before it writes anything.
+    pub fn check(&self) -> Result<()> {
+        if self.max_period == 0 {
+            return Err(voi::Error::param("max_period", 0, "must be at least 1").into());
+        }
+        for &p in &self.periods {
+            voi::policy::Periodic::new(p, 0)?;
+        }
+        if let Some(rel) = self.box_tolerance {
+            if !(rel.is_finite() && rel > 0.0) {
+                return Err(
+                    voi::Error::param("box_tolerance", rel, "must be a positive number").into(),
+                );
+            }
+        }
+        Ok(())
+    }
     /// The policies a report values on `problem`: [`PolicyId::STATE_AND_AGE`],
     /// the loss-aware proxy on a lossy channel, the tuned proxy when asked
     /// for, and the periods asked for.
@@ -502,6 +540,7 @@ pub fn report(
     opts: &SolveOptions,
     observer: Option<Observer>,
 ) -> Result<ThetaReport> {
+    ropts.check()?;
     let t = model.target();
     let ids = ropts.policies(t.trigger());
     let comparison = compare(&t, theta, &ids, &opts.with_observer(observer))?;

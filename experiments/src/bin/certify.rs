@@ -58,7 +58,7 @@ struct Args {
     #[arg(
         long,
         value_name = "N",
-        default_value_t = 20,
+        default_value_t = voi_solvers::DEFAULT_MAX_PERIOD,
         allow_hyphen_values = true
     )]
     max_period: usize,

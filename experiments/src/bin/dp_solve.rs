@@ -56,7 +56,7 @@ struct Args {
     #[arg(
         long,
         value_name = "N",
-        default_value_t = 20,
+        default_value_t = voi_solvers::DEFAULT_MAX_PERIOD,
         allow_hyphen_values = true
     )]
     max_period: usize,
@@ -678,20 +678,24 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
             all_thetas.len()
         )));
     }
+    let report = ReportOptions {
+        periods: args.period.clone(),
+        max_period: args.max_period,
+        box_tolerance: args.box_tolerance,
+        tuned: args.tuned,
+        fitted: args.fitted,
+        extra: Vec::new(),
+    };
     if let Some(rel) = args.box_tolerance {
-        if !(rel.is_finite() && rel > 0.0) {
-            return Err(
-                voi::Error::param("box_tolerance", rel, "must be a positive number").into(),
-            );
+        // The rule of the options, for the stationary solver as well.
+        ReportOptions {
+            box_tolerance: Some(rel),
+            ..ReportOptions::default()
         }
+        .check()?;
     }
     if !args.stationary {
-        if args.max_period == 0 {
-            return Err(voi::Error::param("max_period", 0, "must be at least 1").into());
-        }
-        for &p in &args.period {
-            voi::policy::Periodic::new(p, 0)?;
-        }
+        report.check()?;
     }
     let tables = TableChoice {
         set: args.tables.unwrap_or(TableSet::All),
@@ -750,7 +754,7 @@ fn dp_solve(args: Args) -> Result<(), CliError> {
     };
     plan.check_memory(table_bytes)?;
     let dir = OutputDir::begin(&args.out, "--out")?;
-    let result = run_sweep(&args, &model, &thetas, &plan, tables, dir.path());
+    let result = run_sweep(&args, &model, &thetas, &plan, report, tables, dir.path());
     let mut summary = result?;
     if let Some((i, n)) = shard {
         summary["shard"] = json!({ "index": i, "count": n, "thetas": all_thetas });
@@ -767,6 +771,7 @@ fn run_sweep(
     model: &Model,
     thetas: &[f64],
     plan: &Plan,
+    report: ReportOptions,
     tables: TableChoice,
     tmp: &Path,
 ) -> Result<serde_json::Value, CliError> {
@@ -813,17 +818,7 @@ fn run_sweep(
         s["results"] = json!(results);
         return Ok(s);
     }
-    let sweep = Sweep {
-        report: ReportOptions {
-            periods: args.period.clone(),
-            max_period: args.max_period,
-            box_tolerance: args.box_tolerance,
-            tuned: args.tuned,
-            fitted: args.fitted,
-            extra: Vec::new(),
-        },
-        tables,
-    };
+    let sweep = Sweep { report, tables };
     // Per-stage progress on large grids, in the θ bar's message.
     let stage_bars =
         !args.quiet && std::io::stderr().is_terminal() && plan.nodes() >= STAGE_PROGRESS_NODES;

@@ -33,6 +33,7 @@ __all__ = [
     "DEFAULT_GRID_4D",
     "DEFAULT_GRADE_4D",
     "DEFAULT_MAX_MEMORY",
+    "DEFAULT_MAX_PERIOD",
 ]
 
 __version__: str
@@ -54,6 +55,9 @@ DEFAULT_GRADE_4D: float
 DEFAULT_MAX_MEMORY: int
 """The default ``max_memory`` of ``solve`` and ``compare``, in bytes
 (4 GiB)."""
+DEFAULT_MAX_PERIOD: int
+"""The default ``max_period`` of ``best_period`` and ``certify``: the
+largest period of the best-period search (20)."""
 
 _MatrixLike = Union[npt.ArrayLike, float]
 """A matrix: a 2-D array, a list of rows, or a number for a 1×1 matrix."""
