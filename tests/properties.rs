@@ -161,10 +161,53 @@ proptest! {
                 prop_assert!(min_eigenvalue("P", &d.p).unwrap() >= -1e-9 * fro(&d.p).max(1.0));
             }
             // Random B can leave an unstable mode unreachable: refused with
-            // the stabilisability error, never a wrong answer.
-            Err(e) => prop_assert!(e.to_string().contains("stabilisable"), "{e}"),
+            // the stabilisability error, never a wrong answer — and only
+            // then. The Popov–Belevitch–Hautus test, computed here on its
+            // own, must find a mode with |λ| ≥ 1 that B (nearly) misses:
+            // a refusal of a clearly stabilisable pair fails.
+            Err(e) => {
+                prop_assert!(e.to_string().contains("stabilisable"), "{e}");
+                let margin = pbh_margin(sys.a(), sys.b());
+                prop_assert!(margin < 1e-3, "refused, yet PBH margin {margin}: {e}");
+            }
         }
     }
+}
+
+/// min over the eigenvalues λ of A with |λ| ≥ 1 of the smallest singular
+/// value of [A − λI, B], relative to ‖[A, B]‖ (the PBH test: (A, B) is
+/// stabilisable iff it is positive); +∞ when A is stable.
+fn pbh_margin(a: &Matrix, b: &Matrix) -> f64 {
+    use nalgebra::{Complex, DMatrix};
+    let (n, m) = (a.nrows(), b.ncols());
+    let an = DMatrix::from_fn(n, n, |i, j| a[(i, j)]);
+    let scale = 1.0 + fro(a).max(fro(b));
+    an.complex_eigenvalues()
+        .iter()
+        .filter(|l| l.norm() >= 1.0 - 1e-12)
+        .map(|&l| {
+            let pbh = DMatrix::from_fn(n, n + m, |i, j| {
+                if j < n {
+                    Complex::new(a[(i, j)], 0.0) - if i == j { l } else { Complex::new(0.0, 0.0) }
+                } else {
+                    Complex::new(b[(i, j - n)], 0.0)
+                }
+            });
+            pbh.singular_values().min() / scale
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+#[test]
+fn the_pbh_margin_tells_an_unreachable_unstable_mode() {
+    // A = diag(1.1, 0.5): the unstable mode is reached by B = e_1 and
+    // missed by B = e_2 (the closed forms of the test it checks with).
+    let a = Matrix::from_fn(2, 2, |i, j| if i == j { [1.1, 0.5][i] } else { 0.0 });
+    let reach = Matrix::from_fn(2, 1, |i, _| if i == 0 { 1.0 } else { 0.0 });
+    let miss = Matrix::from_fn(2, 1, |i, _| if i == 1 { 1.0 } else { 0.0 });
+    assert!(pbh_margin(&a, &reach) > 0.1);
+    assert!(pbh_margin(&a, &miss) < 1e-12);
+    assert!(dare(&a, &miss, &a, &Matrix::from_fn(1, 1, |_, _| 1.0)).is_err());
 }
 
 /// A random triggering problem with n ≤ 2 and a positive-definite weight.
