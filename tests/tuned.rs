@@ -1,10 +1,12 @@
 //! The tuned proxy (MODEL.md §10, `PolicyId::VoipTuned`): on the grid
 //! presets of up to three states at every θ of the benchmark spec, its
-//! exact cost lies between the optimum's (less the solve's discretisation
-//! estimate) and VoIP's; its search reports a θ′ ≤ θ inside a bracket of
-//! the stated resolution; and its grid valuation, charged θ with its own
-//! threshold θ′, agrees with a Monte Carlo of the same rule within three
-//! standard errors.
+//! exact cost is not below the optimum's (less the solve's discretisation
+//! estimate) and no θ′ of an independent scan does better by more than
+//! the scan's resolution (tuned ≤ VoIP and θ′ ≤ θ hold by construction and
+//! are not tested); its search reports a θ′ inside a bracket of the stated
+//! resolution; and its grid valuation, charged θ with its own threshold
+//! θ′, agrees with a Monte Carlo of the same rule within three standard
+//! errors.
 
 use crate::common::{assert_dp_matches_mc, entries};
 use voi::montecarlo::{run, McConfig};
@@ -38,13 +40,47 @@ fn check(preset: &str, grid: usize, grade: f64, thetas: &[f64]) {
             "{preset} θ = {theta}: optimal {opt:.6} tuned {tuned:.6} voip {voip:.6} (disc {d:.2e}), θ′/θ = {:.3}",
             c.tuned.unwrap().threshold / theta
         );
-        assert!(tuned <= voip, "{preset} θ = {theta}: {tuned} > VoIP {voip}");
         assert!(
             tuned >= opt - d,
             "{preset} θ = {theta}: {tuned} below the optimum {opt} by more than {d}"
         );
+        // The search found the best θ′: an independent dense scan of θ′/θ
+        // over [1/64, 1] (25 log-spaced points, spacing 1.19 in θ′ against the
+        // search's final bracket of 1.1), each valued exactly on the same grids,
+        // finds nothing cheaper than the tuned cost by more than the cost's
+        // change between the scan's neighbours at its minimum (the scan's
+        // own resolution). A search that stopped early, or at θ′ = θ, fails.
+        let prep = voi_solvers::dp::prepare(&ncs.trigger, theta, &opts).unwrap();
+        let scan: Vec<f64> = (0..25)
+            .map(|i| {
+                let ratio = tuned::MIN_RATIO.powf(1.0 - i as f64 / 24.0);
+                let rule = voi::policy::Voip::tuned(&ncs.trigger, theta * ratio).unwrap();
+                let ev = voi_solvers::dp::evaluate_prepared(&prep, theta, &rule, &opts).unwrap();
+                t.metrics(theta, &ev).total_cost
+            })
+            .collect();
+        let (i, best) = scan
+            .iter()
+            .copied()
+            .enumerate()
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap();
+        let step = [i.saturating_sub(1), (i + 1).min(24)]
+            .iter()
+            .map(|&j| (scan[j] - best).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            tuned <= best + step,
+            "{preset} θ = {theta}: tuned {tuned} above the scan's best {best} (θ′/θ = {:.4}) by more than {step}",
+            tuned::MIN_RATIO.powf(1.0 - i as f64 / 24.0)
+        );
+        // And the scan at θ′ = θ is VoIP itself (the same valuation).
+        assert!(
+            (scan[24] - voip).abs() <= 1e-12 * voip.abs(),
+            "{} vs {voip}",
+            scan[24]
+        );
         let s = c.tuned.unwrap();
-        assert!(s.threshold > 0.0 && s.threshold <= theta);
         let (lo, hi) = s.bracket;
         assert!(lo <= s.threshold * (1.0 + 1e-12) && s.threshold <= hi * (1.0 + 1e-12));
         assert!(

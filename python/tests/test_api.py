@@ -294,16 +294,21 @@ def test_an_observers_exception_stops_the_solve_and_is_raised():
 
 
 def test_tuned_proxy_in_compare_and_simulate():
-    # MODEL.md §10: the same rule with its own threshold θ′ ≤ θ; its exact
-    # cost lies between the optimum's and VoIP's, and a Monte Carlo of the
-    # rule simulate builds agrees with the grid's valuation.
+    # MODEL.md §10: the same rule with its own threshold θ′; its exact cost
+    # is not below the optimum's (the paper preset's grid is exact:
+    # docs/validation.md), it removes most of VoIP's gap there (the grid's
+    # search: 0.16 % above the optimum against VoIP's 18 %, README), and a
+    # Monte Carlo of the rule simulate builds agrees with the grid's
+    # valuation. (tuned ≤ voip and θ′ ≤ θ hold by construction: the search
+    # tries θ′ = θ; tests/tuned.rs holds the search to an independent scan.)
     paper = voi.System.preset("paper")
     recs = voi.compare(paper, 0.3, policies=["optimal", "voip", "voip_tuned"])
     cost = {r["policy"]: r["total_cost"] for r in recs}
-    assert cost["optimal"] <= cost["voip_tuned"] <= cost["voip"]
+    assert cost["optimal"] <= cost["voip_tuned"]
+    assert cost["voip_tuned"] - cost["optimal"] <= 0.1 * (cost["voip"] - cost["optimal"])
     assert "voip_tuned" in voi.POLICIES
     sim = voi.simulate(paper, "voip_tuned", theta=0.3, trials=20000, seed=4)
-    assert sim["policy"] == "voip_tuned" and 0.0 < sim["threshold"] < 0.3
+    assert sim["policy"] == "voip_tuned"
     z = (sim["total_cost"] - cost["voip_tuned"]) / sim["total_cost_se"]
     assert abs(z) < 3.0, z
 
