@@ -5,9 +5,11 @@
 //! any functions V̂_k (the grid's optimal value, or the fitted one of
 //! MODEL.md §10: anything with [`Penalty::value`]), the per-path estimate
 //!
-//!     Ĵ = Σ_k c_k(η_k, π_k) − Σ_k z_k − z_init,
-//!     z_k = V̂_{k+1}(η_{k+1}) − Ê_k,   c_k = (1 − δ̄_k) A η_k,
-//!     z_init = V̂_0(η_0) − (1/J) Σ_j V̂_0(ξ′_j),   ξ′_j ~ η_0's law,
+//! ```text
+//! Ĵ = Σ_k c_k(η_k, π_k) − Σ_k z_k − z_init,
+//! z_k = V̂_{k+1}(η_{k+1}) − Ê_k,   c_k = (1 − δ̄_k) A η_k,
+//! z_init = V̂_0(η_0) − (1/J) Σ_j V̂_0(ξ′_j),   ξ′_j ~ η_0's law,
+//! ```
 //!
 //! is unbiased for the rule's expected total cost when Ê_k has the mean
 //! E[V̂_{k+1}(c_k + w)] ([`Expectation`]): exact, for a V̂ whose Gaussian
