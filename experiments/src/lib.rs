@@ -261,7 +261,7 @@ pub fn par_map_ordered<T: Sync, R: Send>(
 pub mod benchmarks;
 pub mod channel_study;
 pub mod multiloop;
-mod outdir;
+pub mod outdir;
 pub mod outputs;
 pub mod plot;
 pub mod reproduce;

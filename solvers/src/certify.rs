@@ -260,7 +260,7 @@ pub fn pilot_trials(trials: usize) -> Option<usize> {
 /// Bytes a trial of a [`certify`] run keeps: its inner minimum, and each
 /// of its three Monte Carlo policies' cost, sends and mse with their
 /// paired difference.
-const BYTES_PER_TRIAL: u64 = 8 + 3 * (3 * 8 + 8);
+pub const BYTES_PER_TRIAL: u64 = 8 + 3 * (3 * 8 + 8);
 
 /// One implementable policy's cost and its gap against the bound, in the
 /// target's reported units (Ψ per step of a plant, per stage otherwise).
