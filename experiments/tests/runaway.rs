@@ -359,3 +359,46 @@ fn ctrl_c_stops_a_long_horizons_reduction_within_a_second() {
     assert!(!dir.join("out").exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_cost_below_the_least_possible_is_said_to_be_unresolved() {
+    // The double integrator at θ = 30 on a graded grid of 33 nodes: VoIP's
+    // valuation comes out negative (a Monte Carlo of 2·10⁴ trials puts it
+    // at 0.846 ± 0.008), below the policy-independent part every policy
+    // pays; it used to be printed without a word.
+    let dir = scratch("runaway", "cost");
+    let out = dir.join("out");
+    let o = Command::new(exe("dp_solve"))
+        .args([
+            "--preset",
+            "double_integrator",
+            "--theta",
+            "30",
+            "--grid",
+            "33",
+            "--tables",
+            "none",
+            "--quiet",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    let row = &summary(&out)["results"][0];
+    let voip = row["voip_cost"].as_f64().unwrap();
+    assert!(voip < 0.0, "the case no longer arises: {row}");
+    let first = err.lines().next().unwrap_or_default();
+    assert!(
+        first.contains("the grid valued voip's total cost at")
+            && first.contains("does not resolve voip"),
+        "{err}"
+    );
+    let warnings = row["warnings"].as_array().unwrap();
+    assert!(warnings[0]
+        .as_str()
+        .unwrap()
+        .contains("the least any policy can cost"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -871,6 +871,7 @@ pub fn compare<'py>(
                         voi_solvers::compare::resolution_check(&t, &cmp, &opts)?
                             .into_iter()
                             .collect();
+                    warning.extend(voi_solvers::compare::impossible_cost_warnings(&t, &cmp));
                     warning.extend(voi_solvers::compare::unresolved_rate_warnings(&cmp));
                     Ok((cmp.records(), warning))
                 })

@@ -525,6 +525,35 @@ pub fn unresolved_rate_warnings(cmp: &Comparison) -> Vec<String> {
         .collect()
 }
 
+/// One warning per policy whose total cost the grid valued below the
+/// least any policy can cost at θ ≥ 0 — the policy-independent part
+/// ([`Target::cost_of`] of a zero total: the error terms and θ per send
+/// are never negative). Such a valuation is impossible, so the grid does
+/// not resolve that policy at all (on a graded grid far beyond the θ its
+/// boxes were sized for, say); the number is left as it came and the
+/// warning says what it is.
+pub fn impossible_cost_warnings(target: &Target, cmp: &Comparison) -> Vec<String> {
+    let least = target.cost_of(0.0);
+    if cmp.theta < 0.0 {
+        return Vec::new();
+    }
+    cmp.results
+        .iter()
+        .filter(|c| c.metrics.total_cost < least - 1e-12 * least.abs())
+        .map(|c| {
+            format!(
+                "θ = {}: the grid valued {}'s total cost at {:.6}, below {least:.6}, the least any policy can cost (the part no policy changes): this grid does not resolve {} at this θ; simulate it for an estimate with its standard error (simulate --policy {} --theta {})",
+                cmp.theta,
+                c.label(),
+                c.metrics.total_cost,
+                c.label(),
+                c.policy.name(),
+                cmp.theta
+            )
+        })
+        .collect()
+}
+
 /// The warning of [`below_optimum`]'s policies, with the fix.
 pub fn resolution_warning(
     theta: f64,

@@ -12,8 +12,8 @@
 //! iteration ([`STATIONARY_TOLERANCE`], [`STATIONARY_MAX_ITERATIONS`]).
 
 use crate::compare::{
-    below_optimum, best_period, compare, discretisation_error, resolution_warning,
-    unresolved_rate_warnings, Comparison, Discretisation, PolicyId, Target,
+    below_optimum, best_period, compare, discretisation_error, impossible_cost_warnings,
+    resolution_warning, unresolved_rate_warnings, Comparison, Discretisation, PolicyId, Target,
 };
 use crate::dp::{self, Observer, Solution, SolveOptions, SolveParams};
 use crate::error::{Result, SolverError};
@@ -592,8 +592,11 @@ pub fn report(
     if !below.is_empty() {
         warnings.push(resolution_warning(theta, optimal_cost, &below, d.error));
     }
-    // First: a figure of the table was changed (a negative rate shown as 0).
-    warnings.splice(0..0, unresolved_rate_warnings(&comparison));
+    // First: a figure of the table was changed (a negative rate shown as
+    // 0) or is impossible (a cost below the least possible).
+    let mut first = impossible_cost_warnings(&t, &comparison);
+    first.extend(unresolved_rate_warnings(&comparison));
+    warnings.splice(0..0, first);
     Ok(ThetaReport {
         theta,
         comparison,
