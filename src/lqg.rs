@@ -64,6 +64,15 @@ pub(crate) fn check_cancel(cancel: Option<&std::sync::atomic::AtomicBool>, k: us
     }
 }
 
+/// Drops `tables` on a thread of its own: millions of small matrices take
+/// a good part of a second to free, which a stopped run need not wait for.
+/// (Where no thread can be had, the failed spawn drops them here.)
+pub(crate) fn drop_in_background<T: Send + 'static>(tables: T) {
+    let _ = std::thread::Builder::new()
+        .name("voi-drop".into())
+        .spawn(move || drop(tables));
+}
+
 impl Lqg {
     /// Runs the recursion of MODEL.md §3 for k = T..0.
     pub fn finite_horizon(sys: &System) -> Result<Lqg> {
@@ -83,7 +92,10 @@ impl Lqg {
         let mut gamma = vec![Matrix::zeros(0, 0); t + 1];
         p[t + 1] = sys.qf.clone();
         for k in (0..=t).rev() {
-            check_cancel(cancel, k)?;
+            if let Err(e) = check_cancel(cancel, k) {
+                drop_in_background((p, l, lambda, gamma));
+                return Err(e);
+            }
             let (pk, lk, lamk, gk) = riccati_step(&sys.a, &sys.b, &sys.q, &sys.r, &p[k + 1])?;
             if !all_finite(&pk) || !all_finite(&lk) {
                 return Err(Error::Overflow {

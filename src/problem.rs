@@ -138,7 +138,10 @@ impl NcsProblem {
         let mut sigma = Vec::with_capacity(jmax + 1);
         let mut s_j = Matrix::zeros(system.n(), system.n());
         for j in 0..=jmax {
-            crate::lqg::check_cancel(cancel, j)?;
+            if let Err(e) = crate::lqg::check_cancel(cancel, j) {
+                crate::lqg::drop_in_background((lqg, sigma));
+                return Err(e);
+            }
             if !all_finite(&s_j) {
                 return Err(Error::Overflow {
                     what: "noise covariance Σ_j".into(),

@@ -65,9 +65,16 @@ fn interrupted() -> CliError {
     }
 }
 
+/// Set once a run has begun to write its output ([`OutputDir::begin`]):
+/// before that a SIGINT exits at once (there is nothing to clean up, and a
+/// long reduction or check need not unwind its tables first).
+pub(crate) static OUTPUT_STARTED: std::sync::atomic::AtomicBool =
+    std::sync::atomic::AtomicBool::new(false);
+
 /// The flag set by SIGINT (Ctrl-C), installed on first use; a second
-/// SIGINT exits at once. Long runs poll it and stop cleanly, removing
-/// their temporary output.
+/// SIGINT exits at once, and so does the first before any output has
+/// begun (with the same message and status). Long runs poll it and stop
+/// cleanly, removing their temporary output.
 pub fn interrupt_flag() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
     use std::sync::atomic::{AtomicBool, Ordering};
     use std::sync::{Arc, OnceLock};
@@ -78,6 +85,10 @@ pub fn interrupt_flag() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
         // Without a handler (e.g. one already installed) SIGINT keeps its
         // default action, which is still safe: outputs are atomic.
         let _ = ctrlc::set_handler(move || {
+            if !OUTPUT_STARTED.load(Ordering::SeqCst) {
+                eprintln!("error: {}", interrupted().message);
+                std::process::exit(i32::from(INTERRUPTED));
+            }
             if f.swap(true, Ordering::SeqCst) {
                 std::process::exit(i32::from(INTERRUPTED));
             }

@@ -51,6 +51,9 @@ impl OutputDir {
                 return Err(holds_cwd(out, flag));
             }
         }
+        // From here a SIGINT stops the run cooperatively, so that it
+        // removes what it wrote.
+        crate::OUTPUT_STARTED.store(true, std::sync::atomic::Ordering::SeqCst);
         let lock = OutLock::take(&parent, &name, out, flag)?;
         if lock.held() {
             recover_stale(&parent, &name, &resolved);
