@@ -47,6 +47,32 @@ fn riccati_step(
     Ok((p, l, lambda, gamma))
 }
 
+/// Bytes the reduction of a system takes at its peak (about): per step of
+/// the horizon the LQG recursion's P_k, L_k, Λ_k and Γ_k, the noise
+/// covariances Σ_j and the stage weights M_k, twice over for the
+/// allocator's holes between them (the temporaries of each step; measured
+/// 1180 bytes a step at n = m = 2 against 528 of matrices).
+pub fn reduction_bytes(system: &System) -> u64 {
+    use crate::memory::matrix_bytes;
+    let (n, m) = (system.n(), system.b.ncols());
+    let steps = (system.horizon as u64).saturating_add(2);
+    let per_step = 4 * matrix_bytes(n, n) + matrix_bytes(m, n) + matrix_bytes(m, m);
+    steps.saturating_mul(per_step).saturating_mul(2)
+}
+
+/// Refuses a horizon whose reduction ([`reduction_bytes`]) would not fit
+/// in what the process can allocate, before any of it is built.
+pub fn check_reduction_memory(system: &System) -> Result<()> {
+    crate::memory::check_available(
+        reduction_bytes(system),
+        &format!(
+            "horizon = {}: the LQG recursion and the reduction (P_k, L_k, Γ_k, Σ_k and M_k of every step)",
+            system.horizon
+        ),
+        "shorten the horizon (the per-step figures of a long horizon approach the stationary ones: dp_solve --stationary)",
+    )
+}
+
 /// How often (in steps) the long recursions of a reduction look at their
 /// cancel flag: a few milliseconds of work at n = 2.
 pub const CANCEL_EVERY: usize = 4096;
@@ -84,7 +110,7 @@ impl Lqg {
         sys: &System,
         cancel: Option<&std::sync::atomic::AtomicBool>,
     ) -> Result<Lqg> {
-        crate::problem::check_reduction_memory(sys)?;
+        check_reduction_memory(sys)?;
         let t = sys.horizon;
         let mut p = vec![Matrix::zeros(0, 0); t + 2];
         let mut l = vec![Matrix::zeros(0, 0); t + 1];
